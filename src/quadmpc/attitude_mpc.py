@@ -9,7 +9,6 @@ with the per-rotor speed limits at every horizon step is solved.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -18,7 +17,8 @@ from scipy.linalg import expm
 
 from ._mpc_kernel import qp_data
 from .mixer import inverse_mixing_matrix
-from .params import ConfigError, QuadrotorParams
+from .params import QuadrotorParams
+from .validation import ConfigError, bounded, validate
 from .plant import plant_constants
 from .qp import SOLVERS, make_solver
 
@@ -53,27 +53,23 @@ class MpcSettings:
         Start the QP from the previous active set (off: measured slower, docs/solvers.md).
     """
 
-    horizon: int = 4
-    period: float = 0.1
-    q: tuple[float, float, float] = (10.0, 10.0, 10.0)
-    r: tuple[float, float, float] = (10.0, 10.0, 10.0)
-    s: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    horizon: int = bounded(4, ge=1, le=50)
+    period: float = bounded(0.1, ge=1e-3, le=1.0)
+    q: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), ge=0.0, le=1e9)
+    r: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), gt=0.0, le=1e9)
+    s: tuple[float, float, float] = bounded((20.0, 20.0, 20.0), ge=0.0, le=1e9)
     discretization: str = "zoh"
     reference: str = "hold"
     solver: str = "daqp"
     warm_start: bool = False
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 50):
-            raise ConfigError(f"mpc.horizon: must be an integer in 1..50, got {self.horizon!r}")
-        if not self.period > 0:
-            raise ConfigError(f"mpc.period: must be positive, got {self.period!r}")
+        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
+            raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
         for name in ("q", "r", "s"):
-            w = getattr(self, name)
-            if len(w) != 3 or any(not math.isfinite(x) or x < 0 for x in w):
-                raise ConfigError(f"mpc.{name}: need three non-negative weights, got {w!r}")
-        if min(self.r) <= 0:
-            raise ConfigError(f"mpc.r: Delta-u weights must be positive, got {self.r!r}")
+            if len(getattr(self, name)) != 3:
+                raise ConfigError(f"mpc.{name}: need three weights, got {getattr(self, name)!r}")
+        validate(self, "mpc")
         for name, allowed in (("discretization", ("zoh", "euler")),
                               ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
             if getattr(self, name) not in allowed:

@@ -18,14 +18,19 @@ A campaign file is TOML::
 
 Built-in wind levels: ``none``, ``light``, ``moderate``, ``severe`` (Dryden
 turbulence of that level on a mean wind of 2, 5 and 8 m/s); built-in fault:
-``none``. Every flight is one :class:`FlightJob`; its row of results is a pure
-function of the job, so it does not matter where it runs.
+``none``. A grid without a ``wind`` (or ``fault``) axis flies each scenario with
+its own ``[wind]`` (``[faults]``) table, labelled ``scenario``. Every flight is
+one :class:`FlightJob`; its row of results is a pure function of the job, so it
+does not matter where it runs, and its id carries a hash of its full
+configuration, so a resumed sweep notices settings that changed.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -38,7 +43,7 @@ from .faults import FaultSettings
 from .metrics import flat_metrics
 from .params import ConfigError
 from .registry import CONTROLLERS
-from .scenarios import Scenario, builtin, load_scenario
+from .scenarios import Scenario, builtin, load_scenario, scenario_to_table
 from .wind import WindSettings
 
 WIND_LEVELS = {
@@ -49,6 +54,17 @@ WIND_LEVELS = {
 }
 FAULTS = {"none": FaultSettings()}
 AXES = ("scenario", "controller", "wind", "fault")
+FROM_SCENARIO = "scenario"
+"""Wind/fault label of flights whose grid has no such axis: the scenario's own table."""
+MAX_FLIGHTS = 200_000
+"""Most flights in one campaign (each job is held in memory before the sweep starts)."""
+
+
+@functools.lru_cache(maxsize=1024)
+def config_hash(scenario: Scenario) -> str:
+    """A short hash of ``scenario``'s full configuration (every setting that shapes a flight)."""
+    text = json.dumps(scenario_to_table(scenario), sort_keys=True, default=repr)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -68,9 +84,19 @@ class FlightJob:
         return f"{self.scenario_label}|{self.controller}|{self.wind}|{self.fault}|{self.seed}"
 
     @property
-    def file_stem(self) -> str:
-        """File-system safe name derived from :attr:`flight_id`."""
+    def id_stem(self) -> str:
+        """File-system safe name derived from :attr:`flight_id` alone."""
         return hashlib.sha1(self.flight_id.encode()).hexdigest()[:20]
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of the flight's full configuration (:func:`config_hash`)."""
+        return config_hash(self.scenario)
+
+    @property
+    def file_stem(self) -> str:
+        """``<id stem>-<config hash>``: the same labels with other settings is another file."""
+        return f"{self.id_stem}-{self.config_hash}"
 
 
 @dataclass(frozen=True)
@@ -85,16 +111,19 @@ class Campaign:
 def _list(table: dict, key: str, default: list) -> list:
     value = table.get(key, default)
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"grid.{key}: expected a non-empty list of names, got {value!r}")
+        raise ConfigError(f"grid.{key}: expected a non-empty list of names, "
+                          f"got {config._short(value)}")
+    repeated = sorted({v for v in value if value.count(v) > 1})
+    if repeated:
+        raise ConfigError(f"grid.{key}: {', '.join(map(repr, repeated))} listed more than once")
     return value
 
 
-def _named(section: dict, defaults: dict, cls, label: str, extra: dict) -> dict:
+def _named(section, defaults: dict, cls, label: str, extra: dict) -> dict:
     named = dict(defaults)
-    if not isinstance(section, dict):
-        raise ConfigError(f"{label}: expected tables of settings")
-    for name, table in section.items():
-        named[name] = config.build(cls, {**extra, **table}, f"{label}.{name}")
+    for name, table in config.as_dict(section, label).items():
+        own = config.as_dict(table, f"{label}.{name}")
+        named[name] = config.build(cls, {**extra, **own}, f"{label}.{name}")
     return named
 
 
@@ -108,11 +137,11 @@ def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
     name = config.convert(table.get("name", "campaign"), str, "name")
     seeds = config.convert(table.get("seeds", 1), int, "seeds")
     seed_start = config.convert(table.get("seed_start", 0), int, "seed_start")
-    if seeds < 1:
-        raise ConfigError(f"seeds: need at least 1, got {seeds}")
-    grid = table.get("grid", {})
-    if not isinstance(grid, dict):
-        raise ConfigError("grid: expected a table")
+    if not 1 <= seeds <= MAX_FLIGHTS:
+        raise ConfigError(f"seeds: must be in 1..{MAX_FLIGHTS:,}, got {seeds}")
+    if not 0 <= seed_start <= 2**63 - 1 - seeds:
+        raise ConfigError(f"seed_start: seeds must lie in 0..2**63-1, got {seed_start}")
+    grid = config.as_dict(table.get("grid", {}), "grid")
     for key in grid:
         if key not in AXES:
             raise ConfigError(f"grid.{key}: unknown axis; axes: {', '.join(AXES)}")
@@ -120,12 +149,19 @@ def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
     faults = _named(table.get("fault", {}), FAULTS, FaultSettings, "fault", {})
     axes = {"scenario": _list(grid, "scenario", ["circle"]),
             "controller": _list(grid, "controller", ["lpv-mpc"]),
-            "wind": _list(grid, "wind", ["none"]), "fault": _list(grid, "fault", ["none"])}
+            "wind": _list(grid, "wind", [FROM_SCENARIO]),
+            "fault": _list(grid, "fault", [FROM_SCENARIO])}
+    n_flights = math.prod(len(v) for v in axes.values()) * seeds
+    if n_flights > MAX_FLIGHTS:
+        raise ConfigError(f"seeds: the grid times {seeds} seeds is {n_flights:,} flights; "
+                          f"the limit is {MAX_FLIGHTS:,} per campaign (split it)")
     for c in axes["controller"]:
         if c not in CONTROLLERS:
             raise ConfigError(f"grid.controller: {c!r} is not one of {', '.join(CONTROLLERS)}")
     for axis, named in (("wind", winds), ("fault", faults)):
         for label in axes[axis]:
+            if axis not in grid:
+                continue
             if label not in named:
                 raise ConfigError(f"grid.{axis}: {label!r} is neither built in nor defined "
                                   f"in a [{axis}.{label}] table")
@@ -138,7 +174,11 @@ def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
         scenarios = {k: s.with_(duration=duration) for k, s in scenarios.items()}
     jobs = []
     for sc, ctrl, wind, fault in itertools.product(*(axes[a] for a in AXES)):
-        flight = scenarios[sc].with_(controller=ctrl, wind=winds[wind], faults=faults[fault])
+        flight = scenarios[sc].with_(controller=ctrl)
+        if "wind" in grid:
+            flight = flight.with_(wind=winds[wind])
+        if "fault" in grid:
+            flight = flight.with_(faults=faults[fault])
         for seed in range(seed_start, seed_start + seeds):
             jobs.append(FlightJob(sc, ctrl, wind, fault, seed, flight))
     return Campaign(name, tuple(jobs), axes)
@@ -161,8 +201,9 @@ def run_job(job: FlightJob) -> dict:
 
     started = time.perf_counter()
     result = simulate(job.scenario, seed=job.seed)
-    flat = flat_metrics(result.metrics(job.scenario.steady_from))
-    return {"flight_id": job.flight_id, "scenario": job.scenario_label,
+    flat = flat_metrics(result.metrics(job.scenario.steady_start))
+    return {"flight_id": job.flight_id, "config_hash": job.config_hash,
+            "scenario": job.scenario_label,
             "controller": job.controller, "wind": job.wind, "fault": job.fault, "seed": job.seed,
             **{k: flat[k] for k in ROW_METRICS}, "wall_time_s": time.perf_counter() - started}
 

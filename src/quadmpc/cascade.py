@@ -20,6 +20,15 @@ from .state import PHI, POSITION, PSI, THETA
 from .trajectories import Trajectory
 
 
+def outer_inner_ratio(position: PositionSettings, mpc: MpcSettings) -> int:
+    """Inner samples per outer sample; a ConfigError unless it is a whole number >= 1."""
+    ratio = position.period / mpc.period
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(f"position.period: {position.period:g} s must be a whole multiple "
+                          f"of mpc.period {mpc.period:g} s")
+    return int(round(ratio))
+
+
 class LpvMpcCascade:
     """Feedback-linearization position control + LPV-MPC attitude control."""
 
@@ -27,13 +36,9 @@ class LpvMpcCascade:
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
                  mpc: MpcSettings = MpcSettings()):
-        ratio = position.period / mpc.period
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ConfigError(f"position.period: {position.period} s must be a whole multiple "
-                              f"of mpc.period {mpc.period} s")
+        self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
         self.sample_time = mpc.period
-        self._ratio = int(round(ratio))
         self.mpc = AttitudeMpc(params, mpc)
         self._tick = 0
         self._u1 = params.weight

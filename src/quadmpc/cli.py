@@ -1,7 +1,9 @@
 """Command line: ``quadmpc reproduce | run | compare | sweep | scenarios``.
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
-and exit with status 2; they never show a traceback.
+and exit with status 2; they never show a traceback. Every option is checked
+by its argparse ``type`` (below) and the output folder is checked before
+anything is flown, so nothing is written when the command is refused.
 """
 
 from __future__ import annotations
@@ -18,9 +20,56 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .params import ConfigError  # noqa: E402
+from .outputs import prepare_out, safe_stem  # noqa: E402
+from .validation import ConfigError  # noqa: E402
 
 EXIT_CONFIG = 2
+MAX_SEEDS = 10_000
+"""Most seeds ``quadmpc compare`` flies per scenario and controller."""
+
+
+def _whole_number(low: int, high: int | None = None, bound: str | None = None):
+    """An argparse ``type``: a whole number in [low, high] (``bound`` says it in words)."""
+    bound = bound or (f">= {low}" if high is None else f"in {low}..{high}")
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
+        return value
+    parse.__name__ = "whole number"
+    return parse
+
+
+SEED = _whole_number(0, 2**63 - 1, ">= 0 (and below 2**63)")
+WORKERS = _whole_number(1, 256)
+
+
+def _scheduler_address(text: str) -> str:
+    """An argparse ``type``: a Dask scheduler address such as ``tcp://host:8786``."""
+    scheme, sep, rest = text.partition("://")
+    if not sep or scheme not in ("tcp", "tls", "ws", "wss", "ucx", "inproc") or not rest \
+            or any(c.isspace() for c in rest):
+        raise argparse.ArgumentTypeError(
+            f"expected an address like tcp://host:8786, got {text!r}")
+    return text
+
+
+def _names(text: str, option: str, known) -> list[str]:
+    """A comma-separated list of distinct names from ``known`` (a ConfigError otherwise)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError(f"{option}: name at least one of {', '.join(known)}")
+    for n in names:
+        if n not in known:
+            raise ConfigError(f"{option}: {n!r} is not one of {', '.join(known)}")
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ConfigError(f"{option}: {', '.join(repeated)} named more than once")
+    return names
 
 
 def _scenario(arg: str):
@@ -49,8 +98,7 @@ def cmd_run(args) -> int:
     if args.controller:
         scenario = scenario.with_(controller=args.controller)
     seed = scenario.seed if args.seed is None else args.seed
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_out(args.out)
     result = simulate(scenario, seed=seed)
     entry = report.write_flight(out, scenario, result, seed)
     report.write_summary(out, [entry], seed)
@@ -69,7 +117,7 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     start = time.perf_counter()
-    out = Path(args.out)
+    out = prepare_out(args.out)
     entries = reproduce(out, seed=args.seed, workers=args.workers)
     from .report import console_table
 
@@ -85,16 +133,16 @@ def cmd_compare(args) -> int:
     from .registry import CONTROLLERS
     from .scenarios import PAPER_SCENARIOS
 
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise ConfigError(f"--controllers: {c!r} is not one of {', '.join(CONTROLLERS)}")
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds: need at least 1, got {args.seeds}")
+    controllers = _names(args.controllers, "--controllers", CONTROLLERS)
+    if args.seed + args.seeds > 2**63:
+        raise ConfigError(f"--seed: seeds {args.seed}.. must stay below 2**63")
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
+    labels = [s.label for s in scenarios]
+    if len(set(labels)) < len(labels):
+        raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
     seeds = tuple(range(args.seed, args.seed + args.seeds))
+    out = prepare_out(args.out)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
-    out = Path(args.out)
     write_comparison(out, rows, results, seeds)
     print((out / "compare.md").read_text())
     print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
@@ -106,9 +154,8 @@ def cmd_sweep(args) -> int:
     from .sweep import sweep
 
     campaign = load_campaign(args.campaign)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers: need at least 1, got {args.workers}")
-    out = Path(args.out or f"quadmpc-out/sweep-{campaign.name}")
+    out = prepare_out(args.out if args.out is not None
+                      else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
     df = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler, limit=args.limit)
     done = len(df)
@@ -137,14 +184,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce",
                        help="fly the paper's four scenarios, write figures and Table 3")
     p.add_argument("--out", default="quadmpc-out", help="output folder (default: quadmpc-out)")
-    p.add_argument("--seed", type=int, default=0, help="disturbance seed (default: 0)")
-    p.add_argument("--workers", type=int, default=2, help="processes to fly in (default: 2)")
+    p.add_argument("--seed", type=SEED, default=0, help="disturbance seed (default: 0)")
+    p.add_argument("--workers", type=WORKERS, default=2, help="processes to fly in (default: 2)")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("run", help="fly one scenario (built-in name or TOML file)")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
     p.add_argument("--out", default="quadmpc-out/run", help="output folder")
-    p.add_argument("--seed", type=int, default=None, help="overrides the scenario's seed")
+    p.add_argument("--seed", type=SEED, default=None, help="overrides the scenario's seed")
     p.add_argument("--controller", default=None, help="overrides the scenario's controller")
     p.set_defaults(func=cmd_run)
 
@@ -153,21 +200,22 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the paper's four)")
     p.add_argument("--controllers", default="lpv-mpc,lqr,se3",
                    help="comma-separated (default: lpv-mpc,lqr,se3; also lqr-i)")
-    p.add_argument("--seeds", type=int, default=1, help="number of seeds (default: 1)")
-    p.add_argument("--seed", type=int, default=0, help="first seed (default: 0)")
-    p.add_argument("--workers", type=int, default=2, help="processes (default: 2)")
+    p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,
+                   help="number of seeds (default: 1)")
+    p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")
+    p.add_argument("--workers", type=WORKERS, default=2, help="processes (default: 2)")
     p.add_argument("--out", default="quadmpc-out/compare", help="output folder")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("sweep", help="run a Monte Carlo campaign (resumable; local or Dask)")
     p.add_argument("campaign", help="campaign TOML file")
     p.add_argument("--out", default=None, help="output folder (default: quadmpc-out/sweep-NAME)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=WORKERS, default=None,
                    help="local processes (default: all cores)")
-    p.add_argument("--scheduler", default=None,
+    p.add_argument("--scheduler", type=_scheduler_address, default=None,
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
-    p.add_argument("--limit", type=int, default=None,
-                   help="fly at most this many new flights now")
+    p.add_argument("--limit", type=_whole_number(0), default=None,
+                   help="fly at most this many new flights now (0: only summarise)")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
@@ -177,7 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a bad argument (already printed)
+        return exc.code if isinstance(exc.code, int) else EXIT_CONFIG
     try:
         return args.func(args)
     except ConfigError as exc:

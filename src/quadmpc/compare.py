@@ -18,6 +18,7 @@ import numpy as np
 from . import plots, report
 from .metrics import flat_metrics
 from .execution import SERIAL, fly_all
+from .outputs import safe_stem
 from .scenarios import Scenario
 
 DEFAULT_CONTROLLERS = ("lpv-mpc", "lqr", "se3")
@@ -31,7 +32,7 @@ _CSV_FIELDS = ("scenario", "controller", "seed", "status",
 
 def flight_row(scenario: Scenario, controller: str, seed: int, result) -> dict:
     """One flight's comparison metrics, flat (the :data:`_CSV_FIELDS`)."""
-    flat = flat_metrics(result.metrics(scenario.steady_from))
+    flat = flat_metrics(result.metrics(scenario.steady_start))
     row = {"scenario": scenario.label, "controller": controller, "seed": seed}
     return {**row, **{k: flat[k] for k in _CSV_FIELDS if k not in row}}
 
@@ -127,7 +128,8 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
         flights = {c: res for (s, c, seed), res in results.items()
                    if s == scenario and seed == first_seed}
         for name in ("path3d", "error"):
-            jobs.append((name, flights, scenario, fig_dir / f"compare_{scenario}_{name}.png"))
+            jobs.append((name, flights, scenario,
+                         fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
     list((pool or SERIAL).map(plots.render, jobs))
     return paths + [job[3] for job in jobs]
 

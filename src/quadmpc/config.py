@@ -1,8 +1,12 @@
-"""Strict conversion of TOML/JSON tables into the frozen settings dataclasses.
+"""The one validation layer: TOML/JSON tables into the frozen settings dataclasses.
 
-Every key is checked against the dataclass's fields and every value against
-the field's type, so a typo or a wrong type gets one message that names the
-field (``section.key: problem``) instead of a traceback deep inside a run.
+Every key is checked against the dataclass's fields, every value against the
+field's type, and every numeric field against the range it *declares*
+(``x: float = bounded(1.0, gt=0, le=100)``), so a typo, a wrong type or a value
+out of range gets one message that names the field (``section.key: problem``)
+instead of a traceback deep inside a run. The same declared ranges are checked
+when a settings object is built from Python (:func:`validate` in
+``__post_init__``), so a new field is validated by declaring it.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import types
 import typing
 from pathlib import Path
 
-from .params import ConfigError
+from .validation import ConfigError, bounded, check_field, validate  # noqa: F401 (re-exported)
 
 
 def _is_number(value) -> bool:
@@ -64,6 +68,20 @@ def convert(value, annotation, where: str):
     raise ConfigError(f"{where}: unsupported setting type {annotation!r}")
 
 
+def as_dict(table, section: str) -> dict:
+    """``table`` if it is a table of settings (None is an empty one), else a ConfigError."""
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        raise ConfigError(f"{section}: expected a table of settings, got {_short(table)}")
+    return table
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def build(cls, table, section: str, **fixed):
     """An instance of dataclass ``cls`` from ``table``; unknown keys are refused.
 
@@ -76,9 +94,7 @@ def build(cls, table, section: str, **fixed):
     fixed : dict
         Values that are not read from ``table``.
     """
-    table = {} if table is None else table
-    if not isinstance(table, dict):
-        raise ConfigError(f"{section}: expected a table of settings, got {table!r}")
+    table = as_dict(table, section)
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
     unknown = sorted(set(table) - names)
@@ -87,6 +103,9 @@ def build(cls, table, section: str, **fixed):
                           f"known: {', '.join(sorted(names))}")
     values = {k: convert(v, hints[k], f"{section}.{k}") for k, v in table.items()}
     values.update(fixed)
+    for f in dataclasses.fields(cls):
+        if f.name in values:
+            check_field(f, values[f.name], f"{section}.{f.name}")
     try:
         return cls(**values)
     except ConfigError:
@@ -110,18 +129,20 @@ def read_toml(path: str | Path) -> dict:
     """The table of a TOML file; an unreadable or malformed file is a :class:`ConfigError`."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text())
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError(f"{path}: larger than {MAX_FILE_BYTES // 1024} KiB; "
+                              f"a scenario or campaign file is a few lines")
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); "
+                          f"TOML files must be UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: values nested too deeply") from None
 
 
-def require_positive(instance, section: str, skip: tuple[str, ...] = ()) -> None:
-    """Refuse any numeric field of ``instance`` (but ``skip``) that is not finite and > 0."""
-    for f in dataclasses.fields(instance):
-        value = getattr(instance, f.name)
-        if f.name in skip or isinstance(value, (bool, str, tuple)) or value is None:
-            continue
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{section}.{f.name}: must be a positive number, got {value!r}")
+MAX_FILE_BYTES = 1024 * 1024
+"""Largest scenario or campaign file read (bytes)."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ConfigError
+from .validation import ConfigError, bounded, validate
 
 
 @dataclass(frozen=True)
@@ -41,22 +41,18 @@ class DisturbanceSettings:
     """
 
     enabled: bool = False
-    force_earth: tuple[float, float, float] = (0.1, 0.1, 0.0)
-    moment_body: tuple[float, float, float] = (1e-3, 1e-3, 5e-4)
-    snr_db: float = 30.0
-    noise_sigma: tuple[float, float, float, float] | None = None
-    period: float = 0.1
+    force_earth: tuple[float, float, float] = bounded((0.1, 0.1, 0.0), ge=-1e3, le=1e3)
+    moment_body: tuple[float, float, float] = bounded((1e-3, 1e-3, 5e-4), ge=-1e2, le=1e2)
+    snr_db: float = bounded(30.0, ge=-60.0, le=300.0)
+    noise_sigma: tuple[float, float, float, float] | None = bounded(None, ge=0.0, le=1e3)
+    period: float = bounded(0.1, ge=1e-3, le=100.0)
 
     def __post_init__(self) -> None:
-        if not self.period > 0:
-            raise ConfigError(f"disturbance.period: must be positive, got {self.period!r}")
         if len(self.force_earth) != 3 or len(self.moment_body) != 3:
             raise ConfigError("disturbance.force_earth/moment_body: need three components each")
-        if not math.isfinite(self.snr_db):
-            raise ConfigError(f"disturbance.snr_db: must be a finite number, got {self.snr_db!r}")
-        if self.noise_sigma is not None and (
-                len(self.noise_sigma) != 4 or min(self.noise_sigma) < 0):
-            raise ConfigError("disturbance.noise_sigma: need four non-negative values (U1..U4)")
+        if self.noise_sigma is not None and len(self.noise_sigma) != 4:
+            raise ConfigError("disturbance.noise_sigma: need four values (U1..U4)")
+        validate(self, "disturbance")
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import signal
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
@@ -19,13 +24,36 @@ class _Serial:
 SERIAL = _Serial()
 
 
+PARENT_POLL_S = 1.0
+"""How often (s) a pool worker checks that the process that started it is alive."""
+
+
+def worker_init() -> None:
+    """Initializer of every pool worker: Ctrl-C is the driver's, and the worker dies with it.
+
+    A daemon thread polls the parent's pid every :data:`PARENT_POLL_S` and ends
+    the worker once the parent is gone (a ``kill -9`` of the driver leaves no
+    orphans computing for nobody).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    parent_pid = parent.pid if parent is not None else os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="quadmpc-parent-watch", daemon=True).start()
+
+
 @contextmanager
 def workers_pool(workers: int):
     """An executor with ``map``: a process pool for ``workers`` > 1, else this process."""
     if workers <= 1:
         yield SERIAL
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
         yield pool
 
 

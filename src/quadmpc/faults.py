@@ -3,16 +3,20 @@
 The controllers are always built from the scenario's nominal parameters; the
 plant flies with them perturbed by :class:`FaultSettings`, its rotors may lose
 efficiency, the controllers may see a noisy state, and their commands may
-arrive whole samples late.
+arrive late. The delay is a physical time (s), the same for every controller:
+it is rounded up to a whole number of each controller's own samples
+(:func:`delay_steps`), so a 0.1 s controller and a 0.01 s one face the same lag.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .params import ConfigError, QuadrotorParams
+from .params import QuadrotorParams
+from .validation import ConfigError, bounded, validate
 
 
 @dataclass(frozen=True)
@@ -29,31 +33,25 @@ class FaultSettings:
     state_noise : tuple of float
         Standard deviations of white noise on the state the controllers receive:
         position (m), body velocity (m/s), Euler angles (rad), body rates (rad/s).
-    control_delay_steps : int
-        Commands reach the rotors this many controller samples late.
+    control_delay : float
+        Commands reach the rotors this late (s), rounded up to whole samples of
+        the controller flying (:func:`delay_steps`).
     """
 
-    mass_error_pct: float = 0.0
-    inertia_error_pct: float = 0.0
-    thrust_factor_error_pct: float = 0.0
-    rotor_efficiency: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
-    state_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    control_delay_steps: int = 0
+    mass_error_pct: float = bounded(0.0, gt=-100.0, le=1000.0)
+    inertia_error_pct: float = bounded(0.0, gt=-100.0, le=1000.0)
+    thrust_factor_error_pct: float = bounded(0.0, gt=-100.0, le=1000.0)
+    rotor_efficiency: tuple[float, float, float, float] = bounded((1.0, 1.0, 1.0, 1.0),
+                                                                  gt=0.0, le=1.5)
+    state_noise: tuple[float, float, float, float] = bounded((0.0, 0.0, 0.0, 0.0),
+                                                             ge=0.0, le=100.0)
+    control_delay: float = bounded(0.0, ge=0.0, le=10.0)
 
     def __post_init__(self) -> None:
-        for name in ("mass_error_pct", "inertia_error_pct", "thrust_factor_error_pct"):
-            if not getattr(self, name) > -100.0:
-                raise ConfigError(f"faults.{name}: must be above -100 %, "
-                                  f"got {getattr(self, name)!r}")
-        if len(self.rotor_efficiency) != 4 or not all(0 < e <= 1.5 for e in self.rotor_efficiency):
-            raise ConfigError(f"faults.rotor_efficiency: need four values in (0, 1.5], got "
-                              f"{self.rotor_efficiency!r}")
-        if len(self.state_noise) != 4 or min(self.state_noise) < 0:
-            raise ConfigError(f"faults.state_noise: need four values >= 0, "
-                              f"got {self.state_noise!r}")
-        if not (isinstance(self.control_delay_steps, int) and self.control_delay_steps >= 0):
-            raise ConfigError(f"faults.control_delay_steps: need a whole number >= 0, got "
-                              f"{self.control_delay_steps!r}")
+        for name, n in (("rotor_efficiency", 4), ("state_noise", 4)):
+            if len(getattr(self, name)) != n:
+                raise ConfigError(f"faults.{name}: need {n} values, got {getattr(self, name)!r}")
+        validate(self, "faults")
 
     @property
     def efficiency(self) -> np.ndarray | None:
@@ -67,6 +65,11 @@ class FaultSettings:
         if not any(self.state_noise):
             return None
         return np.array([vel] * 3 + [rate] * 3 + [pos] * 3 + [ang] * 3)
+
+
+def delay_steps(delay: float, sample_time: float) -> int:
+    """Whole controller samples (of ``sample_time`` s) covering ``delay`` s, rounded up."""
+    return int(math.ceil(delay / sample_time - 1e-9)) if delay > 0 else 0
 
 
 def plant_params(nominal: QuadrotorParams, faults: FaultSettings) -> QuadrotorParams:

@@ -59,17 +59,26 @@ def timing_stats(solve_us: np.ndarray) -> dict[str, float]:
             "max": float(np.max(solve_us))}
 
 
+NO_RMSE = {"x": math.nan, "y": math.nan, "z": math.nan, "yaw_deg": math.nan}
+"""The tracking RMSE of a failed flight: not a number, never one that reads as perfect."""
+
+
 def flight_metrics(result, steady_from: float = 20.0) -> dict:
-    """Every metric of one flight as a JSON-ready dict."""
+    """Every metric of one flight as a JSON-ready dict.
+
+    A flight that failed (``status != "ok"``) gets NaN tracking RMSE: it did not
+    fly the scenario, so no number may compare it with one that did.
+    """
     log, p = result.log, result.params
     rpm = log.rotor_speeds / RPM_TO_RAD_S
     saturated = saturated_fraction(log, p)
+    ok = result.status == "ok"
     return {
         "status": result.status,
         "reason": result.reason,
         "failed_at": None if math.isnan(result.failed_at) else result.failed_at,
-        "rmse": tracking_rmse(log),
-        "rmse_steady": tracking_rmse(log, steady_from),
+        "rmse": tracking_rmse(log) if ok else dict(NO_RMSE),
+        "rmse_steady": tracking_rmse(log, steady_from) if ok else dict(NO_RMSE),
         "max_position_error": max_position_error(log),
         "rotor_rpm_min": float(np.min(rpm)) if rpm.size else math.nan,
         "rotor_rpm_max": float(np.max(rpm)) if rpm.size else math.nan,

@@ -10,12 +10,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .validation import ConfigError, bounded, validate
+
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 """Multiply a speed in rpm by this to get rad/s."""
 
-
-class ConfigError(ValueError):
-    """A configuration value a user can fix; the message names the field."""
+__all__ = ["ConfigError", "QuadrotorParams", "RPM_TO_RAD_S", "validate_params"]
 
 
 @dataclass(frozen=True)
@@ -42,17 +42,18 @@ class QuadrotorParams:
         Rotor speed limits (rpm), paper Table 2.
     """
 
-    mass: float = 0.698
-    gravity: float = 9.81
-    ixx: float = 0.0034
-    iyy: float = 0.0034
-    izz: float = 0.006
-    jtp: float = 1.302e-6
-    thrust_factor: float = 7.6184e-8 / RPM_TO_RAD_S**2
-    torque_factor: float = 2.6839e-9 / RPM_TO_RAD_S**2
-    arm_length: float = 0.171
-    rotor_min_rpm: float = 1100.0
-    rotor_max_rpm: float = 8600.0
+    # Ranges cover everything from a 20 g micro drone to a 500 kg heavy lifter.
+    mass: float = bounded(0.698, gt=0.0, le=500.0)
+    gravity: float = bounded(9.81, gt=0.0, le=100.0)
+    ixx: float = bounded(0.0034, gt=0.0, le=1e3)
+    iyy: float = bounded(0.0034, gt=0.0, le=1e3)
+    izz: float = bounded(0.006, gt=0.0, le=1e3)
+    jtp: float = bounded(1.302e-6, ge=0.0, le=10.0)
+    thrust_factor: float = bounded(7.6184e-8 / RPM_TO_RAD_S**2, gt=0.0, le=10.0)
+    torque_factor: float = bounded(2.6839e-9 / RPM_TO_RAD_S**2, gt=0.0, le=10.0)
+    arm_length: float = bounded(0.171, gt=0.0, le=20.0)
+    rotor_min_rpm: float = bounded(1100.0, ge=0.0, le=1e6)
+    rotor_max_rpm: float = bounded(8600.0, gt=0.0, le=1e6)
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -91,16 +92,7 @@ def validate_params(p: QuadrotorParams) -> None:
     ConfigError
         Naming the offending field and, for hover, by how much it misses.
     """
-    for field in ("mass", "gravity", "ixx", "iyy", "izz", "thrust_factor",
-                  "torque_factor", "arm_length", "rotor_max_rpm"):
-        value = getattr(p, field)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ConfigError(f"params.{field}: must be a positive finite number, got {value!r}")
-    for field in ("jtp", "rotor_min_rpm"):
-        value = getattr(p, field)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ConfigError(f"params.{field}: must be a non-negative finite number, "
-                              f"got {value!r}")
+    validate(p, "params")
     if p.rotor_max_rpm <= p.rotor_min_rpm:
         raise ConfigError(
             f"params.rotor_max_rpm: {p.rotor_max_rpm} rpm must exceed "

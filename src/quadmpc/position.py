@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ConfigError
+from .validation import ConfigError, bounded, validate
 
 
 @dataclass(frozen=True)
@@ -30,21 +30,17 @@ class PositionSettings:
         default is loose enough never to bind on the paper's scenarios.
     """
 
-    poles_xy: tuple[float, float] = (-1.0, -2.0)
-    poles_z: tuple[float, float] = (-1.0, -2.0)
-    period: float = 0.4
-    max_tilt_deg: float = 35.0
+    poles_xy: tuple[float, float] = bounded((-1.0, -2.0), ge=-100.0, lt=0.0)
+    poles_z: tuple[float, float] = bounded((-1.0, -2.0), ge=-100.0, lt=0.0)
+    period: float = bounded(0.4, ge=1e-3, le=10.0)
+    max_tilt_deg: float = bounded(35.0, gt=0.0, lt=90.0)
 
     def __post_init__(self) -> None:
         for name in ("poles_xy", "poles_z"):
-            poles = getattr(self, name)
-            if len(poles) != 2 or any(not math.isfinite(p) or p >= 0 for p in poles):
-                raise ConfigError(f"position.{name}: need two negative poles, got {poles!r}")
-        if not self.period > 0:
-            raise ConfigError(f"position.period: must be positive, got {self.period!r}")
-        if not 0 < self.max_tilt_deg < 90:
-            raise ConfigError(f"position.max_tilt_deg: must be in (0, 90), "
-                              f"got {self.max_tilt_deg!r}")
+            if len(getattr(self, name)) != 2:
+                raise ConfigError(f"position.{name}: need two negative poles, "
+                                  f"got {getattr(self, name)!r}")
+        validate(self, "position")
 
 
 def error_gains(poles: tuple[float, float]) -> tuple[float, float]:

@@ -6,7 +6,7 @@ from dataclasses import replace
 from typing import Callable
 
 from .baselines import LqrTracker, Se3Tracker
-from .cascade import LpvMpcCascade
+from .cascade import LpvMpcCascade, outer_inner_ratio
 from .controller import Controller
 
 
@@ -33,6 +33,26 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "se3": _se3,
 }
 """Factories taking a :class:`~quadmpc.scenarios.Scenario`; add yours here to fly it by name."""
+
+
+SAMPLE_TIMES: dict[str, Callable[..., float]] = {
+    "lpv-mpc": lambda s: s.mpc.period,
+    "lqr": lambda s: s.lqr.sample_time,
+    "lqr-i": lambda s: s.lqr.sample_time,
+    "se3": lambda s: s.se3.sample_time,
+}
+"""Each built-in controller's sample time (s) from its scenario, known before it is built."""
+
+
+def check_controller_settings(scenario) -> None:
+    """Refuse settings the named controller cannot be built with (before anything flies)."""
+    if scenario.controller in ("lpv-mpc",):
+        outer_inner_ratio(scenario.position, scenario.mpc)
+
+
+def controller_sample_time(scenario) -> float:
+    """The sample time (s) of ``scenario.controller``; a user's controller: ``mpc.period``."""
+    return SAMPLE_TIMES.get(scenario.controller, SAMPLE_TIMES["lpv-mpc"])(scenario)
 
 
 def make_controller(scenario) -> Controller:

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from . import __version__
+from .outputs import safe_stem
 from .scenarios import Scenario, scenario_to_table
 
 PAPER_TABLE3 = (
@@ -18,9 +19,10 @@ PAPER_TABLE3 = (
 
 
 def scenario_key(scenario: Scenario) -> str:
-    """File-name stem of a flight: ``circle``, ``circle-disturbed``, ... plus the controller."""
+    """File-name stem of a flight: ``circle``, ``circle-disturbed``, ... plus the controller
+    (made safe by :func:`quadmpc.outputs.safe_stem`: it never leaves the output folder)."""
     stem = scenario.label
-    return stem if scenario.controller == "lpv-mpc" else f"{stem}-{scenario.controller}"
+    return safe_stem(stem if scenario.controller == "lpv-mpc" else f"{stem}-{scenario.controller}")
 
 
 def _clean(value):
@@ -55,7 +57,7 @@ def write_flight(out_dir: Path, scenario: Scenario, result, seed: int) -> dict:
 def flight_entry(scenario: Scenario, result) -> dict:
     """One scenario's summary: identity plus every metric."""
     return {"name": scenario.name, "disturbed": scenario.disturbed,
-            "controller": result.controller, **result.metrics(scenario.steady_from)}
+            "controller": result.controller, **result.metrics(scenario.steady_start)}
 
 
 def write_summary(out_dir: Path, entries: list[dict], seed: int) -> Path:

@@ -24,15 +24,27 @@ from . import config
 from .attitude_mpc import MpcSettings
 from .baselines import LqrSettings, Se3Settings
 from .disturbances import DisturbanceSettings
-from .faults import FaultSettings, plant_params
+from .faults import FaultSettings, delay_steps, plant_params
 from .params import ConfigError, QuadrotorParams
 from .position import PositionSettings
 from .simulator import Envelope, fly
 from .state import state_at_rest
-from .trajectories import TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
+from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
+from .validation import bounded, validate
 from .wind import WindSettings
 
 STARTS = ("reference", "takeoff")
+
+MAX_SAMPLES = 1_000_000
+"""Most controller samples in one flight: the log holds ~0.5 KB a sample (0.5 GB here)."""
+MAX_PLANT_STEPS = 50_000_000
+"""Most RK4 steps in one flight (about a minute of compiled integration)."""
+MAX_SERIES = 10_000_000
+"""Most samples of a precomputed random series (wind, disturbance draws), 240 MB."""
+MAX_DURATION = 1e6
+"""Longest flight (s) before the sample limits above are even considered."""
+DEFAULT_STEADY_FROM = 20.0
+"""Default start (s) of the steady window (SPEC section 7)."""
 
 
 @dataclass(frozen=True)
@@ -53,20 +65,21 @@ class Scenario:
         ``"reference"``: at rest at the reference's first point, level, yawed to
         psi_ref(0); ``"takeoff"``: at rest at ``takeoff_position`` (m).
     seed : int
-        Seeds every random draw.
-    steady_from : float
-        Start (s) of the "steady" RMSE window.
+        Seeds every random draw (0 <= seed < 2**63).
+    steady_from : float or None
+        Start (s) of the "steady" RMSE window; None: see :attr:`steady_start`.
     """
 
     name: str
     trajectory: Trajectory
     controller: str = "lpv-mpc"
-    duration: float = 100.0
-    plant_step: float = 0.02
+    duration: float = bounded(100.0, gt=0.0, le=MAX_DURATION)
+    plant_step: float = bounded(0.02, ge=1e-5)
     start: str = "reference"
-    takeoff_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    seed: int = 0
-    steady_from: float = 20.0
+    takeoff_position: tuple[float, float, float] = bounded((0.0, 0.0, 0.0),
+                                                           ge=-MAX_EXTENT, le=MAX_EXTENT)
+    seed: int = bounded(0, ge=0, lt=2**63)
+    steady_from: float | None = bounded(None, ge=0.0)
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
     position: PositionSettings = field(default_factory=PositionSettings)
     mpc: MpcSettings = field(default_factory=MpcSettings)
@@ -78,10 +91,10 @@ class Scenario:
     faults: FaultSettings = field(default_factory=FaultSettings)
 
     def __post_init__(self) -> None:
-        if not self.duration > 0:
-            raise ConfigError(f"duration: must be positive, got {self.duration!r}")
-        if not 0 < self.plant_step <= self.mpc.period:
-            raise ConfigError(f"plant_step: must be in (0, mpc.period], got {self.plant_step!r}")
+        validate(self, "")
+        if not self.plant_step <= self.mpc.period:
+            raise ConfigError(f"plant_step: must be <= mpc.period ({self.mpc.period:g} s), "
+                              f"got {self.plant_step!r}")
         if self.start not in STARTS:
             raise ConfigError(f"start: {self.start!r} is not one of {', '.join(STARTS)}")
         from .registry import CONTROLLERS
@@ -89,7 +102,19 @@ class Scenario:
         if self.controller not in CONTROLLERS:
             raise ConfigError(f"controller: {self.controller!r} is not one of "
                               f"{', '.join(CONTROLLERS)}")
+        if self.steady_from is not None and not self.steady_from < self.duration:
+            raise ConfigError(f"steady_from: {self.steady_from:g} s must be before the end of "
+                              f"the flight (duration {self.duration:g} s)")
+        check_flight_size(self)
         plant_params(self.params, self.faults)  # refuse a perturbed plant that cannot hover
+
+    @property
+    def steady_start(self) -> float:
+        """Start (s) of the steady RMSE window: ``steady_from``, by default 20 s, or half
+        the flight when it is shorter than 40 s."""
+        if self.steady_from is not None:
+            return self.steady_from
+        return min(DEFAULT_STEADY_FROM, self.duration / 2.0)
 
     @property
     def model_params(self) -> QuadrotorParams:
@@ -121,6 +146,35 @@ class Scenario:
     def with_(self, **changes) -> "Scenario":
         """A copy with some fields changed (e.g. ``controller="lqr"``)."""
         return replace(self, **changes)
+
+
+def check_flight_size(s: Scenario) -> None:
+    """Refuse a flight whose arrays or integration would not fit (the MAX_* limits above)."""
+    from .registry import check_controller_settings, controller_sample_time
+
+    check_controller_settings(s)
+    ts = controller_sample_time(s)
+    samples = s.duration / ts
+    if samples < 1 - 1e-9:
+        raise ConfigError(f"duration: {s.duration:g} s is shorter than one sample of "
+                          f"{s.controller} ({ts:g} s)")
+    sizes = (
+        ("duration", samples, MAX_SAMPLES, f"controller samples of {ts:g} s"),
+        ("plant_step", s.duration / s.plant_step, MAX_PLANT_STEPS, "RK4 steps"),
+        ("wind.sample_time", s.duration / s.wind.sample_time if s.wind.enabled else 0,
+         MAX_SERIES, "wind samples"),
+        ("disturbance.period", s.duration / s.disturbance.period if s.disturbance.enabled
+         else 0, MAX_SERIES, "disturbance draws"),
+    )
+    for field_name, n, limit, what in sizes:
+        if n > limit:
+            raise ConfigError(f"{field_name}: a {s.duration:g} s flight would need {n:.3g} "
+                              f"{what}; the limit is {limit:,} (memory and time); fly a shorter "
+                              f"duration or a coarser step")
+    delay = delay_steps(s.faults.control_delay, ts)
+    if delay * ts > s.duration:
+        raise ConfigError(f"faults.control_delay: {s.faults.control_delay:g} s is longer than "
+                          f"the flight ({s.duration:g} s)")
 
 
 def _paper(name: str, trajectory: Trajectory, disturbed: bool) -> Scenario:
@@ -155,6 +209,8 @@ def builtin(name: str) -> Scenario:
 def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
     table = dict(table)
     kind = table.pop("kind", None)
+    if kind is not None:
+        kind = config.convert(kind, str, "trajectory.kind")
     if kind is None:
         cls, start = type(base), config.as_table(base)
     elif kind in TRAJECTORIES:
@@ -176,21 +232,25 @@ def scenario_from_table(table: dict) -> Scenario:
     base = builtin(config.convert(table.pop("base", "circle"), str, "base"))
     changes = {}
     if "trajectory" in table:
-        changes["trajectory"] = _trajectory_from_table(table.pop("trajectory"), base.trajectory)
+        changes["trajectory"] = _trajectory_from_table(
+            config.as_dict(table.pop("trajectory"), "trajectory"), base.trajectory)
     for section, cls in _SECTIONS.items():
         if section in table:
             start = config.as_table(getattr(base, section))
-            changes[section] = config.build(cls, {**start, **table.pop(section)}, section)
+            own = config.as_dict(table.pop(section), section)
+            changes[section] = config.build(cls, {**start, **own}, section)
     top = {f.name for f in dataclasses.fields(Scenario)} - set(_SECTIONS) - {"trajectory"}
     for key in list(table):
         if key not in top:
             raise ConfigError(f"{key}: unknown setting; known: "
                               f"{', '.join(sorted(top | set(_SECTIONS) | {'trajectory', 'base'}))}")
     hints = {"name": str, "controller": str, "duration": float, "plant_step": float,
-             "start": str, "seed": int, "steady_from": float,
+             "start": str, "seed": int, "steady_from": float | None,
              "takeoff_position": tuple[float, float, float]}
+    fields = {f.name: f for f in dataclasses.fields(Scenario)}
     for key, value in table.items():
         changes[key] = config.convert(value, hints[key], key)
+        config.check_field(fields[key], changes[key], key)
     return replace(base, **changes)
 
 

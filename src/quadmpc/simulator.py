@@ -21,13 +21,14 @@ import numpy as np
 from . import mixer
 from .controller import ControlCommand, Controller
 from .disturbances import DisturbanceSettings, PaperDisturbance
-from .faults import FaultSettings, plant_params
+from .faults import FaultSettings, delay_steps, plant_params
 from .params import QuadrotorParams
 from .plant import earth_velocity, integrate, plant_constants, substeps
 from .wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from .state import PHI, THETA, X, Y, Z
 from .trajectories import Trajectory
+from .validation import bounded, validate
 
 
 NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
@@ -46,8 +47,11 @@ class Envelope:
         Largest distance from the reference (m).
     """
 
-    max_tilt_deg: float = 80.0
-    max_position_error: float = 50.0
+    max_tilt_deg: float = bounded(80.0, gt=0.0, le=180.0)
+    max_position_error: float = bounded(50.0, gt=0.0, le=1e6)
+
+    def __post_init__(self) -> None:
+        validate(self, "envelope")
 
 
 def envelope_violation(envelope: Envelope, state: np.ndarray,
@@ -87,7 +91,7 @@ class PlantSide:
         self.drag, self.still_air = wind.drag_gains, np.zeros((n_sub, 3))
         self.disturbance = PaperDisturbance(disturbance, duration, seed)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
-        self.in_flight = deque([hover] * faults.control_delay_steps)
+        self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees (with sensor noise if configured)."""
@@ -96,7 +100,7 @@ class PlantSide:
         return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
 
     def delayed(self, command: ControlCommand) -> ControlCommand:
-        """The command that reaches the rotors now (``control_delay_steps`` late)."""
+        """The command that reaches the rotors now (``faults.control_delay`` late)."""
         if not self.in_flight:
             return command
         self.in_flight.append(command)

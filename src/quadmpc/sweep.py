@@ -1,11 +1,15 @@
 """``quadmpc sweep``: run a campaign locally or on a Dask cluster, resumably.
 
 Every finished flight is written at once as one row to its own Parquet file
-``DIR/flights/part-<id>.parquet`` (written to a hidden temporary file and
-renamed, so a file is either complete or absent). A rerun skips the flights
-whose file exists, so an interrupted sweep loses no finished flight and a
-flight is never stored twice. The driver alone writes files, so a flight that
-a cluster re-runs after losing a worker is still stored once.
+``DIR/flights/part-<id>-<config hash>.parquet`` (written to a hidden temporary
+file and renamed, so a file is either complete or absent). A rerun skips the
+flights whose file exists, so an interrupted sweep loses no finished flight and
+a flight is never stored twice; a stored flight of the same id flown with other
+settings is removed and flown again, and the sweep says so. The driver alone
+writes files, so a flight that a cluster re-runs after losing a worker is still
+stored once. Ctrl-C lets the flights already running finish and stores them
+(on a local pool or in-process; on a Dask cluster they are cancelled), then
+exits with status 130.
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from .campaign import Campaign, FlightJob, run_job, summarize, summary_figures, summary_markdown
-from .params import ConfigError
+from .execution import worker_init
+from .validation import ConfigError
 
 TIMING_COLUMNS = ("wall_time_s", "step_us_median")
 """Row columns that measure this machine, not the flight; they differ between runs."""
@@ -38,6 +43,20 @@ class ResultStore:
     def done(self) -> set[str]:
         """File stems of the flights already stored."""
         return {p.stem[len("part-"):] for p in self.dir.glob("part-*.parquet")}
+
+    def remove_stale(self, jobs) -> int:
+        """Delete stored flights that have a job's id but not its configuration.
+
+        Returns how many were removed (they are flown again).
+        """
+        wanted = {job.id_stem: job.file_stem for job in jobs}
+        removed = 0
+        for stem in self.done():
+            id_stem = stem.split("-", 1)[0]
+            if id_stem in wanted and stem != wanted[id_stem]:
+                (self.dir / f"part-{stem}.parquet").unlink(missing_ok=True)
+                removed += 1
+        return removed
 
     def write(self, job: FlightJob, row: dict) -> None:
         """Store ``row`` atomically (pyarrow directly: a quarter of pandas' cost per file)."""
@@ -63,27 +82,31 @@ class ResultStore:
         return df.sort_values("flight_id", ignore_index=True)
 
 
-def _serial(jobs):
+def _serial(jobs, stop):
     for job in jobs:
+        if stop[0]:
+            return
         yield job, run_job(job)
 
 
-def _ignore_interrupts() -> None:
-    # pool workers: Ctrl-C is the driver's to handle (it stops after the current flights)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _process_pool(jobs, workers: int, stop, max_restarts: int = 3):
+    """Rows from a local process pool; a pool broken by a dying worker is replaced.
 
-
-def _process_pool(jobs, workers: int, max_restarts: int = 3):
-    """Rows from a local process pool; a pool broken by a dying worker is replaced."""
+    Once ``stop[0]`` is set, flights not yet started are cancelled and the ones
+    running are still delivered.
+    """
     pending = {job.file_stem: job for job in jobs}
     for _ in range(max_restarts + 1):
-        if not pending:
+        if not pending or stop[0]:
             return
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_init)
         try:
             futures = {pool.submit(run_job, job): job for job in pending.values()}
             while futures:
-                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                if stop[0]:
+                    for future in [f for f in futures if f.cancel()]:
+                        del futures[future]
+                finished, _ = wait(futures, timeout=0.25, return_when=FIRST_COMPLETED)
                 for future in finished:
                     job = futures.pop(future)
                     yield job, future.result()
@@ -99,7 +122,7 @@ def _process_pool(jobs, workers: int, max_restarts: int = 3):
 
 @contextmanager
 def _stop_on_interrupt():
-    """Turn Ctrl-C into a request to stop after the flight in progress.
+    """Turn Ctrl-C into a request to stop after the flights in progress (twice: now).
 
     Yields a one-element list that becomes ``[True]`` on SIGINT. Only the main
     thread can own signal handlers; elsewhere Ctrl-C keeps its default meaning.
@@ -110,6 +133,8 @@ def _stop_on_interrupt():
         return
 
     def handler(signum, frame):
+        if requested[0]:  # a second Ctrl-C: stop now, without waiting for the flights
+            raise KeyboardInterrupt
         requested[0] = True
 
     previous = signal.signal(signal.SIGINT, handler)
@@ -119,7 +144,7 @@ def _stop_on_interrupt():
         signal.signal(signal.SIGINT, previous)
 
 
-def _dask(jobs, scheduler: str):
+def _dask(jobs, scheduler: str, stop):
     """Rows from a Dask distributed cluster at ``scheduler`` (or a LocalCluster object)."""
     try:
         from distributed import Client, as_completed
@@ -127,13 +152,16 @@ def _dask(jobs, scheduler: str):
         raise ConfigError("--scheduler: needs Dask: pip install 'quadmpc[cluster]'") from None
     try:
         client = Client(scheduler, set_as_default=False, timeout=10)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
     try:
         futures = {client.submit(run_job, job, key=f"quadmpc-{job.file_stem}", retries=2): job
                    for job in jobs}
         lost = 0
         for future in as_completed(futures, loop=client.loop):
+            if stop[0]:
+                client.cancel([f for f in futures if not f.done()])
+                return
             try:
                 row = future.result()
             except Exception as exc:  # the cluster gave up on it (KilledWorker, ...)
@@ -169,17 +197,15 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
         Every stored row of this campaign (this run's and earlier ones).
     """
     store = ResultStore(out)
+    stale = store.remove_stale(campaign.jobs)
+    if stale:
+        print(f"quadmpc: {stale} stored flights were flown with other settings; "
+              f"flying them again", file=sys.stderr)
     done = store.done()
     todo = [j for j in campaign.jobs if j.file_stem not in done]
     if limit is not None:
         todo = todo[:limit]
     workers = (os.cpu_count() or 1) if workers is None else workers
-    if scheduler:
-        rows = _dask(todo, scheduler)
-    elif workers > 1 and len(todo) > 1:
-        rows = _process_pool(todo, min(workers, len(todo)))
-    else:
-        rows = _serial(todo)
     from tqdm import tqdm
 
     failures = 0
@@ -188,6 +214,12 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
             total=already + len(todo), initial=already, unit="flight", disable=not progress,
             file=sys.stderr, mininterval=0.5) as bar:
         stored = set(done)
+        if scheduler:
+            rows = _dask(todo, scheduler, interrupted)
+        elif workers > 1 and len(todo) > 1:
+            rows = _process_pool(todo, min(workers, len(todo)), interrupted)
+        else:
+            rows = _serial(todo, interrupted)
         for job, row in rows:
             if job.file_stem not in stored:  # a cluster may deliver a re-run twice
                 store.write(job, row)
@@ -197,12 +229,10 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
                 bar.update()
                 if on_row is not None:
                     on_row(row)
-            if interrupted[0]:
-                rows.close()  # stop the pool or cluster; finished flights are stored
-                break
     df = store.read()
     if not df.empty:  # the folder may also hold rows of another campaign
-        df = df[df["flight_id"].isin({j.flight_id for j in campaign.jobs})]
+        df = df[df["flight_id"].isin({j.flight_id for j in campaign.jobs})
+                & df["config_hash"].isin({j.config_hash for j in campaign.jobs})]
         df = df.reset_index(drop=True)
     write_summary(campaign, df, Path(out))
     if interrupted[0]:

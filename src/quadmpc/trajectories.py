@@ -14,8 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ConfigError
+from .validation import ConfigError, bounded, validate
 
+MAX_EXTENT = 1e4
+"""Largest radius, amplitude or coordinate of a built-in path (m)."""
+MAX_FREQUENCY = 1.0
+"""Highest lap frequency of a built-in path (Hz): at 1 Hz a 2 m circle already
+asks for 79 m/s^2, far past any quadrotor's thrust."""
+MAX_YAW = 1e3
+"""Largest constant yaw accepted (rad)."""
 _HEADING_GRID_STEP = 0.01  # s; only picks the 2*pi branch, the value itself is exact
 _MIN_HEADING_SPEED = 1e-6  # m/s; below this the heading is undefined
 
@@ -39,6 +46,7 @@ class Trajectory(ABC):
     def __post_init__(self) -> None:
         if isinstance(self.yaw, str) and self.yaw != "heading":
             raise ConfigError(f"trajectory.yaw: {self.yaw!r} is neither \"heading\" nor an angle")
+        validate(self, "trajectory")
 
     @abstractmethod
     def kinematics(self, t):
@@ -139,10 +147,10 @@ def circle_kinematics(radius: float, frequency: float, t, z, z_rate: float):
 class Circle(Trajectory):
     """x = r cos(2 pi f t), y = r sin(2 pi f t), z = h0 (SPEC section 7)."""
 
-    radius: float = 2.0
-    frequency: float = 0.025
-    altitude: float = 5.0
-    yaw: float | str = "heading"
+    radius: float = bounded(2.0, gt=0.0, le=MAX_EXTENT)
+    frequency: float = bounded(0.025, gt=0.0, le=MAX_FREQUENCY)
+    altitude: float = bounded(5.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    yaw: float | str = bounded("heading", ge=-MAX_YAW, le=MAX_YAW)
 
     def kinematics(self, t):
         return circle_kinematics(self.radius, self.frequency, t, self.altitude, 0.0)
@@ -152,12 +160,12 @@ class Circle(Trajectory):
 class Helix(Trajectory):
     """The circle climbing linearly: z = h0 + (h1 - h0) t / T (SPEC section 7)."""
 
-    radius: float = 2.0
-    frequency: float = 0.025
-    altitude_start: float = 5.0
-    altitude_end: float = 25.0
-    climb_time: float = 100.0
-    yaw: float | str = "heading"
+    radius: float = bounded(2.0, gt=0.0, le=MAX_EXTENT)
+    frequency: float = bounded(0.025, gt=0.0, le=MAX_FREQUENCY)
+    altitude_start: float = bounded(5.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    altitude_end: float = bounded(25.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    climb_time: float = bounded(100.0, gt=0.0, le=1e6)
+    yaw: float | str = bounded("heading", ge=-MAX_YAW, le=MAX_YAW)
 
     def kinematics(self, t):
         rate = (self.altitude_end - self.altitude_start) / self.climb_time
@@ -169,10 +177,10 @@ class Helix(Trajectory):
 class Lemniscate(Trajectory):
     """Figure-8 (lemniscate of Gerono): x = a sin(wt), y = a sin(wt) cos(wt), z = h0."""
 
-    amplitude: float = 2.0
-    frequency: float = 0.025
-    altitude: float = 5.0
-    yaw: float | str = "heading"
+    amplitude: float = bounded(2.0, gt=0.0, le=MAX_EXTENT)
+    frequency: float = bounded(0.025, gt=0.0, le=MAX_FREQUENCY)
+    altitude: float = bounded(5.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    yaw: float | str = bounded("heading", ge=-MAX_YAW, le=MAX_YAW)
 
     def kinematics(self, t):
         w = 2.0 * math.pi * self.frequency
@@ -190,10 +198,10 @@ class Lemniscate(Trajectory):
 class Hover(Trajectory):
     """Hold a point (m) at a constant yaw (rad)."""
 
-    x: float = 0.0
-    y: float = 0.0
-    altitude: float = 5.0
-    yaw: float | str = 0.0
+    x: float = bounded(0.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    y: float = bounded(0.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    altitude: float = bounded(5.0, ge=-MAX_EXTENT, le=MAX_EXTENT)
+    yaw: float | str = bounded(0.0, ge=-MAX_YAW, le=MAX_YAW)
 
     def kinematics(self, t):
         zero = 0.0 * np.asarray(t, float)

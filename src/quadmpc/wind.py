@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from ._jit import jit
-from .params import ConfigError
+from .validation import ConfigError, bounded, validate
 
 FT = 0.3048  # m
 KNOT = 0.514444  # m/s
@@ -72,37 +72,26 @@ class WindSettings:
     """
 
     enabled: bool = False
-    mean_speed: float = 0.0
-    mean_heading_deg: float = 0.0
+    mean_speed: float = bounded(0.0, ge=0.0, le=100.0)
+    mean_heading_deg: float = bounded(0.0, ge=-360.0, le=360.0)
     turbulence: str = "none"
-    w20: float | None = None
-    altitude: float = 5.0
-    min_convection_speed: float = 1.0
-    gust_amplitude: float = 0.0
-    gust_start: float = 10.0
-    gust_duration: float = 2.0
-    gust_length: float | None = None
-    gust_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    drag_area: tuple[float, float, float] = (0.03, 0.03, 0.12)
-    air_density: float = 1.225
-    sample_time: float = 0.02
+    w20: float | None = bounded(None, ge=0.0, le=100.0)
+    altitude: float = bounded(5.0, gt=0.0, le=1e4)
+    min_convection_speed: float = bounded(1.0, gt=0.0, le=100.0)
+    gust_amplitude: float = bounded(0.0, ge=0.0, le=100.0)
+    gust_start: float = bounded(10.0, ge=0.0, le=1e6)
+    gust_duration: float = bounded(2.0, gt=0.0, le=1e4)
+    gust_length: float | None = bounded(None, gt=0.0, le=1e6)
+    gust_direction: tuple[float, float, float] = bounded((1.0, 0.0, 0.0), ge=-1e3, le=1e3)
+    drag_area: tuple[float, float, float] = bounded((0.03, 0.03, 0.12), ge=0.0, le=100.0)
+    air_density: float = bounded(1.225, ge=0.0, le=10.0)
+    sample_time: float = bounded(0.02, ge=1e-3, le=10.0)
 
     def __post_init__(self) -> None:
         if self.turbulence not in W20_PRESETS:
             raise ConfigError(f"wind.turbulence: {self.turbulence!r} is not one of "
                               f"{', '.join(W20_PRESETS)}")
-        for name in ("mean_speed", "gust_amplitude", "air_density"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(f"wind.{name}: must be >= 0, got {getattr(self, name)!r}")
-        for name in ("altitude", "min_convection_speed", "gust_duration", "sample_time"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"wind.{name}: must be positive, got {getattr(self, name)!r}")
-        if self.w20 is not None and self.w20 < 0:
-            raise ConfigError(f"wind.w20: must be >= 0, got {self.w20!r}")
-        if self.gust_length is not None and self.gust_length <= 0:
-            raise ConfigError(f"wind.gust_length: must be positive, got {self.gust_length!r}")
-        if min(self.drag_area) < 0:
-            raise ConfigError(f"wind.drag_area: must be >= 0, got {self.drag_area!r}")
+        validate(self, "wind")
         if self.gust_amplitude > 0 and math.hypot(*self.gust_direction) == 0:
             raise ConfigError("wind.gust_direction: must not be zero")
 

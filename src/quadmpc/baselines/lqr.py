@@ -19,7 +19,7 @@ from scipy.linalg import solve_discrete_are
 
 from ..attitude_mpc import discretize
 from ..controller import ControlCommand
-from ..config import require_positive
+from ..validation import bounded, validate
 from ..params import QuadrotorParams
 from ..plant import earth_velocity
 from ..position import attitude_references, total_thrust
@@ -56,22 +56,22 @@ class LqrSettings:
         instead of flipping the vehicle on a linear law.
     """
 
-    sample_time: float = 0.1
+    sample_time: float = bounded(0.1, ge=1e-3, le=1.0)
     integral: bool = False
-    max_position_error: float = 0.05
-    max_velocity_error: float = 0.2
-    max_tilt_error: float = 0.3
-    max_yaw_error: float = 0.05
-    max_rate_error: float = 2.0
-    max_thrust_deviation: float = 2.0
-    max_moment: float = 0.1
-    max_yaw_moment: float = 0.02
-    max_integral_error: float = 0.05
-    position_error_limit: float = 0.5
-    velocity_error_limit: float = 2.0
+    max_position_error: float = bounded(0.05, gt=0.0, le=1e3)
+    max_velocity_error: float = bounded(0.2, gt=0.0, le=1e3)
+    max_tilt_error: float = bounded(0.3, gt=0.0, le=10.0)
+    max_yaw_error: float = bounded(0.05, gt=0.0, le=10.0)
+    max_rate_error: float = bounded(2.0, gt=0.0, le=1e3)
+    max_thrust_deviation: float = bounded(2.0, gt=0.0, le=1e4)
+    max_moment: float = bounded(0.1, gt=0.0, le=1e3)
+    max_yaw_moment: float = bounded(0.02, gt=0.0, le=1e3)
+    max_integral_error: float = bounded(0.05, gt=0.0, le=1e3)
+    position_error_limit: float = bounded(0.5, gt=0.0, le=1e4)
+    velocity_error_limit: float = bounded(2.0, gt=0.0, le=1e4)
 
     def __post_init__(self) -> None:
-        require_positive(self, "lqr")
+        validate(self, "lqr")
 
 
 def bryson_weights(s: LqrSettings) -> tuple[np.ndarray, np.ndarray]:

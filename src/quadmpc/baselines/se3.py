@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..controller import ControlCommand
-from ..config import require_positive
+from ..validation import bounded, validate
 from ..params import QuadrotorParams
 from .._jit import jit, matmul
 from ..plant import plant_constants, rotation_matrix
@@ -38,14 +38,14 @@ class Se3Settings:
         k_R = J w^2, k_Omega = 2 zeta w J (per axis).
     """
 
-    sample_time: float = 0.01
-    position_frequency: float = 2.0
-    position_damping: float = 1.0
-    attitude_frequency: float = 15.0
-    attitude_damping: float = 0.9
+    sample_time: float = bounded(0.01, ge=1e-3, le=1.0)
+    position_frequency: float = bounded(2.0, gt=0.0, le=1e3)
+    position_damping: float = bounded(1.0, gt=0.0, le=100.0)
+    attitude_frequency: float = bounded(15.0, gt=0.0, le=1e4)
+    attitude_damping: float = bounded(0.9, gt=0.0, le=100.0)
 
     def __post_init__(self) -> None:
-        require_positive(self, "se3")
+        validate(self, "se3")
 
 
 @jit

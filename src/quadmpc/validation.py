@@ -1,0 +1,91 @@
+"""Declared ranges for settings fields, and the error every bad value becomes.
+
+A numeric settings field declares its range where it is defined::
+
+    radius: float = bounded(2.0, gt=0.0, le=1e3)
+
+and :func:`validate` (called from each settings class's ``__post_init__``) and
+:func:`quadmpc.config.build` (for TOML/JSON tables, with the table's own field
+path in the message) check it, element by element for tuples. Cross-field
+rules (``rotor_max_rpm > rotor_min_rpm``) stay in the class that owns them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+
+class ConfigError(ValueError):
+    """A configuration value a user can fix; the message names the field.
+
+    The message is always one line: control characters a user's key or value
+    may carry (a newline in a TOML key) are shown escaped.
+    """
+
+    def __init__(self, message: str):
+        super().__init__("".join(c if c.isprintable() else repr(c)[1:-1] for c in str(message)))
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """An interval of allowed values; ``None`` leaves that side open to infinity."""
+
+    low: float | None = None
+    high: float | None = None
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+
+    def contains(self, v: float) -> bool:
+        """Whether ``v`` lies in the interval."""
+        if self.low is not None and (v < self.low or (v == self.low and not self.low_inclusive)):
+            return False
+        return self.high is None or v < self.high or (v == self.high and self.high_inclusive)
+
+    def describe(self) -> str:
+        """The interval in words, e.g. ``> 0 and <= 1000``."""
+        parts = []
+        if self.low is not None:
+            parts.append(f"{'>=' if self.low_inclusive else '>'} {self.low:g}")
+        if self.high is not None:
+            parts.append(f"{'<=' if self.high_inclusive else '<'} {self.high:g}")
+        return " and ".join(parts) or "finite"
+
+
+def bounded(default, *, gt=None, ge=None, lt=None, le=None, **field_kwargs):
+    """A dataclass field with ``default`` whose values must lie in the given range."""
+    bounds = Bounds(low=ge if gt is None else gt, high=le if lt is None else lt,
+                    low_inclusive=gt is None, high_inclusive=lt is None)
+    return dataclasses.field(default=default, metadata={"bounds": bounds}, **field_kwargs)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_field(f: dataclasses.Field, value, where: str) -> None:
+    """Raise a :class:`ConfigError` naming ``where`` if ``value`` is outside ``f``'s range.
+
+    Strings (``yaw = "heading"``) and ``None`` (an optional setting left unset)
+    are not numbers and are left to the field's own checks.
+    """
+    bounds = f.metadata.get("bounds")
+    if bounds is None or value is None or isinstance(value, str):
+        return
+    items = value if isinstance(value, tuple) else (value,)
+    for i, v in enumerate(items):
+        at = f"{where}[{i}]" if isinstance(value, tuple) else where
+        if not _is_number(v):
+            raise ConfigError(f"{at}: expected a number, got {v!r}")
+        if not (math.isfinite(v) and bounds.contains(v)):
+            raise ConfigError(f"{at}: must be {bounds.describe()}, got {v!r}")
+
+
+def validate(instance, section: str) -> None:
+    """Check every declared range of the dataclass ``instance``.
+
+    Messages say ``section.field``, or ``field`` for an empty ``section``.
+    """
+    for f in dataclasses.fields(instance):
+        check_field(f, getattr(instance, f.name), f"{section}.{f.name}" if section else f.name)
