@@ -73,14 +73,16 @@ def test_compiled_kernels_equal_plain_python(params, rng):
     assert np.allclose(_rk4(*args), _rk4.py_func(*args), rtol=1e-14, atol=1e-16)
 
 
-PINNED_RMSE = {"x": 0.07493331608344549, "y": 0.07234228633795568,
-               "z": 0.03227027145946284, "yaw_deg": 0.08372870610869437}
-PINNED_FINAL_POSITION = [-1.9476005301621528, 0.08554015490162889, 4.996645719808964]
+PINNED_RMSE = {"x": 0.07493324963217393, "y": 0.07234236968949367,
+               "z": 0.03227027545212971, "yaw_deg": 0.08372787943754897}
+PINNED_FINAL_POSITION = [-1.9475991930917358, 0.08553844180917541, 4.99664570632443]
+# Re-pinned once, for the corrected gyroscopic sign (SPEC 2, 2026-12-14): the RMSE moved
+# by < 1e-7 m (x 0.0749333161 -> 0.0749332496), as expected from Jtp = 1.3e-6.
 
 
 def test_full_flight_is_pinned():
-    # circle-disturbed, seed 0, as first flown by the plain numpy implementation of
-    # issue 2; any change to the numbers (an optimisation that is not exact) shows here
+    # circle-disturbed, seed 0, as flown by the plain numpy implementation; any change
+    # to the numbers (an optimisation that is not exact) shows here
     result = simulate(builtin("circle-disturbed"), seed=0)
     for key, value in PINNED_RMSE.items():
         assert result.rmse()[key] == pytest.approx(value, abs=1e-9)

@@ -41,21 +41,45 @@ def test_pure_roll_moment_gives_p_dot(params):
     assert d[Q] == 0.0 and d[R] == 0.0
 
 
-def test_gyroscopic_sign_matches_eq11_and_mpc_model(params):
+def test_mpc_model_has_the_plants_gyroscopic_term(params):
     omega_net, rate = 80.0, 0.3
     level = state_at_rest([0, 0, 5])
     A, _ = lpv_matrices(params, 0.0, 0.0, omega_net)
     pitching = level.copy()
     pitching[Q] = rate  # at level attitude theta_dot = q
     p_dot = deriv(params, pitching, [params.weight, 0, 0, 0], omega_net)[P]
-    assert p_dot == pytest.approx(params.jtp * rate * omega_net / params.ixx, rel=1e-12)
-    assert p_dot == pytest.approx(A[1, 3] * rate, rel=1e-12)
+    assert p_dot != 0.0 and p_dot == pytest.approx(A[1, 3] * rate, rel=1e-12)
     rolling = level.copy()
     rolling[P] = rate
     q_dot = deriv(params, rolling, [params.weight, 0, 0, 0], omega_net)[Q]
-    assert q_dot == pytest.approx(-params.jtp * rate * omega_net / params.iyy, rel=1e-12)
-    assert q_dot == pytest.approx(A[3, 1] * rate, rel=1e-12)
-    assert q_dot < 0 < p_dot
+    assert q_dot != 0.0 and q_dot == pytest.approx(A[3, 1] * rate, rel=1e-12)
+
+
+def _angular_momentum(params, state, omega_net):
+    """Total angular momentum about the centre of mass, earth frame: R (I w + Jtp Omega z)."""
+    body = np.array(params.inertia) * state[3:6] + np.array([0.0, 0.0, params.jtp * omega_net])
+    return rotation_matrix(*state[9:12]) @ body
+
+
+@pytest.mark.parametrize("omega_net", [400.0, -650.0])
+def test_torque_free_spin_conserves_total_angular_momentum(omega_net):
+    """No moment acts (thrust and gravity pass through the centre of mass), the rotors
+    spin unevenly (Omega != 0): R (I w + h) must stay constant (SPEC 2, gyroscopic sign).
+    A large Jtp makes the gyroscopic term matter; the old sign conserved R (I w - h)."""
+    from quadmpc.params import QuadrotorParams
+
+    p = QuadrotorParams(jtp=3e-5)
+    s0 = state_at_rest([0.0, 0.0, 5.0])
+    s0[3:6] = [0.8, -0.5, 1.5]  # rad/s, about all three (unequal) axes
+    inputs = np.array([p.weight, 0.0, 0.0, 0.0])
+    L0 = _angular_momentum(p, s0, omega_net)
+    s = s0
+    for _ in range(100):  # 10 s
+        s = integrate(p, s, inputs, omega_net, np.zeros(3), np.zeros(6), 0.1, 0.002)
+        assert abs(s[THETA]) < 1.3  # away from the Euler singularity
+    drift = np.linalg.norm(_angular_momentum(p, s, omega_net) - L0) / np.linalg.norm(L0)
+    assert drift <= 1e-9
+    assert np.linalg.norm(s[3:6] - s0[3:6]) > 0.1  # the body really tumbled
 
 
 def _rx(a):

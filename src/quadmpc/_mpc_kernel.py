@@ -56,9 +56,9 @@ def lpv_model(c, x, omega_net):
     A[0, 1] = 1.0
     A[2, 3] = 1.0
     A[4, 5] = 1.0
-    A[1, 3] = jtp * omega_net / ixx
+    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
     A[1, 5] = (iyy - izz) / ixx * x[3]
-    A[3, 1] = -jtp * omega_net / iyy
+    A[3, 1] = jtp * omega_net / iyy
     A[3, 5] = (izz - ixx) / iyy * x[1]
     A[5, 1] = (ixx - iyy) / izz * x[3] / 2.0
     A[5, 3] = (ixx - iyy) / izz * x[1] / 2.0

@@ -91,9 +91,9 @@ def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,
     ixx, iyy, izz, jtp = p.ixx, p.iyy, p.izz, p.jtp
     A = np.zeros((6, 6))
     A[0, 1] = A[2, 3] = A[4, 5] = 1.0
-    A[1, 3] = jtp * omega_net / ixx
+    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
     A[1, 5] = (iyy - izz) / ixx * theta_dot
-    A[3, 1] = -jtp * omega_net / iyy
+    A[3, 1] = jtp * omega_net / iyy
     A[3, 5] = (izz - ixx) / iyy * phi_dot
     A[5, 1] = (ixx - iyy) / izz * theta_dot / 2.0
     A[5, 3] = (ixx - iyy) / izz * phi_dot / 2.0

@@ -114,8 +114,9 @@ def _derivative(c, s, inputs, omega_net, fe, wb, wind, drag, out):
     out[0] = v * rr - w * qr + g * st + d1x / m                       # eq 11
     out[1] = w * pr - u * rr - g * ct * sf + d1y / m
     out[2] = u * qr - v * pr - g * ct * cf + (inputs[0] + d1z) / m
-    out[3] = ((iyy - izz) * qr * rr + jtp * qr * omega_net + inputs[1] + wb[3]) / ixx
-    out[4] = ((izz - ixx) * pr * rr - jtp * pr * omega_net + inputs[2] + wb[4]) / iyy
+    # gyroscopic torque -omega x h, h = Jtp Omega z_body (SPEC 2, corrected sign)
+    out[3] = ((iyy - izz) * qr * rr - jtp * qr * omega_net + inputs[1] + wb[3]) / ixx
+    out[4] = ((izz - ixx) * pr * rr + jtp * pr * omega_net + inputs[2] + wb[4]) / iyy
     out[5] = ((ixx - iyy) * pr * qr + inputs[3] + wb[5]) / izz
     out[6] = r00 * u + r01 * v + r02 * w                                # eq 1
     out[7] = r10 * u + r11 * v + r12 * w
