@@ -21,7 +21,8 @@ def _model(params, phi_dot=0.4, theta_dot=-0.3, omega_net=120.0, method="zoh"):
 def test_lpv_matrices_entries(params):
     A, B = lpv_matrices(params, 0.4, -0.3, 120.0)
     assert A.shape == (6, 6) and B.shape == (6, 3)
-    assert A[1, 3] == pytest.approx(params.jtp * 120 / params.ixx)
+    assert A[1, 3] == pytest.approx(-params.jtp * 120 / params.ixx)  # SPEC 5 (corrected)
+    assert A[3, 1] == pytest.approx(params.jtp * 120 / params.iyy)
     assert A[1, 5] == pytest.approx((params.iyy - params.izz) / params.ixx * -0.3)
     assert A[3, 5] == pytest.approx((params.izz - params.ixx) / params.iyy * 0.4)
     assert B[5, 2] == pytest.approx(1 / params.izz)
