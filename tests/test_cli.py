@@ -113,8 +113,8 @@ def test_console_script_help_and_bad_option():
 def test_reproduce_writes_the_comparison(reproduced):
     data = json.loads((reproduced / "compare.json").read_text())
     flights = data["flights"]
-    assert {f["controller"] for f in flights} == {"lpv-mpc", "lqr", "lqr-i", "se3"}
-    assert len(flights) == 16
+    assert {f["controller"] for f in flights} == {"lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3"}
+    assert len(flights) == 20
     summary = json.loads((reproduced / "summary.json").read_text())["scenarios"]
     mpc = [f for f in flights if f["controller"] == "lpv-mpc"]
     assert [f["rmse_x"] for f in mpc] == [e["rmse"]["x"] for e in summary]

@@ -25,9 +25,10 @@ def _random_case(params, rng):
     return x, u_prev, refs, float(rng.uniform(-200, 200)), float(rng.uniform(5.0, 9.0))
 
 
-def _kernel_args(params, x, u_prev, omega, u1, refs, euler=False):
+def _kernel_args(params, x, u_prev, omega, u1, refs, euler=False, u_free=None):
     w_y, w_u = weight_matrices(MpcSettings())
-    return (plant_constants(params), x, u_prev, omega, u1, refs, np.diag(w_y).copy(),
+    u_free = u_prev if u_free is None else u_free
+    return (plant_constants(params), x, u_prev, u_free, omega, u1, refs, np.diag(w_y).copy(),
             np.diag(w_u).copy(), 0.1, euler, N,
             np.ascontiguousarray(inverse_mixing_matrix(params) / params.rotor_max**2),
             params.rotor_min**2 / params.rotor_max**2)
@@ -37,12 +38,15 @@ def _kernel_args(params, x, u_prev, omega, u1, refs, euler=False):
 def test_kernel_equals_the_readable_functions(params, rng, euler):
     for _ in range(20):
         x, u_prev, refs, omega, u1 = _random_case(params, rng)
-        H, f, lower, upper = K.qp_data(*_kernel_args(params, x, u_prev, omega, u1, refs, euler))
+        moment_disturbance = rng.normal(size=3) * 1e-3  # offset-free: in the prediction only
+        H, f, lower, upper = K.qp_data(*_kernel_args(params, x, u_prev, omega, u1, refs, euler,
+                                                     u_prev + moment_disturbance))
         A, B = lpv_matrices(params, x[1], x[3], omega)
         Ad, Bd = discretize(A, B, 0.1, "euler" if euler else "zoh")  # scipy expm for ZOH
         Px, Pu, G = prediction_matrices(Ad, Bd, N)
         weights = weight_matrices(MpcSettings())
-        H_ref, f_ref = condensed_cost(G, Px @ x + Pu @ u_prev, refs, *weights)
+        free = Px @ x + Pu @ (u_prev + moment_disturbance)
+        H_ref, f_ref = condensed_cost(G, free, refs, *weights)
         lo_ref, hi_ref = rotor_constraint_bounds(params, u1, u_prev, N)
         assert np.allclose(H, H_ref, rtol=1e-12, atol=1e-10)
         assert np.allclose(f, f_ref, rtol=1e-11, atol=1e-12)

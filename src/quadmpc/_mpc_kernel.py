@@ -131,7 +131,7 @@ def rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon):
 
 
 @jit
-def qp_data(c, x, u_prev, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
+def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq_scaled):
     """H, f and the rotor bounds of one inner step.
 
@@ -142,7 +142,10 @@ def qp_data(c, x, u_prev, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
     x : ndarray (6,)
         [phi, phi_dot, theta, theta_dot, psi, psi_dot].
     u_prev : ndarray (3,)
-        Previous moments (N m).
+        Previous moments (N m): the rotor bounds apply to them.
+    u_free : ndarray (3,)
+        The moments the free response assumes act: ``u_prev``, plus an estimated
+        moment disturbance in the offset-free cascade.
     refs : ndarray (3N,)
         Stacked [phi, theta, psi] references over the horizon.
     w_y, w_u : ndarray (3N,)
@@ -156,6 +159,6 @@ def qp_data(c, x, u_prev, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
     """
     A, B = lpv_model(c, x, omega_net)
     Ad, Bd = discretize(A, B, period, euler)
-    H, f = condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon)
+    H, f = condense(Ad, Bd, x, u_free, refs, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
     return H, f, lower, upper

@@ -262,7 +262,7 @@ class AttitudeMpc:
         self.fallbacks = 0
 
     def step(self, x: np.ndarray, omega_net: float, u1: float,
-             references: np.ndarray) -> MpcStep:
+             references: np.ndarray, disturbance: np.ndarray | None = None) -> MpcStep:
         """One receding-horizon step.
 
         Parameters
@@ -275,12 +275,17 @@ class AttitudeMpc:
             Total thrust (N) the outer loop commands, already rotor-feasible.
         references : ndarray (N, 3)
             [phi, theta, psi] references (rad) at the N horizon instants.
+        disturbance : ndarray (3,), optional
+            Estimated moment disturbance (N m) acting with the inputs; the prediction
+            (free response) includes it, the rotor limits apply to the inputs alone
+            (offset-free MPC, Pannocchia & Rawlings 2003).
         """
         start = time.perf_counter()
         s, p = self.settings, self.params
+        u_free = self.u_prev if disturbance is None else self.u_prev + disturbance
         # eq 25-34 and the rotor bounds in one compiled pass (quadmpc._mpc_kernel)
         H, f, lower, upper = qp_data(
-            self._constants, x, self.u_prev, omega_net, u1, references.reshape(-1),
+            self._constants, x, self.u_prev, u_free, omega_net, u1, references.reshape(-1),
             self._w_y_diag, self._w_u_diag, s.period, s.discretization == "euler",
             s.horizon, self._minv_scaled, self._lower_sq)
         du, ok = self.solver(H, f, self.constraint_rows, lower, upper)

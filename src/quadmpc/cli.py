@@ -195,11 +195,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default=None, help="overrides the scenario's controller")
     p.set_defaults(func=cmd_run)
 
+    from .compare import DEFAULT_CONTROLLERS
+
     p = sub.add_parser("compare", help="fly several controllers on the same scenarios and seeds")
     p.add_argument("scenario", nargs="*", help="built-in names or .toml files "
                    "(default: the paper's four)")
-    p.add_argument("--controllers", default="lpv-mpc,lqr,se3",
-                   help="comma-separated (default: lpv-mpc,lqr,se3; also lqr-i)")
+    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+                   help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,
                    help="number of seeds (default: 1)")
     p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")

@@ -21,7 +21,7 @@ from .execution import SERIAL, fly_all
 from .outputs import safe_stem
 from .scenarios import Scenario
 
-DEFAULT_CONTROLLERS = ("lpv-mpc", "lqr", "se3")
+DEFAULT_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
 _CSV_FIELDS = ("scenario", "controller", "seed", "status",
                "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",

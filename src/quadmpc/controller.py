@@ -34,6 +34,9 @@ class ControlCommand:
         The optimiser failed and a safe fallback input was used.
     u1_limited : bool
         The thrust was limited to what the rotors can give.
+    disturbance_estimate : ndarray (6,) or None
+        A controller's estimate of the disturbance, for the logs: force (N, earth
+        frame) and moment (N m, body frame); None when it estimates none.
     """
 
     inputs: np.ndarray
@@ -41,6 +44,7 @@ class ControlCommand:
     solve_us: float = 0.0
     fallback: bool = False
     u1_limited: bool = False
+    disturbance_estimate: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -126,6 +126,11 @@ def _derivative(c, s, inputs, omega_net, fe, wb, wind, drag, out):
     out[11] = (sf * qr + cf * rr) / ct
 
 
+derivative_kernel = _derivative
+"""The compiled eq 1, 3, 11 (+ eq 15-16): ``(constants, state, inputs, Omega, f_earth,
+wrench_body, wind, drag, out)``, for blocks that evaluate the model often (the observer)."""
+
+
 @jit
 def _rk4(c, state, inputs, omega_net, fe, wb, h, n, wind, drag):
     """``n`` RK4 steps of size ``h``, inputs held, ``wind[i]`` (m/s) held over step i."""

@@ -53,13 +53,41 @@ def error_gains(poles: tuple[float, float]) -> tuple[float, float]:
     return -p1 * p2, p1 + p2
 
 
-def virtual_accelerations(settings: PositionSettings, error: np.ndarray,
-                          error_rate: np.ndarray, acceleration_ref: np.ndarray) -> np.ndarray:
-    """v = xi_ddot_ref - k1 e - k2 e_dot (eq 19-20 with feed-forward), m/s^2."""
+def continuous_gains(settings: PositionSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis (k1, k2) of eq 19 for x, y, z, from the continuous poles (the paper's design)."""
     k1_xy, k2_xy = error_gains(settings.poles_xy)
     k1_z, k2_z = error_gains(settings.poles_z)
-    k1 = np.array([k1_xy, k1_xy, k1_z])
-    k2 = np.array([k2_xy, k2_xy, k2_z])
+    return np.array([k1_xy, k1_xy, k1_z]), np.array([k2_xy, k2_xy, k2_z])
+
+
+def discrete_error_gains(poles: tuple[float, float], period: float) -> tuple[float, float]:
+    """(k1, k2) of eq 19's law placing the *sampled* loop's eigenvalues at z_i = exp(p_i T).
+
+    The command is held for ``T = period``, so each axis is the ZOH double integrator
+    ``x+ = [[1, T], [0, 1]] x + [T^2/2, T] a`` (SPEC section 11) with ``a = -K x``.
+    Its closed-loop polynomial is ``z^2 - (2 - K1 T^2/2 - K2 T) z + (1 - K2 T + K1 T^2/2)``;
+    matching ``(z - z1)(z - z2)`` gives ``K1 = (1 - z1)(1 - z2) / T^2`` and
+    ``K2 = (3 - z1 - z2 - z1 z2) / (2 T)``. In eq 19's sign convention k = -K. As T -> 0
+    this tends to :func:`error_gains`; for any T and negative poles the eigenvalues lie
+    inside the unit circle (unlike the continuous gains sampled at 0.4 s, SPEC section 11).
+    """
+    z1, z2 = (math.exp(p * period) for p in poles)
+    big_k1 = (1.0 - z1) * (1.0 - z2) / period**2
+    big_k2 = (3.0 - z1 - z2 - z1 * z2) / (2.0 * period)
+    return -big_k1, -big_k2
+
+
+def sampled_eigenvalues(k1: float, k2: float, period: float) -> np.ndarray:
+    """Eigenvalues of one axis's loop when eq 19's (k1, k2) act on samples held ``period`` s."""
+    phi = np.array([[1.0, period], [0.0, 1.0]])
+    gamma = np.array([[period**2 / 2.0], [period]])
+    return np.linalg.eigvals(phi + gamma @ np.array([[k1, k2]]))
+
+
+def virtual_accelerations(gains: tuple[np.ndarray, np.ndarray], error: np.ndarray,
+                          error_rate: np.ndarray, acceleration_ref: np.ndarray) -> np.ndarray:
+    """v = xi_ddot_ref - k1 e - k2 e_dot (eq 19-20 with feed-forward), m/s^2."""
+    k1, k2 = gains
     return acceleration_ref - k1 * error - k2 * error_rate
 
 
@@ -91,8 +119,9 @@ def total_thrust(v_z: float, phi_ref: float, theta_ref: float, mass: float,
 
 
 def position_control(settings: PositionSettings, mass: float, gravity: float,
-                     position: np.ndarray, velocity: np.ndarray,
-                     reference) -> tuple[float, float, float]:
+                     position: np.ndarray, velocity: np.ndarray, reference,
+                     gains: tuple[np.ndarray, np.ndarray] | None = None,
+                     disturbance: np.ndarray | None = None) -> tuple[float, float, float]:
     """One outer-loop sample: (U1 in N, phi_ref, theta_ref in rad), eq 18-24.
 
     Parameters
@@ -101,10 +130,18 @@ def position_control(settings: PositionSettings, mass: float, gravity: float,
         Measured earth-frame position (m) and velocity (m/s).
     reference : ReferenceSample
         Reference position/velocity/acceleration and yaw at this instant.
+    gains : (k1, k2), optional
+        Per-axis gains; default: the paper's continuous design (:func:`continuous_gains`).
+    disturbance : ndarray (3,), optional
+        Estimated disturbance acceleration (m/s^2, earth frame), subtracted from the
+        virtual acceleration so the thrust vector cancels it (the offset-free cascade).
     """
     error = reference.position - position                                  # eq 18
     error_rate = reference.velocity - velocity
-    v = virtual_accelerations(settings, error, error_rate, reference.acceleration)
+    v = virtual_accelerations(continuous_gains(settings) if gains is None else gains,
+                              error, error_rate, reference.acceleration)
+    if disturbance is not None:
+        v = v - disturbance
     v[2] = max(v[2], -0.9 * gravity)  # never ask for less than 10 % of hover thrust
     phi_ref, theta_ref = attitude_references(v, reference.yaw, gravity,
                                              math.radians(settings.max_tilt_deg))

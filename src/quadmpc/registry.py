@@ -6,12 +6,18 @@ from dataclasses import replace
 from typing import Callable
 
 from .baselines import LqrTracker, Se3Tracker
-from .cascade import LpvMpcCascade, outer_inner_ratio
+from .cascade import LpvMpcCascade, OffsetFreeCascade, outer_inner_ratio
 from .controller import Controller
+from .validation import ConfigError
 
 
 def _lpv_mpc(scenario) -> Controller:
     return LpvMpcCascade(scenario.model_params, scenario.position, scenario.mpc)
+
+
+def _lpv_mpc_offset_free(scenario) -> Controller:
+    return OffsetFreeCascade(scenario.model_params, scenario.position, scenario.mpc,
+                             scenario.offset_free)
 
 
 def _lqr(scenario) -> Controller:
@@ -28,6 +34,7 @@ def _se3(scenario) -> Controller:
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "lpv-mpc": _lpv_mpc,
+    "lpv-mpc-of": _lpv_mpc_offset_free,
     "lqr": _lqr,
     "lqr-i": _lqr_integral,
     "se3": _se3,
@@ -37,6 +44,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
 
 SAMPLE_TIMES: dict[str, Callable[..., float]] = {
     "lpv-mpc": lambda s: s.mpc.period,
+    "lpv-mpc-of": lambda s: s.mpc.period,
     "lqr": lambda s: s.lqr.sample_time,
     "lqr-i": lambda s: s.lqr.sample_time,
     "se3": lambda s: s.se3.sample_time,
@@ -46,8 +54,16 @@ SAMPLE_TIMES: dict[str, Callable[..., float]] = {
 
 def check_controller_settings(scenario) -> None:
     """Refuse settings the named controller cannot be built with (before anything flies)."""
-    if scenario.controller in ("lpv-mpc",):
+    if scenario.controller == "lpv-mpc":
         outer_inner_ratio(scenario.position, scenario.mpc)
+    elif scenario.controller == "lpv-mpc-of":
+        period = scenario.offset_free.outer_period or scenario.position.period
+        try:
+            outer_inner_ratio(replace(scenario.position, period=period), scenario.mpc)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("position.period", "offset_free.outer_period"
+                                               if scenario.offset_free.outer_period
+                                               else "position.period")) from None
 
 
 def controller_sample_time(scenario) -> float:

@@ -10,7 +10,7 @@ from .execution import fly_all, workers_pool
 from .plots import paper_figure_jobs, render
 from .scenarios import PAPER_SCENARIOS, builtin
 
-REPRODUCE_CONTROLLERS = ("lpv-mpc", "lqr", "lqr-i", "se3")
+REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
 
 def _write_flight_job(job) -> dict:

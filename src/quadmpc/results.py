@@ -33,6 +33,8 @@ class FlightLog:
     solve_us: np.ndarray          # (n,) controller optimisation time, us
     step_us: np.ndarray           # (n,) wall time of the whole controller step, us
     wind: np.ndarray              # (n, 3) wind velocity at t_k, earth frame, m/s
+    disturbance_estimate: np.ndarray  # (n, 6) controller's estimate: force earth N, moment body
+                                      # N m (NaN for controllers that estimate none)
     fallback: np.ndarray          # (n,) bool, QP failed and fell back
     u1_limited: np.ndarray        # (n,) bool, thrust limited to the rotor range
 
@@ -42,7 +44,7 @@ class FlightLog:
                   "ref_velocity": (n, 3), "ref_yaw": (n,), "attitude_ref": (n, 3),
                   "inputs": (n, 4), "applied_inputs": (n, 4), "rotor_speeds": (n, 4),
                   "force_earth": (n, 3), "wrench_body": (n, 6), "solve_us": (n,),
-                  "step_us": (n,), "wind": (n, 3)}
+                  "step_us": (n,), "wind": (n, 3), "disturbance_estimate": (n, 6)}
         arrays = {k: np.full(s, np.nan) for k, s in shapes.items()}
         return cls(**arrays, fallback=np.zeros(n, bool), u1_limited=np.zeros(n, bool))
 
@@ -66,6 +68,8 @@ class FlightLog:
         self.wind[k] = wind
         self.fallback[k] = command.fallback
         self.u1_limited[k] = command.u1_limited
+        if command.disturbance_estimate is not None:
+            self.disturbance_estimate[k] = command.disturbance_estimate
 
     def truncated(self, n: int) -> "FlightLog":
         """The first ``n`` rows."""
@@ -92,6 +96,9 @@ class FlightLog:
             cols[f"dist_{n}_body"] = self.wrench_body[:, i]
         for i, axis in enumerate("xyz"):
             cols[f"wind_{axis}"] = self.wind[:, i]
+        for i, n in enumerate(("fx_earth", "fy_earth", "fz_earth", "mx_body", "my_body",
+                               "mz_body")):
+            cols[f"dhat_{n}"] = self.disturbance_estimate[:, i]
         cols["solve_us"] = self.solve_us
         cols["step_us"] = self.step_us
         cols["qp_fallback"] = self.fallback

@@ -25,6 +25,7 @@ from .attitude_mpc import MpcSettings
 from .baselines import LqrSettings, Se3Settings
 from .disturbances import DisturbanceSettings
 from .faults import FaultSettings, delay_steps, plant_params
+from .observer import OffsetFreeSettings
 from .params import ConfigError, QuadrotorParams
 from .position import PositionSettings
 from .simulator import Envelope, fly
@@ -89,6 +90,7 @@ class Scenario:
     se3: Se3Settings = field(default_factory=Se3Settings)
     wind: WindSettings = field(default_factory=WindSettings)
     faults: FaultSettings = field(default_factory=FaultSettings)
+    offset_free: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -223,7 +225,7 @@ def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
 _SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": MpcSettings,
              "disturbance": DisturbanceSettings, "envelope": Envelope,
              "lqr": LqrSettings, "se3": Se3Settings, "wind": WindSettings,
-             "faults": FaultSettings}
+             "faults": FaultSettings, "offset_free": OffsetFreeSettings}
 
 
 def scenario_from_table(table: dict) -> Scenario:
