@@ -16,7 +16,9 @@ Prints, as Markdown:
    ratio to ours, measured in the same run;
 4. ``quadmpc reproduce`` wall time (fresh process, warm compile cache) and the
    first run with a cold compile cache;
-5. campaign throughput with 1 and 2 workers and peak memory.
+5. campaign throughput with 1 and 2 workers and peak memory;
+6. the offset-free cascade against the paper's: MPC step and whole controller
+   step (observer included), flown alternately in the same run, and the ratio.
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -60,9 +62,9 @@ def capture_steps():
     steps = []
     original = AttitudeMpc.step
 
-    def recording(self, x, omega_net, u1, references):
+    def recording(self, x, omega_net, u1, references, disturbance=None):
         steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
-        return original(self, x, omega_net, u1, references)
+        return original(self, x, omega_net, u1, references, disturbance)
 
     AttitudeMpc.step = recording
     try:
@@ -222,8 +224,33 @@ def section_campaign(args) -> None:
               f"({'measured' if n == 1000 else 'extrapolated'})")
 
 
+def section_offset_free(args) -> None:
+    """lpv-mpc-of against lpv-mpc on the disturbed circle, alternating, same process."""
+    medians = {"lpv-mpc": {"mpc": [], "step": []}, "lpv-mpc-of": {"mpc": [], "step": []}}
+    scenario = builtin("circle-disturbed")
+    for name in medians:  # warm: compile and cache
+        simulate(scenario.with_(controller=name))
+    for _ in range(max(args.repeats, 5)):
+        for name, m in medians.items():
+            log = simulate(scenario.with_(controller=name)).log
+            m["mpc"].append(float(np.median(log.solve_us)))
+            m["step"].append(float(np.median(log.step_us)))
+    flights = len(medians["lpv-mpc"]["mpc"])
+    print(f"## Offset-free cascade, 100 s disturbed circle, medians of per-flight medians over "
+          f"{flights} alternating flights\n")
+    print("| controller | MPC step (us) | controller step, observer included (us) |\n"
+          "|---|---|---|")
+    for name, m in medians.items():
+        print(f"| {name} | {statistics.median(m['mpc']):.1f} | "
+              f"{statistics.median(m['step']):.1f} |")
+    ratio = {k: statistics.median(medians["lpv-mpc-of"][k]) / statistics.median(
+        medians["lpv-mpc"][k]) for k in ("mpc", "step")}
+    print(f"\nlpv-mpc-of / lpv-mpc: MPC step {ratio['mpc']:.2f}x, controller step "
+          f"{ratio['step']:.2f}x\n")
+
+
 SECTIONS = {"flight": section_flight, "mpc": section_mpc, "reproduce": section_reproduce,
-            "campaign": section_campaign}
+            "campaign": section_campaign, "offset-free": section_offset_free}
 
 
 def main() -> int:

@@ -127,7 +127,10 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         flights = {c: res for (s, c, seed), res in results.items()
                    if s == scenario and seed == first_seed}
-        for name in ("path3d", "error"):
+        names = ["path3d", "error"]
+        if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):
+            names.append("disturbance")  # estimates against what was applied
+        for name in names:
             jobs.append((name, flights, scenario,
                          fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
     list((pool or SERIAL).map(plots.render, jobs))

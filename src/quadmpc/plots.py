@@ -135,9 +135,38 @@ def tracking_error(results: dict, title: str = ""):
     return fig
 
 
+def disturbance_estimate(results: dict, title: str = ""):
+    """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
+    constant parts, for the flights whose controller estimates one."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    first = _first(results).log
+    for row, axis in enumerate("xyz"):
+        axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
+                          label="applied (constant part)")
+        moment = first.wrench_body[:, 3 + row]
+        axes[row, 1].plot(first.t, moment, color="k", lw=1, alpha=0.4,
+                          label="applied (with noise)")
+        for i, (label, res) in enumerate(results.items()):
+            est = res.log.disturbance_estimate
+            if np.isnan(est).all():
+                continue
+            axes[row, 0].plot(res.log.t, est[:, row], label=f"{label} estimate", **_style(i))
+            axes[row, 1].plot(res.log.t, est[:, 3 + row], label=f"{label} estimate",
+                              **_style(i))
+        axes[row, 0].set_ylabel(f"F{axis} earth (N)")
+        axes[row, 1].set_ylabel(f"M{axis} body (N m)")
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 PAPER_FIGURES = {"path3d": path_3d, "position": position_velocity, "attitude": attitude,
                  "inputs": inputs, "rotors": rotor_speeds}
-FIGURES = {**PAPER_FIGURES, "error": tracking_error}
+FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate}
 
 
 def save_figure(fig, path: Path) -> Path:
