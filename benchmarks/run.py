@@ -18,7 +18,9 @@ Prints, as Markdown:
    first run with a cold compile cache;
 5. campaign throughput with 1 and 2 workers and peak memory;
 6. the offset-free cascade against the paper's: MPC step and whole controller
-   step (observer included), flown alternately in the same run, and the ratio.
+   step (observer included), flown alternately in the same run, and the ratio;
+7. plants: one RK4 step of the paper's plant and of the extended plant (motors
+   + rotor aerodynamics), a 100 s flight on each, and one on the RotorPy backend.
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -249,8 +251,77 @@ def section_offset_free(args) -> None:
           f"{ratio['step']:.2f}x\n")
 
 
+def section_plants(args) -> None:
+    """The extended plant and the RotorPy backend against the paper's plant, same run."""
+    import math
+
+    from quadmpc.mixer import SPIN, mixing_matrix, rotor_geometry
+    from quadmpc.plant import _rk4, plant_constants
+    from quadmpc.plants import PlantSettings
+    from quadmpc.plants.rigid_body import _rk4_extended
+
+    scenario = builtin("circle-disturbed")
+    p = scenario.params
+    c, s = plant_constants(p), simulate(scenario.with_(duration=10.0)).log.state[-1].copy()
+    wind, fe, wb, drag = np.zeros((5, 3)), np.array([0.1, 0.1, 0.0]), np.zeros(6), np.zeros(3)
+    hover = np.full(4, p.hover_rotor_speed)
+    inputs, cmd = np.array([p.weight, 0.0, 0.0, 0.0]), hover * 1.01
+    mix, geom = np.ascontiguousarray(mixing_matrix(p)), np.ascontiguousarray(rotor_geometry(p))
+    aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift, *p.parasitic_drag])
+
+    def extended(motors, aero_on):
+        return lambda: _rk4_extended(c, s, hover, cmd, p.motor_time_constant, math.inf,
+                                     motors, mix, SPIN, geom, aero, aero_on, fe, wb, 0.02, 5,
+                                     wind, drag)
+
+    calls = {"paper plant (`plant._rk4`)": lambda: _rk4(c, s, inputs, 0.0, fe, wb, 0.02, 5,
+                                                        wind, drag),
+             "motors": extended(True, False), "rotor aero": extended(False, True),
+             "motors + rotor aero": extended(True, True)}
+    for f in calls.values():
+        f()
+    per_step = {k: [] for k in calls}
+    for _ in range(max(args.repeats, 5)):
+        for name, f in calls.items():
+            t0 = time.perf_counter()
+            for _ in range(10000):
+                f()
+            per_step[name].append((time.perf_counter() - t0) / 10000 / 5 * US)
+    base = statistics.median(per_step["paper plant (`plant._rk4`)"])
+    print("## Plants\n\n| one RK4 step, compiled kernel | median (us) | ratio |\n|---|---|---|")
+    for name, v in per_step.items():
+        print(f"| {name} | {statistics.median(v):.2f} | {statistics.median(v) / base:.2f}x |")
+    print()
+    effects = PlantSettings(motor_dynamics=True, rotor_aero=True)
+    flights = {"paper plant": scenario, "motors + aero": scenario.with_(plant=effects)}
+    for s in flights.values():
+        simulate(s)
+    times = {k: [] for k in flights}
+    for _ in range(max(args.repeats, 5)):
+        for name, s in flights.items():
+            t0 = time.perf_counter()
+            simulate(s)
+            times[name].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print("| 100 s flight, lpv-mpc, circle disturbed | median (s) |\n|---|---|")
+    for name, v in med.items():
+        print(f"| {name} | {v:.3f} |")
+    print(f"\nmotors + aero / paper plant, whole flight: "
+          f"{med['motors + aero'] / med['paper plant']:.2f}x")
+    try:
+        import rotorpy  # noqa: F401
+    except ImportError:
+        print("\nRotorPy not installed: its flight is not timed\n")
+        return
+    t0 = time.perf_counter()
+    simulate(scenario.with_(plant=PlantSettings(kind="rotorpy")))
+    print(f"\nRotorPy backend, the same 100 s flight: {time.perf_counter() - t0:.1f} s "
+          f"(one flight)\n")
+
+
 SECTIONS = {"flight": section_flight, "mpc": section_mpc, "reproduce": section_reproduce,
-            "campaign": section_campaign, "offset-free": section_offset_free}
+            "campaign": section_campaign, "offset-free": section_offset_free,
+            "plants": section_plants}
 
 
 def main() -> int:

@@ -44,3 +44,13 @@ def test_campaigns_md_example_loads():
     (block,) = _toml_blocks(DOCS / "campaigns.md")
     campaign = campaign_from_table(tomllib.loads(block))
     assert len(campaign.jobs) == 3 * 2 * 4 * 2 * 5
+
+
+def test_model_md_plant_example_flies(capsys):
+    (block,) = _python_blocks(DOCS / "model.md")
+    namespace: dict = {}
+    exec(compile(block, "model.md", "exec"), namespace)
+    result = namespace["result"]
+    assert result.status == "ok"
+    assert (result.log.state == result.log.state[0]).all()  # the frozen plant never moved
+    assert capsys.readouterr().out.startswith("ok")

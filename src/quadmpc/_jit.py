@@ -23,12 +23,19 @@ except ImportError:
     ENABLED = False
 
 
-def jit(func):
-    """Compile ``func`` in nopython mode with an on-disk cache, or return it unchanged."""
+def jit(func=None, *, inline: bool = False):
+    """Compile ``func`` in nopython mode with an on-disk cache, or return it unchanged.
+
+    ``inline=True`` inlines a small helper into its compiled callers (numba IR level):
+    array arguments then cost nothing to pass, which matters in the per-stage helpers
+    of the plant kernels.
+    """
+    if func is None:
+        return lambda f: jit(f, inline=inline)
     if not ENABLED:
         func.py_func = func
         return func
-    return numba.njit(cache=True, nogil=True)(func)
+    return numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(func)
 
 
 @jit

@@ -129,7 +129,10 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    from dataclasses import replace
+
     from .compare import run_comparison, write_comparison
+    from .plants import PLANT_KINDS
     from .registry import CONTROLLERS
     from .scenarios import PAPER_SCENARIOS
 
@@ -137,6 +140,8 @@ def cmd_compare(args) -> int:
     if args.seed + args.seeds > 2**63:
         raise ConfigError(f"--seed: seeds {args.seed}.. must stay below 2**63")
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
+    plants = _names(args.plants, "--plants", PLANT_KINDS)
+    scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios for kind in plants]
     labels = [s.label for s in scenarios]
     if len(set(labels)) < len(labels):
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
@@ -202,6 +207,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the paper's four)")
     p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
                    help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--plants", default="quadmpc",
+                   help="comma-separated plants to fly each scenario on (quadmpc, rotorpy)")
     p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,
                    help="number of seeds (default: 1)")
     p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")

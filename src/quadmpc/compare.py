@@ -23,7 +23,7 @@ from .scenarios import Scenario
 
 DEFAULT_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
-_CSV_FIELDS = ("scenario", "controller", "seed", "status",
+_CSV_FIELDS = ("scenario", "plant", "controller", "seed", "status",
                "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",
                "steady_x", "steady_y", "steady_z", "steady_yaw_deg",
                "max_position_error", "rotor_margin_rpm", "saturation_time_s",
@@ -33,7 +33,8 @@ _CSV_FIELDS = ("scenario", "controller", "seed", "status",
 def flight_row(scenario: Scenario, controller: str, seed: int, result) -> dict:
     """One flight's comparison metrics, flat (the :data:`_CSV_FIELDS`)."""
     flat = flat_metrics(result.metrics(scenario.steady_start))
-    row = {"scenario": scenario.label, "controller": controller, "seed": seed}
+    row = {"scenario": scenario.label, "plant": scenario.plant.kind, "controller": controller,
+           "seed": seed}
     return {**row, **{k: flat[k] for k in _CSV_FIELDS if k not in row}}
 
 
@@ -66,10 +67,11 @@ def aggregate(rows: list[dict]) -> list[dict]:
     """Mean and standard deviation over seeds per (scenario, controller)."""
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        groups.setdefault((row["scenario"], row["controller"]), []).append(row)
+        groups.setdefault((row["scenario"], row["plant"], row["controller"]), []).append(row)
     out = []
-    for (scenario, controller), members in groups.items():
-        entry = {"scenario": scenario, "controller": controller, "n": len(members),
+    for (scenario, plant, controller), members in groups.items():
+        entry = {"scenario": scenario, "plant": plant, "controller": controller,
+                 "n": len(members),
                  "failed": sum(m["status"] != "ok" for m in members)}
         for key in ("rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg", "steady_x", "steady_y",
                     "steady_z", "max_position_error", "saturation_time_s", "step_us_median"):
@@ -93,16 +95,18 @@ def comparison_markdown(summary: list[dict], seeds) -> str:
              f"Seeds: {list(seeds)}; values are the mean (± std over seeds when more than one). "
              "RMSE over the whole flight; 'steady' is t >= 20 s. Step time is the median wall "
              "time of one controller call (us).", "",
-             "| scenario | controller | x (m) | y (m) | z (m) | yaw (deg) | steady x | steady y "
-             "| steady z | max err (m) | sat. (s) | step (us) | failed |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| scenario | plant | controller | x (m) | y (m) | z (m) | yaw (deg) | steady x "
+             "| steady y | steady z | max err (m) | sat. (s) | step (us) | failed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, x, y, z, yaw in report.PAPER_TABLE3:
-        lines.append(f"| (not stated) | {label} | {x} | {y} | {z} | {yaw} | | | | | | | |")
+        lines.append(f"| (not stated) | (paper's) | {label} | {x} | {y} | {z} | {yaw} "
+                     f"| | | | | | | |")
     for e in summary:
         cells = [_cell(e, k) for k in ("rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",
                                        "steady_x", "steady_y", "steady_z",
                                        "max_position_error", "saturation_time_s")]
-        lines.append(f"| {e['scenario']} | {e['controller']} [measured] | " + " | ".join(cells)
+        lines.append(f"| {e['scenario']} | {e['plant']} | {e['controller']} [measured] | "
+                     + " | ".join(cells)
                      + f" | {e['step_us_median']:.0f} | {e['failed']}/{e['n']} |")
     return "\n".join(lines) + "\n"
 

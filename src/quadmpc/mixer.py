@@ -2,6 +2,11 @@
 
 Rotors 1 and 3 spin counter-clockwise, 2 and 4 clockwise. With ``w = Omega**2``
 (rad^2/s^2) the map ``U = M w`` is linear and invertible (SPEC section 2).
+The matrix is built from the rotor positions and spin directions
+(:func:`rotor_geometry`): for rotor i at (x_i, y_i), thrust Ct Omega_i^2 along +z
+gives the moments ``r_i x F``: U2 += Ct y_i Omega_i^2, U3 -= Ct x_i Omega_i^2, and
+its drag torque -s_i Cq Omega_i^2 about z (s_i = +1 for a rotor spinning about +z).
+For the '+' layout this is eq 13-14 entry for entry.
 """
 
 from __future__ import annotations
@@ -13,14 +18,30 @@ import numpy as np
 from .params import QuadrotorParams
 
 
+SPIN = np.array([1.0, -1.0, 1.0, -1.0])
+"""Spin direction of each rotor about body +z (rotors 1, 3 counter-clockwise seen from above)."""
+
+
+def rotor_geometry(p: QuadrotorParams) -> np.ndarray:
+    """Rotor hub positions (4, 3) in the body frame (m) for ``p.layout``."""
+    arm = p.arm_length
+    if p.layout == "+":  # exact zeros, so that M is eq 14 to the last bit
+        xy = [(arm, 0.0), (0.0, arm), (-arm, 0.0), (0.0, -arm)]
+    else:
+        d = arm / np.sqrt(2.0)
+        xy = [(d, d), (-d, d), (-d, -d), (d, -d)]
+    return np.array([[x, y, 0.0] for x, y in xy])
+
+
 @lru_cache(maxsize=64)
 def _mixing(p: QuadrotorParams) -> tuple[np.ndarray, np.ndarray]:
-    ct, cq, arm = p.thrust_factor, p.torque_factor, p.arm_length
+    ct, cq = p.thrust_factor, p.torque_factor
+    r = rotor_geometry(p)
     m = np.array([
         [ct, ct, ct, ct],              # eq 13: U1 = Ct sum Omega_i^2
-        [0.0, ct * arm, 0.0, -ct * arm],   # eq 14: U2 = Ct l (Omega2^2 - Omega4^2)
-        [-ct * arm, 0.0, ct * arm, 0.0],   # eq 14: U3 = Ct l (Omega3^2 - Omega1^2)
-        [-cq, cq, -cq, cq],            # eq 14: U4 = Cq (-O1^2 + O2^2 - O3^2 + O4^2)
+        ct * r[:, 1],                  # eq 14: U2 = Ct l (Omega2^2 - Omega4^2) for '+'
+        -ct * r[:, 0],                 # eq 14: U3 = Ct l (Omega3^2 - Omega1^2) for '+'
+        -cq * SPIN,                    # eq 14: U4 = Cq (-O1^2 + O2^2 - O3^2 + O4^2)
     ])
     m_inv = np.linalg.inv(m)
     m.setflags(write=False)

@@ -8,7 +8,7 @@ thrust factor cannot lift the vehicle, see ``docs/decisions.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .validation import ConfigError, bounded, validate
 
@@ -40,6 +40,19 @@ class QuadrotorParams:
         l, centre of mass to rotor axis (m).
     rotor_min_rpm, rotor_max_rpm : float
         Rotor speed limits (rpm), paper Table 2.
+    layout : str
+        Rotor geometry: ``"+"`` (the paper's, eq 13-14: rotor 1 on +x, 2 on +y, 3 on -x,
+        4 on -y) or ``"x"`` (the same order turned by 45 deg: 1 front-left, 2 back-left,
+        3 back-right, 4 front-right). Rotors 1 and 3 spin about +z in both.
+    motor_time_constant : float
+        First-order motor lag tau_m (s), used when the plant's motor dynamics are on.
+    rotor_drag, inflow_drag : float
+        k_d, k_z: rotor drag ``-Omega_i diag(k_d, k_d, k_z) v_i`` on the air velocity at
+        each hub (kg/rad), when the plant's rotor aerodynamics are on (RotorPy's model).
+    translational_lift : float
+        k_h: extra thrust ``k_h (v_x^2 + v_y^2)`` per rotor (kg/m).
+    parasitic_drag : tuple of float
+        c_D per body axis: body drag ``-|v| diag(c_D) v`` (kg/m).
     """
 
     # Ranges cover everything from a 20 g micro drone to a 500 kg heavy lifter.
@@ -54,6 +67,13 @@ class QuadrotorParams:
     arm_length: float = bounded(0.171, gt=0.0, le=20.0)
     rotor_min_rpm: float = bounded(1100.0, ge=0.0, le=1e6)
     rotor_max_rpm: float = bounded(8600.0, gt=0.0, le=1e6)
+    layout: str = "+"
+    # Beyond the paper (docs/model.md): RotorPy's Hummingbird values (Folk et al. 2023)
+    motor_time_constant: float = bounded(0.005, gt=0.0, le=10.0)
+    rotor_drag: float = bounded(1.19e-4, ge=0.0, le=1.0)
+    inflow_drag: float = bounded(2.32e-4, ge=0.0, le=1.0)
+    translational_lift: float = bounded(3.39e-3, ge=0.0, le=10.0)
+    parasitic_drag: tuple[float, float, float] = bounded((0.5e-2, 0.5e-2, 1e-2), ge=0.0, le=10.0)
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -84,6 +104,9 @@ class QuadrotorParams:
         return (self.ixx, self.iyy, self.izz)
 
 
+LAYOUTS = ("+", "x")
+
+
 def validate_params(p: QuadrotorParams) -> None:
     """Refuse a parameter set that is not physical or cannot hover.
 
@@ -93,6 +116,10 @@ def validate_params(p: QuadrotorParams) -> None:
         Naming the offending field and, for hover, by how much it misses.
     """
     validate(p, "params")
+    if p.layout not in LAYOUTS:
+        raise ConfigError(f"params.layout: {p.layout!r} is not one of {', '.join(LAYOUTS)}")
+    if len(p.parasitic_drag) != 3:
+        raise ConfigError(f"params.parasitic_drag: need 3 values, got {p.parasitic_drag!r}")
     if p.rotor_max_rpm <= p.rotor_min_rpm:
         raise ConfigError(
             f"params.rotor_max_rpm: {p.rotor_max_rpm} rpm must exceed "
@@ -108,6 +135,33 @@ def validate_params(p: QuadrotorParams) -> None:
         raise ConfigError(
             f"params.rotor_min_rpm: cannot hover: 4 rotors at {p.rotor_min_rpm:g} rpm already "
             f"give {min_thrust:.3f} N, {min_thrust - p.weight:.3f} N above the weight")
+
+
+PRESETS: dict[str, dict] = {
+    # The paper's vehicle (Tables 1-2 with SPEC section 3's thrust and torque factors).
+    "hummingbird": {},
+    # Crazyflie 2.0, 'x' layout. Mass, inertia, thrust and torque factors: J. Foerster,
+    # "System Identification of the Crazyflie 2.0 Nano Quadrocopter", ETH Zurich, 2015
+    # (C_T = 3.1582e-10 N/rpm^2, C_Q = 7.9379e-12 N m/rpm^2, arm 0.046 m). Rotor limits:
+    # ~0.59 N of total thrust at full power (T/W 2.2, hover ~14,500 rpm); J_tp estimated
+    # from a 0.3 g, 23 mm propeller plus motor bell. Motor lag and rotor aerodynamics:
+    # RotorPy's crazyflie_params (Eschmann et al. 2024; k_h and c_D zero there too).
+    "crazyflie": {"mass": 0.027, "ixx": 1.657171e-5, "iyy": 1.6655602e-5, "izz": 2.9261652e-5,
+                  "jtp": 6e-8, "thrust_factor": 3.1582e-10 / RPM_TO_RAD_S**2,
+                  "torque_factor": 7.9379e-12 / RPM_TO_RAD_S**2, "arm_length": 0.046,
+                  "rotor_min_rpm": 3000.0, "rotor_max_rpm": 21700.0, "layout": "x",
+                  "motor_time_constant": 0.072, "rotor_drag": 10.2506e-07,
+                  "inflow_drag": 7.553e-07, "translational_lift": 0.0,
+                  "parasitic_drag": (0.0, 0.0, 0.0)},
+}
+"""Vehicle presets (``[params] preset = ...``); docs/model.md lists their hover speed and T/W."""
+
+
+def preset(name: str, **overrides) -> QuadrotorParams:
+    """The preset ``name`` (:data:`PRESETS`) with some fields overridden."""
+    if name not in PRESETS:
+        raise ConfigError(f"params.preset: {name!r} is not one of {', '.join(PRESETS)}")
+    return replace(QuadrotorParams(), **{**PRESETS[name], **overrides})
 
 
 PAPER_TABLE1_THRUST_FACTOR = 3.948e-7

@@ -88,7 +88,7 @@ def plant_constants(p: QuadrotorParams) -> np.ndarray:
     return np.array([p.mass, p.gravity, p.ixx, p.iyy, p.izz, p.jtp])
 
 
-@jit
+@jit(inline=True)
 def _derivative(c, s, inputs, omega_net, fe, wb, wind, drag, out):
     """Kernel of :func:`state_derivative`; writes into ``out``."""
     m, g, ixx, iyy, izz, jtp = c[0], c[1], c[2], c[3], c[4], c[5]

@@ -26,7 +26,8 @@ from .baselines import LqrSettings, Se3Settings
 from .disturbances import DisturbanceSettings
 from .faults import FaultSettings, delay_steps, plant_params
 from .observer import OffsetFreeSettings
-from .params import ConfigError, QuadrotorParams
+from .plants import PlantSettings
+from .params import ConfigError, QuadrotorParams, preset
 from .position import PositionSettings
 from .simulator import Envelope, fly
 from .state import state_at_rest
@@ -91,6 +92,7 @@ class Scenario:
     wind: WindSettings = field(default_factory=WindSettings)
     faults: FaultSettings = field(default_factory=FaultSettings)
     offset_free: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
+    plant: PlantSettings = field(default_factory=PlantSettings)
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -130,8 +132,10 @@ class Scenario:
 
     @property
     def label(self) -> str:
-        """``name``, with ``-disturbed`` when the paper's disturbance is on."""
-        return self.name + ("-disturbed" if self.disturbed else "")
+        """``name``, with ``-disturbed`` when the paper's disturbance is on, and
+        ``@<plant>`` when another plant than quadmpc's own flies it."""
+        plant = "" if self.plant.kind == "quadmpc" else f"@{self.plant.kind}"
+        return self.name + ("-disturbed" if self.disturbed else "") + plant
 
     @property
     def disturbed(self) -> bool:
@@ -225,7 +229,7 @@ def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
 _SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": MpcSettings,
              "disturbance": DisturbanceSettings, "envelope": Envelope,
              "lqr": LqrSettings, "se3": Se3Settings, "wind": WindSettings,
-             "faults": FaultSettings, "offset_free": OffsetFreeSettings}
+             "faults": FaultSettings, "offset_free": OffsetFreeSettings, "plant": PlantSettings}
 
 
 def scenario_from_table(table: dict) -> Scenario:
@@ -239,7 +243,10 @@ def scenario_from_table(table: dict) -> Scenario:
     for section, cls in _SECTIONS.items():
         if section in table:
             start = config.as_table(getattr(base, section))
-            own = config.as_dict(table.pop(section), section)
+            own = dict(config.as_dict(table.pop(section), section))
+            if section == "params" and "preset" in own:  # a vehicle preset, then overrides
+                start = config.as_table(preset(config.convert(own.pop("preset"), str,
+                                                              "params.preset")))
             changes[section] = config.build(cls, {**start, **own}, section)
     top = {f.name for f in dataclasses.fields(Scenario)} - set(_SECTIONS) - {"trajectory"}
     for key in list(table):
@@ -277,7 +284,7 @@ def scenario_to_table(s: Scenario) -> dict:
     return out
 
 
-def simulate(scenario: Scenario, seed: int | None = None, controller=None):
+def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant=None):
     """Fly ``scenario`` and return its :class:`~quadmpc.results.FlightResult`.
 
     Parameters
@@ -286,6 +293,8 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None):
         Overrides ``scenario.seed``.
     controller : Controller, optional
         Fly this object instead of the one ``scenario.controller`` names.
+    plant : Plant, optional
+        Fly this plant object instead of the one ``scenario.plant`` names.
     """
     from .registry import make_controller
 
@@ -293,4 +302,5 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None):
     return fly(scenario.params, scenario.trajectory, ctrl, scenario.initial_state(),
                scenario.duration, plant_step=scenario.plant_step,
                disturbance=scenario.disturbance, wind=scenario.wind, faults=scenario.faults,
-               seed=scenario.seed if seed is None else seed, envelope=scenario.envelope)
+               seed=scenario.seed if seed is None else seed, envelope=scenario.envelope,
+               plant=plant, plant_settings=scenario.plant)

@@ -23,7 +23,8 @@ from .controller import ControlCommand, Controller
 from .disturbances import DisturbanceSettings, PaperDisturbance
 from .faults import FaultSettings, delay_steps, plant_params
 from .params import QuadrotorParams
-from .plant import earth_velocity, integrate, plant_constants, substeps
+from .plant import earth_velocity, substeps
+from .plants import Plant, PlantSettings, make_plant
 from .wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from .state import PHI, THETA, X, Y, Z
@@ -73,23 +74,28 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
 class PlantSide:
     """Everything downstream of the controller over one flight: actuators, plant, environment.
 
-    Holds what persists through a flight: the perturbed plant, the wind field,
-    the disturbance generator, the sensor-noise stream and the command delay line.
+    Holds what persists through a flight: the plant (any :class:`~quadmpc.plants.Plant`),
+    the wind field, the disturbance generator, the sensor-noise stream and the
+    command delay line. The flight computer mixes with the nominal parameters; the
+    plant, built from the perturbed ones, saturates and flies.
     """
 
     def __init__(self, params: QuadrotorParams, faults: FaultSettings, wind: WindSettings,
                  disturbance: DisturbanceSettings, duration: float, seed: int,
-                 sample_time: float, plant_step: float):
-        self.model, self.plant = params, plant_params(params, faults)
-        self.constants = plant_constants(self.plant)
-        self.efficiency, self.noise_sigma = faults.efficiency, faults.noise_sigma()
+                 sample_time: float, plant_step: float, plant: Plant | None = None,
+                 plant_settings: PlantSettings = PlantSettings()):
+        self.model = params
+        self.noise_sigma = faults.noise_sigma()
         self.sensor_rng = np.random.default_rng([seed, 2])
-        self.sample_time, self.plant_step = sample_time, plant_step
+        self.sample_time = sample_time
         n_sub = substeps(sample_time, plant_step)
         self.sub_offsets = np.arange(n_sub) * (sample_time / n_sub)
         self.wind_enabled, self.air = wind.enabled, WindField(wind, duration + sample_time, seed)
-        self.drag, self.still_air = wind.drag_gains, np.zeros((n_sub, 3))
+        self.still_air = np.zeros((n_sub, 3))
         self.disturbance = PaperDisturbance(disturbance, duration, seed)
+        self.plant = plant if plant is not None else make_plant(
+            plant_settings, plant_params(params, faults), plant_step, faults.efficiency,
+            wind.drag_gains)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
 
@@ -106,28 +112,27 @@ class PlantSide:
         self.in_flight.append(command)
         return self.in_flight.popleft()
 
-    def advance(self, t: float, state: np.ndarray, command: ControlCommand):
-        """Mix, saturate, disturb and integrate over one controller sample.
+    def advance(self, t: float, command: ControlCommand):
+        """Mix, disturb and fly the plant over one controller sample.
 
         Returns the new state, the rotor speeds now spinning, and what to log:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
         sample and the wind.
         """
-        commanded, spinning, applied = mixer.actuate(self.model, self.plant, command.inputs,
-                                                     self.efficiency)
+        commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
         wind_now = self.air.at(t + self.sub_offsets) if self.wind_enabled else self.still_air
-        new_state = integrate(self.plant, state, applied, mixer.net_rotor_speed(spinning),
-                              dist.force_earth, dist.wrench_body, self.sample_time,
-                              self.plant_step, self.constants, wind_now, self.drag)
-        return new_state, spinning, commanded, applied, dist, wind_now[0]
+        step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
+                                  dist.wrench_body)
+        return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
 
 
 def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         initial_state: np.ndarray, duration: float, *, plant_step: float = 0.02,
         disturbance: DisturbanceSettings = DisturbanceSettings(),
         wind: WindSettings = WindSettings(), faults: FaultSettings = FaultSettings(),
-        seed: int = 0, envelope: Envelope = Envelope()) -> FlightResult:
+        seed: int = 0, envelope: Envelope = Envelope(), plant: Plant | None = None,
+        plant_settings: PlantSettings = PlantSettings()) -> FlightResult:
     """Fly ``controller`` along ``trajectory`` for ``duration`` seconds.
 
     Parameters
@@ -143,6 +148,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         The paper's eq 15-16 disturbance; physical wind; faults (all off by default).
     seed : int
         Seeds every random draw of the flight (separate streams per source).
+    plant : Plant, optional
+        Fly this plant object instead of the one ``plant_settings`` describes.
 
     Returns
     -------
@@ -151,9 +158,11 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     """
     ts = controller.sample_time
     n_steps = int(round(duration / ts))
-    plant = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step)
+    side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
+                     plant, plant_settings)
     state = np.array(initial_state, float)
     rotor_speeds = np.full(4, params.hover_rotor_speed)
+    side.plant.reset(state, rotor_speeds)
     controller.reset(state, rotor_speeds)
     log = FlightLog.allocate(n_steps)
     status, reason, failed_at = "ok", "", math.nan
@@ -166,11 +175,11 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
             break
         started = time.perf_counter()
         try:
-            command = controller.step(t, plant.measure(state), rotor_speeds, trajectory)
+            command = controller.step(t, side.measure(state), rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
-            command = plant.delayed(command)
+            command = side.delayed(command)
             new_state, rotor_speeds, commanded, applied, dist, wind_now = \
-                plant.advance(t, state, command)
+                side.advance(t, command)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
             status, failed_at = "failed", t
             reason = f"numerical failure: {type(exc).__name__}: {exc}"
@@ -185,4 +194,4 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
             status, failed_at = "failed", duration
     return FlightResult(log=log.truncated(k), params=params, status=status, reason=reason,
                         failed_at=failed_at, controller=controller.name,
-                        unit_noise=plant.disturbance.unit_noise)
+                        unit_noise=side.disturbance.unit_noise)

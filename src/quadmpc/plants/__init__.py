@@ -1,0 +1,109 @@
+"""Plants: what the simulator flies. A Protocol at the door, like ``Controller``.
+
+The simulator hands a plant, once per controller sample, the rotor speeds the
+flight computer commands (rad/s, before the motors saturate), the wind and the
+disturbance of that sample, and takes back the state, the rotor speeds
+spinning at the end and the inputs the rotors produced. Built in:
+
+- ``quadmpc`` (:class:`~quadmpc.plants.rigid_body.RigidBodyPlant`): eq 1-16, with
+  first-order motor dynamics and RotorPy-style rotor aerodynamics as options;
+- ``rotorpy`` (:class:`~quadmpc.plants.rotorpy_backend.RotorPyPlant`): RotorPy's
+  ``Multirotor`` (``pip install "quadmpc[rotorpy]"``).
+
+A scenario names one in ``[plant] kind``; ``simulate(..., plant=...)`` flies any
+object with this interface (docs/model.md has a complete example).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..validation import ConfigError, bounded, validate
+
+PLANT_KINDS = ("quadmpc", "rotorpy")
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """``[plant]``: which plant, and which effects beyond the paper it models.
+
+    Attributes
+    ----------
+    kind : str
+        ``"quadmpc"`` or ``"rotorpy"``.
+    motor_dynamics : bool
+        First-order motors, ``Omega' = (Omega_cmd - Omega) / tau_m`` with
+        ``params.motor_time_constant``; off: the rotors spin at the command at once.
+    motor_rate_limit : float or None
+        Largest |Omega'| (rad/s^2) when motor dynamics are on; None: unlimited.
+    rotor_aero : bool
+        Rotor drag, induced inflow, translational lift and parasitic body drag
+        (RotorPy's lumped model, coefficients in ``params``). With it on, the
+        parasitic drag replaces ``wind.drag_area``'s body drag.
+    """
+
+    kind: str = "quadmpc"
+    motor_dynamics: bool = False
+    motor_rate_limit: float | None = bounded(None, gt=0.0, le=1e9)
+    rotor_aero: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in PLANT_KINDS:
+            raise ConfigError(f"plant.kind: {self.kind!r} is not one of {', '.join(PLANT_KINDS)}")
+        validate(self, "plant")
+        if self.kind == "rotorpy":
+            from .rotorpy_backend import require_rotorpy
+
+            require_rotorpy()
+
+
+@dataclass(frozen=True)
+class PlantStep:
+    """What a plant returns after one controller sample.
+
+    Attributes
+    ----------
+    state : ndarray (12,)
+        See :mod:`quadmpc.state`.
+    rotor_speeds : ndarray (4,)
+        Rotor speeds spinning at the end of the sample (rad/s).
+    applied_inputs : ndarray (4,)
+        U1 (N), U2..U4 (N m) the rotors produced (at the end of the sample).
+    """
+
+    state: np.ndarray
+    rotor_speeds: np.ndarray
+    applied_inputs: np.ndarray
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What the simulator needs of a plant."""
+
+    name: str
+
+    def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        """Start a flight at ``state`` (12,) with ``rotor_speeds`` (rad/s) spinning."""
+
+    def advance(self, commanded_speeds: np.ndarray, duration: float, wind: np.ndarray,
+                force_earth: np.ndarray, wrench_body: np.ndarray) -> PlantStep:
+        """Fly ``duration`` s with the motors commanded to ``commanded_speeds`` (rad/s).
+
+        ``wind`` (n, 3) is the earth-frame wind (m/s) held over n equal parts of the
+        sample; ``force_earth`` (3,) and ``wrench_body`` (6,) the eq 15-16 disturbance.
+        """
+
+
+def make_plant(settings: PlantSettings, params, plant_step: float, efficiency=None,
+               drag=None) -> Plant:
+    """The plant ``settings.kind`` for the true parameters ``params``."""
+    if settings.kind == "rotorpy":
+        from .rotorpy_backend import RotorPyPlant
+
+        return RotorPyPlant(params, settings, efficiency, drag)
+    from .rigid_body import RigidBodyPlant
+
+    return RigidBodyPlant(params, settings, plant_step, efficiency, drag)

@@ -1,0 +1,199 @@
+"""quadmpc's own plant: eq 1-16 (SPEC section 2), with motors and rotor aerodynamics as options.
+
+With both options off (the default, the paper's plant) the rotors spin at the
+saturated command at once and :func:`quadmpc.plant.integrate` flies eq 1-16
+exactly as before. With either on, one compiled RK4 (:func:`_rk4_extended`)
+integrates, per step,
+
+- first-order motors ``Omega_i' = (Omega_cmd,i - Omega_i) / tau_m``, optionally
+  rate-limited, solved exactly (:func:`motor_speeds`) at each stage's time;
+- the thrust and drag torque of the rotors actually spinning (eq 13-14 through
+  the layout's mixer), and the gyroscopic term of those speeds;
+- rotor aerodynamics as in RotorPy (Folk et al. 2023, ``multirotor.py``): with
+  ``v_i = R^T (v - w) + omega x r_i`` the air velocity at hub i (body frame),
+  rotor drag ``H_i = -Omega_i diag(k_d, k_d, k_z) v_i``, translational lift
+  ``k_h (v_ix^2 + v_iy^2)`` along the rotor axis, their moments ``r_i x F_i``,
+  and parasitic body drag ``D = -|v_a| diag(c_D) v_a``;
+- everything else through eq 11's own kernel (:func:`quadmpc.plant.derivative_kernel`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit
+from ..mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed, rotor_geometry
+from ..mixer import SPIN, saturate_rotor_speeds
+from ..params import QuadrotorParams
+from ..plant import derivative_kernel, integrate, plant_constants, substeps
+from . import PlantSettings, PlantStep
+
+
+@jit(inline=True)
+def motor_speeds(omega0, cmd, tau, rate_limit, t, out):
+    """Rotor speeds (rad/s) ``t`` s after the command ``cmd`` was given to motors at ``omega0``.
+
+    The exact solution of ``Omega' = clip((cmd - Omega) / tau, -L, L)`` with the
+    command held: a ramp at the rate limit L while the gap exceeds L tau, then the
+    exponential approach. Solving it exactly keeps the fast motor (tau = 5 ms) out of
+    the RK4 step, so the plant keeps its step and its cost.
+    """
+    for i in range(4):
+        gap = cmd[i] - omega0[i]
+        size = abs(gap)
+        sign = 1.0 if gap >= 0.0 else -1.0
+        ramp = (size - rate_limit * tau) / rate_limit if size > rate_limit * tau else 0.0
+        if ramp > 0.0 and t <= ramp:
+            out[i] = omega0[i] + sign * rate_limit * t
+        else:
+            remaining = size if ramp == 0.0 else rate_limit * tau
+            out[i] = cmd[i] - sign * remaining * math.exp(-(t - ramp) / tau)
+
+
+@jit(inline=True)
+def _rotor_inputs(mix, spin, omega, inputs):
+    """U (4,) of the rotors at ``omega`` through ``mix``; returns the net speed of eq 12."""
+    net = 0.0
+    for row in range(4):
+        acc = 0.0
+        for i in range(4):
+            acc += mix[row, i] * omega[i] * omega[i]
+        inputs[row] = acc
+        net += spin[row] * omega[row]
+    return net
+
+
+@jit(inline=True)
+def _aero_wrench(s, omega, geom, aero, air, wb, wrench):
+    """``wb`` plus rotor drag, inflow, translational lift and parasitic drag (module doc)."""
+    for k in range(6):
+        wrench[k] = wb[k]
+    cf, sf = math.cos(s[9]), math.sin(s[9])
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    # vehicle velocity relative to the air, body frame: V - R^T wind
+    vax = s[0] - (ct * cp * air[0] + ct * sp * air[1] - st * air[2])
+    vay = s[1] - ((sf * st * cp - cf * sp) * air[0] + (sf * st * sp + cf * cp) * air[1]
+                  + sf * ct * air[2])
+    vaz = s[2] - ((cf * st * cp + sf * sp) * air[0] + (cf * st * sp - sf * cp) * air[1]
+                  + cf * ct * air[2])
+    p, q, r = s[3], s[4], s[5]
+    k_d, k_z, k_h = aero[0], aero[1], aero[2]
+    speed = math.sqrt(vax * vax + vay * vay + vaz * vaz)
+    wrench[0] -= speed * aero[3] * vax
+    wrench[1] -= speed * aero[4] * vay
+    wrench[2] -= speed * aero[5] * vaz
+    for i in range(4):
+        x, y = geom[i, 0], geom[i, 1]
+        vx, vy, vz = vax - r * y, vay + r * x, vaz + p * y - q * x   # + omega x r_i
+        fx = -omega[i] * k_d * vx
+        fy = -omega[i] * k_d * vy
+        fz = -omega[i] * k_z * vz + k_h * (vx * vx + vy * vy)
+        wrench[0] += fx
+        wrench[1] += fy
+        wrench[2] += fz
+        wrench[3] += y * fz          # r_i x F_i with r_i = (x, y, 0)
+        wrench[4] -= x * fz
+        wrench[5] += x * fy - y * fx
+
+
+@jit(inline=True)
+def _stage(c, s, omega, inputs, net, geom, aero, aero_on, fe, wb, air, drag, wrench, out):
+    """The 12-state derivative at one RK4 stage with the rotors at ``omega`` giving ``inputs``."""
+    if aero_on:
+        _aero_wrench(s, omega, geom, aero, air, wb, wrench)
+        derivative_kernel(c, s, inputs, net, fe, wrench, air, drag, out)
+    else:
+        derivative_kernel(c, s, inputs, net, fe, wb, air, drag, out)
+
+
+@jit
+def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom, aero,
+                  aero_on, fe, wb, h, n, wind, drag):
+    """``n`` RK4 steps of ``h`` s; the rotors follow :func:`motor_speeds` (or the command)
+    at each stage's own time, ``wind[k]`` is held over step k. Returns (state, rotor speeds)."""
+    s = s0.copy()
+    k1, k2, k3, k4, tmp = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+    w0, wm, w1 = cmd.copy(), cmd.copy(), cmd.copy()
+    u0, um, u1 = np.empty(4), np.empty(4), np.empty(4)
+    wrench = np.empty(6)
+    net0 = net1 = netm = _rotor_inputs(mix, spin, cmd, u1)
+    um[:] = u1
+    if motor_on:
+        motor_speeds(omega0, cmd, tau, rate_limit, 0.0, w1)
+        net1 = _rotor_inputs(mix, spin, w1, u1)
+    for step in range(n):
+        air = wind[step]
+        if motor_on:  # the rotors at this step's start, middle and end (exact)
+            w0[:] = w1
+            u0[:] = u1
+            net0 = net1
+            motor_speeds(omega0, cmd, tau, rate_limit, (step + 0.5) * h, wm)
+            netm = _rotor_inputs(mix, spin, wm, um)
+            motor_speeds(omega0, cmd, tau, rate_limit, (step + 1.0) * h, w1)
+            net1 = _rotor_inputs(mix, spin, w1, u1)
+        else:
+            u0[:] = u1
+        _stage(c, s, w0, u0, net0, geom, aero, aero_on, fe, wb, air, drag, wrench, k1)
+        for i in range(12):
+            tmp[i] = s[i] + 0.5 * h * k1[i]
+        _stage(c, tmp, wm, um, netm, geom, aero, aero_on, fe, wb, air, drag, wrench, k2)
+        for i in range(12):
+            tmp[i] = s[i] + 0.5 * h * k2[i]
+        _stage(c, tmp, wm, um, netm, geom, aero, aero_on, fe, wb, air, drag, wrench, k3)
+        for i in range(12):
+            tmp[i] = s[i] + h * k3[i]
+        _stage(c, tmp, w1, u1, net1, geom, aero, aero_on, fe, wb, air, drag, wrench, k4)
+        for i in range(12):
+            s[i] = s[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return s, w1
+
+
+class RigidBodyPlant:
+    """quadmpc's plant (``[plant] kind = "quadmpc"``): holds the state over a flight."""
+
+    name = "quadmpc"
+
+    def __init__(self, params: QuadrotorParams, settings: PlantSettings = PlantSettings(),
+                 plant_step: float = 0.02, efficiency: np.ndarray | None = None,
+                 drag: np.ndarray | None = None):
+        self.params, self.settings, self.plant_step = params, settings, plant_step
+        self.efficiency = efficiency
+        self.constants = plant_constants(params)
+        self.extended = settings.motor_dynamics or settings.rotor_aero
+        # with rotor aerodynamics, its parasitic drag replaces the wind module's body drag
+        self.drag = np.zeros(3) if drag is None or settings.rotor_aero else np.asarray(drag)
+        eff = np.ones(4) if efficiency is None else np.asarray(efficiency, float)
+        self._mix = np.ascontiguousarray(mixing_matrix(params) * eff)
+        self._geometry = np.ascontiguousarray(rotor_geometry(params))
+        self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
+                               *params.parasitic_drag])
+        self._rate_limit = settings.motor_rate_limit or math.inf
+        self.state = np.zeros(12)
+        self.rotor_speeds = np.zeros(4)
+
+    def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        self.state = np.array(state, float)
+        self.rotor_speeds = saturate_rotor_speeds(self.params, np.array(rotor_speeds, float))
+
+    def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body) -> PlantStep:
+        target = saturate_rotor_speeds(self.params, commanded_speeds)
+        n = substeps(duration, self.plant_step)
+        if not self.extended:  # the paper's plant: rotors at the command, inputs held
+            applied = inputs_from_rotor_speeds(self.params, target, self.efficiency)
+            self.state = integrate(self.params, self.state, applied, net_rotor_speed(target),
+                                   force_earth, wrench_body, duration, self.plant_step,
+                                   self.constants, wind, self.drag)
+            self.rotor_speeds = target
+            return PlantStep(self.state, target, applied)
+        self.state, end_speeds = _rk4_extended(
+            self.constants, self.state, self.rotor_speeds, target,
+            self.params.motor_time_constant, self._rate_limit, self.settings.motor_dynamics,
+            self._mix, SPIN, self._geometry, self._aero, self.settings.rotor_aero,
+            np.asarray(force_earth, float), np.asarray(wrench_body, float), duration / n, n,
+            np.asarray(wind, float), self.drag)
+        self.rotor_speeds = end_speeds
+        return PlantStep(self.state, end_speeds,
+                         inputs_from_rotor_speeds(self.params, end_speeds, self.efficiency))
