@@ -132,6 +132,7 @@ def cmd_compare(args) -> int:
     from dataclasses import replace
 
     from .compare import run_comparison, write_comparison
+    from .estimation import ESTIMATORS
     from .plants import PLANT_KINDS
     from .registry import CONTROLLERS
     from .scenarios import PAPER_SCENARIOS
@@ -142,6 +143,9 @@ def cmd_compare(args) -> int:
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
     plants = _names(args.plants, "--plants", PLANT_KINDS)
     scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios for kind in plants]
+    feedback = _names(args.estimators, "--estimators", ESTIMATORS)
+    scenarios = [s.with_(estimator=replace(s.estimator, kind=kind)) for s in scenarios
+                 for kind in feedback]
     labels = [s.label for s in scenarios]
     if len(set(labels)) < len(labels):
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
@@ -207,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: the paper's four)")
     p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
                    help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--estimators", default="truth",
+                   help="comma-separated feedback to fly each scenario on (truth, ekf, raw)")
     p.add_argument("--plants", default="quadmpc",
                    help="comma-separated plants to fly each scenario on (quadmpc, rotorpy)")
     p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,

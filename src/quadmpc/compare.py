@@ -23,18 +23,19 @@ from .scenarios import Scenario
 
 DEFAULT_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
-_CSV_FIELDS = ("scenario", "plant", "controller", "seed", "status",
+_CSV_FIELDS = ("scenario", "plant", "estimator", "controller", "seed", "status",
                "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",
                "steady_x", "steady_y", "steady_z", "steady_yaw_deg",
                "max_position_error", "rotor_margin_rpm", "saturation_time_s",
-               "step_us_median", "step_us_p99", "qp_fallbacks")
+               "step_us_median", "step_us_p99", "qp_fallbacks", "est_position",
+               "est_attitude_deg", "est_nees_mean")
 
 
 def flight_row(scenario: Scenario, controller: str, seed: int, result) -> dict:
     """One flight's comparison metrics, flat (the :data:`_CSV_FIELDS`)."""
     flat = flat_metrics(result.metrics(scenario.steady_start))
-    row = {"scenario": scenario.label, "plant": scenario.plant.kind, "controller": controller,
-           "seed": seed}
+    row = {"scenario": scenario.label, "plant": scenario.plant.kind,
+           "estimator": scenario.estimator.kind, "controller": controller, "seed": seed}
     return {**row, **{k: flat[k] for k in _CSV_FIELDS if k not in row}}
 
 

@@ -89,7 +89,35 @@ def flight_metrics(result, steady_from: float = 20.0) -> dict:
         "saturation_time_s": saturated * float(log.t.size) * _sample_time(log),
         "mpc_solve_us": timing_stats(log.solve_us),
         "controller_step_us": timing_stats(log.step_us),
+        "estimation": estimation_metrics(log),
     }
+
+
+def estimation_metrics(log) -> dict | None:
+    """RMSE of the estimate per group and the mean NEES / NIS; None without an estimator.
+
+    Groups: position (m), velocity (m/s, earth frame), attitude (deg: roll, pitch and
+    yaw, yaw on its nearest branch), body rates (rad/s), gyro bias (rad/s) and
+    accelerometer bias (m/s^2, when the estimator has them).
+    """
+    from .plant import earth_velocity
+
+    if not log.t.size or np.isnan(log.estimate).all():
+        return None
+    est, true = log.estimate, log.state
+    v_est = np.array([earth_velocity(s) for s in est])
+    attitude = est[:, 9:12] - true[:, 9:12]
+    attitude = (attitude + np.pi) % (2.0 * np.pi) - np.pi
+    out = {"position": rmse(est[:, 6:9] - true[:, 6:9]),
+           "velocity": rmse(v_est - log.velocity),
+           "attitude_deg": math.degrees(rmse(attitude)),
+           "rates": rmse(est[:, 3:6] - true[:, 3:6]),
+           "gyro_bias": rmse(log.bias_estimate[:, :3] - log.bias_true[:, :3]),
+           "accel_bias": rmse(log.bias_estimate[:, 3:] - log.bias_true[:, 3:]),
+           "nees_mean": float(np.nanmean(log.nees)) if not np.isnan(log.nees).all()
+           else math.nan,
+           "nis_mean": float(np.nanmean(log.nis)) if not np.isnan(log.nis).all() else math.nan}
+    return out
 
 
 def _sample_time(log) -> float:
@@ -110,4 +138,7 @@ def flat_metrics(m: dict) -> dict:
             "rotor_margin_rpm": m["rotor_margin_rpm"],
             "saturation_time_s": m["saturation_time_s"], "qp_fallbacks": m["qp_fallbacks"],
             "step_us_median": m["controller_step_us"]["median"],
-            "step_us_p99": m["controller_step_us"]["p99"]}
+            "step_us_p99": m["controller_step_us"]["p99"],
+            **{f"est_{k}": v for k, v in (m["estimation"] or dict.fromkeys(
+                ("position", "attitude_deg", "nees_mean"), math.nan)).items()
+               if k in ("position", "attitude_deg", "nees_mean")}}

@@ -111,15 +111,3 @@ def limit_thrust(p: QuadrotorParams, u1: float) -> tuple[float, bool]:
 def saturate_rotor_speeds(p: QuadrotorParams, omega: np.ndarray) -> np.ndarray:
     """What the motors can actually spin: ``omega`` clipped to the rotor limits (rad/s)."""
     return np.minimum(np.maximum(omega, p.rotor_min), p.rotor_max)
-
-
-def actuate(model: QuadrotorParams, plant: QuadrotorParams, inputs: np.ndarray,
-            efficiency: np.ndarray | None = None):
-    """Commanded inputs -> (commanded speeds, spinning speeds (rad/s), produced inputs).
-
-    The flight computer mixes with the ``model`` parameters; the motors saturate
-    at the rotor limits; the ``plant``'s rotors (with ``efficiency``) produce the result.
-    """
-    commanded = rotor_speeds_from_inputs(model, inputs)
-    spinning = saturate_rotor_speeds(model, commanded)
-    return commanded, spinning, inputs_from_rotor_speeds(plant, spinning, efficiency)

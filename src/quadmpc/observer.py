@@ -32,7 +32,7 @@ import numpy as np
 from .mixer import inputs_from_rotor_speeds, net_rotor_speed
 from .params import QuadrotorParams
 from ._jit import jit
-from .plant import derivative_kernel, plant_constants
+from .plant import derivative_kernel, plant_constants, rotate_to_earth
 from .validation import ConfigError, bounded, validate
 
 
@@ -114,20 +114,9 @@ _Z6 = np.zeros(6)
 
 
 @jit
-def _rotate(s, vx, vy, vz, out, at):
-    """out[at:at+3] = R(phi, theta, psi) [vx, vy, vz] (eq 2, body to earth)."""
-    cf, sf = math.cos(s[9]), math.sin(s[9])
-    ct, st = math.cos(s[10]), math.sin(s[10])
-    cp, sp = math.cos(s[11]), math.sin(s[11])
-    out[at] = ct * cp * vx + (sf * st * cp - cf * sp) * vy + (cf * st * cp + sf * sp) * vz
-    out[at + 1] = ct * sp * vx + (sf * st * sp + cf * cp) * vy + (cf * st * sp - sf * cp) * vz
-    out[at + 2] = -st * vx + sf * ct * vy + cf * ct * vz
-
-
-@jit
 def measured_outputs(s, out):
     """[earth velocity (m/s), body rates (rad/s)]: what the observer measures of ``s``."""
-    _rotate(s, s[0], s[1], s[2], out, 0)
+    rotate_to_earth(s, s[0], s[1], s[2], out, 0)
     out[3], out[4], out[5] = s[3], s[4], s[5]
 
 
@@ -138,7 +127,7 @@ def known_derivative(c, s, inputs, omega_net, out):
     d = np.empty(12)
     derivative_kernel(c, s, inputs, omega_net, _Z3, _Z6, _Z3, _Z3, d)
     u, v, w, p, q, r = s[0], s[1], s[2], s[3], s[4], s[5]
-    _rotate(s, d[0] + q * w - r * v, d[1] + r * u - p * w, d[2] + p * v - q * u, out, 0)
+    rotate_to_earth(s, d[0] + q * w - r * v, d[1] + r * u - p * w, d[2] + p * v - q * u, out, 0)
     out[3], out[4], out[5] = d[3], d[4], d[5]
 
 

@@ -35,6 +35,28 @@ def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     ])
 
 
+@jit(inline=True)
+def rotate_to_earth(s, vx, vy, vz, out, at):
+    """out[at:at+3] = R(phi, theta, psi) [vx, vy, vz] (eq 2, body to earth), R from ``s``."""
+    cf, sf = math.cos(s[9]), math.sin(s[9])
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    out[at] = ct * cp * vx + (sf * st * cp - cf * sp) * vy + (cf * st * cp + sf * sp) * vz
+    out[at + 1] = ct * sp * vx + (sf * st * sp + cf * cp) * vy + (cf * st * sp - sf * cp) * vz
+    out[at + 2] = -st * vx + sf * ct * vy + cf * ct * vz
+
+
+@jit(inline=True)
+def rotate_to_body(s, vx, vy, vz, out, at):
+    """out[at:at+3] = R(phi, theta, psi)^T [vx, vy, vz] (earth to body), R from ``s``."""
+    cf, sf = math.cos(s[9]), math.sin(s[9])
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    out[at] = ct * cp * vx + ct * sp * vy - st * vz
+    out[at + 1] = (sf * st * cp - cf * sp) * vx + (sf * st * sp + cf * cp) * vy + sf * ct * vz
+    out[at + 2] = (cf * st * cp + sf * sp) * vx + (cf * st * sp - sf * cp) * vy + cf * ct * vz
+
+
 def euler_rates(state: np.ndarray) -> np.ndarray:
     """[phi_dot, theta_dot, psi_dot] (rad/s) of ``state``, eq 3 (T of eq 4 times omega)."""
     p, q, r = state[3:6].tolist()  # scalar math: this runs every inner sample
@@ -132,12 +154,15 @@ wrench_body, wind, drag, out)``, for blocks that evaluate the model often (the o
 
 
 @jit
-def _rk4(c, state, inputs, omega_net, fe, wb, h, n, wind, drag):
-    """``n`` RK4 steps of size ``h``, inputs held, ``wind[i]`` (m/s) held over step i."""
-    s = state.copy()
+def rk4_trajectory(c, state, inputs, omega_net, fe, wb, h, n, wind, drag, out):
+    """``n`` RK4 steps of size ``h``, inputs held, ``wind[i]`` (m/s) held over step i;
+    ``out[i]`` (n + 1, 12) receives the state after i steps (out[0] = ``state``)."""
     k1, k2, k3, k4 = (np.empty(12), np.empty(12), np.empty(12), np.empty(12))
     tmp = np.empty(12)
+    for i in range(12):
+        out[0, i] = state[i]
     for step in range(n):
+        s = out[step]
         air = wind[step]
         _derivative(c, s, inputs, omega_net, fe, wb, air, drag, k1)
         for i in range(12):
@@ -150,8 +175,15 @@ def _rk4(c, state, inputs, omega_net, fe, wb, h, n, wind, drag):
             tmp[i] = s[i] + h * k3[i]
         _derivative(c, tmp, inputs, omega_net, fe, wb, air, drag, k4)
         for i in range(12):
-            s[i] = s[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return s
+            out[step + 1, i] = s[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@jit
+def _rk4(c, state, inputs, omega_net, fe, wb, h, n, wind, drag):
+    """``n`` RK4 steps of size ``h``, inputs held, ``wind[i]`` (m/s) held over step i."""
+    out = np.empty((n + 1, 12))
+    rk4_trajectory(c, state, inputs, omega_net, fe, wb, h, n, wind, drag, out)
+    return out[n].copy()
 
 
 def substeps(duration: float, step: float) -> int:

@@ -35,6 +35,14 @@ class FlightLog:
     wind: np.ndarray              # (n, 3) wind velocity at t_k, earth frame, m/s
     disturbance_estimate: np.ndarray  # (n, 6) controller's estimate: force earth N, moment body
                                       # N m (NaN for controllers that estimate none)
+    estimate: np.ndarray          # (n, 12) the state the controller saw (NaN: the true state)
+    bias_estimate: np.ndarray     # (n, 6) estimated gyro (rad/s), accel (m/s^2) biases
+    bias_true: np.ndarray         # (n, 6) the sensors' true biases
+    estimate_sigma: np.ndarray    # (n, 6) 1-sigma of position (m) and attitude (rad)
+    pose_measurement: np.ndarray  # (n, 6) latest pose: position (m), rotation vector (rad)
+    nees: np.ndarray              # (n,) normalized estimation error squared (15 states)
+    nis: np.ndarray               # (n,) mean normalized innovation squared of the pose
+                                  # updates in the sample before t_k (6 dof)
     fallback: np.ndarray          # (n,) bool, QP failed and fell back
     u1_limited: np.ndarray        # (n,) bool, thrust limited to the rotor range
 
@@ -44,7 +52,10 @@ class FlightLog:
                   "ref_velocity": (n, 3), "ref_yaw": (n,), "attitude_ref": (n, 3),
                   "inputs": (n, 4), "applied_inputs": (n, 4), "rotor_speeds": (n, 4),
                   "force_earth": (n, 3), "wrench_body": (n, 6), "solve_us": (n,),
-                  "step_us": (n,), "wind": (n, 3), "disturbance_estimate": (n, 6)}
+                  "step_us": (n,), "wind": (n, 3), "disturbance_estimate": (n, 6),
+                  "estimate": (n, 12), "bias_estimate": (n, 6), "bias_true": (n, 6),
+                  "estimate_sigma": (n, 6), "pose_measurement": (n, 6), "nees": (n,),
+                  "nis": (n,)}
         arrays = {k: np.full(s, np.nan) for k, s in shapes.items()}
         return cls(**arrays, fallback=np.zeros(n, bool), u1_limited=np.zeros(n, bool))
 
@@ -70,6 +81,18 @@ class FlightLog:
         self.u1_limited[k] = command.u1_limited
         if command.disturbance_estimate is not None:
             self.disturbance_estimate[k] = command.disturbance_estimate
+
+    def record_estimate(self, k, seen, sensing, state) -> None:
+        """Store what the estimator gave the controller at sample ``k`` (and its consistency)."""
+        est, sensors = sensing.estimator, sensing.sensors
+        self.estimate[k] = seen
+        self.bias_true[k, :3], self.bias_true[k, 3:] = sensors.gyro_bias, sensors.accel_bias
+        self.pose_measurement[k] = sensing.last_pose
+        if hasattr(est, "biases"):
+            self.bias_estimate[k] = est.biases
+            self.estimate_sigma[k] = est.sigma()
+            self.nees[k] = est.nees(state, sensors.gyro_bias, sensors.accel_bias)
+            self.nis[k] = est.last_nis
 
     def truncated(self, n: int) -> "FlightLog":
         """The first ``n`` rows."""
@@ -99,6 +122,16 @@ class FlightLog:
         for i, n in enumerate(("fx_earth", "fy_earth", "fz_earth", "mx_body", "my_body",
                                "mz_body")):
             cols[f"dhat_{n}"] = self.disturbance_estimate[:, i]
+        for i, n in enumerate(STATE_NAMES):
+            cols[f"est_{n}"] = self.estimate[:, i]
+        for i, n in enumerate(("bgx", "bgy", "bgz", "bax", "bay", "baz")):
+            cols[f"est_{n}"] = self.bias_estimate[:, i]
+            cols[f"true_{n}"] = self.bias_true[:, i]
+        for i, n in enumerate(("x", "y", "z", "rx", "ry", "rz")):
+            cols[f"pose_{n}"] = self.pose_measurement[:, i]
+            cols[f"sigma_{n}"] = self.estimate_sigma[:, i]
+        cols["nees"] = self.nees
+        cols["nis"] = self.nis
         cols["solve_us"] = self.solve_us
         cols["step_us"] = self.step_us
         cols["qp_fallback"] = self.fallback

@@ -26,7 +26,9 @@ from .baselines import LqrSettings, Se3Settings
 from .disturbances import DisturbanceSettings
 from .faults import FaultSettings, delay_steps, plant_params
 from .observer import OffsetFreeSettings
+from .estimation import EstimatorSettings, make_estimator
 from .plants import PlantSettings
+from .sensors import SensorSettings
 from .params import ConfigError, QuadrotorParams, preset
 from .position import PositionSettings
 from .simulator import Envelope, fly
@@ -93,6 +95,8 @@ class Scenario:
     faults: FaultSettings = field(default_factory=FaultSettings)
     offset_free: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
+    sensors: SensorSettings = field(default_factory=SensorSettings)
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -132,10 +136,12 @@ class Scenario:
 
     @property
     def label(self) -> str:
-        """``name``, with ``-disturbed`` when the paper's disturbance is on, and
-        ``@<plant>`` when another plant than quadmpc's own flies it."""
+        """``name``, with ``-disturbed`` when the paper's disturbance is on, ``@<plant>``
+        when another plant than quadmpc's own flies it, ``+<estimator>`` when the
+        controller flies on an estimate."""
         plant = "" if self.plant.kind == "quadmpc" else f"@{self.plant.kind}"
-        return self.name + ("-disturbed" if self.disturbed else "") + plant
+        feedback = "" if self.estimator.kind == "truth" else f"+{self.estimator.kind}"
+        return self.name + ("-disturbed" if self.disturbed else "") + plant + feedback
 
     @property
     def disturbed(self) -> bool:
@@ -177,6 +183,8 @@ def check_flight_size(s: Scenario) -> None:
             raise ConfigError(f"{field_name}: a {s.duration:g} s flight would need {n:.3g} "
                               f"{what}; the limit is {limit:,} (memory and time); fly a shorter "
                               f"duration or a coarser step")
+    if s.estimator.kind != "truth":
+        s.sensors.check_sample_time(ts, s.duration)
     delay = delay_steps(s.faults.control_delay, ts)
     if delay * ts > s.duration:
         raise ConfigError(f"faults.control_delay: {s.faults.control_delay:g} s is longer than "
@@ -229,7 +237,8 @@ def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
 _SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": MpcSettings,
              "disturbance": DisturbanceSettings, "envelope": Envelope,
              "lqr": LqrSettings, "se3": Se3Settings, "wind": WindSettings,
-             "faults": FaultSettings, "offset_free": OffsetFreeSettings, "plant": PlantSettings}
+             "faults": FaultSettings, "offset_free": OffsetFreeSettings, "plant": PlantSettings,
+             "sensors": SensorSettings, "estimator": EstimatorSettings}
 
 
 def scenario_from_table(table: dict) -> Scenario:
@@ -284,7 +293,8 @@ def scenario_to_table(s: Scenario) -> dict:
     return out
 
 
-def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant=None):
+def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant=None,
+             estimator=None):
     """Fly ``scenario`` and return its :class:`~quadmpc.results.FlightResult`.
 
     Parameters
@@ -295,6 +305,8 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
         Fly this object instead of the one ``scenario.controller`` names.
     plant : Plant, optional
         Fly this plant object instead of the one ``scenario.plant`` names.
+    estimator : Estimator, optional
+        Fly on this estimator instead of the one ``scenario.estimator`` names.
     """
     from .registry import make_controller
 
@@ -303,4 +315,6 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
                scenario.duration, plant_step=scenario.plant_step,
                disturbance=scenario.disturbance, wind=scenario.wind, faults=scenario.faults,
                seed=scenario.seed if seed is None else seed, envelope=scenario.envelope,
-               plant=plant, plant_settings=scenario.plant)
+               plant=plant, plant_settings=scenario.plant, sensors=scenario.sensors,
+               estimator=estimator if estimator is not None
+               else make_estimator(scenario.estimator))

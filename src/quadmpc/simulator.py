@@ -27,6 +27,7 @@ from .plant import earth_velocity, substeps
 from .plants import Plant, PlantSettings, make_plant
 from .wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
+from .sensors import SensorSettings, Sensors
 from .state import PHI, THETA, X, Y, Z
 from .trajectories import Trajectory
 from .validation import bounded, validate
@@ -71,6 +72,27 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
     return None
 
 
+class Sensing:
+    """Sensors and estimator in the loop: the IMU and poses of each sample feed the estimator,
+    whose estimate the controllers see at the next sample."""
+
+    def __init__(self, sensors, estimator, state: np.ndarray):
+        self.sensors, self.estimator = sensors, estimator
+        self.last_state = np.array(state, float)
+        estimator.reset(self.last_state, sensors)
+        self.estimate = self.last_state.copy()  # the vehicle starts where it was placed
+        self.last_pose = np.full(6, np.nan)
+
+    def feed(self, path: np.ndarray) -> None:
+        """The true states at the IMU instants of one sample, ``path`` (n + 1, 12)."""
+        imu = self.sensors.imu(path)
+        poses = self.sensors.poses(path)
+        if poses:
+            self.last_pose = poses[-1][2]
+        self.estimate = self.estimator.step(imu, poses)
+        self.last_state = path[-1].copy()
+
+
 class PlantSide:
     """Everything downstream of the controller over one flight: actuators, plant, environment.
 
@@ -83,8 +105,13 @@ class PlantSide:
     def __init__(self, params: QuadrotorParams, faults: FaultSettings, wind: WindSettings,
                  disturbance: DisturbanceSettings, duration: float, seed: int,
                  sample_time: float, plant_step: float, plant: Plant | None = None,
-                 plant_settings: PlantSettings = PlantSettings()):
+                 plant_settings: PlantSettings = PlantSettings(), sensing=None):
         self.model = params
+        self.sensing = sensing
+        if sensing is not None:  # RK4 steps that fall on the IMU's sample instants
+            imu_dt = sensing.sensors.imu_dt
+            self.steps_per_imu = int(math.ceil(imu_dt / plant_step - 1e-9))
+            plant_step = imu_dt / self.steps_per_imu
         self.noise_sigma = faults.noise_sigma()
         self.sensor_rng = np.random.default_rng([seed, 2])
         self.sample_time = sample_time
@@ -96,11 +123,17 @@ class PlantSide:
         self.plant = plant if plant is not None else make_plant(
             plant_settings, plant_params(params, faults), plant_step, faults.efficiency,
             wind.drag_gains)
+        self.records = sensing is not None and getattr(self.plant, "can_record", False)
+        if self.records:
+            self.plant.record = True
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
 
     def measure(self, state: np.ndarray) -> np.ndarray:
-        """The state the controller sees (with sensor noise if configured)."""
+        """The state the controller sees: the estimate when sensors and an estimator are
+        in the loop, else the true state (with white noise if ``faults.state_noise``)."""
+        if self.sensing is not None:
+            return self.sensing.estimate
         if self.noise_sigma is None:
             return state
         return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
@@ -122,9 +155,30 @@ class PlantSide:
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
         wind_now = self.air.at(t + self.sub_offsets) if self.wind_enabled else self.still_air
-        step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
-                                  dist.wrench_body)
+        step = self._fly(commanded, wind_now, dist)
         return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
+
+    def _fly(self, commanded, wind_now, dist):
+        """One sample of the plant; with sensors, the IMU and pose samples feed the estimator."""
+        if self.sensing is None:
+            return self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
+                                      dist.wrench_body)
+        m = self.steps_per_imu
+        if self.records:
+            step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
+                                      dist.wrench_body)
+            path = step.trajectory[::m]
+        else:  # a plant that cannot record: fly it one IMU period at a time
+            states = []
+            n_imu = len(wind_now) // m
+            for j in range(n_imu):
+                step = self.plant.advance(commanded, self.sample_time / n_imu,
+                                          wind_now[j * m:(j + 1) * m], dist.force_earth,
+                                          dist.wrench_body)
+                states.append(step.state)
+            path = np.vstack([self.sensing.last_state, *states])
+        self.sensing.feed(path)
+        return step
 
 
 def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
@@ -132,7 +186,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         disturbance: DisturbanceSettings = DisturbanceSettings(),
         wind: WindSettings = WindSettings(), faults: FaultSettings = FaultSettings(),
         seed: int = 0, envelope: Envelope = Envelope(), plant: Plant | None = None,
-        plant_settings: PlantSettings = PlantSettings()) -> FlightResult:
+        plant_settings: PlantSettings = PlantSettings(),
+        sensors: SensorSettings = SensorSettings(), estimator=None) -> FlightResult:
     """Fly ``controller`` along ``trajectory`` for ``duration`` seconds.
 
     Parameters
@@ -150,6 +205,9 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         Seeds every random draw of the flight (separate streams per source).
     plant : Plant, optional
         Fly this plant object instead of the one ``plant_settings`` describes.
+    sensors, estimator
+        With an estimator (any :class:`~quadmpc.estimation.Estimator`), the IMU and
+        pose source of ``sensors`` fly along and the controller sees the estimate.
 
     Returns
     -------
@@ -158,9 +216,11 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     """
     ts = controller.sample_time
     n_steps = int(round(duration / ts))
-    side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
-                     plant, plant_settings)
     state = np.array(initial_state, float)
+    sensing = None if estimator is None else Sensing(
+        Sensors(sensors, params.gravity, seed), estimator, state)
+    side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
+                     plant, plant_settings, sensing)
     rotor_speeds = np.full(4, params.hover_rotor_speed)
     side.plant.reset(state, rotor_speeds)
     controller.reset(state, rotor_speeds)
@@ -175,7 +235,10 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
             break
         started = time.perf_counter()
         try:
-            command = controller.step(t, side.measure(state), rotor_speeds, trajectory)
+            seen = side.measure(state)
+            if sensing is not None:  # the estimate at t, beside the truth at t
+                log.record_estimate(k, seen, sensing, state)
+            command = controller.step(t, seen, rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
             command = side.delayed(command)
             new_state, rotor_speeds, commanded, applied, dist, wind_now = \

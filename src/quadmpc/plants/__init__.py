@@ -72,11 +72,16 @@ class PlantStep:
         Rotor speeds spinning at the end of the sample (rad/s).
     applied_inputs : ndarray (4,)
         U1 (N), U2..U4 (N m) the rotors produced (at the end of the sample).
+    trajectory : ndarray (n + 1, 12) or None
+        The states at the n equal parts of the sample (with both ends), when the
+        plant was asked to record them (``record = True``) and can; the simulator
+        samples the IMU from it (or flies the sample in parts when it is None).
     """
 
     state: np.ndarray
     rotor_speeds: np.ndarray
     applied_inputs: np.ndarray
+    trajectory: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -27,7 +27,7 @@ from .._jit import jit
 from ..mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed, rotor_geometry
 from ..mixer import SPIN, saturate_rotor_speeds
 from ..params import QuadrotorParams
-from ..plant import derivative_kernel, integrate, plant_constants, substeps
+from ..plant import derivative_kernel, integrate, plant_constants, rk4_trajectory, substeps
 from . import PlantSettings, PlantStep
 
 
@@ -173,6 +173,12 @@ class RigidBodyPlant:
         self._rate_limit = settings.motor_rate_limit or math.inf
         self.state = np.zeros(12)
         self.rotor_speeds = np.zeros(4)
+        self.record = False  # the simulator sets it when an IMU needs the sub-step states
+
+    @property
+    def can_record(self) -> bool:
+        """Whether :meth:`advance` can return the sub-step states (the paper's plant can)."""
+        return not self.extended
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.state = np.array(state, float)
@@ -183,10 +189,17 @@ class RigidBodyPlant:
         n = substeps(duration, self.plant_step)
         if not self.extended:  # the paper's plant: rotors at the command, inputs held
             applied = inputs_from_rotor_speeds(self.params, target, self.efficiency)
+            self.rotor_speeds = target
+            if self.record:
+                path = np.empty((n + 1, 12))
+                rk4_trajectory(self.constants, self.state, applied, net_rotor_speed(target),
+                               np.asarray(force_earth, float), np.asarray(wrench_body, float),
+                               duration / n, n, np.asarray(wind, float), self.drag, path)
+                self.state = path[n].copy()
+                return PlantStep(self.state, target, applied, path)
             self.state = integrate(self.params, self.state, applied, net_rotor_speed(target),
                                    force_earth, wrench_body, duration, self.plant_step,
                                    self.constants, wind, self.drag)
-            self.rotor_speeds = target
             return PlantStep(self.state, target, applied)
         self.state, end_speeds = _rk4_extended(
             self.constants, self.state, self.rotor_speeds, target,

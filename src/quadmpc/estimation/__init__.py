@@ -1,0 +1,124 @@
+"""State estimation: what the controllers fly on when sensors are in the loop.
+
+An :class:`Estimator` receives, once per controller sample, the IMU samples of
+that sample and the pose measurements that arrived during it
+(:class:`quadmpc.sensors.Sensors`), and returns the 12-state the controller
+sees (:mod:`quadmpc.state` layout; yaw in (-pi, pi], the controllers accept any
+branch). ``[estimator] kind``: ``truth`` (default: the true state, the paper's
+setting), ``ekf`` (:class:`~quadmpc.estimation.ekf.Ekf`, error-state, biases in
+the state), or ``raw`` (:class:`RawFeedback`: the latest pose, velocity from
+differenced poses, rates from the gyro: what a user without an estimator would do).
+A user's class with this interface flies from Python
+(``simulate(..., estimator=obj)``; docs/estimation.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..validation import ConfigError, bounded, validate
+
+ESTIMATORS = ("truth", "ekf", "raw")
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """``[estimator]``.
+
+    Attributes
+    ----------
+    kind : str
+        ``truth``, ``ekf`` or ``raw``.
+    position_sigma, velocity_sigma, attitude_sigma : float
+        The EKF's initial uncertainty (m, m/s, rad per axis) around the true
+        starting state (the vehicle starts where it was placed).
+    gyro_bias_sigma, accel_bias_sigma : float or None
+        Its initial bias uncertainty (rad/s, m/s^2); None: the sensors' turn-on
+        bias spread (``sensors.gyro_bias_sigma``, ``sensors.accel_bias_sigma``).
+    """
+
+    kind: str = "truth"
+    position_sigma: float = bounded(0.01, gt=0.0, le=100.0)
+    velocity_sigma: float = bounded(0.01, gt=0.0, le=100.0)
+    attitude_sigma: float = bounded(math.radians(1.0), gt=0.0, le=1.0)
+    gyro_bias_sigma: float | None = bounded(None, gt=0.0, le=10.0)
+    accel_bias_sigma: float | None = bounded(None, gt=0.0, le=50.0)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ESTIMATORS:
+            raise ConfigError(f"estimator.kind: {self.kind!r} is not one of "
+                              f"{', '.join(ESTIMATORS)}")
+        validate(self, "estimator")
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """What the simulator needs of an estimator."""
+
+    name: str
+
+    def reset(self, state: np.ndarray, sensors) -> None:
+        """Start a flight that begins at ``state``; ``sensors`` is the flight's
+        :class:`~quadmpc.sensors.Sensors` (rates, noise figures)."""
+
+    def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
+        """Fold in one controller sample's ``imu`` (n, 6) and arrived ``poses``;
+        return the 12-state estimate at the sample's end."""
+
+
+def make_estimator(settings: EstimatorSettings):
+    """The estimator ``settings.kind`` (None for ``truth``: the simulator passes the state)."""
+    if settings.kind == "ekf":
+        from .ekf import Ekf
+
+        return Ekf(settings)
+    if settings.kind == "raw":
+        return RawFeedback()
+    return None
+
+
+def state_from(position, velocity_earth, rotation, rates) -> np.ndarray:
+    """The 12-state of :mod:`quadmpc.state` from earth position and velocity, R and body rates."""
+    s = np.empty(12)
+    s[0:3] = rotation.T @ velocity_earth
+    s[3:6] = rates
+    s[6:9] = position
+    s[9] = math.atan2(rotation[2, 1], rotation[2, 2])
+    s[10] = -math.asin(max(-1.0, min(1.0, rotation[2, 0])))
+    s[11] = math.atan2(rotation[1, 0], rotation[0, 0])
+    return s
+
+
+class RawFeedback:
+    """No estimator: the latest pose, velocity by differencing poses, rates from the gyro."""
+
+    name = "raw"
+
+    def reset(self, state: np.ndarray, sensors) -> None:
+        from ..plant import earth_velocity, rotation_matrix
+
+        self._imu_dt = sensors.imu_dt
+        self._position = np.array(state[6:9], float)
+        self._velocity = earth_velocity(state)
+        self._rotation = rotation_matrix(*state[9:12])
+        self._rates = np.array(state[3:6], float)
+        self.last = state_from(self._position, self._velocity, self._rotation, self._rates)
+
+    def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
+        from ..rotations import quat_exp, quat_matrix
+
+        if poses:  # velocity over the controller sample, not between two noisy poses
+            z = poses[-1][2]
+            self._velocity = (z[:3] - self._position) / (len(imu) * self._imu_dt)
+            self._position = z[:3].copy()
+            q = np.empty(4)
+            quat_exp(z[3], z[4], z[5], q)
+            quat_matrix(q, self._rotation)
+        if len(imu):
+            self._rates = imu[-1, :3].copy()
+        self.last = state_from(self._position, self._velocity, self._rotation, self._rates)
+        return self.last

@@ -1,0 +1,191 @@
+"""Compiled kernels of the error-state EKF (docs/estimation.md has the equations).
+
+Nominal state x (16): position p (earth, m), velocity v (earth, m/s), attitude
+quaternion q (scalar first, body to earth), gyro bias b_g (rad/s), accelerometer
+bias b_a (m/s^2). Error state (15): dp, dv, dtheta (local: R = R_hat Exp(dtheta)),
+db_g, db_a. Per IMU sample, with w = gyro - b_g and f = accel - b_a:
+
+    q+ = q Exp(w h),  a = R(q Exp(w h / 2)) f - g z,  p+ = p + v h + a h^2 / 2,  v+ = v + a h
+    F = I + E,  E[p, v] = h I,  E[v, theta] = -R [f]x h,  E[v, b_a] = -R h,
+                E[theta, theta] = -[w]x h,  E[theta, b_g] = -h I
+    P+ = F P F' + Q h,  Q = diag(0, s_a^2 I, s_g^2 I, w_g^2 I, w_a^2 I)
+
+``F P F' = P + EP + (EP)' + E (EP)'`` is formed from E's five blocks (no 15x15
+products). A pose update measures p and R: residual [p_m - p, Log(R^T R_m)],
+``H`` picks dp and dtheta, ``K = P H' S^-1``, ``P -= K H P``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit
+from ..rotations import quat_exp, quat_from_euler, quat_log, quat_matrix, quat_multiply
+
+N_NOMINAL, N_ERROR = 16, 15
+P_, V_, Q_, BG_, BA_ = 0, 3, 6, 10, 13          # nominal slices start
+DP, DV, DTH, DBG, DBA = 0, 3, 6, 9, 12         # error slices start
+
+
+@jit(inline=True)
+def _e_times(M, N, W, h, X, out):
+    """out = E X for the error-transition part E of the module docstring (X is 15 x 15)."""
+    for c in range(N_ERROR):
+        for i in range(3):
+            out[DP + i, c] = h * X[DV + i, c]
+            acc_v, acc_t = 0.0, 0.0
+            for j in range(3):
+                acc_v += M[i, j] * X[DTH + j, c] + N[i, j] * X[DBA + j, c]
+                acc_t += W[i, j] * X[DTH + j, c]
+            out[DV + i, c] = acc_v
+            out[DTH + i, c] = acc_t - h * X[DBG + i, c]
+            out[DBG + i, c] = 0.0
+            out[DBA + i, c] = 0.0
+
+
+@jit
+def propagate(x, P, imu, start, stop, h, gravity, noise, scratch):
+    """Propagate the nominal state ``x`` and covariance ``P`` through ``imu[start:stop]``.
+
+    ``noise`` = [gyro density^2, accel density^2, gyro walk^2, accel walk^2];
+    ``scratch`` is a (2, 15, 15) work array.
+    """
+    q, dq, qm = np.empty(4), np.empty(4), np.empty(4)
+    R, M, N, W = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.zeros((3, 3))
+    EP, G = scratch[0], scratch[1]
+    for k in range(start, stop):
+        wx, wy, wz = imu[k, 0] - x[BG_], imu[k, 1] - x[BG_ + 1], imu[k, 2] - x[BG_ + 2]
+        fx, fy, fz = imu[k, 3] - x[BA_], imu[k, 4] - x[BA_ + 1], imu[k, 5] - x[BA_ + 2]
+        for i in range(4):
+            q[i] = x[Q_ + i]
+        quat_matrix(q, R)
+        quat_exp(0.5 * h * wx, 0.5 * h * wy, 0.5 * h * wz, dq)
+        quat_multiply(q, dq, qm)
+        quat_matrix(qm, M)  # R at mid-sample, for the specific force
+        ax = M[0, 0] * fx + M[0, 1] * fy + M[0, 2] * fz
+        ay = M[1, 0] * fx + M[1, 1] * fy + M[1, 2] * fz
+        az = M[2, 0] * fx + M[2, 1] * fy + M[2, 2] * fz - gravity
+        x[P_] += h * x[V_] + 0.5 * h * h * ax
+        x[P_ + 1] += h * x[V_ + 1] + 0.5 * h * h * ay
+        x[P_ + 2] += h * x[V_ + 2] + 0.5 * h * h * az
+        x[V_] += h * ax
+        x[V_ + 1] += h * ay
+        x[V_ + 2] += h * az
+        quat_exp(h * wx, h * wy, h * wz, dq)
+        quat_multiply(q, dq, qm)
+        norm = math.sqrt(qm[0] ** 2 + qm[1] ** 2 + qm[2] ** 2 + qm[3] ** 2)
+        for i in range(4):
+            x[Q_ + i] = qm[i] / norm
+        # E blocks: -R [f]x h, -R h, -[w]x h
+        for i in range(3):
+            M[i, 0] = -h * (R[i, 1] * fz - R[i, 2] * fy)
+            M[i, 1] = -h * (R[i, 2] * fx - R[i, 0] * fz)
+            M[i, 2] = -h * (R[i, 0] * fy - R[i, 1] * fx)
+            for j in range(3):
+                N[i, j] = -h * R[i, j]
+        W[0, 1], W[0, 2], W[1, 0] = h * wz, -h * wy, -h * wz
+        W[1, 2], W[2, 0], W[2, 1] = h * wx, h * wy, -h * wx
+        _e_times(M, N, W, h, P, EP)
+        _e_times(M, N, W, h, EP.T, G)
+        for i in range(N_ERROR):
+            for j in range(i, N_ERROR):
+                value = 0.5 * (P[i, j] + P[j, i]) + EP[i, j] + EP[j, i] + G[i, j]
+                P[i, j] = value
+                P[j, i] = value
+        for i in range(3):
+            P[DV + i, DV + i] += noise[1] * h
+            P[DTH + i, DTH + i] += noise[0] * h
+            P[DBG + i, DBG + i] += noise[2] * h
+            P[DBA + i, DBA + i] += noise[3] * h
+
+
+@jit
+def run_interval(x, P, imu, arrival_index, poses, h, gravity, noise, variances, scratch):
+    """Propagate through all of ``imu`` (n, 6), fusing ``poses[j]`` (m, 6) right after
+    sample ``arrival_index[j]`` (sorted); returns the sum of their NIS."""
+    start, nis = 0, 0.0
+    for j in range(arrival_index.shape[0]):
+        stop = arrival_index[j] + 1
+        propagate(x, P, imu, start, stop, h, gravity, noise, scratch)
+        start = stop
+        nis += pose_update(x, P, poses[j], variances)
+    propagate(x, P, imu, start, imu.shape[0], h, gravity, noise, scratch)
+    return nis
+
+
+@jit
+def nees(x, P, state, velocity, gyro_bias, accel_bias):
+    """NEES of the 15 error states against the truth (``velocity``: the true earth one), the
+    attitude error local like the filter's: R_true = R_hat Exp(e_theta)."""
+    q_true, q_inv, dq = np.empty(4), np.empty(4), np.empty(4)
+    quat_from_euler(state[9], state[10], state[11], q_true)
+    q_inv[0] = x[Q_]
+    for i in range(1, 4):
+        q_inv[i] = -x[Q_ + i]
+    quat_multiply(q_inv, q_true, dq)
+    e = np.empty(N_ERROR)
+    quat_log(dq, e[DTH:DTH + 3])
+    for i in range(3):
+        e[DP + i] = state[6 + i] - x[P_ + i]
+        e[DV + i] = velocity[i] - x[V_ + i]
+        e[DBG + i] = gyro_bias[i] - x[BG_ + i]
+        e[DBA + i] = accel_bias[i] - x[BA_ + i]
+    return e @ np.linalg.solve(P, e)
+
+
+@jit
+def pose_update(x, P, z, variances):
+    """Fold in a pose ``z`` = [p (3), rotation vector (3)]; ``variances`` = [s_p^2, s_theta^2].
+
+    Returns the normalized innovation squared (NIS, 6 degrees of freedom).
+    """
+    q, qz, qi, dq, out = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    r = np.empty(6)
+    for i in range(4):
+        q[i] = x[Q_ + i]
+    quat_exp(z[3], z[4], z[5], qz)
+    qi[0], qi[1], qi[2], qi[3] = q[0], -q[1], -q[2], -q[3]
+    quat_multiply(qi, qz, dq)
+    rot = np.empty(3)
+    quat_log(dq, rot)
+    for i in range(3):
+        r[i] = z[i] - x[P_ + i]
+        r[3 + i] = rot[i]
+    idx = np.array([DP, DP + 1, DP + 2, DTH, DTH + 1, DTH + 2])
+    PH = np.empty((N_ERROR, 6))  # P H'
+    for i in range(N_ERROR):
+        for j in range(6):
+            PH[i, j] = P[i, idx[j]]
+    S = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            S[i, j] = PH[idx[i], j]
+        S[i, i] += variances[0] if i < 3 else variances[1]
+    Sinv_r = np.linalg.solve(S, r)
+    nis = 0.0
+    for i in range(6):
+        nis += r[i] * Sinv_r[i]
+    K = np.linalg.solve(S, PH.T).T   # P H' S^-1 (S symmetric)
+    dx = K @ r
+    KHP = K @ PH.T
+    for i in range(N_ERROR):
+        for j in range(N_ERROR):
+            P[i, j] -= KHP[i, j]
+    for i in range(N_ERROR):
+        for j in range(i + 1, N_ERROR):
+            value = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = value
+            P[j, i] = value
+    for i in range(3):
+        x[P_ + i] += dx[DP + i]
+        x[V_ + i] += dx[DV + i]
+        x[BG_ + i] += dx[DBG + i]
+        x[BA_ + i] += dx[DBA + i]
+    quat_exp(dx[DTH], dx[DTH + 1], dx[DTH + 2], dq)
+    quat_multiply(q, dq, out)
+    norm = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    for i in range(4):
+        x[Q_ + i] = out[i] / norm
+    return nis

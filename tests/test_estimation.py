@@ -1,0 +1,116 @@
+"""Issue 10: sensors and the EKF in the loop (consistency, accuracy, biases, zero noise)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from quadmpc.estimation import EstimatorSettings
+from quadmpc.scenarios import builtin, scenario_from_table, simulate
+from quadmpc.sensors import SensorSettings
+from quadmpc.validation import ConfigError
+
+EKF = EstimatorSettings(kind="ekf")
+
+
+def _attitude_error(log):
+    e = log.estimate[:, 9:12] - log.state[:, 9:12]
+    return (e + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def test_nees_is_consistent_over_50_seeds():
+    """At t = 25 s the sum of the 50 flights' NEES is chi-square with 50 x 15 degrees of
+    freedom if the filter is consistent: its mean must lie in the two-sided 95 % bounds."""
+    scenario = builtin("circle-disturbed").with_(controller="lqr-i", estimator=EKF,
+                                                 duration=25.5)
+    k = 250
+    nees = [simulate(scenario, seed=seed).log.nees[k] for seed in range(50)]
+    dof = 15 * 50
+    low, high = chi2.ppf(0.025, dof) / 50, chi2.ppf(0.975, dof) / 50
+    assert low <= np.mean(nees) <= high, (low, np.mean(nees), high)
+
+
+def test_accuracy_on_the_disturbed_circle_and_feedback_quality():
+    truth = simulate(builtin("circle-disturbed").with_(controller="lpv-mpc-of"), seed=0)
+    ekf = simulate(builtin("circle-disturbed").with_(controller="lpv-mpc-of", estimator=EKF),
+                   seed=0)
+    raw = simulate(builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of", estimator=EstimatorSettings(kind="raw")), seed=0)
+    log = ekf.log
+    position = np.sqrt(np.mean((log.estimate[:, 6:9] - log.state[:, 6:9]) ** 2))
+    attitude = math.degrees(np.sqrt(np.mean(_attitude_error(log) ** 2)))
+    assert position <= 3e-3 and attitude <= 0.3
+    norm = lambda r: math.sqrt(sum(r.rmse()[a] ** 2 for a in "xyz"))  # noqa: E731
+    assert ekf.status == "ok" and norm(ekf) <= 2.0 * norm(truth)
+    assert raw.status == "failed" or norm(raw) > norm(ekf)
+
+
+def test_zero_noise_reproduces_the_true_state():
+    zero = SensorSettings(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_bias_walk=0.0,
+                          accel_bias_walk=0.0, gyro_bias_sigma=0.0, accel_bias_sigma=0.0,
+                          pose_position_sigma=0.0, pose_attitude_sigma=0.0)
+    log = simulate(builtin("circle-disturbed").with_(controller="lqr-i", sensors=zero,
+                                                     estimator=EKF, duration=20.0)).log
+    error = log.estimate - log.state
+    error[:, 9:12] = _attitude_error(log)
+    assert np.abs(error[log.t >= 1.0]).max() <= 1e-6
+
+
+def test_a_constant_gyro_bias_is_found_within_10_percent_in_20_s():
+    biased = SensorSettings(gyro_bias=(0.02, 0.0, 0.0), gyro_bias_sigma=0.0, gyro_bias_walk=0.0)
+    log = simulate(builtin("circle").with_(
+        controller="lqr-i", sensors=biased, duration=20.0,
+        estimator=EstimatorSettings(kind="ekf", gyro_bias_sigma=0.03))).log
+    assert log.bias_estimate[-1, 0] == pytest.approx(0.02, rel=0.10)
+
+
+def test_latency_is_fused_at_the_time_of_measurement():
+    late = SensorSettings(pose_latency=0.03)
+    result = simulate(builtin("circle-disturbed").with_(controller="lqr-i", sensors=late,
+                                                        estimator=EKF, duration=30.0))
+    assert result.status == "ok"
+    assert 10.0 < np.nanmean(result.log.nees) < 20.0  # 15 if consistent: roughly so
+
+
+def test_every_controller_flies_on_the_estimate():
+    from quadmpc.registry import CONTROLLERS
+
+    for name in CONTROLLERS:
+        result = simulate(builtin("circle").with_(controller=name, estimator=EKF,
+                                                  duration=30.0))
+        assert result.status == "ok", (name, result.reason)
+        assert max(result.rmse(10.0)[a] for a in "xyz") < 0.02
+
+
+class HoldFirst:
+    """A user's estimator: reports the first state forever (the example of docs/estimation.md
+    does better; this one checks only that any object with the interface flies)."""
+
+    name = "hold"
+
+    def reset(self, state, sensors):
+        self.state = np.array(state, float)
+
+    def step(self, imu, poses):
+        return self.state
+
+
+def test_a_users_estimator_flies_from_python():
+    result = simulate(builtin("hover").with_(duration=2.0), estimator=HoldFirst())
+    assert np.all(result.log.estimate == result.log.estimate[0])
+
+
+@pytest.mark.parametrize("table,field", [
+    ({"sensors": {"imu_rate": 105.0, "pose_rate": 35.0}, "estimator": {"kind": "ekf"}},
+     "sensors.imu_rate"),
+    ({"sensors": {"pose_rate": 70.0}, "estimator": {"kind": "ekf"}}, "sensors.pose_rate"),
+    ({"sensors": {"gyro_noise_density": -1e-4}}, "sensors.gyro_noise_density"),
+    ({"sensors": {"pose_latency": 0.0031}}, "sensors.pose_latency"),
+    ({"duration": 5.0, "sensors": {"pose_latency": 6.0}, "estimator": {"kind": "ekf"}},
+     "sensors.pose_latency"),
+    ({"estimator": {"kind": "ukf"}}, "estimator.kind"),
+])
+def test_bad_sensor_settings_name_the_field(table, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        scenario_from_table(table)
