@@ -20,7 +20,8 @@ Prints, as Markdown:
 6. the offset-free cascade against the paper's: MPC step and whole controller
    step (observer included), flown alternately in the same run, and the ratio;
 7. plants: one RK4 step of the paper's plant and of the extended plant (motors
-   + rotor aerodynamics), a 100 s flight on each, and one on the RotorPy backend.
+   + rotor aerodynamics), a 100 s flight on each, and one on the RotorPy backend;
+8. estimation: the EKF's cost per IMU sample and a 100 s flight with it.
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -319,9 +320,61 @@ def section_plants(args) -> None:
           f"(one flight)\n")
 
 
+def section_estimation(args) -> None:
+    """The EKF's cost per IMU sample, and a 100 s flight with it against truth feedback."""
+    from quadmpc.estimation import EstimatorSettings
+    from quadmpc.estimation.ekf import Ekf
+
+    scenario = builtin("circle-disturbed").with_(controller="lqr-i")
+    ekf = scenario.with_(estimator=EstimatorSettings(kind="ekf"))
+    captured = []
+    original = Ekf.step
+
+    def recording(self, imu, poses):
+        captured.append((self.x.copy(), self.P.copy(), imu.copy(), list(poses)))
+        return original(self, imu, poses)
+
+    Ekf.step = recording
+    try:
+        simulate(ekf)
+    finally:
+        Ekf.step = original
+    filt = Ekf()
+    from quadmpc.sensors import Sensors
+
+    filt.reset(scenario.initial_state(), Sensors(ekf.sensors, scenario.params.gravity, 0))
+    per_sample = []
+    for _ in range(max(args.repeats, 5)):
+        t0 = time.perf_counter()
+        n_imu = 0
+        for x, P, imu, poses in captured:
+            filt.x, filt.P = x.copy(), P.copy()
+            filt.step(imu, poses)
+            n_imu += imu.shape[0]
+        per_sample.append((time.perf_counter() - t0) / n_imu * US)
+    flights = {"truth feedback": scenario, "EKF, 500 Hz IMU + 100 Hz pose": ekf}
+    for s in flights.values():
+        simulate(s)
+    times = {k: [] for k in flights}
+    for _ in range(max(args.repeats, 5)):
+        for name, s in flights.items():
+            t0 = time.perf_counter()
+            simulate(s)
+            times[name].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
+          f"pose updates, the Python call around them, amortised): median "
+          f"{statistics.median(per_sample):.2f} us over {len(per_sample)} passes\n")
+    print("| 100 s flight | median (s) |\n|---|---|")
+    for name, v in med.items():
+        print(f"| {name} | {v:.3f} |")
+    print(f"\nEKF / truth feedback, whole flight: "
+          f"{med['EKF, 500 Hz IMU + 100 Hz pose'] / med['truth feedback']:.2f}x\n")
+
+
 SECTIONS = {"flight": section_flight, "mpc": section_mpc, "reproduce": section_reproduce,
             "campaign": section_campaign, "offset-free": section_offset_free,
-            "plants": section_plants}
+            "plants": section_plants, "estimation": section_estimation}
 
 
 def main() -> int:

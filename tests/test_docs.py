@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import numpy as np
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
@@ -53,4 +55,14 @@ def test_model_md_plant_example_flies(capsys):
     result = namespace["result"]
     assert result.status == "ok"
     assert (result.log.state == result.log.state[0]).all()  # the frozen plant never moved
+    assert capsys.readouterr().out.startswith("ok")
+
+
+def test_estimation_md_example_flies(capsys):
+    (block,) = _python_blocks(DOCS / "estimation.md")
+    namespace: dict = {}
+    exec(compile(block, "estimation.md", "exec"), namespace)
+    result = namespace["result"]
+    assert result.status == "ok" and not np.isnan(result.log.estimate).all()
+    assert max(result.rmse(10.0)[a] for a in "xyz") < 0.05
     assert capsys.readouterr().out.startswith("ok")

@@ -135,6 +135,8 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
         names = ["path3d", "error"]
         if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):
             names.append("disturbance")  # estimates against what was applied
+        if any(not np.isnan(r.log.estimate).all() for r in flights.values()):
+            names.append("estimation")  # the state estimate against the truth
         for name in names:
             jobs.append((name, flights, scenario,
                          fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))

@@ -164,9 +164,40 @@ def disturbance_estimate(results: dict, title: str = ""):
     return fig
 
 
+def estimation(results: dict, title: str = ""):
+    """Estimate minus truth for position (mm) and attitude (deg), with the filter's
+    +-2 sigma where it reports one, for the flights flown on an estimate."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for i, (label, res) in enumerate(results.items()):
+        log = res.log
+        if np.isnan(log.estimate).all():
+            continue
+        err_p = (log.estimate[:, 6:9] - log.state[:, 6:9]) * 1e3
+        err_a = np.degrees((log.estimate[:, 9:12] - log.state[:, 9:12] + np.pi)
+                           % (2 * np.pi) - np.pi)
+        for row in range(3):
+            for col, err, scale in ((0, err_p, 1e3), (1, err_a, np.degrees(1.0))):
+                ax = axes[row, col]
+                ax.plot(log.t, err[:, row], label=label, **_style(i))
+                sigma = log.estimate_sigma[:, row + 3 * col] * scale
+                if not np.isnan(sigma).all():
+                    ax.fill_between(log.t, -2 * sigma, 2 * sigma, alpha=0.15,
+                                    color=_style(i)["color"])
+    for row, axis in enumerate("xyz"):
+        axes[row, 0].set_ylabel(f"{axis} error (mm)")
+        axes[row, 1].set_ylabel(f"{'roll pitch yaw'.split()[row]} error (deg)")
+    axes[0, 0].legend(fontsize=8, title="shaded: ±2σ")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 PAPER_FIGURES = {"path3d": path_3d, "position": position_velocity, "attitude": attitude,
                  "inputs": inputs, "rotors": rotor_speeds}
-FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate}
+FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate,
+           "estimation": estimation}
 
 
 def save_figure(fig, path: Path) -> Path:

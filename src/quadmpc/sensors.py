@@ -175,12 +175,14 @@ class Sensors:
         n = path.shape[0] - 1
         self._count += n
         # the pose instants among IMU counts first+1 .. first+n
-        for count in range((first // self.pose_every + 1) * self.pose_every, self._count + 1,
-                           self.pose_every):
-            value = np.empty(6)
-            pose_sample(path[count - first], self._pose_rng.standard_normal(6),
-                        s.pose_position_sigma, s.pose_attitude_sigma, value)
-            self._in_transit.append((count + self._latency_steps, count, value))
+        counts = range((first // self.pose_every + 1) * self.pose_every, self._count + 1,
+                       self.pose_every)
+        noise = self._pose_rng.standard_normal((len(counts), 6))
+        values = np.empty((len(counts), 6))
+        for j, count in enumerate(counts):
+            pose_sample(path[count - first], noise[j], s.pose_position_sigma,
+                        s.pose_attitude_sigma, values[j])
+            self._in_transit.append((count + self._latency_steps, count, values[j]))
         arrived = []
         while self._in_transit and self._in_transit[0][0] <= self._count:
             due, taken, value = self._in_transit.popleft()
