@@ -147,6 +147,19 @@ def flight_time(repeats: int) -> list[float]:
     return times
 
 
+def alternating_flight_times(flights: dict, repeats: int) -> dict[str, float]:
+    """Median wall time (s) of each named scenario, flown in turn after one warm-up each."""
+    for s in flights.values():
+        simulate(s)
+    times = {k: [] for k in flights}
+    for _ in range(repeats):
+        for name, s in flights.items():
+            t0 = time.perf_counter()
+            simulate(s)
+            times[name].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def command_time(args: list[str], env=None) -> float:
     t0 = time.perf_counter()
     subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -295,15 +308,7 @@ def section_plants(args) -> None:
     print()
     effects = PlantSettings(motor_dynamics=True, rotor_aero=True)
     flights = {"paper plant": scenario, "motors + aero": scenario.with_(plant=effects)}
-    for s in flights.values():
-        simulate(s)
-    times = {k: [] for k in flights}
-    for _ in range(max(args.repeats, 5)):
-        for name, s in flights.items():
-            t0 = time.perf_counter()
-            simulate(s)
-            times[name].append(time.perf_counter() - t0)
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = alternating_flight_times(flights, max(args.repeats, 5))
     print("| 100 s flight, lpv-mpc, circle disturbed | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
@@ -353,15 +358,7 @@ def section_estimation(args) -> None:
             n_imu += imu.shape[0]
         per_sample.append((time.perf_counter() - t0) / n_imu * US)
     flights = {"truth feedback": scenario, "EKF, 500 Hz IMU + 100 Hz pose": ekf}
-    for s in flights.values():
-        simulate(s)
-    times = {k: [] for k in flights}
-    for _ in range(max(args.repeats, 5)):
-        for name, s in flights.items():
-            t0 = time.perf_counter()
-            simulate(s)
-            times[name].append(time.perf_counter() - t0)
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = alternating_flight_times(flights, max(args.repeats, 5))
     print(f"## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
           f"pose updates, the Python call around them, amortised): median "
           f"{statistics.median(per_sample):.2f} us over {len(per_sample)} passes\n")
