@@ -152,9 +152,60 @@ def cmd_compare(args) -> int:
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     out = prepare_out(args.out)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
-    write_comparison(out, rows, results, seeds)
+    write_comparison(out, rows, results, seeds, scenarios=scenarios)
+    from .report_html import write_report
+
+    write_report(out)
     print((out / "compare.md").read_text())
     print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report_html import write_report
+
+    out = Path(args.folder)
+    if not out.is_dir():
+        raise ConfigError(f"folder: {out} is not a folder")
+    print(f"wrote {write_report(out)}")
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from .animation import (AnimationSettings, animate, default_video_name, load_logged_flight)
+
+    settings = AnimationSettings(fps=args.fps, speed=args.speed, start=args.start, end=args.end)
+    if args.compare:
+        folder = Path(args.compare) / "flights"
+        stem = safe_stem(args.source)
+        logs = sorted(p for p in folder.glob("*.parquet")
+                      if p.stem == stem or p.stem.startswith(stem + "-")) if folder.is_dir() else []
+        logs = [p for p in logs if not p.name.startswith("part-")]
+        if not logs:
+            raise ConfigError(f"--compare: no flight logs of {args.source!r} in {folder}")
+        wanted = set(args.controller.split(",")) if args.controller else None
+        flights = {}
+        for p in logs:
+            log, params, label = load_logged_flight(p)
+            if wanted is None or label.rsplit(" / ", 1)[-1] in wanted:
+                flights[label] = (log, params)
+        if not flights:
+            raise ConfigError(f"--controller: none of {args.controller!r} in {folder}")
+    elif args.source.endswith(".parquet"):
+        log, params, label = load_logged_flight(Path(args.source))
+        flights = {label: (log, params)}
+    else:
+        from .scenarios import simulate
+
+        scenario = _scenario(args.source)
+        if args.controller:
+            scenario = scenario.with_(controller=args.controller)
+        flights = {f"{scenario.label} / {scenario.controller}":
+                   (simulate(scenario).log, scenario.params)}
+    out = Path(args.out or f"quadmpc-out/{default_video_name()}")
+    prepare_out(out.parent if str(out.parent) else ".", "--out")
+    path, frames = animate(flights, out, settings, progress=not args.quiet)
+    print(f"wrote {path} ({frames} frames)")
     return 0
 
 
@@ -166,7 +217,8 @@ def cmd_sweep(args) -> int:
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
-    df = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler, limit=args.limit)
+    df = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
+               progress=not args.quiet)
     done = len(df)
     failed = int((df["status"] != "ok").sum()) if done else 0
     print((out / "summary.md").read_text() if done else "no flight finished")
@@ -195,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="quadmpc-out", help="output folder (default: quadmpc-out)")
     p.add_argument("--seed", type=SEED, default=0, help="disturbance seed (default: 0)")
     p.add_argument("--workers", type=WORKERS, default=2, help="processes to fly in (default: 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("run", help="fly one scenario (built-in name or TOML file)")
@@ -220,6 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")
     p.add_argument("--workers", type=WORKERS, default=2, help="processes (default: 2)")
     p.add_argument("--out", default="quadmpc-out/compare", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("sweep", help="run a Monte Carlo campaign (resumable; local or Dask)")
@@ -231,7 +285,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--limit", type=_whole_number(0), default=None,
                    help="fly at most this many new flights now (0: only summarise)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("animate", help="render a flight (or a comparison) as MP4 or GIF")
+    p.add_argument("source", help="a flight log (.parquet), a scenario name or .toml, "
+                   "or with --compare the scenario label to pick")
+    p.add_argument("--controller", default=None, help="for a scenario: which controller flies; "
+                   "with --compare: which of the folder's controllers to show (comma-separated)")
+    p.add_argument("--compare", default=None, help="an output folder of compare/reproduce: "
+                   "every controller's flight of SOURCE, side by side")
+    p.add_argument("--out", default=None, help="video file, .mp4 or .gif "
+                   "(default: quadmpc-out/animation.mp4, .gif without ffmpeg)")
+    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: 20)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="flight seconds per video second (default: 1)")
+    p.add_argument("--start", type=float, default=0.0, help="first flight second (default: 0)")
+    p.add_argument("--end", type=float, default=None, help="last flight second (default: end)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser("report", help="write report.html for an output folder")
+    p.add_argument("folder", help="a folder written by reproduce, compare, run or sweep")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
@@ -244,6 +320,9 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a bad argument (already printed)
         return exc.code if isinstance(exc.code, int) else EXIT_CONFIG
+    from .execution import PROGRESS
+
+    PROGRESS[0] = not getattr(args, "quiet", False)
     try:
         return args.func(args)
     except ConfigError as exc:

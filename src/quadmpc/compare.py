@@ -112,8 +112,11 @@ def comparison_markdown(summary: list[dict], seeds) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=None) -> list[Path]:
-    """Write compare.json / .csv / .md and per-scenario overlay figures into ``out``."""
+def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=None,
+                     scenarios=()) -> list[Path]:
+    """Write compare.json / .csv / .md, per-scenario overlay figures and the first seed's
+    flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) into ``out``."""
+    scenarios_by_label = {s.label: s for s in scenarios}
     out.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)
     paths = [report.write_json(out / "compare.json", {"seeds": list(seeds), "flights": rows,
@@ -126,6 +129,10 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     (out / "compare.md").write_text(comparison_markdown(summary, seeds))
     paths.append(out / "compare.md")
     first_seed = list(seeds)[0]
+    for (label, controller, seed), result in results.items():  # logs for animate / report
+        if seed == first_seed and label in scenarios_by_label:
+            report.write_flight(out, scenarios_by_label[label].with_(controller=controller),
+                                result, seed)
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     jobs = []

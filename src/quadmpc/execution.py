@@ -63,9 +63,20 @@ def fly_job(job: tuple[Scenario, int]):
     return simulate(scenario, seed=seed)
 
 
+PROGRESS = [True]
+"""Whether long commands show a progress bar (the CLI's ``--quiet`` clears it); tqdm also
+stays silent when standard error is not a terminal."""
+
+
 def fly_all(jobs: list[tuple[Scenario, int]], workers: int = 1, pool=None) -> list:
     """Fly every ``(scenario, seed)``; results in input order, identical for any ``workers``."""
+    from tqdm import tqdm
+
+    def collect(executor):
+        return list(tqdm(executor.map(fly_job, jobs), total=len(jobs), unit="flight",
+                         desc="flying", leave=False, disable=None if PROGRESS[0] else True))
+
     if pool is not None:
-        return list(pool.map(fly_job, jobs))
-    with workers_pool(min(workers, len(jobs))) as new_pool:
-        return list(new_pool.map(fly_job, jobs))
+        return collect(pool)
+    with workers_pool(min(workers, max(len(jobs), 1))) as new_pool:
+        return collect(new_pool)

@@ -52,7 +52,11 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
                     for s, r in zip(scenarios, results) if s.name == name}
             figure_jobs += paper_figure_jobs(pair, out / "figures", name)
         list(pool.map(render, figure_jobs))
-        write_comparison(out, rows, flights, (seed,), pool)
+        write_comparison(out, rows, flights, (seed,), pool,
+                         [s for s in scenarios])
     report.write_summary(out, entries, seed)
     report.write_table3(out, entries)
+    from .report_html import write_report
+
+    write_report(out)
     return entries

@@ -246,7 +246,10 @@ def write_summary(campaign: Campaign, df, out: Path) -> None:
     """summary.md, summary.csv and the campaign figures."""
     if df.empty:
         return
+    from .report_html import write_report
+
     summary = summarize(df)
     summary.to_csv(out / "summary.csv", index=False)
     (out / "summary.md").write_text(summary_markdown(summary, campaign.name))
     summary_figures(df, campaign.grid, out / "figures")
+    write_report(out)
