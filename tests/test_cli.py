@@ -138,3 +138,15 @@ def test_compare_with_seeds(tmp_path, capsys):
     assert "±" in (out / "compare.md").read_text()
     assert main(["compare", "hover", "--controllers", "pid"]) == 2
     assert "--controllers" in capsys.readouterr().err
+
+
+def test_step_timings_exclude_compilation(tmp_path):
+    """In a fresh process the first flight's slowest MPC step is a step, not a cache load."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    subprocess.run([sys.executable, "-m", "quadmpc.cli", "run", "circle", "--out", str(out)],
+                   check=True, capture_output=True)
+    entry = json.loads((out / "summary.json").read_text())["scenarios"][0]
+    assert entry["mpc_solve_us"]["max"] < 20_000  # loading the compile cache takes > 100 ms

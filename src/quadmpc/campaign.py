@@ -197,8 +197,10 @@ ROW_METRICS = ("status", "reason", "failed_at", "rmse_x", "rmse_y", "rmse_z", "r
 
 def run_job(job: FlightJob) -> dict:
     """Fly ``job`` and return its result row (conditions, seed, metrics, status, wall time)."""
+    from .execution import warm_up
     from .scenarios import simulate
 
+    warm_up(job.scenario)
     started = time.perf_counter()
     result = simulate(job.scenario, seed=job.seed)
     flat = flat_metrics(result.metrics(job.scenario.steady_start))

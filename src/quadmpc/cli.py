@@ -97,8 +97,11 @@ def cmd_run(args) -> int:
     scenario = _scenario(args.scenario)
     if args.controller:
         scenario = scenario.with_(controller=args.controller)
+    from .execution import warm_up
+
     seed = scenario.seed if args.seed is None else args.seed
     out = prepare_out(args.out)
+    warm_up(scenario)
     result = simulate(scenario, seed=seed)
     entry = report.write_flight(out, scenario, result, seed)
     report.write_summary(out, [entry], seed)

@@ -57,9 +57,24 @@ def workers_pool(workers: int):
         yield pool
 
 
+_WARM: set = set()
+
+
+def warm_up(scenario: Scenario) -> None:
+    """Fly one second of ``scenario``'s controller, plant and estimator once per process,
+    so that compiling (or loading the compile cache) is never timed as a controller step."""
+    key = (scenario.controller, scenario.plant.kind, scenario.plant.motor_dynamics,
+           scenario.plant.rotor_aero, scenario.estimator.kind)
+    if key in _WARM:
+        return
+    _WARM.add(key)
+    simulate(scenario.with_(duration=min(scenario.duration, 1.0), steady_from=None))
+
+
 def fly_job(job: tuple[Scenario, int]):
-    """Fly one ``(scenario, seed)``."""
+    """Fly one ``(scenario, seed)`` (after :func:`warm_up`)."""
     scenario, seed = job
+    warm_up(scenario)
     return simulate(scenario, seed=seed)
 
 
