@@ -75,7 +75,8 @@ def aggregate(rows: list[dict]) -> list[dict]:
                  "n": len(members),
                  "failed": sum(m["status"] != "ok" for m in members)}
         for key in ("rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg", "steady_x", "steady_y",
-                    "steady_z", "max_position_error", "saturation_time_s", "step_us_median"):
+                    "steady_z", "max_position_error", "saturation_time_s", "step_us_median",
+                    "qp_fallbacks"):
             values = np.array([m[key] for m in members], float)
             entry[key] = float(np.mean(values))
             entry[key + "_std"] = float(np.std(values)) if len(values) > 1 else 0.0

@@ -48,10 +48,13 @@ def _comparison_verdict(summary: list[dict]) -> tuple[str, str]:
                              if e["failed"]) or "none"
         saturated = ", ".join(f"{e['controller']} {e['saturation_time_s']:.1f} s"
                               for e in entries if e["saturation_time_s"] > 0) or "none"
+        fallbacks = ", ".join(f"{e['controller']} {e['qp_fallbacks']:.1f}" for e in entries
+                              if e.get("qp_fallbacks", 0) > 0) or "none"
         steps = ", ".join(f"{e['controller']} {e['step_us_median']:.0f}" for e in entries)
-        verdict.append([scenario, best, rmse.get(best, math.nan), failures, saturated, steps])
+        verdict.append([scenario, best, rmse.get(best, math.nan), failures, saturated, fallbacks,
+                        steps])
     header = ["scenario", "best tracker (3-D RMSE)", "its RMSE (m)", "failed flights",
-              "time beyond rotor limits", "median step (µs)"]
+              "time beyond rotor limits", "QP fallbacks (mean per flight)", "median step (µs)"]
     full = [[e["scenario"], e["controller"], e["rmse_x"], e["rmse_y"], e["rmse_z"],
              e["rmse_yaw_deg"], e["steady_x"], e["steady_y"], e["steady_z"],
              f"{e['failed']}/{e['n']}"] for e in summary]
