@@ -114,3 +114,15 @@ def test_a_users_estimator_flies_from_python():
 def test_bad_sensor_settings_name_the_field(table, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         scenario_from_table(table)
+
+
+def test_a_plant_that_cannot_record_is_flown_one_imu_period_at_a_time():
+    from quadmpc.plants import PlantSettings
+
+    scenario = builtin("circle").with_(controller="lqr-i", estimator=EKF, duration=5.0)
+    recorded = simulate(scenario)
+    chunked = simulate(scenario.with_(plant=PlantSettings(motor_dynamics=True)))
+    assert chunked.status == "ok" and 5.0 < np.nanmean(chunked.log.nees) < 40.0
+    # the same sensors, a slightly different plant (motor lag): close, not equal
+    difference = np.abs(chunked.log.state[:, 6:9] - recorded.log.state[:, 6:9]).max()
+    assert 0 < difference < 0.01

@@ -245,6 +245,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"quadmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
+    _add_flight_commands(sub)
+    _add_campaign_and_output_commands(sub)
+    return parser
+
+
+def _add_flight_commands(sub) -> None:
+    """reproduce, run, compare."""
     p = sub.add_parser("reproduce",
                        help="fly the paper's four scenarios, write figures and Table 3")
     p.add_argument("--out", default="quadmpc-out", help="output folder (default: quadmpc-out)")
@@ -279,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_compare)
 
+
+def _add_campaign_and_output_commands(sub) -> None:
+    """sweep, animate, report, scenarios."""
     p = sub.add_parser("sweep", help="run a Monte Carlo campaign (resumable; local or Dask)")
     p.add_argument("campaign", help="campaign TOML file")
     p.add_argument("--out", default=None, help="output folder (default: quadmpc-out/sweep-NAME)")
@@ -314,7 +324,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
