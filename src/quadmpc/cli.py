@@ -125,7 +125,8 @@ def cmd_reproduce(args) -> int:
     from .report import console_table
 
     print(console_table(entries))
-    print(f"\nwrote {out}/: summary.json, table3.md, table3.csv, compare.md, figures/*.png, "
+    print(f"\nwrote {out}/: report.html, summary.json, table3.md, table3.csv, compare.md, "
+          f"figures/*.png, "
           f"flights/ "
           f"({time.perf_counter() - start:.1f} s)")
     return 0

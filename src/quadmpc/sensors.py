@@ -124,7 +124,7 @@ def imu_samples(path, h, gravity, gyro_bias, accel_bias, g_sigma, a_sigma, g_wal
             accel_bias[i] += a_walk * sqrt_h * noise[k, 9 + i]
 
 
-@jit
+@jit(inline=True)
 def pose_sample(x, noise, position_sigma, attitude_sigma, out):
     """A pose measurement of state ``x``: position + white noise, and the rotation
     vector of ``R Exp(attitude_sigma n)`` (noise in the body frame)."""
@@ -136,6 +136,13 @@ def pose_sample(x, noise, position_sigma, attitude_sigma, out):
     for i in range(3):
         out[i] = x[6 + i] + position_sigma * noise[i]
     quat_log(qm, out[3:6])
+
+
+@jit
+def pose_samples(path, rows, noise, position_sigma, attitude_sigma, out):
+    """:func:`pose_sample` of ``path[rows[j]]`` into ``out[j]`` for every j."""
+    for j in range(rows.shape[0]):
+        pose_sample(path[rows[j]], noise[j], position_sigma, attitude_sigma, out[j])
 
 
 class Sensors:
@@ -175,14 +182,13 @@ class Sensors:
         n = path.shape[0] - 1
         self._count += n
         # the pose instants among IMU counts first+1 .. first+n
-        counts = range((first // self.pose_every + 1) * self.pose_every, self._count + 1,
-                       self.pose_every)
-        noise = self._pose_rng.standard_normal((len(counts), 6))
+        counts = np.arange((first // self.pose_every + 1) * self.pose_every, self._count + 1,
+                           self.pose_every)
         values = np.empty((len(counts), 6))
-        for j, count in enumerate(counts):
-            pose_sample(path[count - first], noise[j], s.pose_position_sigma,
-                        s.pose_attitude_sigma, values[j])
-            self._in_transit.append((count + self._latency_steps, count, values[j]))
+        pose_samples(path, counts - first, self._pose_rng.standard_normal((len(counts), 6)),
+                     s.pose_position_sigma, s.pose_attitude_sigma, values)
+        self._in_transit.extend(zip((counts + self._latency_steps).tolist(), counts.tolist(),
+                                    values))
         arrived = []
         while self._in_transit and self._in_transit[0][0] <= self._count:
             due, taken, value = self._in_transit.popleft()
