@@ -2,7 +2,9 @@
 
 Per controller sample (0.1 s for the paper's cascade):
 reference -> controller (position 0.4 s -> attitude MPC 0.1 s) -> mixer ->
-motor saturation -> disturbance and wind -> plant (RK4, ``plant_step``) -> log.
+disturbance and wind -> plant (motors saturate; RK4, ``plant_step``) -> log;
+with an estimator, the plant's states at the IMU instants -> sensors (IMU, pose)
+-> estimator -> the state the controller sees at the next sample.
 Faults sit on the plant side: the controllers see (possibly noisy) states and
 are built from the nominal parameters; the plant flies the perturbed ones.
 Everything the controller commanded and the plant received is logged at the
