@@ -2,7 +2,6 @@
 outside --out, and interrupted or resumed work stays correct. One test per item."""
 
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -299,4 +298,3 @@ def test_python_constructors_validate_declared_ranges():
         Circle(radius=-2.0)
     with pytest.raises(ConfigError, match="seed"):
         builtin("circle").with_(seed=-3)
-    assert os.environ  # keep the import used where /proc tests are skipped
