@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SOLVERS = ("daqp", "quadprog")
+SOLVERS = ("daqp", "quadprog", "compiled")
 
 
 class DaqpSolver:
@@ -57,8 +57,26 @@ class QuadprogSolver:
         return x, bool(np.all(np.isfinite(x)))
 
 
+class CompiledSolver:
+    """quadmpc's own dual active-set solver (:mod:`quadmpc.qp_kernel`), callable from
+    compiled code; verified against DAQP (tests/test_qp_kernel.py)."""
+
+    name = "compiled"
+
+    def __init__(self, n_constraints: int, warm_start: bool = True):
+        from .qp_kernel import solve_qp
+
+        self._solve = solve_qp
+
+    def __call__(self, H, f, A, lower, upper):
+        x, status, _, _ = self._solve(H, f, A, lower, upper)
+        return x, status == 1
+
+
 def make_solver(name: str, n_constraints: int, warm_start: bool = True):
     """The back-end called ``name`` (one of :data:`SOLVERS`)."""
+    if name == "compiled":
+        return CompiledSolver(n_constraints, warm_start)
     if name == "daqp":
         return DaqpSolver(n_constraints, warm_start)
     if name == "quadprog":

@@ -1,0 +1,98 @@
+"""Issue 13 (first part): the compiled dual active-set QP against DAQP on >= 100,000 QPs."""
+
+import numpy as np
+import pytest
+
+from quadmpc.attitude_mpc import MpcSettings
+from quadmpc.params import QuadrotorParams
+from quadmpc.qp_kernel import TOLERANCE, solve_qp
+from quadmpc.scenarios import builtin, simulate
+
+daqp = pytest.importorskip("daqp")
+
+
+def _flight_qps(count: int) -> list:
+    """QPs of real flights: the paper's four, and take-offs and gusts with narrowed rotor
+    limits so that the rotor constraints bind."""
+    import quadmpc.qp as qp
+
+    captured = []
+    original = qp.DaqpSolver.__call__
+
+    def recording(self, H, f, A, lower, upper):
+        captured.append((H.copy(), f.copy(), A, lower.copy(), upper.copy()))
+        return original(self, H, f, A, lower, upper)
+
+    qp.DaqpSolver.__call__ = recording
+    try:
+        rng = np.random.default_rng(7)
+        names = ["circle", "circle-disturbed", "helix", "helix-disturbed"]
+        i = 0
+        while len(captured) < count:
+            name = names[i % 4] if i < 4 else "helix-takeoff"
+            narrow = QuadrotorParams(rotor_min_rpm=float(rng.uniform(3000, 4500)),
+                                     rotor_max_rpm=float(rng.uniform(5000, 6500)))
+            scenario = builtin(name).with_(params=narrow if i >= 4 else QuadrotorParams(),
+                                           controller=["lpv-mpc", "lpv-mpc-of"][i % 2])
+            simulate(scenario, seed=i)
+            i += 1
+    finally:
+        qp.DaqpSolver.__call__ = original
+    return captured[:count]
+
+
+def _random_qps(count: int, rng) -> list:
+    out = []
+    for _ in range(count):
+        M = rng.normal(size=(12, 12))
+        H = M @ M.T + 12 * np.eye(12)
+        A = rng.normal(size=(32, 12)) * 0.3
+        c = rng.normal(size=32) * 0.2
+        out.append((H, rng.normal(size=12) * 5, A, c - rng.uniform(0.01, 1, 32),
+                    c + rng.uniform(0.01, 1, 32)))
+    return out
+
+
+def _compare(problems, relative: float, absolute: float) -> tuple[int, int]:
+    """Same verdict and active set as DAQP, solutions within ``relative`` (or ``absolute``
+    for solutions near zero), and our own KKT conditions met to rounding."""
+    binding = infeasible = 0
+    for H, f, A, lower, upper in problems:
+        x, status, _, active = solve_qp(H, f, A, lower, upper)
+        xd, _, flag, info = daqp.solve(H, f, A, upper, lower, np.zeros(len(lower), np.int32))
+        assert (status == 1) == (flag == 1)  # the same infeasibility verdict
+        if status != 1:
+            infeasible += 1
+            continue
+        differ = np.nonzero((active != 0) != (np.abs(info["lam"]) > 0))[0]
+        if differ.size:  # only where DAQP stopped inside its 1e-6 tolerance of that row
+            assert relative > 1e-9, "flight QPs: the same active set, no exception"
+            axd = A @ xd
+            assert np.all(active[differ] != 0)
+            assert np.all((axd[differ] > lower[differ] - 1e-6)
+                          & (axd[differ] < upper[differ] + 1e-6))
+        assert np.linalg.norm(x - xd) <= max(relative * np.linalg.norm(xd), absolute)
+        ax = A @ x
+        assert np.all(ax >= lower - TOLERANCE) and np.all(ax <= upper + TOLERANCE)
+        binding += bool(np.any(active))
+    return binding, infeasible
+
+
+def test_compiled_qp_equals_daqp_on_100k_qps():
+    """60,000 QPs of flights (rotor limits narrowed so that they bind) and 40,000 random
+    well-posed ones (some infeasible). Flights: within 1e-9 relative, or 1e-11 absolute for
+    solutions near zero (hover: both solvers' rounding is 1e-15..1e-11 there). Random
+    draws: within 1e-6 relative, DAQP's own feasibility tolerance (its solutions violate
+    constraints by up to 3e-7 there; ours meet them to our 1e-10, checked), and the same
+    active set except where DAQP stopped within that tolerance of a row we hold active
+    (1 of the 40,000 here)."""
+    flights = _compare(_flight_qps(60_000), 1e-9, 1e-11)
+    draws = _compare(_random_qps(40_000, np.random.default_rng(3)), 1e-6, 1e-11)
+    assert flights[0] > 100 and draws[0] > 1000 and draws[1] > 100
+
+
+def test_a_flight_with_the_compiled_solver_equals_daqp():
+    scenario = builtin("circle-disturbed")
+    reference = simulate(scenario).log.state
+    compiled = simulate(scenario.with_(mpc=MpcSettings(solver="compiled"))).log.state
+    assert np.abs(compiled - reference).max() <= 1e-9
