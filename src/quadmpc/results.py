@@ -88,10 +88,9 @@ class FlightLog:
         self.estimate[k] = seen
         self.bias_true[k, :3], self.bias_true[k, 3:] = sensors.gyro_bias, sensors.accel_bias
         self.pose_measurement[k] = sensing.last_pose
-        if hasattr(est, "biases"):
-            self.bias_estimate[k] = est.biases
-            self.estimate_sigma[k] = est.sigma()
-            self.nees[k] = est.nees(state, sensors.gyro_bias, sensors.accel_bias)
+        if hasattr(est, "log_into"):  # an estimator with a covariance (the EKF)
+            self.nees[k] = est.log_into(state, sensors.gyro_bias, sensors.accel_bias,
+                                        self.bias_estimate[k], self.estimate_sigma[k])
             self.nis[k] = est.last_nis
 
     def truncated(self, n: int) -> "FlightLog":

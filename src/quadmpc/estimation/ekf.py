@@ -15,11 +15,11 @@ from collections import deque
 
 import numpy as np
 
-from . import EstimatorSettings, state_from
+from . import EstimatorSettings
 from ..plant import earth_velocity
-from ..rotations import quat_from_euler, quat_matrix
-from .ekf_kernels import (BA_, BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, nees, pose_update,
-                          propagate, run_interval)
+from ..rotations import quat_from_euler
+from .ekf_kernels import (BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_state, log_row,
+                          pose_update, propagate, run_interval)
 
 
 class Ekf:
@@ -135,22 +135,10 @@ class Ekf:
 
     def state(self) -> np.ndarray:
         """The 12-state the controllers see."""
-        R = np.empty((3, 3))
-        quat_matrix(self.x[Q_:Q_ + 4].copy(), R)
-        return state_from(self.x[P_:P_ + 3], self.x[V_:V_ + 3], R, self._rates)
+        out = np.empty(12)
+        controller_state(self.x, self._rates, out)
+        return out
 
-    @property
-    def biases(self) -> np.ndarray:
-        """[gyro bias (rad/s), accelerometer bias (m/s^2)] estimates."""
-        return np.concatenate([self.x[BG_:BG_ + 3], self.x[BA_:BA_ + 3]])
-
-    def sigma(self) -> np.ndarray:
-        """1-sigma of position (m) and attitude (rad) per axis, from P."""
-        d = np.sqrt(np.diag(self.P))
-        return np.concatenate([d[0:3], d[6:9]])
-
-    def nees(self, state: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray) -> float:
-        """Normalized estimation error squared of all 15 error states against the truth."""
-        return nees(self.x, self.P, np.asarray(state, float), earth_velocity(state),
-                    np.asarray(gyro_bias, float), np.asarray(accel_bias, float))
-
+    def log_into(self, state, gyro_bias, accel_bias, bias_out, sigma_out) -> float:
+        """Fill one sample's bias and sigma log rows; return the NEES against the truth."""
+        return log_row(self.x, self.P, state, gyro_bias, accel_bias, bias_out, sigma_out)

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from .._jit import jit
+from ..plant import rotate_to_earth
 from ..rotations import quat_exp, quat_from_euler, quat_log, quat_matrix, quat_multiply
 
 N_NOMINAL, N_ERROR = 16, 15
@@ -113,6 +114,35 @@ def run_interval(x, P, imu, arrival_index, poses, h, gravity, noise, variances, 
         nis += pose_update(x, P, poses[j], variances)
     propagate(x, P, imu, start, imu.shape[0], h, gravity, noise, scratch)
     return nis
+
+
+@jit
+def controller_state(x, rates, out):
+    """The 12-state of :mod:`quadmpc.state` from the nominal state ``x`` and body ``rates``:
+    body velocity R^T v, rates, position, ZYX Euler angles (yaw in (-pi, pi])."""
+    R = np.empty((3, 3))
+    quat_matrix(x[Q_:Q_ + 4], R)
+    for i in range(3):
+        out[i] = R[0, i] * x[V_] + R[1, i] * x[V_ + 1] + R[2, i] * x[V_ + 2]
+        out[3 + i] = rates[i]
+        out[6 + i] = x[P_ + i]
+    out[9] = math.atan2(R[2, 1], R[2, 2])
+    out[10] = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+    out[11] = math.atan2(R[1, 0], R[0, 0])
+
+
+@jit
+def log_row(x, P, state, gyro_bias, accel_bias, bias_out, sigma_out):
+    """One controller sample's estimation log: bias estimates (6), 1-sigma of position and
+    attitude (6); returns the NEES against the true ``state`` and biases."""
+    for i in range(3):
+        bias_out[i] = x[BG_ + i]
+        bias_out[3 + i] = x[BA_ + i]
+        sigma_out[i] = math.sqrt(P[DP + i, DP + i])
+        sigma_out[3 + i] = math.sqrt(P[DTH + i, DTH + i])
+    velocity = np.empty(3)
+    rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
+    return nees(x, P, state, velocity, gyro_bias, accel_bias)
 
 
 @jit
