@@ -42,6 +42,7 @@ from . import config
 from .faults import FaultSettings
 from .metrics import flat_metrics
 from .params import ConfigError
+from .validation import repeated
 from .registry import CONTROLLERS
 from .scenarios import Scenario, builtin, load_scenario, scenario_to_table
 from .wind import WindSettings
@@ -113,9 +114,9 @@ def _list(table: dict, key: str, default: list) -> list:
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise ConfigError(f"grid.{key}: expected a non-empty list of names, "
                           f"got {config._short(value)}")
-    repeated = sorted({v for v in value if value.count(v) > 1})
-    if repeated:
-        raise ConfigError(f"grid.{key}: {', '.join(map(repr, repeated))} listed more than once")
+    twice = repeated(value)
+    if twice:
+        raise ConfigError(f"grid.{key}: {', '.join(map(repr, twice))} listed more than once")
     return value
 
 

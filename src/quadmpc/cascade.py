@@ -31,11 +31,13 @@ from .trajectories import Trajectory
 from .validation import ConfigError
 
 
-def outer_inner_ratio(position: PositionSettings, mpc: MpcSettings) -> int:
-    """Inner samples per outer sample; a ConfigError unless it is a whole number >= 1."""
+def outer_inner_ratio(position: PositionSettings, mpc: MpcSettings,
+                      field: str = "position.period") -> int:
+    """Inner samples per outer sample; a ConfigError naming ``field`` unless it is a whole
+    number >= 1."""
     ratio = position.period / mpc.period
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigError(f"position.period: {position.period:g} s must be a whole multiple "
+        raise ConfigError(f"{field}: {position.period:g} s must be a whole multiple "
                           f"of mpc.period {mpc.period:g} s")
     return int(round(ratio))
 

@@ -21,7 +21,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .outputs import prepare_out, safe_stem  # noqa: E402
-from .validation import ConfigError  # noqa: E402
+from .validation import ConfigError, repeated  # noqa: E402
 
 EXIT_CONFIG = 2
 MAX_SEEDS = 10_000
@@ -66,9 +66,9 @@ def _names(text: str, option: str, known) -> list[str]:
     for n in names:
         if n not in known:
             raise ConfigError(f"{option}: {n!r} is not one of {', '.join(known)}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ConfigError(f"{option}: {', '.join(repeated)} named more than once")
+    twice = repeated(names)
+    if twice:
+        raise ConfigError(f"{option}: {', '.join(twice)} named more than once")
     return names
 
 
@@ -207,7 +207,7 @@ def cmd_animate(args) -> int:
         flights = {f"{scenario.label} / {scenario.controller}":
                    (simulate(scenario).log, scenario.params)}
     out = Path(args.out or f"quadmpc-out/{default_video_name()}")
-    prepare_out(out.parent if str(out.parent) else ".", "--out")
+    prepare_out(out.parent, "--out")
     path, frames = animate(flights, out, settings, progress=not args.quiet)
     print(f"wrote {path} ({frames} frames)")
     return 0

@@ -8,7 +8,6 @@ from typing import Callable
 from .baselines import LqrTracker, Se3Tracker
 from .cascade import LpvMpcCascade, OffsetFreeCascade, outer_inner_ratio
 from .controller import Controller
-from .validation import ConfigError
 
 
 def _lpv_mpc(scenario) -> Controller:
@@ -57,13 +56,9 @@ def check_controller_settings(scenario) -> None:
     if scenario.controller == "lpv-mpc":
         outer_inner_ratio(scenario.position, scenario.mpc)
     elif scenario.controller == "lpv-mpc-of":
-        period = scenario.offset_free.outer_period or scenario.position.period
-        try:
-            outer_inner_ratio(replace(scenario.position, period=period), scenario.mpc)
-        except ConfigError as exc:
-            raise ConfigError(str(exc).replace("position.period", "offset_free.outer_period"
-                                               if scenario.offset_free.outer_period
-                                               else "position.period")) from None
+        own = scenario.offset_free.outer_period
+        outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
+                          scenario.mpc, "offset_free.outer_period" if own else "position.period")
 
 
 def controller_sample_time(scenario) -> float:

@@ -60,6 +60,11 @@ def bounded(default, *, gt=None, ge=None, lt=None, le=None, **field_kwargs):
     return dataclasses.field(default=default, metadata={"bounds": bounds}, **field_kwargs)
 
 
+def repeated(names: list) -> list:
+    """The names that occur more than once in ``names``, sorted."""
+    return sorted({n for n in names if names.count(n) > 1})
+
+
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 

@@ -20,6 +20,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..plant import earth_velocity, rotation_matrix
+from ..rotations import quat_exp, quat_matrix
 from ..validation import ConfigError, bounded, validate
 
 ESTIMATORS = ("truth", "ekf", "raw")
@@ -99,8 +101,6 @@ class RawFeedback:
     name = "raw"
 
     def reset(self, state: np.ndarray, sensors) -> None:
-        from ..plant import earth_velocity, rotation_matrix
-
         self._imu_dt = sensors.imu_dt
         self._position = np.array(state[6:9], float)
         self._velocity = earth_velocity(state)
@@ -109,8 +109,6 @@ class RawFeedback:
         self.last = state_from(self._position, self._velocity, self._rotation, self._rates)
 
     def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
-        from ..rotations import quat_exp, quat_matrix
-
         if poses:  # velocity over the controller sample, not between two noisy poses
             z = poses[-1][2]
             self._velocity = (z[:3] - self._position) / (len(imu) * self._imu_dt)
