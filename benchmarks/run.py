@@ -277,34 +277,45 @@ def section_plants(args) -> None:
     scenario = builtin("circle-disturbed")
     p = scenario.params
     c, s = plant_constants(p), simulate(scenario.with_(duration=10.0)).log.state[-1].copy()
-    wind, fe, wb, drag = np.zeros((5, 3)), np.array([0.1, 0.1, 0.0]), np.zeros(6), np.zeros(3)
+    fe, wb, drag = np.array([0.1, 0.1, 0.0]), np.zeros(6), np.zeros(3)
     hover = np.full(4, p.hover_rotor_speed)
     inputs, cmd = np.array([p.weight, 0.0, 0.0, 0.0]), hover * 1.01
     mix, geom = np.ascontiguousarray(mixing_matrix(p)), np.ascontiguousarray(rotor_geometry(p))
     aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift, *p.parasitic_drag])
+    print("## Plants\n\nOne RK4 step of 0.02 s, compiled kernels, median over "
+          f"{max(args.repeats, 5)} passes: as flown (5 steps per call, the call's dispatch "
+          "shared by them) and the step itself (500 steps per call).\n\n"
+          "| one RK4 step | as flown (us) | ratio | step itself (us) | ratio |\n"
+          "|---|---|---|---|---|")
+    rows = {}
+    for steps in (5, 500):
+        wind, h = np.zeros((steps, 3)), 0.1 / steps
 
-    def extended(motors, aero_on):
-        return lambda: _rk4_extended(c, s, hover, cmd, p.motor_time_constant, math.inf,
-                                     motors, mix, SPIN, geom, aero, aero_on, fe, wb, 0.02, 5,
-                                     wind, drag)
+        def extended(motors, aero_on, wind=wind, h=h, steps=steps):
+            coefficients = aero * aero_on
+            return lambda: _rk4_extended(c, s, hover, cmd, p.motor_time_constant, math.inf,
+                                         motors, mix, SPIN, geom, coefficients, fe, wb, h,
+                                         steps, wind, drag)
 
-    calls = {"paper plant (`plant._rk4`)": lambda: _rk4(c, s, inputs, 0.0, fe, wb, 0.02, 5,
-                                                        wind, drag),
-             "motors": extended(True, False), "rotor aero": extended(False, True),
-             "motors + rotor aero": extended(True, True)}
-    for f in calls.values():
-        f()
-    per_step = {k: [] for k in calls}
-    for _ in range(max(args.repeats, 5)):
-        for name, f in calls.items():
-            t0 = time.perf_counter()
-            for _ in range(10000):
-                f()
-            per_step[name].append((time.perf_counter() - t0) / 10000 / 5 * US)
-    base = statistics.median(per_step["paper plant (`plant._rk4`)"])
-    print("## Plants\n\n| one RK4 step, compiled kernel | median (us) | ratio |\n|---|---|---|")
-    for name, v in per_step.items():
-        print(f"| {name} | {statistics.median(v):.2f} | {statistics.median(v) / base:.2f}x |")
+        calls = {"paper plant (`plant._rk4`)": lambda wind=wind, h=h, steps=steps: _rk4(
+                     c, s, inputs, 0.0, fe, wb, h, steps, wind, drag),
+                 "motors": extended(True, False), "rotor aero": extended(False, True),
+                 "motors + rotor aero": extended(True, True)}
+        for f in calls.values():
+            f()
+        per_step = {k: [] for k in calls}
+        calls_per_pass = 50000 // steps
+        for _ in range(max(args.repeats, 5)):
+            for name, f in calls.items():
+                t0 = time.perf_counter()
+                for _ in range(calls_per_pass):
+                    f()
+                per_step[name].append((time.perf_counter() - t0) / calls_per_pass / steps * US)
+        base = statistics.median(per_step["paper plant (`plant._rk4`)"])
+        for name, v in per_step.items():
+            rows.setdefault(name, []).extend([statistics.median(v), statistics.median(v) / base])
+    for name, (a, ra, b, rb) in rows.items():
+        print(f"| {name} | {a:.2f} | {ra:.2f}x | {b:.2f} | {rb:.2f}x |")
     print()
     effects = PlantSettings(motor_dynamics=True, rotor_aero=True)
     flights = {"paper plant": scenario, "motors + aero": scenario.with_(plant=effects)}

@@ -94,10 +94,10 @@ def _aero_force(params, air_velocity, aero: bool) -> np.ndarray:
     omega = np.full(4, params.hover_rotor_speed)
     out = np.empty(12)
     aero_k = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
-                       *params.parasitic_drag])
+                       *params.parasitic_drag]) * float(aero)
     inputs = mixing_matrix(params) @ omega**2
     _stage(plant_constants(params), s, omega, inputs, float(SPIN @ omega),
-           rotor_geometry(params), aero_k, aero, np.zeros(3), np.zeros(6), np.zeros(3),
+           rotor_geometry(params), aero_k, np.zeros(3), np.zeros(6), np.zeros(3),
            np.zeros(3), np.empty(6), out)
     return params.mass * out[0:3]
 

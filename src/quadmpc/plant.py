@@ -113,12 +113,20 @@ def plant_constants(p: QuadrotorParams) -> np.ndarray:
 @jit(inline=True)
 def _derivative(c, s, inputs, omega_net, fe, wb, wind, drag, out):
     """Kernel of :func:`state_derivative`; writes into ``out``."""
+    cf, sf = math.cos(s[9]), math.sin(s[9])
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, omega_net, fe, wb, wind, drag,
+                           out)
+
+
+@jit(inline=True)
+def derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, omega_net, fe, wb, wind,
+                           drag, out):
+    """:func:`_derivative` with the attitude's cosines and sines (phi, theta, psi) given, for
+    kernels that need them for more than eq 11 (the rotor aerodynamics)."""
     m, g, ixx, iyy, izz, jtp = c[0], c[1], c[2], c[3], c[4], c[5]
     u, v, w, pr, qr, rr = s[0], s[1], s[2], s[3], s[4], s[5]
-    phi, theta, psi = s[9], s[10], s[11]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
     r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
     r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
     r20, r21, r22 = -st, sf * ct, cf * ct

@@ -14,7 +14,7 @@ integrates, per step,
   rotor drag ``H_i = -Omega_i diag(k_d, k_d, k_z) v_i``, translational lift
   ``k_h (v_ix^2 + v_iy^2)`` along the rotor axis, their moments ``r_i x F_i``,
   and parasitic body drag ``D = -|v_a| diag(c_D) v_a``;
-- everything else through eq 11's own kernel (:func:`quadmpc.plant.derivative_kernel`).
+- everything else through eq 11's own kernel (:func:`quadmpc.plant.derivative_at_attitude`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from .._jit import jit
 from ..mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed, rotor_geometry
 from ..mixer import SPIN, saturate_rotor_speeds
 from ..params import QuadrotorParams
-from ..plant import derivative_kernel, integrate, plant_constants, rk4_trajectory, substeps
+from ..plant import derivative_at_attitude, integrate, plant_constants, rk4_trajectory, substeps
 from . import PlantSettings, PlantStep
 
 
@@ -40,16 +40,18 @@ def motor_speeds(omega0, cmd, tau, rate_limit, t, out):
     exponential approach. Solving it exactly keeps the fast motor (tau = 5 ms) out of
     the RK4 step, so the plant keeps its step and its cost.
     """
+    decay = math.exp(-t / tau)  # shared by every rotor off its ramp (the usual case)
     for i in range(4):
         gap = cmd[i] - omega0[i]
         size = abs(gap)
         sign = 1.0 if gap >= 0.0 else -1.0
         ramp = (size - rate_limit * tau) / rate_limit if size > rate_limit * tau else 0.0
-        if ramp > 0.0 and t <= ramp:
+        if ramp == 0.0:
+            out[i] = cmd[i] - gap * decay
+        elif t <= ramp:
             out[i] = omega0[i] + sign * rate_limit * t
         else:
-            remaining = size if ramp == 0.0 else rate_limit * tau
-            out[i] = cmd[i] - sign * remaining * math.exp(-(t - ramp) / tau)
+            out[i] = cmd[i] - sign * rate_limit * tau * math.exp(-(t - ramp) / tau)
 
 
 @jit(inline=True)
@@ -66,13 +68,11 @@ def _rotor_inputs(mix, spin, omega, inputs):
 
 
 @jit(inline=True)
-def _aero_wrench(s, omega, geom, aero, air, wb, wrench):
-    """``wb`` plus rotor drag, inflow, translational lift and parasitic drag (module doc)."""
+def _aero_wrench(s, cf, sf, ct, st, cp, sp, omega, geom, aero, air, wb, wrench):
+    """``wb`` plus rotor drag, inflow, translational lift and parasitic drag (module doc);
+    ``cf`` ... ``sp`` are the cosines and sines of phi, theta, psi."""
     for k in range(6):
         wrench[k] = wb[k]
-    cf, sf = math.cos(s[9]), math.sin(s[9])
-    ct, st = math.cos(s[10]), math.sin(s[10])
-    cp, sp = math.cos(s[11]), math.sin(s[11])
     # vehicle velocity relative to the air, body frame: V - R^T wind
     vax = s[0] - (ct * cp * air[0] + ct * sp * air[1] - st * air[2])
     vay = s[1] - ((sf * st * cp - cf * sp) * air[0] + (sf * st * sp + cf * cp) * air[1]
@@ -100,25 +100,37 @@ def _aero_wrench(s, omega, geom, aero, air, wb, wrench):
 
 
 @jit(inline=True)
-def _stage(c, s, omega, inputs, net, geom, aero, aero_on, fe, wb, air, drag, wrench, out):
-    """The 12-state derivative at one RK4 stage with the rotors at ``omega`` giving ``inputs``."""
-    if aero_on:
-        _aero_wrench(s, omega, geom, aero, air, wb, wrench)
-        derivative_kernel(c, s, inputs, net, fe, wrench, air, drag, out)
-    else:
-        derivative_kernel(c, s, inputs, net, fe, wb, air, drag, out)
+def _stage(c, s, omega, inputs, net, geom, aero, fe, wb, air, drag, wrench, out):
+    """The 12-state derivative at one RK4 stage with the rotors at ``omega`` giving ``inputs``.
+
+    The aerodynamic wrench is always evaluated (all-zero coefficients when it is off):
+    a branch here made the whole step twice as slow (the attitude's sines and cosines
+    are then no longer fused into one ``sincos`` per angle), its arithmetic costs 15 %.
+    """
+    cf, sf = math.cos(s[9]), math.sin(s[9])  # once per stage, for the aero and eq 11
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    _aero_wrench(s, cf, sf, ct, st, cp, sp, omega, geom, aero, air, wb, wrench)
+    derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, net, fe, wrench, air, drag,
+                           out)
 
 
 @jit
 def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom, aero,
-                  aero_on, fe, wb, h, n, wind, drag):
+                  fe, wb, h, n, wind, drag):
     """``n`` RK4 steps of ``h`` s; the rotors follow :func:`motor_speeds` (or the command)
-    at each stage's own time, ``wind[k]`` is held over step k. Returns (state, rotor speeds)."""
-    s = s0.copy()
-    k1, k2, k3, k4, tmp = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
-    w0, wm, w1 = cmd.copy(), cmd.copy(), cmd.copy()
-    u0, um, u1 = np.empty(4), np.empty(4), np.empty(4)
-    wrench = np.empty(6)
+    at each stage's own time, ``wind[k]`` is held over step k; ``aero`` all zero turns the
+    rotor aerodynamics off. Returns (state, rotor speeds)."""
+    # one allocation for all the scratch vectors (views cost nothing; allocations do)
+    work = np.empty(6 * 12 + 6 * 4 + 6)
+    s, k1, k2, k3 = work[0:12], work[12:24], work[24:36], work[36:48]
+    k4, tmp, wrench = work[48:60], work[60:72], work[72:78]
+    w0, wm, w1 = work[78:82], work[82:86], work[86:90]
+    u0, um, u1 = work[90:94], work[94:98], work[98:102]
+    for i in range(12):
+        s[i] = s0[i]
+    for i in range(4):
+        w0[i] = wm[i] = w1[i] = cmd[i]
     net0 = net1 = netm = _rotor_inputs(mix, spin, cmd, u1)
     um[:] = u1
     if motor_on:
@@ -127,28 +139,29 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
     for step in range(n):
         air = wind[step]
         if motor_on:  # the rotors at this step's start, middle and end (exact)
-            w0[:] = w1
-            u0[:] = u1
+            for i in range(4):
+                w0[i], u0[i] = w1[i], u1[i]
             net0 = net1
             motor_speeds(omega0, cmd, tau, rate_limit, (step + 0.5) * h, wm)
             netm = _rotor_inputs(mix, spin, wm, um)
             motor_speeds(omega0, cmd, tau, rate_limit, (step + 1.0) * h, w1)
             net1 = _rotor_inputs(mix, spin, w1, u1)
         else:
-            u0[:] = u1
-        _stage(c, s, w0, u0, net0, geom, aero, aero_on, fe, wb, air, drag, wrench, k1)
+            for i in range(4):
+                u0[i] = u1[i]
+        _stage(c, s, w0, u0, net0, geom, aero, fe, wb, air, drag, wrench, k1)
         for i in range(12):
             tmp[i] = s[i] + 0.5 * h * k1[i]
-        _stage(c, tmp, wm, um, netm, geom, aero, aero_on, fe, wb, air, drag, wrench, k2)
+        _stage(c, tmp, wm, um, netm, geom, aero, fe, wb, air, drag, wrench, k2)
         for i in range(12):
             tmp[i] = s[i] + 0.5 * h * k2[i]
-        _stage(c, tmp, wm, um, netm, geom, aero, aero_on, fe, wb, air, drag, wrench, k3)
+        _stage(c, tmp, wm, um, netm, geom, aero, fe, wb, air, drag, wrench, k3)
         for i in range(12):
             tmp[i] = s[i] + h * k3[i]
-        _stage(c, tmp, w1, u1, net1, geom, aero, aero_on, fe, wb, air, drag, wrench, k4)
+        _stage(c, tmp, w1, u1, net1, geom, aero, fe, wb, air, drag, wrench, k4)
         for i in range(12):
             s[i] = s[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return s, w1
+    return s.copy(), w1.copy()
 
 
 class RigidBodyPlant:
@@ -169,7 +182,7 @@ class RigidBodyPlant:
         self._mix = np.ascontiguousarray(mixing_matrix(params) * eff)
         self._geometry = np.ascontiguousarray(rotor_geometry(params))
         self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
-                               *params.parasitic_drag])
+                               *params.parasitic_drag]) * float(settings.rotor_aero)
         self._rate_limit = settings.motor_rate_limit or math.inf
         self.state = np.zeros(12)
         self.rotor_speeds = np.zeros(4)
@@ -204,9 +217,8 @@ class RigidBodyPlant:
         self.state, end_speeds = _rk4_extended(
             self.constants, self.state, self.rotor_speeds, target,
             self.params.motor_time_constant, self._rate_limit, self.settings.motor_dynamics,
-            self._mix, SPIN, self._geometry, self._aero, self.settings.rotor_aero,
-            np.asarray(force_earth, float), np.asarray(wrench_body, float), duration / n, n,
-            np.asarray(wind, float), self.drag)
+            self._mix, SPIN, self._geometry, self._aero, np.asarray(force_earth, float),
+            np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float), self.drag)
         self.rotor_speeds = end_speeds
         return PlantStep(self.state, end_speeds,
                          inputs_from_rotor_speeds(self.params, end_speeds, self.efficiency))
