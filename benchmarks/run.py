@@ -343,36 +343,47 @@ def section_estimation(args) -> None:
 
     scenario = builtin("circle-disturbed").with_(controller="lqr-i")
     ekf = scenario.with_(estimator=EstimatorSettings(kind="ekf"))
-    captured = []
-    original = Ekf.step
+    captured, speeds = [], [np.full(4, scenario.params.hover_rotor_speed)]
+    original, original_inputs = Ekf.step, Ekf.observe_inputs
 
     def recording(self, imu, poses):
-        captured.append((self.x.copy(), self.P.copy(), imu.copy(), list(poses)))
+        captured.append((self.x.copy(), self.P.copy(), imu.copy(), list(poses), speeds[-1]))
         return original(self, imu, poses)
 
-    Ekf.step = recording
+    def inputs(self, params, rotor_speeds):
+        speeds.append(np.array(rotor_speeds, float))
+        return original_inputs(self, params, rotor_speeds)
+
+    Ekf.step, Ekf.observe_inputs = recording, inputs
     try:
         simulate(ekf)
     finally:
-        Ekf.step = original
-    filt = Ekf()
+        Ekf.step, Ekf.observe_inputs = original, original_inputs
     from quadmpc.sensors import Sensors
 
-    filt.reset(scenario.initial_state(), Sensors(ekf.sensors, scenario.params.gravity, 0))
-    per_sample = []
+    filters = {"with the disturbance channel": Ekf(),
+               "without it": Ekf(EstimatorSettings(kind="ekf", disturbances=False))}
+    for filt in filters.values():
+        filt.reset(scenario.initial_state(), Sensors(ekf.sensors, scenario.params.gravity, 0))
+    per_sample = {name: [] for name in filters}
     for _ in range(max(args.repeats, 5)):
-        t0 = time.perf_counter()
-        n_imu = 0
-        for x, P, imu, poses in captured:
-            filt.x, filt.P = x.copy(), P.copy()
-            filt.step(imu, poses)
-            n_imu += imu.shape[0]
-        per_sample.append((time.perf_counter() - t0) / n_imu * US)
+        for name, filt in filters.items():
+            t0 = time.perf_counter()
+            n_imu = 0
+            for x, P, imu, poses, rotor_speeds in captured:
+                filt.x, filt.P = x.copy(), P.copy()
+                filt.observe_inputs(scenario.params, rotor_speeds)
+                filt.step(imu, poses)
+                n_imu += imu.shape[0]
+            per_sample[name].append((time.perf_counter() - t0) / n_imu * US)
     flights = {"truth feedback": scenario, "EKF, 500 Hz IMU + 100 Hz pose": ekf}
     med = alternating_flight_times(flights, max(args.repeats, 5))
-    print(f"## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
-          f"pose updates, the Python call around them, amortised): median "
-          f"{statistics.median(per_sample):.2f} us over {len(per_sample)} passes\n")
+    print("## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
+          "pose updates, the Python call around them, amortised), median over "
+          f"{max(args.repeats, 5)} passes:\n")
+    for name, v in per_sample.items():
+        print(f"- {name}: {statistics.median(v):.2f} us")
+    print()
     print("| 100 s flight | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")

@@ -140,6 +140,16 @@ def test_compare_with_seeds(tmp_path, capsys):
     assert "--controllers" in capsys.readouterr().err
 
 
+def test_compare_keeps_a_scenario_files_own_feedback_unless_told(tmp_path):
+    toml = tmp_path / "ekf.toml"
+    toml.write_text('base = "hover"\nduration = 2.0\n[estimator]\nkind = "ekf"\n')
+    for extra, kinds in (([], {"ekf"}), (["--estimators", "truth,ekf"], {"truth", "ekf"})):
+        out = tmp_path / f"cmp{len(extra)}"
+        assert main(["compare", str(toml), "--controllers", "lqr", "--out", str(out),
+                     "--workers", "1", "--quiet", *extra]) == 0
+        assert set(pd.read_csv(out / "compare.csv")["estimator"]) == kinds
+
+
 def test_step_timings_exclude_compilation(tmp_path):
     """In a fresh process the first flight's slowest MPC step is a step, not a cache load."""
     import subprocess

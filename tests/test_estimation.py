@@ -4,9 +4,13 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
+from scipy.stats import chi2, ttest_1samp
 
-from quadmpc.estimation import EstimatorSettings
+from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.estimation import DisturbanceEstimator, EstimatorSettings
+from quadmpc.estimation.ekf import Ekf
+from quadmpc.observer import OffsetFreeSettings
+from quadmpc.registry import make_controller
 from quadmpc.scenarios import builtin, scenario_from_table, simulate
 from quadmpc.sensors import SensorSettings
 from quadmpc.validation import ConfigError
@@ -46,10 +50,16 @@ def test_accuracy_on_the_disturbed_circle_and_feedback_quality():
     assert raw.status == "failed" or norm(raw) > norm(ekf)
 
 
+ZERO_NOISE = SensorSettings(gyro_noise_density=0.0, accel_noise_density=0.0,
+                            gyro_bias_walk=0.0, accel_bias_walk=0.0, gyro_bias_sigma=0.0,
+                            accel_bias_sigma=0.0, pose_position_sigma=0.0,
+                            pose_attitude_sigma=0.0)
+CONSTANT = DisturbanceSettings(enabled=True, force_earth=(0.1, -0.08, 0.05),
+                               moment_body=(1e-3, -1e-3, 5e-4), noise_sigma=(0.0, 0.0, 0.0, 0.0))
+
+
 def test_zero_noise_reproduces_the_true_state():
-    zero = SensorSettings(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_bias_walk=0.0,
-                          accel_bias_walk=0.0, gyro_bias_sigma=0.0, accel_bias_sigma=0.0,
-                          pose_position_sigma=0.0, pose_attitude_sigma=0.0)
+    zero = ZERO_NOISE
     log = simulate(builtin("circle-disturbed").with_(controller="lqr-i", sensors=zero,
                                                      estimator=EKF, duration=20.0)).log
     error = log.estimate - log.state
@@ -126,3 +136,63 @@ def test_a_plant_that_cannot_record_is_flown_one_imu_period_at_a_time():
     # the same sensors, a slightly different plant (motor lag): close, not equal
     difference = np.abs(chunked.log.state[:, 6:9] - recorded.log.state[:, 6:9]).max()
     assert 0 < difference < 0.01
+
+
+def _disturbance_error(seed: int, sensors: SensorSettings) -> np.ndarray:
+    """[force (N, earth), moment (N m, body)] error of the EKF's estimate after a 20 s
+    circle under a constant disturbance (the controller does not use it)."""
+    scenario = builtin("circle").with_(controller="lqr-i", disturbance=CONSTANT,
+                                       duration=20.0, estimator=EKF, sensors=sensors)
+    ekf = Ekf(EKF)
+    assert isinstance(ekf, DisturbanceEstimator)
+    simulate(scenario, estimator=ekf, seed=seed)
+    d = ekf.disturbance
+    return np.concatenate([scenario.params.mass * d.acceleration - CONSTANT.force_earth,
+                           d.moment - CONSTANT.moment_body])
+
+
+def test_the_ekf_estimates_the_disturbances_exactly_without_noise():
+    error = _disturbance_error(0, ZERO_NOISE)
+    assert np.abs(error[:3]).max() <= 1e-7 * 0.1 and np.abs(error[3:]).max() <= 1e-7 * 1e-3
+
+
+def test_the_ekf_estimates_the_disturbances_without_bias_over_20_seeds():
+    """With the default sensors the estimate errors of 20 flights must have zero mean (a
+    t-test per channel at 1 %, Bonferroni over the six) and an RMS within 5 % of the size
+    of the force and of the moment."""
+    errors = np.array([_disturbance_error(seed, SensorSettings()) for seed in range(20)])
+    assert np.all(ttest_1samp(errors, 0.0).pvalue > 0.01 / 6)
+    rms = np.sqrt(np.mean(errors ** 2, axis=0))
+    assert np.linalg.norm(rms[:3]) <= 0.05 * np.linalg.norm(CONSTANT.force_earth)
+    assert np.linalg.norm(rms[3:]) <= 0.05 * np.linalg.norm(CONSTANT.moment_body)
+
+
+def test_the_offset_free_cascade_takes_its_disturbances_from_the_ekf():
+    """One estimator, not two: the cascade's own observer never runs, the EKF's estimate is
+    what it compensates, and no steady offset is left (mean error over 10 s, noisy sensors)."""
+    scenario = builtin("hover").with_(controller="lpv-mpc-of", disturbance=CONSTANT,
+                                      duration=40.0, estimator=EKF)
+    controller, ekf = make_controller(scenario), Ekf(EKF)
+    log = simulate(scenario, controller=controller, estimator=ekf).log
+    assert np.all(controller.observer._d_hat == 0.0)
+    late = log.t >= 30.0
+    compensated = np.mean(log.disturbance_estimate[late], axis=0)
+    assert compensated[:3] == pytest.approx(CONSTANT.force_earth, abs=0.1 * 0.1)
+    assert compensated[3:] == pytest.approx(CONSTANT.moment_body, abs=0.1 * 1e-3)
+    offset = np.mean(log.state[late, 6:9] - log.ref_position[late], axis=0)
+    assert np.linalg.norm(offset) < 2e-3
+    own = simulate(scenario.with_(offset_free=OffsetFreeSettings(disturbance_source="observer")),
+                   controller=(observed := make_controller(scenario.with_(
+                       offset_free=OffsetFreeSettings(disturbance_source="observer")))))
+    assert own.status == "ok" and np.any(observed.observer._d_hat != 0.0)
+
+
+@pytest.mark.parametrize("table", [
+    {"offset_free": {"disturbance_source": "ekf"}},
+    {"controller": "lpv-mpc-of", "offset_free": {"disturbance_source": "estimator"}},
+    {"controller": "lpv-mpc-of", "offset_free": {"disturbance_source": "estimator"},
+     "estimator": {"kind": "ekf", "disturbances": False}},
+])
+def test_a_disturbance_source_that_cannot_be_met_is_refused(table):
+    with pytest.raises(ConfigError, match=r"offset_free\.disturbance_source"):
+        scenario_from_table(table)

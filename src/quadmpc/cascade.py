@@ -153,10 +153,25 @@ class OffsetFreeCascade(LpvMpcCascade):
         k_z = discrete_error_gains(settings.poles_z, outer.period)
         self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
         self.observer = DisturbanceObserver(params, settings, mpc.period)
+        self._source = None
+
+    def take_disturbances_from(self, estimator) -> None:
+        """Fly on ``estimator``'s disturbance estimates (a
+        :class:`~quadmpc.estimation.DisturbanceEstimator`) instead of the own observer's, as
+        ``offset_free.disturbance_source`` allows; None: the own observer."""
+        if estimator is None and self.settings.disturbance_source == "estimator":
+            raise ValueError("offset_free.disturbance_source = 'estimator' needs an estimator "
+                             "of disturbances (estimator.kind = 'ekf' with disturbances on)")
+        use = self.settings.disturbance_source != "observer" and estimator is not None
+        self._source = estimator if use and estimator.disturbance is not None else None
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         super().reset(state, rotor_speeds)
         self.observer.reset(None)
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate:
-        return self.observer.update(state, rotor_speeds)
+        if self._source is None:
+            return self.observer.update(state, rotor_speeds)
+        d, s = self._source.disturbance, self.settings
+        return DisturbanceEstimate(d.acceleration * s.estimate_force,
+                                   d.moment * s.estimate_moment)

@@ -145,11 +145,14 @@ def cmd_compare(args) -> int:
     if args.seed + args.seeds > 2**63:
         raise ConfigError(f"--seed: seeds {args.seed}.. must stay below 2**63")
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
-    plants = _names(args.plants, "--plants", PLANT_KINDS)
-    scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios for kind in plants]
-    feedback = _names(args.estimators, "--estimators", ESTIMATORS)
-    scenarios = [s.with_(estimator=replace(s.estimator, kind=kind)) for s in scenarios
-                 for kind in feedback]
+    if args.plants is not None:  # else each scenario's own plant and feedback
+        plants = _names(args.plants, "--plants", PLANT_KINDS)
+        scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios
+                     for kind in plants]
+    if args.estimators is not None:
+        feedback = _names(args.estimators, "--estimators", ESTIMATORS)
+        scenarios = [s.with_(estimator=replace(s.estimator, kind=kind)) for s in scenarios
+                     for kind in feedback]
     labels = [s.label for s in scenarios]
     if len(set(labels)) < len(labels):
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
@@ -275,10 +278,12 @@ def _add_flight_commands(sub) -> None:
                    "(default: the paper's four)")
     p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
                    help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
-    p.add_argument("--estimators", default="truth",
-                   help="comma-separated feedback to fly each scenario on (truth, ekf, raw)")
-    p.add_argument("--plants", default="quadmpc",
-                   help="comma-separated plants to fly each scenario on (quadmpc, rotorpy)")
+    p.add_argument("--estimators", default=None,
+                   help="comma-separated feedback to fly each scenario on (truth, ekf, raw; "
+                        "default: the scenario's own, truth for the built-ins)")
+    p.add_argument("--plants", default=None,
+                   help="comma-separated plants to fly each scenario on (quadmpc, rotorpy; "
+                        "default: the scenario's own, quadmpc for the built-ins)")
     p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,
                    help="number of seeds (default: 1)")
     p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")

@@ -36,6 +36,9 @@ from .plant import derivative_kernel, plant_constants, rotate_to_earth
 from .validation import ConfigError, bounded, validate
 
 
+DISTURBANCE_SOURCES = ("auto", "observer", "estimator")
+
+
 @dataclass(frozen=True)
 class OffsetFreeSettings:
     """The offset-free cascade ``lpv-mpc-of`` (TOML ``[offset_free]``).
@@ -62,6 +65,10 @@ class OffsetFreeSettings:
         Time constant (s) of the velocity / rate estimates' error.
     estimate_force, estimate_moment : bool
         Switch either compensation off (for ablations).
+    disturbance_source : str
+        ``auto``: the estimator's disturbance estimates when it makes them (the EKF),
+        else this cascade's observer; ``observer``: always the observer; ``estimator``:
+        always the estimator's (a flight without one is refused).
     """
 
     outer_period: float | None = bounded(0.1, ge=1e-3, le=10.0)
@@ -75,8 +82,12 @@ class OffsetFreeSettings:
     state_time_constant: float = bounded(0.05, ge=1e-3, le=1e4)
     estimate_force: bool = True
     estimate_moment: bool = True
+    disturbance_source: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.disturbance_source not in DISTURBANCE_SOURCES:
+            raise ConfigError(f"offset_free.disturbance_source: {self.disturbance_source!r} is "
+                              f"not one of {', '.join(DISTURBANCE_SOURCES)}")
         for name, n in (("poles_xy", 2), ("poles_z", 2), ("attitude_q", 3), ("attitude_r", 3),
                         ("attitude_s", 3)):
             if len(getattr(self, name)) != n:

@@ -185,6 +185,10 @@ def check_flight_size(s: Scenario) -> None:
                               f"duration or a coarser step")
     if s.estimator.kind != "truth":
         s.sensors.check_sample_time(ts, s.duration)
+    if (s.controller == "lpv-mpc-of" and s.offset_free.disturbance_source == "estimator"
+            and not (s.estimator.kind == "ekf" and s.estimator.disturbances)):
+        raise ConfigError("offset_free.disturbance_source: 'estimator' needs estimator.kind = "
+                          "'ekf' with estimator.disturbances = true")
     delay = delay_steps(s.faults.control_delay, ts)
     if delay * ts > s.duration:
         raise ConfigError(f"faults.control_delay: {s.faults.control_delay:g} s is longer than "

@@ -162,6 +162,7 @@ class Sensors:
                            + settings.accel_bias_sigma * turn_on[3:])
         self._in_transit = deque()
         self._count = 0
+        self._rows = {}
 
     def imu(self, path: np.ndarray) -> np.ndarray:
         """(n, 6) [gyro (rad/s), accel (m/s^2)] over the n IMU periods of ``path`` (n + 1, 12)."""
@@ -181,12 +182,18 @@ class Sensors:
         first = self._count
         n = path.shape[0] - 1
         self._count += n
-        # the pose instants among IMU counts first+1 .. first+n
-        counts = np.arange((first // self.pose_every + 1) * self.pose_every, self._count + 1,
-                           self.pose_every)
-        values = np.empty((len(counts), 6))
-        pose_samples(path, counts - first, self._pose_rng.standard_normal((len(counts), 6)),
+        # the pose instants among IMU counts first+1 .. first+n, as rows of path
+        key = (first % self.pose_every, n)
+        if key not in self._rows:  # the same few patterns all flight: build each once
+            start = self.pose_every - key[0]
+            self._rows[key] = np.arange(start, n + 1, self.pose_every, dtype=np.int64)
+        rows = self._rows[key]
+        values = np.empty((len(rows), 6))
+        pose_samples(path, rows, self._pose_rng.standard_normal((len(rows), 6)),
                      s.pose_position_sigma, s.pose_attitude_sigma, values)
+        if not self._latency_steps:  # arrives when taken: right after IMU sample row - 1
+            return [(int(r) - 1, 0, values[j]) for j, r in enumerate(rows)]
+        counts = rows + first
         self._in_transit.extend(zip((counts + self._latency_steps).tolist(), counts.tolist(),
                                     values))
         arrived = []

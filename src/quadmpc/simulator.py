@@ -23,6 +23,7 @@ import numpy as np
 from . import mixer
 from .controller import ControlCommand, Controller
 from .disturbances import DisturbanceSettings, PaperDisturbance
+from .estimation import DisturbanceEstimator
 from .faults import FaultSettings, delay_steps, plant_params
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
@@ -76,21 +77,26 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
 
 class Sensing:
     """Sensors and estimator in the loop: the IMU and poses of each sample feed the estimator,
-    whose estimate the controllers see at the next sample."""
+    whose estimate the controllers see at the next sample. An estimator of disturbances
+    also learns the rotor speeds flown (the flight computer knows what it commanded)."""
 
-    def __init__(self, sensors, estimator, state: np.ndarray):
-        self.sensors, self.estimator = sensors, estimator
+    def __init__(self, sensors, estimator, state: np.ndarray, params: QuadrotorParams):
+        self.sensors, self.estimator, self.params = sensors, estimator, params
+        self.takes_inputs = isinstance(estimator, DisturbanceEstimator)
         self.last_state = np.array(state, float)
         estimator.reset(self.last_state, sensors)
         self.estimate = self.last_state.copy()  # the vehicle starts where it was placed
         self.last_pose = np.full(6, np.nan)
 
-    def feed(self, path: np.ndarray) -> None:
-        """The true states at the IMU instants of one sample, ``path`` (n + 1, 12)."""
+    def feed(self, path: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        """The true states at the IMU instants of one sample, ``path`` (n + 1, 12), flown
+        at ``rotor_speeds`` (rad/s)."""
         imu = self.sensors.imu(path)
         poses = self.sensors.poses(path)
         if poses:
             self.last_pose = poses[-1][2]
+        if self.takes_inputs:
+            self.estimator.observe_inputs(self.params, rotor_speeds)
         self.estimate = self.estimator.step(imu, poses)
         self.last_state = path[-1].copy()
 
@@ -179,7 +185,7 @@ class PlantSide:
                                           dist.wrench_body)
                 states.append(step.state)
             path = np.vstack([self.sensing.last_state, *states])
-        self.sensing.feed(path)
+        self.sensing.feed(path, step.rotor_speeds)
         return step
 
 
@@ -220,7 +226,10 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     n_steps = int(round(duration / ts))
     state = np.array(initial_state, float)
     sensing = None if estimator is None else Sensing(
-        Sensors(sensors, params.gravity, seed), estimator, state)
+        Sensors(sensors, params.gravity, seed), estimator, state, params)
+    connect = getattr(controller, "take_disturbances_from", None)
+    if connect is not None:  # one estimator, not two (lpv-mpc-of and the EKF)
+        connect(estimator if isinstance(estimator, DisturbanceEstimator) else None)
     side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
                      plant, plant_settings, sensing)
     rotor_speeds = np.full(4, params.hover_rotor_speed)

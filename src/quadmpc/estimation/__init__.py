@@ -41,6 +41,12 @@ class EstimatorSettings:
     gyro_bias_sigma, accel_bias_sigma : float or None
         Its initial bias uncertainty (rad/s, m/s^2); None: the sensors' turn-on
         bias spread (``sensors.gyro_bias_sigma``, ``sensors.accel_bias_sigma``).
+    disturbances : bool
+        The EKF also estimates the force and moment disturbances
+        (:mod:`quadmpc.estimation.disturbance`); ``lpv-mpc-of`` then takes them from it.
+    force_time_constant, moment_time_constant, rate_time_constant : float
+        Time constants (s) of that channel: the force filter, the moment estimate's
+        error and the body-rate estimate's error.
     """
 
     kind: str = "truth"
@@ -49,6 +55,10 @@ class EstimatorSettings:
     attitude_sigma: float = bounded(math.radians(1.0), gt=0.0, le=1.0)
     gyro_bias_sigma: float | None = bounded(None, gt=0.0, le=10.0)
     accel_bias_sigma: float | None = bounded(None, gt=0.0, le=50.0)
+    disturbances: bool = True
+    force_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
+    moment_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
+    rate_time_constant: float = bounded(0.02, ge=1e-3, le=1e4)
 
     def __post_init__(self) -> None:
         if self.kind not in ESTIMATORS:
@@ -70,6 +80,23 @@ class Estimator(Protocol):
     def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
         """Fold in one controller sample's ``imu`` (n, 6) and arrived ``poses``;
         return the 12-state estimate at the sample's end."""
+
+
+@runtime_checkable
+class DisturbanceEstimator(Estimator, Protocol):
+    """An estimator that also estimates the force and moment disturbances.
+
+    The simulator calls :meth:`observe_inputs` before each :meth:`step`, and hands the
+    estimator to a controller that can use its ``disturbance``
+    (``take_disturbances_from``: ``lpv-mpc-of``), which then runs no observer of its own.
+    """
+
+    @property
+    def disturbance(self):
+        """:class:`~quadmpc.observer.DisturbanceEstimate` now, or None when not estimated."""
+
+    def observe_inputs(self, params, rotor_speeds: np.ndarray) -> None:
+        """The nominal vehicle and the rotor speeds (rad/s) flown over the coming step's IMU."""
 
 
 def make_estimator(settings: EstimatorSettings):

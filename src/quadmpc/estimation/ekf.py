@@ -18,17 +18,20 @@ import numpy as np
 from . import EstimatorSettings
 from ..plant import earth_velocity
 from ..rotations import quat_from_euler
-from .ekf_kernels import (BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_state, log_row,
+from .disturbance import DisturbanceChannel
+from .ekf_kernels import (BA_, BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_state, log_row,
                           pose_update, propagate, run_interval)
 
 
 class Ekf:
-    """``[estimator] kind = "ekf"``."""
+    """``[estimator] kind = "ekf"``; with ``disturbances`` on it is also a
+    :class:`~quadmpc.estimation.DisturbanceEstimator` (:mod:`.disturbance`)."""
 
     name = "ekf"
 
     def __init__(self, settings: EstimatorSettings = EstimatorSettings()):
         self.settings = settings
+        self._channel = None
 
     def reset(self, state: np.ndarray, sensors) -> None:
         s, e = sensors.settings, self.settings
@@ -57,8 +60,31 @@ class Ekf:
         self._rates = np.array(state[3:6], float)
         self.nis = []
         self.last_nis = np.nan
+        if e.disturbances:
+            self._channel = DisturbanceChannel(self.h, e.force_time_constant,
+                                               e.moment_time_constant, e.rate_time_constant)
+            self._channel.reset(self._rates)
+
+    @property
+    def disturbance(self):
+        """The force and moment disturbances believed now (None with ``disturbances`` off)."""
+        return None if self._channel is None else self._channel.estimate
+
+    def observe_inputs(self, params, rotor_speeds: np.ndarray) -> None:
+        """The nominal vehicle and the rotor speeds flown over the next :meth:`step`'s IMU."""
+        if self._channel is not None:
+            self._channel.observe_inputs(params, rotor_speeds)
 
     def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
+        q_start = self.x[Q_:Q_ + 4].copy()
+        self._fold(imu, poses)
+        self._update_rates(imu)
+        if self._channel is not None:
+            self._channel.update(q_start, imu, self.x[BG_:BG_ + 3], self.x[BA_:BA_ + 3])
+        return self.state()
+
+    def _fold(self, imu: np.ndarray, poses: list) -> None:
+        """Propagate through the sample's ``imu``, fusing each pose when it arrived."""
         if not self._window:  # no latency: the whole sample in one compiled call
             index = np.array([p[0] for p in poses], dtype=np.int64)
             z = np.array([p[2] for p in poses]).reshape(-1, 6)
@@ -66,8 +92,7 @@ class Ekf:
                                  self.noise, self.variances, self._scratch)
             self.last_nis = total / len(poses) if poses else np.nan
             self._count += imu.shape[0]
-            self._update_rates(imu)
-            return self.state()
+            return
         arrivals = {}
         before = len(self.nis)
         for index, age, z in poses:
@@ -80,8 +105,6 @@ class Ekf:
                 self._fuse(age, z)
         self._advance(imu, start, imu.shape[0])
         self.last_nis = float(np.mean(self.nis[before:])) if len(self.nis) > before else np.nan
-        self._update_rates(imu)
-        return self.state()
 
     def _update_rates(self, imu: np.ndarray) -> None:
         """Body rates now: the gyro reports means over its periods, so the last two are

@@ -12,7 +12,8 @@ db_g, db_a. Per IMU sample, with w = gyro - b_g and f = accel - b_a:
 
 ``F P F' = P + EP + (EP)' + E (EP)'`` is formed from E's five blocks (no 15x15
 products). A pose update measures p and R: residual [p_m - p, Log(R^T R_m)],
-``H`` picks dp and dtheta, ``K = P H' S^-1``, ``P -= K H P``.
+``H`` picks dp and dtheta, ``K = P H' S^-1``, ``P -= K H P`` (formed through the
+Cholesky factor of S, :func:`pose_update`).
 """
 
 from __future__ import annotations
@@ -169,45 +170,66 @@ def nees(x, P, state, velocity, gyro_bias, accel_bias):
 def pose_update(x, P, z, variances):
     """Fold in a pose ``z`` = [p (3), rotation vector (3)]; ``variances`` = [s_p^2, s_theta^2].
 
-    Returns the normalized innovation squared (NIS, 6 degrees of freedom).
+    With ``S = L L'`` (Cholesky, 6 x 6) and ``Y = L^-1 H P`` (6 x 15): ``dx = Y' L^-1 r``,
+    ``P -= Y' Y`` (symmetric by construction) and the NIS ``r' S^-1 r = |L^-1 r|^2``;
+    no LAPACK call and one allocation (this runs 100 times a second). Returns the NIS
+    (6 degrees of freedom).
     """
-    q, qz, qi, dq, out = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
-    r = np.empty(6)
+    work = np.empty(5 * 4 + 3 * 6 + 6 * 6 + 6 * N_ERROR + N_ERROR)
+    q, qz, qi, dq, out = work[0:4], work[4:8], work[8:12], work[12:16], work[16:20]
+    r, rot, w = work[20:26], work[26:29], work[29:35]
+    L = work[38:74].reshape(6, 6)
+    Y = work[74:74 + 6 * N_ERROR].reshape(6, N_ERROR)
+    dx = work[74 + 6 * N_ERROR:]
     for i in range(4):
         q[i] = x[Q_ + i]
     quat_exp(z[3], z[4], z[5], qz)
     qi[0], qi[1], qi[2], qi[3] = q[0], -q[1], -q[2], -q[3]
     quat_multiply(qi, qz, dq)
-    rot = np.empty(3)
     quat_log(dq, rot)
     for i in range(3):
         r[i] = z[i] - x[P_ + i]
         r[3 + i] = rot[i]
-    idx = np.array([DP, DP + 1, DP + 2, DTH, DTH + 1, DTH + 2])
-    PH = np.empty((N_ERROR, 6))  # P H'
-    for i in range(N_ERROR):
-        for j in range(6):
-            PH[i, j] = P[i, idx[j]]
-    S = np.empty((6, 6))
+    # H picks dp (rows 0-2 of P) and dtheta (rows 6-8): H P is rows of P
     for i in range(6):
-        for j in range(6):
-            S[i, j] = PH[idx[i], j]
-        S[i, i] += variances[0] if i < 3 else variances[1]
-    Sinv_r = np.linalg.solve(S, r)
+        row = DP + i if i < 3 else DTH + i - 3
+        for c in range(N_ERROR):
+            Y[i, c] = P[row, c]
+    for i in range(6):  # S = H P H' + V, its Cholesky factor into L
+        for j in range(i + 1):
+            col = DP + j if j < 3 else DTH + j - 3
+            acc = Y[i, col]
+            if i == j:
+                acc += variances[0] if i < 3 else variances[1]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
+    for i in range(6):  # forward substitution: w = L^-1 r, Y = L^-1 H P
+        acc = r[i]
+        for k in range(i):
+            acc -= L[i, k] * w[k]
+        w[i] = acc / L[i, i]
+        for c in range(N_ERROR):
+            acc = Y[i, c]
+            for k in range(i):
+                acc -= L[i, k] * Y[k, c]
+            Y[i, c] = acc / L[i, i]
     nis = 0.0
     for i in range(6):
-        nis += r[i] * Sinv_r[i]
-    K = np.linalg.solve(S, PH.T).T   # P H' S^-1 (S symmetric)
-    dx = K @ r
-    KHP = K @ PH.T
-    for i in range(N_ERROR):
-        for j in range(N_ERROR):
-            P[i, j] -= KHP[i, j]
-    for i in range(N_ERROR):
-        for j in range(i + 1, N_ERROR):
-            value = 0.5 * (P[i, j] + P[j, i])
-            P[i, j] = value
-            P[j, i] = value
+        nis += w[i] * w[i]
+    for c in range(N_ERROR):
+        acc = 0.0
+        for i in range(6):
+            acc += Y[i, c] * w[i]
+        dx[c] = acc
+    for a in range(N_ERROR):
+        for b in range(a, N_ERROR):
+            acc = 0.0
+            for i in range(6):
+                acc += Y[i, a] * Y[i, b]
+            value = 0.5 * (P[a, b] + P[b, a]) - acc
+            P[a, b] = value
+            P[b, a] = value
     for i in range(3):
         x[P_ + i] += dx[DP + i]
         x[V_ + i] += dx[DV + i]
