@@ -23,7 +23,10 @@ from quadmpc.scenarios import builtin, simulate
 
 
 def capture(scenario, n_max=400):
-    """Run ``scenario`` while recording every QP the MPC solves."""
+    """Run ``scenario`` (with a QP back-end called from Python) recording every QP solved."""
+    from dataclasses import replace
+
+    scenario = scenario.with_(mpc=replace(scenario.mpc, solver="daqp"))
     problems = []
     original = AttitudeMpc.step
 

@@ -10,7 +10,8 @@ import pytest
 
 from quadmpc import _mpc_kernel as K
 from quadmpc.attitude_mpc import (MpcSettings, condensed_cost, discretize, lpv_matrices,
-                                  prediction_matrices, rotor_constraint_bounds, weight_matrices)
+                                  prediction_matrices, rotor_constraint_bounds,
+                                  rotor_constraint_rows, weight_matrices)
 from quadmpc.mixer import inverse_mixing_matrix
 from quadmpc.plant import _rk4, plant_constants
 from quadmpc.scenarios import builtin, simulate
@@ -70,6 +71,11 @@ def test_compiled_kernels_equal_plain_python(params, rng):
         args = _kernel_args(params, x, u_prev, omega, u1, refs)
         for got, want in zip(K.qp_data(*args), K.qp_data.py_func(*args)):
             assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
+        rows = np.ascontiguousarray(rotor_constraint_rows(params, N))
+        for thrust in (u1, 1.2 * 4 * params.thrust_factor * params.rotor_max**2):  # ok, fallback
+            step_args = (*_kernel_args(params, x, u_prev, omega, thrust, refs), rows)
+            for got, want in zip(K.mpc_step(*step_args), K.mpc_step.py_func(*step_args)):
+                assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
     state = rng.normal(size=12) * 0.1
     args = (plant_constants(params), state, np.array([params.weight, 1e-3, -1e-3, 1e-4]), 30.0,
             np.array([0.1, 0.1, 0.0]), np.zeros(6), 0.02, 5, rng.normal(size=(5, 3)),

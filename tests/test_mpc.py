@@ -145,7 +145,7 @@ def test_safe_moments_stay_inside_limits(params):
 
 
 def test_failed_qp_falls_back_and_is_counted(params):
-    mpc = AttitudeMpc(params)
+    mpc = AttitudeMpc(params, MpcSettings(solver="daqp"))  # a back-end called from Python
 
     def failing(H, f, A, lower, upper):
         return np.zeros_like(f), False
@@ -156,3 +156,28 @@ def test_failed_qp_falls_back_and_is_counted(params):
     speeds = mixer.rotor_speeds_from_inputs(params, [params.weight, *out.moments])
     assert params.rotor_min * 0.999 <= speeds.min() and speeds.max() <= params.rotor_max * 1.001
     assert out.moments[0] > 0
+
+
+def test_the_compiled_step_falls_back_like_the_python_path(params):
+    """A thrust above what the rotors can give makes every QP infeasible: the one-call
+    compiled step and the DAQP path both fall back to the same safe moments."""
+    u1 = 1.1 * mixer.thrust_range(params)[1]
+    x, refs = _level_x(0.05, -0.02), np.tile([0.3, -0.2, 0.0], (N, 1))
+    steps = {}
+    for solver in ("compiled", "daqp"):
+        mpc = AttitudeMpc(params, MpcSettings(solver=solver))
+        mpc.reset(np.array([0.01, -0.01, 0.002]))
+        steps[solver] = mpc.step(x, 0.0, u1, refs)
+        assert steps[solver].fallback and mpc.fallbacks == 1
+        assert np.all(steps[solver].plan == 0.0)
+    assert steps["compiled"].moments == pytest.approx(steps["daqp"].moments, rel=1e-12, abs=1e-15)
+    # and where the QP is feasible and rotor limits bind (4 rows active), the same optimum
+    narrow = QuadrotorParams(rotor_min_rpm=4000.0, rotor_max_rpm=5200.0)
+    for solver in ("compiled", "daqp"):
+        mpc = AttitudeMpc(narrow, MpcSettings(solver=solver))
+        steps[solver] = mpc.step(x, 0.0, narrow.weight, np.tile([0.9, 0.0, 0.0], (N, 1)))
+    assert not steps["compiled"].fallback
+    assert steps["compiled"].plan == pytest.approx(steps["daqp"].plan, rel=1e-8, abs=1e-12)
+    speeds = mixer.rotor_speeds_from_inputs(narrow, [narrow.weight, *steps["compiled"].moments])
+    assert speeds.max() == pytest.approx(narrow.rotor_max, rel=1e-9) or \
+        speeds.min() == pytest.approx(narrow.rotor_min, rel=1e-9)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.attitude_mpc import OUTPUT_MATRIX, discretize, lpv_matrices
+from quadmpc.attitude_mpc import OUTPUT_MATRIX, MpcSettings, discretize, lpv_matrices
 from quadmpc.cascade import OffsetFreeCascade
 from quadmpc.controller import ControlCommand
 from quadmpc.disturbances import DisturbanceSettings
@@ -153,8 +153,8 @@ def test_rotor_limits_hold_when_full_compensation_is_impossible(monkeypatch):
         H, f, lower, upper = real(*args)
         return H, f, lower - 1e6, upper + 1e6
 
-    monkeypatch.setattr(mpc_module, "qp_data", unconstrained)
-    dropped = simulate(scenario)
+    monkeypatch.setattr(mpc_module, "qp_data", unconstrained)  # the path with a Python QP call
+    dropped = simulate(scenario.with_(mpc=MpcSettings(solver="daqp")))
     rpm = dropped.log.rotor_speeds * 60.0 / (2.0 * math.pi)
     assert rpm.max() > 5300.0 * 1.01 or rpm.min() < 4200.0 * 0.99
 

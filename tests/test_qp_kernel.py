@@ -33,7 +33,8 @@ def _flight_qps(count: int) -> list:
             narrow = QuadrotorParams(rotor_min_rpm=float(rng.uniform(3000, 4500)),
                                      rotor_max_rpm=float(rng.uniform(5000, 6500)))
             scenario = builtin(name).with_(params=narrow if i >= 4 else QuadrotorParams(),
-                                           controller=["lpv-mpc", "lpv-mpc-of"][i % 2])
+                                           controller=["lpv-mpc", "lpv-mpc-of"][i % 2],
+                                           mpc=MpcSettings(solver="daqp"))
             simulate(scenario, seed=i)
             i += 1
     finally:
@@ -91,8 +92,12 @@ def test_compiled_qp_equals_daqp_on_100k_qps():
     assert flights[0] > 100 and draws[0] > 1000 and draws[1] > 100
 
 
-def test_a_flight_with_the_compiled_solver_equals_daqp():
-    scenario = builtin("circle-disturbed")
-    reference = simulate(scenario).log.state
-    compiled = simulate(scenario.with_(mpc=MpcSettings(solver="compiled"))).log.state
+@pytest.mark.parametrize("name", ["circle-disturbed", "helix-disturbed"])
+@pytest.mark.parametrize("controller", ["lpv-mpc", "lpv-mpc-of"])
+def test_a_flight_with_the_compiled_step_equals_daqp(name, controller):
+    """The default one-call compiled step against DAQP called from Python."""
+    scenario = builtin(name).with_(controller=controller)
+    reference = simulate(scenario.with_(mpc=MpcSettings(solver="daqp"))).log.state
+    compiled = simulate(scenario).log.state
+    assert scenario.mpc.solver == "compiled"
     assert np.abs(compiled - reference).max() <= 1e-9

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit, matmul
+from ._jit import jit
+from .qp_kernel import solve_qp
 
 _SERIES_TOLERANCE = 1e-18
 _MAX_TERMS = 40
@@ -24,7 +25,17 @@ _MAX_TERMS = 40
 
 @jit
 def discretize(A, B, period, euler):
-    """(A_d, B_d) by zero-order hold (the series above) or forward Euler."""
+    """(A_d, B_d) by zero-order hold (the series of the module docstring) or forward Euler.
+
+    ZOH uses the structure eq 25-26 give A and B: each angle integrates its rate
+    (A[angle, rate] = I), the rates couple among themselves (W, 3 x 3) and the inputs
+    act on the rates (B_w). Then A^k = [[0, W^(k-1)], [0, W^k]] in (angles, rates), and with
+    ``S_p = sum_j (W T)^j / (j + p)!``::
+
+        A_d = [[I, T S_1], [0, S_0]],   B_d = [[T^2 S_2 B_w], [T S_1 B_w]]
+
+    three 3 x 3 series instead of the 6 x 6 one (the same sums, regrouped).
+    """
     n, m = B.shape
     Ad = np.eye(n)
     Bd = np.zeros((n, m))
@@ -35,16 +46,40 @@ def discretize(A, B, period, euler):
             for j in range(m):
                 Bd[i, j] = period * B[i, j]
         return Ad, Bd
-    at = A * period
-    term = np.eye(n)
-    series = np.eye(n)  # sum (AT)^k / (k+1)!
+    wt = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            wt[i, j] = A[2 * i + 1, 2 * j + 1] * period
+    term, nxt = np.eye(3), np.empty((3, 3))
+    s0, s1, s2 = np.eye(3), np.eye(3), 0.5 * np.eye(3)  # their j = 0 terms
     for k in range(1, _MAX_TERMS):
-        term = matmul(term, at) / k
-        Ad += term
-        series += term / (k + 1)
-        if np.max(np.abs(term)) < _SERIES_TOLERANCE:
+        largest = 0.0
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += term[i, c] * wt[c, j]
+                nxt[i, j] = acc / k
+                largest = max(largest, abs(nxt[i, j]))
+        for i in range(3):
+            for j in range(3):
+                term[i, j] = nxt[i, j]
+                s0[i, j] += term[i, j]
+                s1[i, j] += term[i, j] / (k + 1)
+                s2[i, j] += term[i, j] / ((k + 1) * (k + 2))
+        if largest < _SERIES_TOLERANCE:
             break
-    Bd = period * matmul(series, B)
+    for i in range(3):
+        for j in range(3):
+            Ad[2 * i, 2 * j + 1] = period * s1[i, j]
+            Ad[2 * i + 1, 2 * j + 1] = s0[i, j]
+        for j in range(m):
+            top, bottom = 0.0, 0.0
+            for c in range(3):
+                top += s2[i, c] * B[2 * c + 1, j]
+                bottom += s1[i, c] * B[2 * c + 1, j]
+            Bd[2 * i, j] = period * period * top
+            Bd[2 * i + 1, j] = period * bottom
     return Ad, Bd
 
 
@@ -71,47 +106,55 @@ def lpv_model(c, x, omega_net):
 
 @jit
 def condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon):
-    """H and f of eq 32-34 in output space (see ``attitude_mpc.prediction_matrices``)."""
-    ny = 3
-    blocks = np.zeros((horizon, ny, 3))   # C sum_{j<=i} A_d^j B_d
-    free = np.zeros(ny * horizon)          # C A_d^(i+1) x + C S_i u_prev
-    power = np.eye(6)
-    step_response = np.zeros((6, 3))
+    """H and f of eq 32-34 in output space (see ``attitude_mpc.prediction_matrices``).
+
+    Only the three angle rows of A_d^i are needed (C picks states 0, 2, 4):
+    ``P_i = C A_d^i`` (3 x 6), the step responses ``B_i = sum_{j<=i} P_j B_d`` (the blocks of
+    the lower block-Toeplitz G, ``G[i, j] = B_(i-j)``) and the free response
+    ``P_(i+1) x + B_i u_prev``; H = G' W G + W_u is summed block by block from them.
+    """
+    ny, n = 3, 3 * horizon
+    blocks = np.empty((horizon, ny, 3))
+    err = np.empty(ny * horizon)            # free response - reference
+    rows, nxt = np.zeros((ny, 6)), np.empty((ny, 6))
+    for r in range(ny):
+        rows[r, 2 * r] = 1.0                # P_0 = C
     for i in range(horizon):
-        step_response = step_response + matmul(power, Bd)
-        power = matmul(Ad, power)
         for r in range(ny):
-            row = 2 * r  # C picks states 0, 2, 4
-            acc = 0.0
-            for k in range(6):
-                acc += power[row, k] * x[k]
             for k in range(3):
-                blocks[i, r, k] = step_response[row, k]
-                acc += step_response[row, k] * u_prev[k]
-            free[ny * i + r] = acc
-    n = 3 * horizon
-    G = np.zeros((ny * horizon, n))
-    for i in range(horizon):
-        for j in range(i + 1):
-            for r in range(ny):
-                for k in range(3):
-                    G[ny * i + r, 3 * j + k] = blocks[i - j, r, k]
-    WG = np.empty_like(G)
-    for r in range(ny * horizon):
-        for k in range(n):
-            WG[r, k] = w_y[r] * G[r, k]
+                acc = blocks[i - 1, r, k] if i > 0 else 0.0
+                for c in range(6):
+                    acc += rows[r, c] * Bd[c, k]
+                blocks[i, r, k] = acc
+            for c in range(6):
+                acc = 0.0
+                for s in range(6):
+                    acc += rows[r, s] * Ad[s, c]
+                nxt[r, c] = acc
+        for r in range(ny):
+            acc = 0.0
+            for c in range(6):
+                rows[r, c] = nxt[r, c]
+                acc += nxt[r, c] * x[c]
+            for k in range(3):
+                acc += blocks[i, r, k] * u_prev[k]
+            err[ny * i + r] = acc - refs[ny * i + r]
     H = np.zeros((n, n))
     f = np.zeros(n)
-    err = free - refs
-    for r in range(ny * horizon):
-        for a in range(n):
-            wga = WG[r, a]
-            if wga != 0.0:
-                f[a] += wga * err[r]
-                for b in range(n):
-                    H[a, b] += wga * G[r, b]
-    for k in range(n):
-        H[k, k] += w_u[k]
+    for a in range(horizon):
+        for i in range(a, horizon):          # G[i, a] = B_(i-a) meets row block i
+            for r in range(ny):
+                wr = w_y[ny * i + r]
+                for k in range(3):
+                    wg = wr * blocks[i - a, r, k]
+                    f[3 * a + k] += wg * err[ny * i + r]
+                    for b in range(a + 1):
+                        for m in range(3):
+                            H[3 * a + k, 3 * b + m] += wg * blocks[i - b, r, m]
+    for a in range(n):
+        for b in range(a):
+            H[b, a] = H[a, b]
+        H[a, a] += w_u[a]
     return H, f
 
 
@@ -162,3 +205,44 @@ def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, 
     H, f = condense(Ad, Bd, x, u_free, refs, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
     return H, f, lower, upper
+
+
+@jit
+def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
+    """``attitude_mpc.safe_moments`` in the scaled rotor rows: the largest alpha * moments
+    (0 <= alpha <= 1) that keeps every rotor inside its limits."""
+    alpha = 1.0
+    for rotor in range(4):
+        base = minv_scaled[rotor, 0] * u1
+        d = 0.0
+        for k in range(3):
+            d += minv_scaled[rotor, k + 1] * moments[k]
+        if d > 0.0:
+            alpha = min(alpha, (1.0 - base) / d)
+        elif d < 0.0:
+            alpha = min(alpha, (lower_sq_scaled - base) / d)
+    return max(alpha, 0.0) * moments
+
+
+@jit
+def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
+             minv_scaled, lower_sq_scaled, rows):
+    """The whole inner step in one compiled call: :func:`qp_data`, the QP
+    (:func:`quadmpc.qp_kernel.solve_qp` on the rotor ``rows``), eq 35, and the fallback
+    (the unconstrained optimum scaled into the rotor limits) when the QP fails.
+
+    Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
+    """
+    H, f, lower, upper = qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period,
+                                 euler, horizon, minv_scaled, lower_sq_scaled)
+    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
+    u = np.empty(3)
+    if status == 1:
+        for k in range(3):
+            u[k] = u_prev[k] + du[k]                                        # eq 35
+        return u, du, status, iterations
+    unconstrained = np.linalg.solve(H, -f)
+    for k in range(3):
+        u[k] = u_prev[k] + unconstrained[k]
+    return safe_moments_scaled(u1, u, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
+        status, iterations

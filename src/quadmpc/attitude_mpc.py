@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from ._mpc_kernel import qp_data
+from ._mpc_kernel import mpc_step, qp_data
 from .mixer import inverse_mixing_matrix
 from .params import QuadrotorParams
 from .validation import ConfigError, bounded, validate
@@ -60,7 +60,7 @@ class MpcSettings:
     s: tuple[float, float, float] = bounded((20.0, 20.0, 20.0), ge=0.0, le=1e9)
     discretization: str = "zoh"
     reference: str = "hold"
-    solver: str = "daqp"
+    solver: str = "compiled"
     warm_start: bool = False
 
     def __post_init__(self) -> None:
@@ -251,6 +251,10 @@ class AttitudeMpc:
         self._lower_sq = params.rotor_min**2 / params.rotor_max**2
         self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
                                   settings.warm_start)
+        self._fused = settings.solver == "compiled"
+        self._static = (self._w_y_diag, self._w_u_diag, settings.period,
+                        settings.discretization == "euler", settings.horizon,
+                        self._minv_scaled, self._lower_sq, self.constraint_rows)
         self.u_prev = np.zeros(N_MOMENTS)
         self.fallbacks = 0
 
@@ -281,20 +285,23 @@ class AttitudeMpc:
             (offset-free MPC, Pannocchia & Rawlings 2003).
         """
         start = time.perf_counter()
-        s, p = self.settings, self.params
         u_free = self.u_prev if disturbance is None else self.u_prev + disturbance
         # eq 25-34 and the rotor bounds in one compiled pass (quadmpc._mpc_kernel)
-        H, f, lower, upper = qp_data(
-            self._constants, x, self.u_prev, u_free, omega_net, u1, references.reshape(-1),
-            self._w_y_diag, self._w_u_diag, s.period, s.discretization == "euler",
-            s.horizon, self._minv_scaled, self._lower_sq)
+        if self._fused:  # the whole step, QP and fallback included, in one compiled call
+            u, du, status, _ = mpc_step(self._constants, x, self.u_prev, u_free, omega_net, u1,
+                                        references.reshape(-1), *self._static)
+            self.fallbacks += status != 1
+            self.u_prev = u
+            return MpcStep(u.copy(), du, status != 1, (time.perf_counter() - start) * 1e6)
+        H, f, lower, upper = qp_data(self._constants, x, self.u_prev, u_free, omega_net, u1,
+                                     references.reshape(-1), *self._static[:-1])
         du, ok = self.solver(H, f, self.constraint_rows, lower, upper)
         if ok:
             u = self.u_prev + du[:N_MOMENTS]                                   # eq 35
         else:
             self.fallbacks += 1
             unconstrained = np.linalg.solve(H, -f)[:N_MOMENTS]
-            u = safe_moments(p, u1, self.u_prev + unconstrained)
+            u = safe_moments(self.params, u1, self.u_prev + unconstrained)
             du = np.zeros_like(f)
         self.u_prev = u
         return MpcStep(u.copy(), du, not ok, (time.perf_counter() - start) * 1e6)

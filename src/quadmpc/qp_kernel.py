@@ -49,11 +49,31 @@ def _chol_solve(L, b):
 
 
 @jit
+def cholesky(H):
+    """The lower Cholesky factor of the positive definite ``H`` (numba's LAPACK call costs
+    more than these few hundred flops at 12 x 12); raises on a non-positive pivot."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if not acc > 0.0:
+                    raise np.linalg.LinAlgError("QP Hessian is not positive definite")
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    return L
+
+
+@jit
 def solve_qp(H, f, A, lower, upper):
     """(x, status, iterations, active): status 1 optimal, -1 infeasible, -2 not converged;
     ``active`` (m,) is +1 / -1 where the lower / upper side of a row is active, else 0."""
     n, m = H.shape[0], A.shape[0]
-    L = np.linalg.cholesky(H)
+    L = cholesky(H)
     x = -_chol_solve(L, f)
     active = np.zeros(m, dtype=np.int64)
     rows = np.empty(n, dtype=np.int64)    # active constraint rows, in order
