@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import jit
 from .validation import ConfigError, bounded, validate
 
 
@@ -63,28 +64,69 @@ class DisturbanceSample:
     wrench_body: np.ndarray
 
 
-def noise_sigma_from_snr(signal_power: np.ndarray, snr_db: float) -> np.ndarray:
-    """Standard deviation giving ``snr_db`` against ``signal_power`` (per channel)."""
-    return np.sqrt(signal_power / 10.0 ** (snr_db / 10.0))
+@jit(inline=True)
+def noise_sigma_from_snr(signal_power: float, snr_db: float) -> float:
+    """Standard deviation giving ``snr_db`` against ``signal_power`` (one channel)."""
+    return math.sqrt(signal_power / 10.0 ** (snr_db / 10.0))
+
+
+@jit(inline=True)
+def draw_disturbance(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, snr_db,
+                     period, moment_body, wrench):
+    """The eq 15-16 wrench at ``t`` (s), in place (compiled; :class:`PaperDisturbance`).
+
+    ``clock`` = [index of the current draw, draws so far]; a new draw is made when ``t``
+    enters a new period, the signal power of the SNR rule (``sum_squares`` / draws)
+    updated with the ``commanded`` inputs at those instants; ``sigma_fixed[0] < 0``
+    selects the SNR rule. ``wrench`` (6,) = [0, 0, noise on U1, moment + noise on U2..U4].
+    """
+    k = int(math.floor(t / period + 1e-9))
+    if k == clock[0]:
+        return
+    clock[0] = k
+    clock[1] += 1.0
+    for i in range(4):
+        sum_squares[i] += commanded[i] * commanded[i]
+        if sigma_fixed[0] < 0.0:
+            sigma = noise_sigma_from_snr(sum_squares[i] / clock[1], snr_db)
+        else:
+            sigma = sigma_fixed[i]
+        noise = sigma * unit_noise[k, i]
+        if i == 0:
+            wrench[2] = noise
+        else:
+            wrench[2 + i] = moment_body[i - 1] + noise
+
+
+@jit
+def _draw(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
+          moment_body, wrench):
+    draw_disturbance(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
+                     moment_body, wrench)
 
 
 class PaperDisturbance:
     """Seeded generator of the eq 15-16 disturbance on a fixed ``period`` clock.
 
     The standard-normal draws are made up front from ``seed``, so every
-    controller flown with the same seed meets the same random sequence.
+    controller flown with the same seed meets the same random sequence. The
+    running state (draw index and count, sum of squares, current wrench) lives in
+    arrays so that the compiled plant-side sample (:mod:`quadmpc.plant_sample`)
+    advances the same generator.
     """
 
     def __init__(self, settings: DisturbanceSettings, duration: float, seed: int):
         self.settings = settings
         n_draws = int(math.ceil(duration / settings.period - 1e-9)) + 1
         self.unit_noise = np.random.default_rng(seed).standard_normal((n_draws, 4))
-        self._sum_squares = np.zeros(4)
-        self._count = 0
-        self._index = -1
-        self._current = DisturbanceSample(np.zeros(3), np.zeros(6))
-        self._force_earth = np.array(settings.force_earth, float)
-        self._moment_body = np.array(settings.moment_body, float)
+        self.sum_squares = np.zeros(4)
+        self.clock = np.array([-1.0, 0.0])
+        self.force_earth = np.array(settings.force_earth, float) if settings.enabled \
+            else np.zeros(3)
+        self.moment_body = np.array(settings.moment_body, float)
+        self.sigma_fixed = (np.full(4, -1.0) if settings.noise_sigma is None
+                            else np.array(settings.noise_sigma, float))
+        self.wrench = np.zeros(6)
 
     def sample(self, t: float, commanded: np.ndarray) -> DisturbanceSample:
         """Disturbance at ``t`` (s) given the inputs just commanded (U1..U4).
@@ -92,22 +134,8 @@ class PaperDisturbance:
         A new draw is made when ``t`` enters a new period; the signal power of
         the SNR rule is updated with the inputs commanded at those instants.
         """
-        if not self.settings.enabled:
-            return self._current
-        k = int(math.floor(t / self.settings.period + 1e-9))
-        if k == self._index:
-            return self._current
-        self._index = k
-        self._sum_squares += commanded * commanded
-        self._count += 1
-        if self.settings.noise_sigma is not None:
-            sigma = np.asarray(self.settings.noise_sigma, float)
-        else:
-            sigma = noise_sigma_from_snr(self._sum_squares / self._count, self.settings.snr_db)
-        noise = sigma * self.unit_noise[k]
-        wrench = np.empty(6)
-        wrench[:2] = 0.0
-        wrench[2] = noise[0]
-        wrench[3:] = self._moment_body + noise[1:]
-        self._current = DisturbanceSample(self._force_earth, wrench)
-        return self._current
+        if self.settings.enabled:
+            _draw(t, np.asarray(commanded, float), self.unit_noise, self.clock, self.sum_squares,
+                  self.sigma_fixed, self.settings.snr_db, self.settings.period,
+                  self.moment_body, self.wrench)
+        return DisturbanceSample(self.force_earth, self.wrench.copy())

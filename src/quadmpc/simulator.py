@@ -22,12 +22,15 @@ import numpy as np
 
 from . import mixer
 from .controller import ControlCommand, Controller
-from .disturbances import DisturbanceSettings, PaperDisturbance
+from ._jit import ENABLED as _JIT_ENABLED
+from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
 from .faults import FaultSettings, delay_steps, plant_params
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
+from .plant_sample import fused_arrays, plant_sample
 from .plants import Plant, PlantSettings, make_plant
+from .plants.rigid_body import RigidBodyPlant
 from .wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from .sensors import SensorSettings, Sensors
@@ -35,6 +38,11 @@ from .state import PHI, THETA, X, Y, Z
 from .trajectories import Trajectory
 from .validation import bounded, validate
 
+
+FUSE_PLANT_SIDE = _JIT_ENABLED
+"""Fly quadmpc's paper plant through the one-call plant-side kernel
+(:mod:`quadmpc.plant_sample`) when compiled; False calls the blocks one by one (the
+equivalence tests and the benchmarks compare the two)."""
 
 NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 """Exceptions a flight turns into ``status = "failed"`` instead of raising."""
@@ -134,8 +142,35 @@ class PlantSide:
         self.records = sensing is not None and getattr(self.plant, "can_record", False)
         if self.records:
             self.plant.record = True
+        self.fused = (FUSE_PLANT_SIDE and plant is None and sensing is None
+                      and isinstance(self.plant, RigidBodyPlant) and not self.plant.extended)
+        if self.fused:  # the built-in paper plant: the whole sample in one compiled call
+            self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
+
+    def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
+        plant, d = self.plant, self.disturbance
+        self._wind, self._path, self._out = fused_arrays(n_sub)
+        self._fused_static = (
+            np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant._mix,
+            np.array([plant.params.rotor_min, plant.params.rotor_max]), plant.constants)
+        self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
+                           self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
+                           d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
+                           d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
+                           self._out)
+        self._h = self.sample_time / n_sub
+
+    def _advance_fused(self, t: float, command: ControlCommand):
+        """:meth:`advance` for the paper plant through :func:`quadmpc.plant_sample.plant_sample`."""
+        plant, out, n = self.plant, self._out, self._path.shape[0] - 1
+        plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
+                     self._h, n, *self._fused_env)
+        plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
+        # views into the work arrays: the log copies them before the next sample
+        dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
+        return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -160,6 +195,8 @@ class PlantSide:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
         sample and the wind.
         """
+        if self.fused:
+            return self._advance_fused(t, command)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
         wind_now = self.air.at(t + self.sub_offsets) if self.wind_enabled else self.still_air

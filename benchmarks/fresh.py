@@ -1,0 +1,114 @@
+"""Issue 13's figures as medians over fresh processes (the host is noisy process to process).
+
+    python benchmarks/fresh.py [--processes 5] [--flights 5]
+
+Each process (single-threaded BLAS, the compile cache warm) flies one 100 s disturbed circle
+to warm up, then, alternating in the same process:
+
+- **default**: today's path (the MPC step as one compiled call, the plant side as one
+  compiled call);
+- **blocks**: the path before issue 13's fusions (QP by DAQP from Python, every plant-side
+  block called from Python), timed in the same process so the ratio is fair;
+
+and reports the MPC step's median and p99 over all steps of its flights, the flight's
+median wall time and the process's peak memory. One more process flies the plain-Python
+path (``QUADMPC_JIT=0``) for scale. Prints Markdown: per-process rows, then the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+_CHILD = """
+import json, resource, statistics, sys, time
+from dataclasses import replace
+import numpy as np
+import quadmpc.simulator as simulator
+from quadmpc.scenarios import builtin, simulate
+flights = int(sys.argv[1])
+default = builtin("circle-disturbed")
+blocks = default.with_(mpc=replace(default.mpc, solver="daqp"))
+compiled = simulator.FUSE_PLANT_SIDE
+def fly(scenario, fused):
+    simulator.FUSE_PLANT_SIDE = fused and compiled
+    t0 = time.perf_counter()
+    result = simulate(scenario)
+    return time.perf_counter() - t0, result.log.solve_us
+for s, fused in ((default, True), (blocks, False)):
+    fly(s, fused)
+out = {"default": [], "blocks": [], "default_us": [], "blocks_us": []}
+for _ in range(flights):
+    for name, s, fused in (("default", default, True), ("blocks", blocks, False)):
+        wall, us = fly(s, fused)
+        out[name].append(wall)
+        out[name + "_us"].append(us)
+result = {}
+for name in ("default", "blocks"):
+    us = np.concatenate(out[name + "_us"])
+    result[name] = {"flight_s": statistics.median(out[name]),
+                    "step_median_us": float(np.median(us)),
+                    "step_p99_us": float(np.percentile(us, 99))}
+result["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(result))
+"""
+
+_PLAIN = """
+import json, statistics, sys, time
+from quadmpc.scenarios import builtin, simulate
+walls = []
+for _ in range(int(sys.argv[1])):
+    t0 = time.perf_counter()
+    simulate(builtin("circle-disturbed"))
+    walls.append(time.perf_counter() - t0)
+print(json.dumps({"flight_s": statistics.median(walls)}))
+"""
+
+
+def child(code: str, flights: int, **env) -> dict:
+    environ = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", **env}
+    out = subprocess.run([sys.executable, "-c", code, str(flights)], check=True,
+                         capture_output=True, text=True, env=environ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--processes", type=int, default=5)
+    parser.add_argument("--flights", type=int, default=5)
+    args = parser.parse_args()
+    runs = [child(_CHILD, args.flights) for _ in range(args.processes)]
+    print(f"## Issue 13 figures, {args.processes} fresh processes x {args.flights} flights "
+          "of each path (100 s disturbed circle, lpv-mpc)\n")
+    print("| process | MPC step median / p99 (us), default | same, blocks | flight (s), "
+          "default | flight (s), blocks | blocks / default | peak memory (MiB) |")
+    print("|---|---|---|---|---|---|---|")
+    for i, r in enumerate(runs, 1):
+        d, b = r["default"], r["blocks"]
+        print(f"| {i} | {d['step_median_us']:.1f} / {d['step_p99_us']:.1f} | "
+              f"{b['step_median_us']:.1f} / {b['step_p99_us']:.1f} | {d['flight_s']:.4f} | "
+              f"{b['flight_s']:.4f} | {b['flight_s'] / d['flight_s']:.2f}x | "
+              f"{r['peak_mib']:.0f} |")
+
+    def med(path, key):
+        return statistics.median(r[path][key] for r in runs)
+
+    plain = child(_PLAIN, 3, QUADMPC_JIT="0")["flight_s"]
+    ratio = statistics.median(r["blocks"]["flight_s"] / r["default"]["flight_s"] for r in runs)
+    print(f"\nmedians over the processes: MPC step {med('default', 'step_median_us'):.1f} us "
+          f"(p99 {med('default', 'step_p99_us'):.1f}) against {med('blocks', 'step_median_us'):.1f}"
+          f" us (p99 {med('blocks', 'step_p99_us'):.1f}) on the blocks path; 100 s flight "
+          f"{med('default', 'flight_s'):.4f} s against {med('blocks', 'flight_s'):.4f} s "
+          f"({ratio:.2f}x); "
+          f"plain Python (QUADMPC_JIT=0, one process, median of 3): {plain:.2f} s "
+          f"({plain / med('default', 'flight_s'):.0f}x the default); peak memory "
+          f"{statistics.median(r['peak_mib'] for r in runs):.0f} MiB\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""Issue 13: the compiled plant-side sample flies the same numbers as the blocks one by one."""
+
+import numpy as np
+import pytest
+
+import quadmpc.simulator as simulator
+from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.faults import FaultSettings
+from quadmpc.scenarios import builtin, simulate
+from quadmpc.wind import WindSettings
+
+CASES = {
+    "paper, SNR noise": builtin("circle-disturbed"),
+    "helix, lqr-i": builtin("helix-disturbed").with_(controller="lqr-i"),
+    "fixed noise, gusty wind with drag": builtin("helix").with_(
+        disturbance=DisturbanceSettings(enabled=True, noise_sigma=(0.2, 2e-3, 2e-3, 1e-3)),
+        wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate",
+                          gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
+    "faults and delay": builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(
+            mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.1)),
+    "saturating": builtin("helix-takeoff"),
+}
+COLUMNS = ("state", "rotor_speeds", "applied_inputs", "force_earth", "wrench_body", "wind",
+           "inputs")
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
+    scenario = CASES[name].with_(duration=30.0)
+    fused = simulate(scenario, seed=4)
+    monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)  # every block called from Python
+    blocks = simulate(scenario, seed=4)
+    assert fused.status == blocks.status
+    for column in COLUMNS:
+        a, b = getattr(fused.log, column), getattr(blocks.log, column)
+        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max()), column
+    assert np.any(fused.log.wrench_body != 0.0) or "saturating" in name
+
+
+def test_the_fused_path_is_the_one_flown():
+    """The paper's scenario takes the fused path; a plant option or sensors do not."""
+    from quadmpc.estimation import EstimatorSettings
+    from quadmpc.plants import PlantSettings
+
+    seen = []
+    original = simulator.PlantSide._advance_fused
+
+    def spy(self, t, command):
+        seen.append(t)
+        return original(self, t, command)
+
+    simulator.PlantSide._advance_fused = spy
+    try:
+        simulate(builtin("circle").with_(duration=1.0))
+        expected = len(seen) if simulator.FUSE_PLANT_SIDE else 0
+        simulate(builtin("circle").with_(duration=1.0, plant=PlantSettings(motor_dynamics=True)))
+        simulate(builtin("circle").with_(duration=1.0,
+                                         estimator=EstimatorSettings(kind="ekf")))
+    finally:
+        simulator.PlantSide._advance_fused = original
+    assert len(seen) == expected and (expected == 10 or not simulator.FUSE_PLANT_SIDE)
