@@ -5,9 +5,12 @@
 
 Each flight draws a path (circle, helix, lemniscate), the paper disturbance or not, a cascade
 (lpv-mpc or lpv-mpc-of), narrowed rotor limits (so that the rotor constraints bind in some
-flights) and a wind (mean 0-5 m/s, light or moderate Dryden). Every QP's DAQP iteration
-count, DAQP's own setup + solve time (C, no Python) and the wall time of the Python call
-around it are recorded. Prints Markdown. Single-threaded BLAS, like the CLI.
+flights) and a wind (mean 0-5 m/s, light or moderate Dryden). The flights fly DAQP (the
+reference); every QP's DAQP iteration count, DAQP's own setup + solve time (C, no Python) and
+the wall time of the Python call around it are recorded, and the same QP is solved again by
+quadmpc's compiled solver (the default, inside the one-call MPC step): its iterations and the
+wall time of its call from Python (dispatch included, so an upper bound on its compiled
+time). Prints Markdown. Single-threaded BLAS, like the CLI.
 """
 
 from __future__ import annotations
@@ -26,14 +29,19 @@ import numpy as np  # noqa: E402
 
 def _flight(job):
     """Fly one randomized flight; return (iterations, solve_us, call_us, active, ok) arrays."""
+    from dataclasses import replace
+
     import daqp
 
     from quadmpc.params import QuadrotorParams
+    from quadmpc.qp_kernel import solve_qp
     from quadmpc.scenarios import builtin, simulate
     from quadmpc.wind import WindSettings
 
     index, seed = job
     rng = np.random.default_rng([seed, index])
+    rows = np.ascontiguousarray(np.zeros((32, 12)))
+    solve_qp(np.eye(12), np.zeros(12), rows, -np.ones(32), np.ones(32))  # load it, untimed
     records = []
     real = daqp.solve
 
@@ -42,8 +50,12 @@ def _flight(job):
         out = real(H, f, A, bu, bl, sense)
         call = (time.perf_counter() - t0) * 1e6
         x, _, flag, info = out
+        t0 = time.perf_counter()
+        _, status, iterations, _ = solve_qp(H, f, A, bl, bu)
+        ours = (time.perf_counter() - t0) * 1e6
         records.append((info["iterations"], (info["setup_time"] + info["solve_time"]) * 1e6, call,
-                        int(np.count_nonzero(info["lam"])), flag == 1))
+                        int(np.count_nonzero(info["lam"])), flag == 1, iterations, ours,
+                        status == 1))
         return out
 
     daqp.solve = recording
@@ -58,7 +70,8 @@ def _flight(job):
                             mean_heading_deg=float(rng.uniform(-180, 180)),
                             turbulence=["light", "moderate"][rng.integers(2)])
         controller = ["lpv-mpc", "lpv-mpc-of"][rng.integers(2)]
-        simulate(scenario.with_(controller=controller, params=params, wind=wind),
+        simulate(scenario.with_(controller=controller, params=params, wind=wind,
+                                mpc=replace(scenario.mpc, solver="daqp")),
                  seed=int(rng.integers(2**31)))
     finally:
         daqp.solve = real
@@ -78,17 +91,19 @@ def main() -> int:
         parts = list(pool.map(_flight, [(i, args.seed) for i in range(args.flights)],
                               chunksize=8))
     data = np.vstack([p for p in parts if p.size])
-    iterations, solve, call, active, ok = data.T
+    iterations, solve, call, active, ok, ours_iterations, ours_call, ours_ok = data.T
     n = len(data)
     print(f"## The attitude QP in real time: {n:,} QPs from {args.flights} randomized 100 s "
           f"flights (seed {args.seed}, {time.perf_counter() - started:.0f} s)\n")
     print("| | median | p99 | p99.9 | max |\n|---|---|---|---|---|")
     for label, v in (("DAQP iterations", iterations), ("DAQP setup + solve, C (µs)", solve),
-                     ("the call from Python (µs)", call), ("active constraints", active)):
+                     ("the call from Python (µs)", call), ("active constraints", active),
+                     ("compiled solver iterations", ours_iterations),
+                     ("compiled solver, the call from Python (µs)", ours_call)):
         q = np.percentile(v, [50, 99, 99.9])
         print(f"| {label} | {q[0]:.1f} | {q[1]:.1f} | {q[2]:.1f} | {v.max():.1f} |")
     print(f"\nQPs with at least one active rotor constraint: {np.mean(active > 0):.2%}; "
-          f"failed (fallback): {np.sum(ok == 0):.0f}")
+          f"failed (fallback): DAQP {np.sum(ok == 0):.0f}, compiled {np.sum(ours_ok == 0):.0f}")
     return 0
 
 

@@ -79,13 +79,17 @@ def capture_steps():
 
 def time_parts(steps, repeats: int) -> dict[str, np.ndarray]:
     """Per-step time (us) of each compiled part and of the whole step; median over repeats."""
+    from dataclasses import replace
+
     scenario = builtin("circle-disturbed")
-    mpc = AttitudeMpc(scenario.params, scenario.mpc)
+    mpc = AttitudeMpc(scenario.params, replace(scenario.mpc, solver="daqp"))
+    fused = AttitudeMpc(scenario.params, scenario.mpc)  # the default: one compiled call
     c, s = mpc._constants, mpc.settings
     args = (mpc._w_y_diag, mpc._w_u_diag)
     parts = {k: np.zeros((repeats, len(steps))) for k in
              ("LPV update", "discretization (ZOH)", "condensing", "rotor bounds", "QP solve (DAQP)",
-              "whole step (AttitudeMpc.step)")}
+              "whole step, DAQP path (kernel + DAQP from Python)",
+              "whole step (AttitudeMpc.step, one compiled call: the default)")}
     clock = time.perf_counter
     for r in range(repeats):
         for i, (x, omega, u1, refs, u_prev) in enumerate(steps):
@@ -100,11 +104,13 @@ def time_parts(steps, repeats: int) -> dict[str, np.ndarray]:
             t4 = clock()
             mpc.solver(H, f, mpc.constraint_rows, lo, hi)
             t5 = clock()
-            mpc.u_prev = u_prev
+            mpc.u_prev = fused.u_prev = u_prev
             out = mpc.step(x, omega, u1, refs)
             for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
                 parts[key][r, i] = dt * US
-            parts["whole step (AttitudeMpc.step)"][r, i] = out.solve_us
+            parts["whole step, DAQP path (kernel + DAQP from Python)"][r, i] = out.solve_us
+            parts["whole step (AttitudeMpc.step, one compiled call: the default)"][r, i] = \
+                fused.step(x, omega, u1, refs).solve_us
     return {k: np.median(v, axis=0) for k, v in parts.items()}
 
 
@@ -178,9 +184,9 @@ table = {"name": "bench", "seeds": n, "duration": 100.0,
 t0 = time.perf_counter()
 df = sweep(campaign_from_table(table), out, workers=workers, progress=False)
 wall = time.perf_counter() - t0
-peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-           resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
-print(json.dumps({"flights": len(df), "wall": wall, "peak_mib": peak}))
+parent = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+worker = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # the largest child
+print(json.dumps({"flights": len(df), "wall": wall, "parent_mib": parent, "worker_mib": worker}))
 """
 
 
@@ -200,7 +206,7 @@ def section_mpc(args) -> None:
     for name, samples in parts.items():
         print(f"| {name} | {stats(samples)} |")
     plain = time_straightforward(steps)
-    ours = float(np.median(parts["whole step (AttitudeMpc.step)"]))
+    ours = float(np.median(parts["whole step (AttitudeMpc.step, one compiled call: the default)"]))
     print(f"| straightforward (Euler, 36x36 blocks, SLSQP), first {plain.size} steps | "
           f"{stats(plain)} |")
     print(f"\nstraightforward / ours (median): {np.median(plain) / ours:.0f}x\n")
@@ -230,9 +236,11 @@ def section_campaign(args) -> None:
     n = args.campaign_flights
     results = {w: campaign(n, w) for w in args.campaign_workers}
     print(f"## Campaign of {n} flights (100 s, circle disturbed, lpv-mpc)\n")
-    print("| workers | wall (s) | flights/s | peak memory per process (MiB) |\n|---|---|---|---|")
+    print("| workers | wall (s) | flights/s | peak memory (MiB): parent / largest worker |\n"
+          "|---|---|---|---|")
     for w, r in results.items():
-        print(f"| {w} | {r['wall']:.1f} | {r['flights'] / r['wall']:.1f} | {r['peak_mib']:.0f} |")
+        print(f"| {w} | {r['wall']:.1f} | {r['flights'] / r['wall']:.1f} | "
+              f"{r['parent_mib']:.0f} / {r['worker_mib']:.0f} |")
     if 1 in results and 2 in results:
         print(f"\n2-worker speed-up: {results[1]['wall'] / results[2]['wall']:.2f}x")
     if 2 in results:

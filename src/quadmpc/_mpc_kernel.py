@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
-from .qp_kernel import solve_qp
+from .qp_kernel import lu_solve, solve_qp
 
 _SERIES_TOLERANCE = 1e-18
 _MAX_TERMS = 40
@@ -241,7 +241,7 @@ def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler,
         for k in range(3):
             u[k] = u_prev[k] + du[k]                                        # eq 35
         return u, du, status, iterations
-    unconstrained = np.linalg.solve(H, -f)
+    unconstrained = lu_solve(H, -f)
     for k in range(3):
         u[k] = u_prev[k] + unconstrained[k]
     return safe_moments_scaled(u1, u, minv_scaled, lower_sq_scaled), np.zeros_like(f), \

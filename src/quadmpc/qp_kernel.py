@@ -12,7 +12,9 @@ multipliers. The step is the smaller of the full step ``t2 = -s_p / z'n_p`` (p b
 active) and the partial step ``t1 = min lambda_j / r_j`` over r_j > 0 (constraint j leaves);
 with z = 0 (n_p dependent on N) only the dual step is taken. No step possible: infeasible.
 The problems here are tiny (12 variables, at most 12 active), so each step forms and
-solves the small systems directly instead of updating factorizations.
+solves the small systems directly instead of updating factorizations; ``H^-1 a_i`` is
+solved once per row and kept. Loops instead of ``@`` and ``np.linalg.solve``: the same
+arithmetic, and a fraction of their compile time (issue 13).
 """
 
 from __future__ import annotations
@@ -48,6 +50,45 @@ def _chol_solve(L, b):
     return x
 
 
+@jit(inline=True)
+def _dot(a, b):
+    """a'b of two vectors (numba's ``@`` compiles a BLAS binding: seconds of compile time)."""
+    acc = 0.0
+    for k in range(a.shape[0]):
+        acc += a[k] * b[k]
+    return acc
+
+
+@jit
+def lu_solve(S, b):
+    """S^-1 b by Gaussian elimination with partial pivoting (what LAPACK's dgesv does; a
+    loop here compiles in a fraction of numba's ``np.linalg.solve``); raises when singular."""
+    n = S.shape[0]
+    M, x = S.copy(), b.copy()
+    for c in range(n):
+        pivot = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[pivot, c]):
+                pivot = i
+        if M[pivot, c] == 0.0:
+            raise np.linalg.LinAlgError("singular matrix")
+        if pivot != c:
+            for k in range(n):
+                M[c, k], M[pivot, k] = M[pivot, k], M[c, k]
+            x[c], x[pivot] = x[pivot], x[c]
+        for i in range(c + 1, n):
+            factor = M[i, c] / M[c, c]
+            for k in range(c, n):
+                M[i, k] -= factor * M[c, k]
+            x[i] -= factor * x[c]
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= M[i, k] * x[k]
+        x[i] = acc / M[i, i]
+    return x
+
+
 @jit
 def cholesky(H):
     """The lower Cholesky factor of the positive definite ``H`` (numba's LAPACK call costs
@@ -71,14 +112,23 @@ def cholesky(H):
 @jit
 def solve_qp(H, f, A, lower, upper):
     """(x, status, iterations, active): status 1 optimal, -1 infeasible, -2 not converged;
-    ``active`` (m,) is +1 / -1 where the lower / upper side of a row is active, else 0."""
+    ``active`` (m,) is +1 / -1 where the lower / upper side of a row is active, else 0.
+
+    ``H^-1 a_i`` is solved once per row, when the row is first violated, and kept; the
+    small systems of each active-set step are formed from those (loops, no allocation).
+    """
     n, m = H.shape[0], A.shape[0]
     L = cholesky(H)
-    x = -_chol_solve(L, f)
+    x = _chol_solve(L, f)
+    for k in range(n):
+        x[k] = -x[k]
     active = np.zeros(m, dtype=np.int64)
     rows = np.empty(n, dtype=np.int64)    # active constraint rows, in order
     signs = np.empty(n)                   # +1: a'x >= lower, -1: -a'x >= -upper
     lam = np.zeros(n)
+    hinv_rows, known = np.empty((m, n)), np.zeros(m, dtype=np.bool_)
+    n_p, hinv_np, z = np.empty(n), np.empty(n), np.empty(n)
+    S, rhs = np.empty((n, n)), np.empty(n)
     q = 0
     for iteration in range(MAX_ITERATIONS):
         # the most violated constraint
@@ -95,43 +145,44 @@ def solve_qp(H, f, A, lower, upper):
                 worst, p, sp = ax - upper[i], i, -1.0
         if p < 0:
             return x, 1, iteration, active
-        n_p = sp * A[p]
+        if not known[p]:
+            solved = _chol_solve(L, A[p])
+            for k in range(n):
+                hinv_rows[p, k] = solved[k]
+            known[p] = True
+        for k in range(n):
+            n_p[k] = sp * A[p, k]
+            hinv_np[k] = sp * hinv_rows[p, k]
         b_p = lower[p] if sp > 0 else -upper[p]
         lam_p = 0.0
         while True:
-            # r and z for the current active set
-            hinv_np = _chol_solve(L, n_p)
-            hinv_N = np.empty((n, q))
-            for j in range(q):
-                hinv_N[:, j] = _chol_solve(L, signs[j] * A[rows[j]])
-            r = np.zeros(q)
-            if q > 0:
-                S = np.empty((q, q))
-                rhs = np.empty(q)
-                for a in range(q):
-                    na = signs[a] * A[rows[a]]
-                    rhs[a] = na @ hinv_np
-                    for b in range(q):
-                        acc = 0.0
-                        for k in range(n):
-                            acc += na[k] * hinv_N[k, b]
-                        S[a, b] = acc
-                r = np.linalg.solve(S, rhs)
-            z = hinv_np - hinv_N @ r
+            # r = (N' H^-1 N)^-1 N' H^-1 n_p and z = H^-1 n_p - H^-1 N r, active set as is
+            for a in range(q):
+                ra = rows[a]
+                rhs[a] = signs[a] * _dot(A[ra], hinv_np)
+                for b in range(q):
+                    S[a, b] = signs[a] * signs[b] * _dot(A[ra], hinv_rows[rows[b]])
+            r = lu_solve(S[:q, :q], rhs[:q]) if q > 0 else np.zeros(0)
+            for k in range(n):
+                acc = hinv_np[k]
+                for j in range(q):
+                    acc -= signs[j] * hinv_rows[rows[j], k] * r[j]
+                z[k] = acc
             t1, k_drop = np.inf, -1
             for j in range(q):
                 if r[j] > TOLERANCE and lam[j] / r[j] < t1:
                     t1, k_drop = lam[j] / r[j], j
             # n_p' z relative to n_p' H^-1 n_p: the part of n_p outside span(N); with q = n
             # or n_p dependent on N it is 0 (up to rounding) and only the dual step is taken
-            zn = z @ n_p
-            step_primal = q < n and zn > DEPENDENCE * (hinv_np @ n_p)
-            t2 = (b_p - n_p @ x) / zn if step_primal else np.inf
+            zn = _dot(z, n_p)
+            step_primal = q < n and zn > DEPENDENCE * _dot(hinv_np, n_p)
+            t2 = (b_p - _dot(n_p, x)) / zn if step_primal else np.inf
             if t1 == np.inf and t2 == np.inf:
                 return x, -1, iteration, active
             t = min(t1, t2)
             if step_primal:
-                x = x + t * z
+                for k in range(n):
+                    x[k] += t * z[k]
             for j in range(q):
                 lam[j] -= t * r[j]
             lam_p += t
