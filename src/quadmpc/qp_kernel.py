@@ -109,6 +109,40 @@ def cholesky(H):
     return L
 
 
+@jit(inline=True)
+def _most_violated(A, x, lower, upper, active):
+    """(row, side) of the most violated inactive constraint (side +1: lower, -1: upper),
+    (-1, 0) when every one is met to :data:`TOLERANCE`."""
+    worst, p, sp = TOLERANCE, -1, 0.0
+    for i in range(A.shape[0]):
+        if active[i] != 0:
+            continue
+        ax = _dot(A[i], x)
+        if lower[i] - ax > worst:
+            worst, p, sp = lower[i] - ax, i, 1.0
+        elif ax - upper[i] > worst:
+            worst, p, sp = ax - upper[i], i, -1.0
+    return p, sp
+
+
+@jit(inline=True)
+def _directions(A, rows, signs, q, hinv_rows, hinv_np, S, rhs, z):
+    """r = (N' H^-1 N)^-1 N' H^-1 n_p (returned) and z = H^-1 n_p - H^-1 N r (into ``z``) for
+    the ``q`` active constraints; ``S``, ``rhs`` are work arrays."""
+    for a in range(q):
+        ra = rows[a]
+        rhs[a] = signs[a] * _dot(A[ra], hinv_np)
+        for b in range(q):
+            S[a, b] = signs[a] * signs[b] * _dot(A[ra], hinv_rows[rows[b]])
+    r = lu_solve(S[:q, :q], rhs[:q]) if q > 0 else np.zeros(0)
+    for k in range(z.shape[0]):
+        acc = hinv_np[k]
+        for j in range(q):
+            acc -= signs[j] * hinv_rows[rows[j], k] * r[j]
+        z[k] = acc
+    return r
+
+
 @jit
 def solve_qp(H, f, A, lower, upper):
     """(x, status, iterations, active): status 1 optimal, -1 infeasible, -2 not converged;
@@ -131,18 +165,7 @@ def solve_qp(H, f, A, lower, upper):
     S, rhs = np.empty((n, n)), np.empty(n)
     q = 0
     for iteration in range(MAX_ITERATIONS):
-        # the most violated constraint
-        worst, p, sp = TOLERANCE, -1, 0.0
-        for i in range(m):
-            if active[i] != 0:
-                continue
-            ax = 0.0
-            for k in range(n):
-                ax += A[i, k] * x[k]
-            if lower[i] - ax > worst:
-                worst, p, sp = lower[i] - ax, i, 1.0
-            elif ax - upper[i] > worst:
-                worst, p, sp = ax - upper[i], i, -1.0
+        p, sp = _most_violated(A, x, lower, upper, active)
         if p < 0:
             return x, 1, iteration, active
         if not known[p]:
@@ -156,18 +179,7 @@ def solve_qp(H, f, A, lower, upper):
         b_p = lower[p] if sp > 0 else -upper[p]
         lam_p = 0.0
         while True:
-            # r = (N' H^-1 N)^-1 N' H^-1 n_p and z = H^-1 n_p - H^-1 N r, active set as is
-            for a in range(q):
-                ra = rows[a]
-                rhs[a] = signs[a] * _dot(A[ra], hinv_np)
-                for b in range(q):
-                    S[a, b] = signs[a] * signs[b] * _dot(A[ra], hinv_rows[rows[b]])
-            r = lu_solve(S[:q, :q], rhs[:q]) if q > 0 else np.zeros(0)
-            for k in range(n):
-                acc = hinv_np[k]
-                for j in range(q):
-                    acc -= signs[j] * hinv_rows[rows[j], k] * r[j]
-                z[k] = acc
+            r = _directions(A, rows, signs, q, hinv_rows, hinv_np, S, rhs, z)
             t1, k_drop = np.inf, -1
             for j in range(q):
                 if r[j] > TOLERANCE and lam[j] / r[j] < t1:

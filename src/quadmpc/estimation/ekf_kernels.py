@@ -176,20 +176,12 @@ def pose_update(x, P, z, variances):
     (6 degrees of freedom).
     """
     work = np.empty(5 * 4 + 3 * 6 + 6 * 6 + 6 * N_ERROR + N_ERROR)
-    q, qz, qi, dq, out = work[0:4], work[4:8], work[8:12], work[12:16], work[16:20]
-    r, rot, w = work[20:26], work[26:29], work[29:35]
+    q, dq = work[0:4], work[12:16]
+    r, w = work[20:26], work[29:35]
     L = work[38:74].reshape(6, 6)
     Y = work[74:74 + 6 * N_ERROR].reshape(6, N_ERROR)
     dx = work[74 + 6 * N_ERROR:]
-    for i in range(4):
-        q[i] = x[Q_ + i]
-    quat_exp(z[3], z[4], z[5], qz)
-    qi[0], qi[1], qi[2], qi[3] = q[0], -q[1], -q[2], -q[3]
-    quat_multiply(qi, qz, dq)
-    quat_log(dq, rot)
-    for i in range(3):
-        r[i] = z[i] - x[P_ + i]
-        r[3 + i] = rot[i]
+    _pose_residual(x, z, work[0:20], work[26:29], r)
     # H picks dp (rows 0-2 of P) and dtheta (rows 6-8): H P is rows of P
     for i in range(6):
         row = DP + i if i < 3 else DTH + i - 3
@@ -230,6 +222,29 @@ def pose_update(x, P, z, variances):
             value = 0.5 * (P[a, b] + P[b, a]) - acc
             P[a, b] = value
             P[b, a] = value
+    _inject(x, q, dx, dq, work[16:20])
+    return nis
+
+
+@jit(inline=True)
+def _pose_residual(x, z, quats, rot, r):
+    """r = [p_m - p, Log(R^T R_m)] of pose ``z``; ``quats`` (20,) work, q (the filter's
+    attitude) left in ``quats[0:4]``."""
+    q, qz, qi, dq = quats[0:4], quats[4:8], quats[8:12], quats[12:16]
+    for i in range(4):
+        q[i] = x[Q_ + i]
+    quat_exp(z[3], z[4], z[5], qz)
+    qi[0], qi[1], qi[2], qi[3] = q[0], -q[1], -q[2], -q[3]
+    quat_multiply(qi, qz, dq)
+    quat_log(dq, rot)
+    for i in range(3):
+        r[i] = z[i] - x[P_ + i]
+        r[3 + i] = rot[i]
+
+
+@jit(inline=True)
+def _inject(x, q, dx, dq, out):
+    """Fold the error-state correction ``dx`` into the nominal state (q <- q Exp(dtheta))."""
     for i in range(3):
         x[P_ + i] += dx[DP + i]
         x[V_ + i] += dx[DV + i]
@@ -240,4 +255,3 @@ def pose_update(x, P, z, variances):
     norm = math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
     for i in range(4):
         x[Q_ + i] = out[i] / norm
-    return nis
