@@ -42,12 +42,19 @@ def _chol_solve(L, b):
             acc -= L[i, k] * y[k]
         y[i] = acc / L[i, i]
     x = np.empty(n)
+    _upper_solve(L.T, y, x)
+    return x
+
+
+@jit(inline=True)
+def _upper_solve(U, y, x):
+    """x = U^-1 y for an upper triangular U (back substitution)."""
+    n = U.shape[0]
     for i in range(n - 1, -1, -1):
         acc = y[i]
         for k in range(i + 1, n):
-            acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
-    return x
+            acc -= U[i, k] * x[k]
+        x[i] = acc / U[i, i]
 
 
 @jit(inline=True)
@@ -81,11 +88,7 @@ def lu_solve(S, b):
             for k in range(c, n):
                 M[i, k] -= factor * M[c, k]
             x[i] -= factor * x[c]
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for k in range(i + 1, n):
-            acc -= M[i, k] * x[k]
-        x[i] = acc / M[i, i]
+    _upper_solve(M, x, x)  # in place: x[i] is read before it is written
     return x
 
 
