@@ -101,17 +101,18 @@ class LpvMpcCascade:
         k = round(t / ts)
         (phi, theta), (phi_prev, theta_prev) = self._att, self._prev_att
         ramp = self.mpc_settings.reference == "ramp"
-        refs = []
+        refs = np.empty((n, 3))
         for i in range(n):
             ti = (k + i + 1) * ts  # exactly the simulator's sample instants
             frac = (ti - self._outer_time) / self.position.period if ramp else 0.0
-            refs += [phi + frac * (phi - phi_prev), theta + frac * (theta - theta_prev),
-                     trajectory.yaw_at(ti)]
-        return np.array(refs).reshape(n, 3)
+            refs[i] = (phi + frac * (phi - phi_prev), theta + frac * (theta - theta_prev),
+                       trajectory.yaw_at(ti))
+        return refs
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
-        state = yaw_on_reference_branch(state, trajectory.yaw_at(t))
+        yaw_now = trajectory.yaw_at(t)
+        state = yaw_on_reference_branch(state, yaw_now)
         estimate = self._estimate(state, rotor_speeds)
         if self._tick % self._ratio == 0:
             self._outer_step(t, state, trajectory, estimate)
@@ -125,7 +126,7 @@ class LpvMpcCascade:
         m2, m3, m4 = out.moments.tolist()
         return ControlCommand(
             inputs=np.array([u1, m2, m3, m4]),
-            attitude_ref=np.array([*self._att, trajectory.yaw_at(t)]),
+            attitude_ref=np.array([*self._att, yaw_now]),
             solve_us=out.solve_us, fallback=out.fallback, u1_limited=limited,
             disturbance_estimate=None if estimate is None else np.concatenate(
                 [self.params.mass * estimate.acceleration, estimate.moment]))

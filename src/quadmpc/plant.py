@@ -68,7 +68,14 @@ def euler_rates(state: np.ndarray) -> np.ndarray:
 
 def earth_velocity(state: np.ndarray) -> np.ndarray:
     """xi_dot = R V (m/s), eq 1."""
-    return rotation_matrix(state[9], state[10], state[11]) @ state[0:3]
+    return _earth_velocity(np.asarray(state, float))
+
+
+@jit
+def _earth_velocity(s):
+    out = np.empty(3)
+    rotate_to_earth(s, s[0], s[1], s[2], out, 0)
+    return out
 
 
 def state_derivative(p: QuadrotorParams, state: np.ndarray, inputs: np.ndarray,
