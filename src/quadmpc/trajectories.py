@@ -135,6 +135,11 @@ class Trajectory(ABC):
 def circle_kinematics(radius: float, frequency: float, t, z, z_rate: float):
     """Circle r (cos 2 pi f t, sin 2 pi f t) at height ``z`` (m), climbing at ``z_rate`` (m/s)."""
     w = 2.0 * math.pi * frequency
+    if isinstance(t, float):  # one instant (every controller sample): math, not ufuncs
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (np.array([radius * c, radius * s, z]),
+                np.array([-radius * w * s, radius * w * c, z_rate]),
+                np.array([-radius * w * w * c, -radius * w * w * s, 0.0]))
     c, s = np.cos(w * t), np.sin(w * t)
     zero = 0.0 * c
     pos = np.array([radius * c, radius * s, z + zero])
