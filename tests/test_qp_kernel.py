@@ -81,13 +81,15 @@ def _compare(problems, relative: float, absolute: float) -> tuple[int, int]:
 
 def test_compiled_qp_equals_daqp_on_100k_qps():
     """60,000 QPs of flights (rotor limits narrowed so that they bind) and 40,000 random
-    well-posed ones (some infeasible). Flights: within 1e-9 relative, or 1e-11 absolute for
-    solutions near zero (hover: both solvers' rounding is 1e-15..1e-11 there). Random
+    well-posed ones (some infeasible). Flights: within 1e-9 relative, or 1e-10 N m absolute
+    for solutions near zero (1e-7 of a typical moment: where the optimum is ~0, f is the
+    rounding of nearly equal terms and both solvers return noise of 1e-15..1e-11; one
+    such pair, norms 7e-12, differed by 1.03e-11). Random
     draws: within 1e-6 relative, DAQP's own feasibility tolerance (its solutions violate
     constraints by up to 3e-7 there; ours meet them to our 1e-10, checked), and the same
     active set except where DAQP stopped within that tolerance of a row we hold active
     (1 of the 40,000 here)."""
-    flights = _compare(_flight_qps(60_000), 1e-9, 1e-11)
+    flights = _compare(_flight_qps(60_000), 1e-9, 1e-10)
     draws = _compare(_random_qps(40_000, np.random.default_rng(3)), 1e-6, 1e-11)
     assert flights[0] > 100 and draws[0] > 1000 and draws[1] > 100
 
