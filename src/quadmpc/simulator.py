@@ -153,7 +153,7 @@ class PlantSide:
         plant, d = self.plant, self.disturbance
         self._wind, self._path, self._out = fused_arrays(n_sub)
         self._fused_static = (
-            np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant._mix,
+            np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant.rotor_mixing,
             np.array([plant.params.rotor_min, plant.params.rotor_max]), plant.constants)
         self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
                            self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,

@@ -189,6 +189,11 @@ class RigidBodyPlant:
         self.record = False  # the simulator sets it when an IMU needs the sub-step states
 
     @property
+    def rotor_mixing(self) -> np.ndarray:
+        """The plant's eq 13-14 mixer (4, 4) with each rotor's efficiency in its column."""
+        return self._mix
+
+    @property
     def can_record(self) -> bool:
         """Whether :meth:`advance` can return the sub-step states (the paper's plant can)."""
         return not self.extended
