@@ -196,3 +196,29 @@ def test_the_offset_free_cascade_takes_its_disturbances_from_the_ekf():
 def test_a_disturbance_source_that_cannot_be_met_is_refused(table):
     with pytest.raises(ConfigError, match=r"offset_free\.disturbance_source"):
         scenario_from_table(table)
+
+
+def test_a_users_disturbance_estimator_is_what_lpv_mpc_of_compensates():
+    from quadmpc.observer import DisturbanceEstimate
+
+    mass = builtin("hover").params.mass
+
+    class Oracle(Ekf):
+        """The EKF's state estimate, the true constant disturbance."""
+
+        calls = 0
+
+        def observe_inputs(self, params, rotor_speeds):
+            Oracle.calls += 1
+
+        @property
+        def disturbance(self):
+            return DisturbanceEstimate(np.array(CONSTANT.force_earth) / mass,
+                                       np.array(CONSTANT.moment_body))
+
+    scenario = builtin("hover").with_(controller="lpv-mpc-of", disturbance=CONSTANT,
+                                      duration=5.0, estimator=EKF)
+    log = simulate(scenario, estimator=Oracle(EKF)).log
+    assert Oracle.calls == len(log.t)
+    assert np.allclose(log.disturbance_estimate[:, :3], CONSTANT.force_earth, rtol=1e-12)
+    assert np.allclose(log.disturbance_estimate[:, 3:], CONSTANT.moment_body, rtol=1e-12)
