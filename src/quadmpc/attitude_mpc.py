@@ -253,7 +253,7 @@ class AttitudeMpc:
         self._lower_sq = params.rotor_min**2 / params.rotor_max**2
         self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
                                   settings.warm_start)
-        self._fused = settings.solver == "compiled"
+        self.fused = settings.solver == "compiled"
         self._static = (self._w_y_diag, self._w_u_diag, settings.period,
                         settings.discretization == "euler", settings.horizon,
                         self._minv_scaled, self._lower_sq, self.constraint_rows)
@@ -266,6 +266,16 @@ class AttitudeMpc:
         self.solver = make_solver(self.settings.solver, self.constraint_rows.shape[0],
                                   self.settings.warm_start)
         self.fallbacks = 0
+
+    def kernel_arguments(self) -> tuple:
+        """(constants, u_prev, the static arguments) of :func:`_mpc_kernel.mpc_step` for
+        compiled callers (the cascade's one-call sample); :meth:`commit` takes the result."""
+        return (self._constants, self.u_prev, *self._static)
+
+    def commit(self, u: np.ndarray, ok: bool) -> None:
+        """Record a step a compiled caller took: the moments ``u`` now act, a fallback counts."""
+        self.u_prev = u
+        self.fallbacks += not ok
 
     def step(self, x: np.ndarray, omega_net: float, u1: float,
              references: np.ndarray, disturbance: np.ndarray | None = None) -> MpcStep:
@@ -289,7 +299,7 @@ class AttitudeMpc:
         start = time.perf_counter()
         u_free = self.u_prev if disturbance is None else self.u_prev + disturbance
         # eq 25-34 and the rotor bounds in one compiled pass (quadmpc._mpc_kernel)
-        if self._fused:  # the whole step, QP and fallback included, in one compiled call
+        if self.fused:  # the whole step, QP and fallback included, in one compiled call
             u, du, status, _ = mpc_step(self._constants, x, self.u_prev, u_free, omega_net, u1,
                                         references.reshape(-1), *self._static)
             self.fallbacks += status != 1

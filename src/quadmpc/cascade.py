@@ -15,17 +15,20 @@ rotor limits with the compensation inside it).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
 
+from ._cascade_kernel import OUTER_TIME, PHI_PREV, PHI_REF, THETA_PREV, THETA_REF, U1
+from ._cascade_kernel import cascade_sample
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from .controller import ControlCommand
-from .mixer import limit_thrust, net_rotor_speed
+from .mixer import limit_thrust, net_rotor_speed, thrust_range
 from .observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettings
 from .params import QuadrotorParams
 from .plant import earth_velocity, euler_rates
-from .position import PositionSettings, discrete_error_gains, position_control
+from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
 from .state import PHI, POSITION, PSI, THETA
 from .trajectories import Trajectory
 from .validation import ConfigError
@@ -58,7 +61,14 @@ def yaw_on_reference_branch(state: np.ndarray, yaw_ref: float) -> np.ndarray:
 
 
 class LpvMpcCascade:
-    """Feedback-linearization position control + LPV-MPC attitude control (the paper)."""
+    """Feedback-linearization position control + LPV-MPC attitude control (the paper).
+
+    With the default ``mpc.solver = "compiled"`` each inner sample after the trajectory
+    lookups is one compiled call (:func:`quadmpc._cascade_kernel.cascade_sample`); with
+    another solver the same steps run block by block (:meth:`_step_blocks`). Both keep the
+    cascade's state in one array (``_memory``: U1, the roll/pitch references, the previous
+    ones, the last outer instant).
+    """
 
     name = "lpv-mpc"
 
@@ -70,16 +80,17 @@ class LpvMpcCascade:
         self.mpc = AttitudeMpc(params, mpc)
         self._gains = None  # the paper's continuous gains (position.continuous_gains)
         self._tick = 0
-        self._u1 = params.weight
-        self._att = self._prev_att = (0.0, 0.0)
-        self._outer_time = 0.0
+        self._memory = np.zeros(6)
+        self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
+                                  *thrust_range(params), position.period])
+        self._no_reference = np.zeros(9)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.mpc.reset()
         self._tick = 0
-        self._u1 = self.params.weight
-        self._att = self._prev_att = (float(state[PHI]), float(state[THETA]))
-        self._outer_time = 0.0
+        phi, theta = float(state[PHI]), float(state[THETA])
+        self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0)
+        self._k = self._gains if self._gains is not None else continuous_gains(self.position)
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate | None:
         """The disturbance believed to act now; the paper's cascade estimates none."""
@@ -87,26 +98,31 @@ class LpvMpcCascade:
 
     def _outer_step(self, t: float, state: np.ndarray, trajectory: Trajectory,
                     estimate: DisturbanceEstimate | None) -> None:
-        p = self.params
+        p, m = self.params, self._memory
         u1, phi_ref, theta_ref = position_control(
             self.position, p.mass, p.gravity, state[POSITION], earth_velocity(state),
             trajectory.sample(t), self._gains,
             None if estimate is None else estimate.acceleration)
-        self._prev_att, self._att = self._att, (phi_ref, theta_ref)
-        self._u1, self._outer_time = u1, t
+        m[PHI_PREV], m[THETA_PREV] = m[PHI_REF], m[THETA_REF]
+        m[U1], m[PHI_REF], m[THETA_REF], m[OUTER_TIME] = u1, phi_ref, theta_ref, t
+
+    def _horizon(self, t: float, trajectory: Trajectory) -> tuple[list, list]:
+        """The horizon instants t + i Ts, i = 1..N (exactly the simulator's sample instants)
+        and the yaw references there."""
+        k, ts = round(t / self.sample_time), self.sample_time
+        times = [(k + i + 1) * ts for i in range(self.mpc_settings.horizon)]
+        return times, [trajectory.yaw_at(ti) for ti in times]
 
     def horizon_references(self, t: float, trajectory: Trajectory) -> np.ndarray:
         """[phi, theta, psi] references (rad) at t + i Ts, i = 1..N (SPEC section 5)."""
-        n, ts = self.mpc_settings.horizon, self.sample_time
-        k = round(t / ts)
-        (phi, theta), (phi_prev, theta_prev) = self._att, self._prev_att
+        m = self._memory
         ramp = self.mpc_settings.reference == "ramp"
-        refs = np.empty((n, 3))
-        for i in range(n):
-            ti = (k + i + 1) * ts  # exactly the simulator's sample instants
-            frac = (ti - self._outer_time) / self.position.period if ramp else 0.0
-            refs[i] = (phi + frac * (phi - phi_prev), theta + frac * (theta - theta_prev),
-                       trajectory.yaw_at(ti))
+        times, yaws = self._horizon(t, trajectory)
+        refs = np.empty((len(times), 3))
+        for i, (ti, yaw) in enumerate(zip(times, yaws)):
+            frac = (ti - m[OUTER_TIME]) / self.position.period if ramp else 0.0
+            refs[i] = (m[PHI_REF] + frac * (m[PHI_REF] - m[PHI_PREV]),
+                       m[THETA_REF] + frac * (m[THETA_REF] - m[THETA_PREV]), yaw)
         return refs
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
@@ -114,22 +130,55 @@ class LpvMpcCascade:
         yaw_now = trajectory.yaw_at(t)
         state = yaw_on_reference_branch(state, yaw_now)
         estimate = self._estimate(state, rotor_speeds)
-        if self._tick % self._ratio == 0:
-            self._outer_step(t, state, trajectory, estimate)
+        outer = self._tick % self._ratio == 0
         self._tick += 1
-        u1, limited = limit_thrust(self.params, self._u1)
+        if self.mpc.fused:
+            u1, limited, moments, solve_us, fallback = self._step_compiled(
+                t, state, rotor_speeds, trajectory, yaw_now, estimate, outer)
+        else:
+            u1, limited, moments, solve_us, fallback = self._step_blocks(
+                t, state, rotor_speeds, trajectory, estimate, outer)
+        m = self._memory
+        return ControlCommand(
+            inputs=np.array([u1, *moments]),
+            attitude_ref=np.array([m[PHI_REF], m[THETA_REF], yaw_now]),
+            solve_us=solve_us, fallback=fallback, u1_limited=limited,
+            disturbance_estimate=None if estimate is None else np.concatenate(
+                [self.params.mass * estimate.acceleration, estimate.moment]))
+
+    def _step_blocks(self, t, state, rotor_speeds, trajectory, estimate, outer):
+        """The inner sample block by block: position law, thrust limit, MPC step."""
+        if outer:
+            self._outer_step(t, state, trajectory, estimate)
+        u1, limited = limit_thrust(self.params, float(self._memory[U1]))
         phi_dot, theta_dot, psi_dot = euler_rates(state).tolist()
         x = np.array([state[PHI], phi_dot, state[THETA], theta_dot, state[PSI], psi_dot])
         out = self.mpc.step(x, net_rotor_speed(rotor_speeds), u1,
                             self.horizon_references(t, trajectory),
                             None if estimate is None else estimate.moment)
-        m2, m3, m4 = out.moments.tolist()
-        return ControlCommand(
-            inputs=np.array([u1, m2, m3, m4]),
-            attitude_ref=np.array([*self._att, yaw_now]),
-            solve_us=out.solve_us, fallback=out.fallback, u1_limited=limited,
-            disturbance_estimate=None if estimate is None else np.concatenate(
-                [self.params.mass * estimate.acceleration, estimate.moment]))
+        return u1, limited, out.moments.tolist(), out.solve_us, out.fallback
+
+    def _step_compiled(self, t, state, rotor_speeds, trajectory, yaw_now, estimate, outer):
+        """The inner sample as one compiled call after the trajectory lookups."""
+        if outer:
+            ref = trajectory.sample(t)
+            reference = np.concatenate([ref.position, ref.velocity, ref.acceleration])
+        else:
+            reference = self._no_reference
+        times, yaws = self._horizon(t, trajectory)
+        force, moment = (_ZERO3, _ZERO3) if estimate is None else \
+            (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
+        started = time.perf_counter()
+        u1, limited, u, du, status = cascade_sample(
+            np.asarray(state, float), net_rotor_speed(rotor_speeds), outer, t, reference,
+            yaw_now, np.array(times), np.array(yaws), self.mpc_settings.reference == "ramp",
+            self._memory, *self._k, force, moment, self._vehicle, *self.mpc.kernel_arguments())
+        solve_us = (time.perf_counter() - started) * 1e6
+        self.mpc.commit(u, status == 1)
+        return u1, bool(limited), u.tolist(), solve_us, status != 1
+
+
+_ZERO3 = np.zeros(3)
 
 
 class OffsetFreeCascade(LpvMpcCascade):

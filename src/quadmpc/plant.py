@@ -57,13 +57,16 @@ def rotate_to_body(s, vx, vy, vz, out, at):
     out[at + 2] = (cf * st * cp + sf * sp) * vx + (cf * st * sp - sf * cp) * vy + cf * ct * vz
 
 
+@jit
 def euler_rates(state: np.ndarray) -> np.ndarray:
     """[phi_dot, theta_dot, psi_dot] (rad/s) of ``state``, eq 3 (T of eq 4 times omega)."""
-    p, q, r = state[3:6].tolist()  # scalar math: this runs every inner sample
-    phi, theta = float(state[9]), float(state[10])
+    p, q, r = state[3], state[4], state[5]
+    phi, theta = state[9], state[10]
     cf, sf, ct = math.cos(phi), math.sin(phi), math.cos(theta)
     lateral = sf * q + cf * r
-    return np.array([p + lateral * math.tan(theta), cf * q - sf * r, lateral / ct])
+    out = np.empty(3)
+    out[0], out[1], out[2] = p + lateral * math.tan(theta), cf * q - sf * r, lateral / ct
+    return out
 
 
 def earth_velocity(state: np.ndarray) -> np.ndarray:

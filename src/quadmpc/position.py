@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import jit
 from .validation import ConfigError, bounded, validate
 
 
@@ -84,13 +85,21 @@ def sampled_eigenvalues(k1: float, k2: float, period: float) -> np.ndarray:
     return np.linalg.eigvals(phi + gamma @ np.array([[k1, k2]]))
 
 
+@jit(inline=True)
+def _virtual_accelerations(k1, k2, error, error_rate, acceleration_ref):
+    return acceleration_ref - k1 * error - k2 * error_rate
+
+
 def virtual_accelerations(gains: tuple[np.ndarray, np.ndarray], error: np.ndarray,
                           error_rate: np.ndarray, acceleration_ref: np.ndarray) -> np.ndarray:
     """v = xi_ddot_ref - k1 e - k2 e_dot (eq 19-20 with feed-forward), m/s^2."""
     k1, k2 = gains
-    return acceleration_ref - k1 * error - k2 * error_rate
+    return _virtual_accelerations(np.asarray(k1, float), np.asarray(k2, float),
+                                  np.asarray(error, float), np.asarray(error_rate, float),
+                                  np.asarray(acceleration_ref, float))
 
 
+@jit
 def attitude_references(v: np.ndarray, yaw_ref: float, gravity: float,
                         max_tilt: float = math.radians(35.0)) -> tuple[float, float]:
     """(phi_ref, theta_ref) in rad from virtual accelerations ``v``, eq 22-24 (corrected).
@@ -112,6 +121,7 @@ def attitude_references(v: np.ndarray, yaw_ref: float, gravity: float,
     return (min(max(phi, -max_tilt), max_tilt), min(max(theta, -max_tilt), max_tilt))
 
 
+@jit
 def total_thrust(v_z: float, phi_ref: float, theta_ref: float, mass: float,
                  gravity: float) -> float:
     """U1 = m (v_z + g) / (cos phi_ref cos theta_ref), eq 21 (N)."""
@@ -136,13 +146,28 @@ def position_control(settings: PositionSettings, mass: float, gravity: float,
         Estimated disturbance acceleration (m/s^2, earth frame), subtracted from the
         virtual acceleration so the thrust vector cancels it (the offset-free cascade).
     """
-    error = reference.position - position                                  # eq 18
-    error_rate = reference.velocity - velocity
-    v = virtual_accelerations(continuous_gains(settings) if gains is None else gains,
-                              error, error_rate, reference.acceleration)
-    if disturbance is not None:
-        v = v - disturbance
+    k1, k2 = continuous_gains(settings) if gains is None else gains
+    return position_law(np.asarray(position, float), np.asarray(velocity, float),
+                        np.asarray(reference.position, float),
+                        np.asarray(reference.velocity, float),
+                        np.asarray(reference.acceleration, float), float(reference.yaw),
+                        np.asarray(k1, float), np.asarray(k2, float),
+                        _NO_DISTURBANCE if disturbance is None
+                        else np.asarray(disturbance, float),
+                        mass, gravity, math.radians(settings.max_tilt_deg))
+
+
+_NO_DISTURBANCE = np.zeros(3)
+
+
+@jit
+def position_law(position, velocity, ref_position, ref_velocity, ref_acceleration, yaw_ref,
+                 k1, k2, disturbance, mass, gravity, max_tilt):
+    """(U1 in N, phi_ref, theta_ref in rad) of eq 18-24 from arrays: the kernel of
+    :func:`position_control`, called by it and by the compiled cascade sample."""
+    error = ref_position - position                                         # eq 18
+    error_rate = ref_velocity - velocity
+    v = _virtual_accelerations(k1, k2, error, error_rate, ref_acceleration) - disturbance
     v[2] = max(v[2], -0.9 * gravity)  # never ask for less than 10 % of hover thrust
-    phi_ref, theta_ref = attitude_references(v, reference.yaw, gravity,
-                                             math.radians(settings.max_tilt_deg))
+    phi_ref, theta_ref = attitude_references(v, yaw_ref, gravity, max_tilt)
     return total_thrust(v[2], phi_ref, theta_ref, mass, gravity), phi_ref, theta_ref

@@ -1,0 +1,78 @@
+"""Compiled inner sample of the cascade (:mod:`quadmpc.cascade`): its blocks in one call.
+
+The same steps as :meth:`quadmpc.cascade.LpvMpcCascade.step` with the MPC's own compiled
+step: every ``ratio``-th sample the position law (eq 18-24,
+:func:`quadmpc.position.position_law`) refreshes U1 and the roll/pitch references; U1 is
+limited to what the rotors give; the MPC state takes the Euler rates of eq 3
+(:func:`quadmpc.plant.euler_rates`); the horizon references are held or ramped; then the
+whole MPC step (:func:`quadmpc._mpc_kernel.mpc_step`). The trajectory, the yaw branch and
+the disturbance estimate stay in Python (they are Python objects a user can replace);
+``tests/test_qp_kernel.py`` flies both paths of both cascades to 1e-9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import jit
+from ._mpc_kernel import mpc_step
+from .plant import euler_rates, rotate_to_earth
+from .position import position_law
+
+# memory layout: the cascade's state between samples
+U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
+# vehicle layout: what the kernel needs of the vehicle and the outer loop
+MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD = range(6)
+
+
+@jit
+def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
+                   ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
+                   euler, horizon, minv_scaled, lower_sq_scaled, rows):
+    """One inner sample; ``memory`` (6,) is updated in place.
+
+    Parameters
+    ----------
+    state : ndarray (12,)
+        The measured state, its yaw on the reference's branch.
+    outer : bool
+        Whether the position loop runs at this sample (at ``t``, on ``reference`` =
+        [position, velocity, acceleration] (9,) and ``yaw_now``).
+    horizon_times, horizon_yaws : ndarray (N,)
+        The horizon instants (s) and the yaw references there (rad).
+    k1, k2, force, moment
+        The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
+        disturbance in the prediction (N m); zeros for the paper's cascade.
+    vehicle : ndarray (6,)
+        [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s)].
+    c ... rows
+        :func:`quadmpc._mpc_kernel.mpc_step`'s arguments.
+
+    Returns
+    -------
+    (U1 (N), whether it was limited, moments (3,), plan, QP status)
+    """
+    if outer:
+        velocity = np.empty(3)
+        rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
+        u1, phi_ref, theta_ref = position_law(
+            state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now, k1,
+            k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT])
+        memory[PHI_PREV], memory[THETA_PREV] = memory[PHI_REF], memory[THETA_REF]
+        memory[U1], memory[PHI_REF], memory[THETA_REF], memory[OUTER_TIME] = \
+            u1, phi_ref, theta_ref, t
+    u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
+    rates = euler_rates(state)
+    x = np.empty(6)
+    x[0], x[1], x[2], x[3], x[4], x[5] = state[9], rates[0], state[10], rates[1], state[11], \
+        rates[2]
+    phi, theta = memory[PHI_REF], memory[THETA_REF]
+    refs = np.empty(3 * horizon)
+    for i in range(horizon):
+        frac = (horizon_times[i] - memory[OUTER_TIME]) / vehicle[OUTER_PERIOD] if ramp else 0.0
+        refs[3 * i] = phi + frac * (phi - memory[PHI_PREV])
+        refs[3 * i + 1] = theta + frac * (theta - memory[THETA_PREV])
+        refs[3 * i + 2] = horizon_yaws[i]
+    u, du, status, _ = mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u,
+                                period, euler, horizon, minv_scaled, lower_sq_scaled, rows)
+    return u1, u1 != memory[U1], u, du, status
