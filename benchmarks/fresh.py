@@ -5,14 +5,17 @@
 Each process (single-threaded BLAS, the compile cache warm) flies one 100 s disturbed circle
 to warm up, then, alternating in the same process:
 
-- **default**: today's path (the MPC step as one compiled call, the plant side as one
-  compiled call);
-- **blocks**: the path before issue 13's fusions (QP by DAQP from Python, every plant-side
-  block called from Python), timed in the same process so the ratio is fair;
+- **default**: today's path (each inner sample of the cascade one compiled call, the MPC
+  step with its QP inside it; the plant side one compiled call);
+- **blocks**: the path before issue 13's fusions (the cascade's blocks from Python, the QP
+  by DAQP from Python, every plant-side block called from Python), timed in the same
+  process so the ratio is fair;
 
-and reports the MPC step's median and p99 over all steps of its flights, the flight's
-median wall time and the process's peak memory. One more process flies the plain-Python
-path (``QUADMPC_JIT=0``) for scale. Prints Markdown: per-process rows, then the medians.
+and reports the MPC step alone (``AttitudeMpc.step``, one compiled call, replayed over every
+step of a flight), the controller's timed call (``solve_us``: on the default path the whole
+inner sample), each path's median flight time and the process's peak memory. One more
+process flies the plain-Python path (``QUADMPC_JIT=0``) for scale. Prints Markdown:
+per-process rows, then the medians.
 """
 
 from __future__ import annotations
@@ -47,7 +50,24 @@ for _ in range(flights):
         wall, us = fly(s, fused)
         out[name].append(wall)
         out[name + "_us"].append(us)
-result = {}
+# the MPC step alone, one compiled call, over every step of a flight (inputs recorded on the
+# blocks path, which calls AttitudeMpc.step)
+from quadmpc.attitude_mpc import AttitudeMpc
+steps, original = [], AttitudeMpc.step
+def recording(self, x, omega_net, u1, references, disturbance=None):
+    steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
+    return original(self, x, omega_net, u1, references, disturbance)
+AttitudeMpc.step = recording
+fly(blocks, False)
+AttitudeMpc.step = original
+mpc = AttitudeMpc(default.params, default.mpc)
+alone = []
+for _ in range(flights):
+    for x, omega, u1, refs, u_prev in steps:
+        mpc.u_prev = u_prev
+        alone.append(mpc.step(x, omega, u1, refs).solve_us)
+result = {"mpc_alone": {"median_us": float(np.median(alone)),
+                        "p99_us": float(np.percentile(alone, 99))}}
 for name in ("default", "blocks"):
     us = np.concatenate(out[name + "_us"])
     result[name] = {"flight_s": statistics.median(out[name]),
@@ -84,12 +104,14 @@ def main() -> int:
     runs = [child(_CHILD, args.flights) for _ in range(args.processes)]
     print(f"## Issue 13 figures, {args.processes} fresh processes x {args.flights} flights "
           "of each path (100 s disturbed circle, lpv-mpc)\n")
-    print("| process | MPC step median / p99 (us), default | same, blocks | flight (s), "
-          "default | flight (s), blocks | blocks / default | peak memory (MiB) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| process | MPC step alone, one compiled call: median / p99 (us) | controller's "
+          "timed call (solve_us), default | same, blocks (AttitudeMpc.step with DAQP) | "
+          "flight (s), default | flight (s), blocks | blocks / default | peak memory (MiB) |")
+    print("|---|---|---|---|---|---|---|---|")
     for i, r in enumerate(runs, 1):
-        d, b = r["default"], r["blocks"]
-        print(f"| {i} | {d['step_median_us']:.1f} / {d['step_p99_us']:.1f} | "
+        d, b, a = r["default"], r["blocks"], r["mpc_alone"]
+        print(f"| {i} | {a['median_us']:.1f} / {a['p99_us']:.1f} | "
+              f"{d['step_median_us']:.1f} / {d['step_p99_us']:.1f} | "
               f"{b['step_median_us']:.1f} / {b['step_p99_us']:.1f} | {d['flight_s']:.4f} | "
               f"{b['flight_s']:.4f} | {b['flight_s'] / d['flight_s']:.2f}x | "
               f"{r['peak_mib']:.0f} |")
@@ -99,9 +121,11 @@ def main() -> int:
 
     plain = child(_PLAIN, 3, QUADMPC_JIT="0")["flight_s"]
     ratio = statistics.median(r["blocks"]["flight_s"] / r["default"]["flight_s"] for r in runs)
-    print(f"\nmedians over the processes: MPC step {med('default', 'step_median_us'):.1f} us "
-          f"(p99 {med('default', 'step_p99_us'):.1f}) against {med('blocks', 'step_median_us'):.1f}"
-          f" us (p99 {med('blocks', 'step_p99_us'):.1f}) on the blocks path; 100 s flight "
+    print(f"\nmedians over the processes: MPC step alone {med('mpc_alone', 'median_us'):.1f} us "
+          f"(p99 {med('mpc_alone', 'p99_us'):.1f}); the controller's timed call "
+          f"{med('default', 'step_median_us'):.1f} us (p99 {med('default', 'step_p99_us'):.1f}) "
+          f"against {med('blocks', 'step_median_us'):.1f} us (p99 "
+          f"{med('blocks', 'step_p99_us'):.1f}) on the blocks path; 100 s flight "
           f"{med('default', 'flight_s'):.4f} s against {med('blocks', 'flight_s'):.4f} s "
           f"({ratio:.2f}x); "
           f"plain Python (QUADMPC_JIT=0, one process, median of 3): {plain:.2f} s "
