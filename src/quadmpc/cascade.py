@@ -79,6 +79,7 @@ class LpvMpcCascade:
         self.sample_time = mpc.period
         self.mpc = AttitudeMpc(params, mpc)
         self._gains = None  # the paper's continuous gains (position.continuous_gains)
+        self._k = continuous_gains(position)  # the gains flown; reset() takes self._gains
         self._tick = 0
         self._memory = np.zeros(6)
         self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
