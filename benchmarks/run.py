@@ -344,6 +344,9 @@ def section_plants(args) -> None:
           f"(one flight)\n")
 
 
+BASELINE = "truth feedback, plant side block by block (the issue's baseline)"
+
+
 def section_estimation(args) -> None:
     """The EKF's cost per IMU sample, and a 100 s flight with it against truth feedback."""
     from quadmpc.estimation import EstimatorSettings
@@ -384,8 +387,21 @@ def section_estimation(args) -> None:
                 filt.step(imu, poses)
                 n_imu += imu.shape[0]
             per_sample[name].append((time.perf_counter() - t0) / n_imu * US)
+    import quadmpc.simulator as simulator
+    from dataclasses import replace
+
     flights = {"truth feedback": scenario, "EKF, 500 Hz IMU + 100 Hz pose": ekf}
     med = alternating_flight_times(flights, max(args.repeats, 5))
+    # the truth-feedback flight as it flew when issue 10 was filed: every plant-side block from
+    # Python (this controller, lqr-i, has no QP), alternated with the EKF flight
+    simulator.FUSE_PLANT_SIDE, fused = False, simulator.FUSE_PLANT_SIDE
+    try:
+        before = alternating_flight_times(
+            {BASELINE:
+             scenario.with_(mpc=replace(scenario.mpc, solver="daqp"))}, max(args.repeats, 5))
+    finally:
+        simulator.FUSE_PLANT_SIDE = fused
+    med.update(before)
     print("## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
           "pose updates, the Python call around them, amortised), median over "
           f"{max(args.repeats, 5)} passes:\n")
@@ -395,8 +411,9 @@ def section_estimation(args) -> None:
     print("| 100 s flight | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
-    print(f"\nEKF / truth feedback, whole flight: "
-          f"{med['EKF, 500 Hz IMU + 100 Hz pose'] / med['truth feedback']:.2f}x\n")
+    ekf_time = med["EKF, 500 Hz IMU + 100 Hz pose"]
+    print(f"\nEKF / truth feedback, whole flight: {ekf_time / med['truth feedback']:.2f}x; "
+          f"against the issue's baseline path: {ekf_time / med[BASELINE]:.2f}x\n")
 
 
 SECTIONS = {"flight": section_flight, "mpc": section_mpc, "reproduce": section_reproduce,

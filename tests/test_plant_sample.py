@@ -5,6 +5,7 @@ import pytest
 
 import quadmpc.simulator as simulator
 from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.estimation import EstimatorSettings
 from quadmpc.faults import FaultSettings
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.wind import WindSettings
@@ -20,9 +21,11 @@ CASES = {
         controller="lpv-mpc-of", faults=FaultSettings(
             mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.1)),
     "saturating": builtin("helix-takeoff"),
+    "EKF in the loop": builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of", estimator=EstimatorSettings(kind="ekf")),
 }
 COLUMNS = ("state", "rotor_speeds", "applied_inputs", "force_earth", "wrench_body", "wind",
-           "inputs")
+           "inputs", "estimate")
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -34,13 +37,15 @@ def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
     assert fused.status == blocks.status
     for column in COLUMNS:
         a, b = getattr(fused.log, column), getattr(blocks.log, column)
-        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max()), column
+        scale = max(1.0, np.nanmax(np.abs(b), initial=0.0))
+        same = (np.abs(a - b) <= 1e-12 * scale) | (np.isnan(a) & np.isnan(b))
+        assert same.all(), column
     assert np.any(fused.log.wrench_body != 0.0) or "saturating" in name
 
 
 def test_the_fused_path_is_the_one_flown():
-    """The paper's scenario takes the fused path; a plant option or sensors do not."""
-    from quadmpc.estimation import EstimatorSettings
+    """The paper's plant takes the fused path (with or without sensors); a plant option
+    does not."""
     from quadmpc.plants import PlantSettings
 
     seen = []
@@ -53,10 +58,10 @@ def test_the_fused_path_is_the_one_flown():
     simulator.PlantSide._advance_fused = spy
     try:
         simulate(builtin("circle").with_(duration=1.0))
-        expected = len(seen) if simulator.FUSE_PLANT_SIDE else 0
-        simulate(builtin("circle").with_(duration=1.0, plant=PlantSettings(motor_dynamics=True)))
         simulate(builtin("circle").with_(duration=1.0,
                                          estimator=EstimatorSettings(kind="ekf")))
+        expected = len(seen) if simulator.FUSE_PLANT_SIDE else 0
+        simulate(builtin("circle").with_(duration=1.0, plant=PlantSettings(motor_dynamics=True)))
     finally:
         simulator.PlantSide._advance_fused = original
-    assert len(seen) == expected and (expected == 10 or not simulator.FUSE_PLANT_SIDE)
+    assert len(seen) == expected and (expected == 20 or not simulator.FUSE_PLANT_SIDE)

@@ -5,10 +5,11 @@ commanded inputs into rotor speeds (eq 14 inverted, nominal parameters), the eq 
 disturbance is drawn, the wind looked up, the motors saturate, the rotors give their
 inputs (eq 13-14 with the plant's parameters and rotor efficiency) and RK4 flies the
 sub-steps. :class:`quadmpc.simulator.PlantSide` runs those blocks one by one for any
-plant; for the paper's plant (no motor or rotor-aerodynamics option, no sensors) it calls
+plant; for the paper's plant (no motor or rotor-aerodynamics option) it calls
 :func:`plant_sample` instead: the same formulas and the same disturbance and RK4
-kernels, without the Python between them (``tests/test_plant_sample.py`` checks that
-both paths fly the same numbers).
+kernels, without the Python between them. With sensors, the RK4 steps fall on the IMU
+instants and the path feeds them (``tests/test_plant_sample.py`` checks that both paths
+fly the same numbers).
 """
 
 from __future__ import annotations

@@ -142,7 +142,7 @@ class PlantSide:
         self.records = sensing is not None and getattr(self.plant, "can_record", False)
         if self.records:
             self.plant.record = True
-        self.fused = (FUSE_PLANT_SIDE and plant is None and sensing is None
+        self.fused = (FUSE_PLANT_SIDE and plant is None
                       and isinstance(self.plant, RigidBodyPlant) and not self.plant.extended)
         if self.fused:  # the built-in paper plant: the whole sample in one compiled call
             self._fused_setup(params, n_sub)
@@ -168,6 +168,8 @@ class PlantSide:
         plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
                      self._h, n, *self._fused_env)
         plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
+        if self.sensing is not None:  # the RK4 steps fall on the IMU instants
+            self.sensing.feed(self._path[::self.steps_per_imu], plant.rotor_speeds)
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
