@@ -26,6 +26,37 @@ MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD = range(6)
 
 
 @jit
+def record_outer_step(memory, u1, phi_ref, theta_ref, t):
+    """The position loop ran at ``t``: its U1 and references replace the last ones."""
+    memory[PHI_PREV], memory[THETA_PREV] = memory[PHI_REF], memory[THETA_REF]
+    memory[U1], memory[PHI_REF], memory[THETA_REF], memory[OUTER_TIME] = u1, phi_ref, theta_ref, t
+
+
+@jit
+def mpc_state(state):
+    """[phi, phi_dot, theta, theta_dot, psi, psi_dot] (rad, rad/s) of ``state`` (eq 3)."""
+    rates = euler_rates(state)
+    x = np.empty(6)
+    x[0], x[1], x[2], x[3], x[4], x[5] = state[9], rates[0], state[10], rates[1], state[11], \
+        rates[2]
+    return x
+
+
+@jit
+def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
+    """[phi, theta, psi] references (N, 3) at ``horizon_times``: roll and pitch held from the
+    last outer step, or ramped on from the one before (SPEC section 5); the yaw given."""
+    refs = np.empty((horizon_times.shape[0], 3))
+    phi, theta = memory[PHI_REF], memory[THETA_REF]
+    for i in range(horizon_times.shape[0]):
+        frac = (horizon_times[i] - memory[OUTER_TIME]) / outer_period if ramp else 0.0
+        refs[i, 0] = phi + frac * (phi - memory[PHI_PREV])
+        refs[i, 1] = theta + frac * (theta - memory[THETA_PREV])
+        refs[i, 2] = horizon_yaws[i]
+    return refs
+
+
+@jit
 def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
                    ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
                    euler, horizon, minv_scaled, lower_sq_scaled, rows):
@@ -58,21 +89,10 @@ def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times
         u1, phi_ref, theta_ref = position_law(
             state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now, k1,
             k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT])
-        memory[PHI_PREV], memory[THETA_PREV] = memory[PHI_REF], memory[THETA_REF]
-        memory[U1], memory[PHI_REF], memory[THETA_REF], memory[OUTER_TIME] = \
-            u1, phi_ref, theta_ref, t
+        record_outer_step(memory, u1, phi_ref, theta_ref, t)
     u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
-    rates = euler_rates(state)
-    x = np.empty(6)
-    x[0], x[1], x[2], x[3], x[4], x[5] = state[9], rates[0], state[10], rates[1], state[11], \
-        rates[2]
-    phi, theta = memory[PHI_REF], memory[THETA_REF]
-    refs = np.empty(3 * horizon)
-    for i in range(horizon):
-        frac = (horizon_times[i] - memory[OUTER_TIME]) / vehicle[OUTER_PERIOD] if ramp else 0.0
-        refs[3 * i] = phi + frac * (phi - memory[PHI_PREV])
-        refs[3 * i + 1] = theta + frac * (theta - memory[THETA_PREV])
-        refs[3 * i + 2] = horizon_yaws[i]
-    u, du, status, _ = mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u,
-                                period, euler, horizon, minv_scaled, lower_sq_scaled, rows)
+    refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])
+    u, du, status, _ = mpc_step(c, mpc_state(state), u_prev, u_prev + moment, omega_net, u1,
+                                refs.reshape(-1), w_y, w_u, period, euler, horizon, minv_scaled,
+                                lower_sq_scaled, rows)
     return u1, u1 != memory[U1], u, du, status

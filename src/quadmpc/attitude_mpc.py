@@ -18,7 +18,7 @@ from scipy.linalg import expm
 from ._mpc_kernel import mpc_step, qp_data
 from .mixer import inverse_mixing_matrix
 from .params import QuadrotorParams
-from .validation import ConfigError, bounded, validate
+from .validation import ConfigError, bounded, one_of, validate
 from .plant import plant_constants
 from .qp import SOLVERS, make_solver
 
@@ -74,9 +74,7 @@ class MpcSettings:
         validate(self, "mpc")
         for name, allowed in (("discretization", ("zoh", "euler")),
                               ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
-            if getattr(self, name) not in allowed:
-                raise ConfigError(f"mpc.{name}: {getattr(self, name)!r} is not one of "
-                                  f"{', '.join(allowed)}")
+            one_of(getattr(self, name), allowed, f"mpc.{name}")
 
 
 def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,

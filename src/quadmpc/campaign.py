@@ -42,7 +42,7 @@ from . import config
 from .faults import FaultSettings
 from .metrics import flat_metrics
 from .params import ConfigError
-from .validation import repeated
+from .validation import one_of, repeated
 from .registry import CONTROLLERS
 from .scenarios import Scenario, builtin, load_scenario, scenario_to_table
 from .wind import WindSettings
@@ -157,8 +157,7 @@ def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
         raise ConfigError(f"seeds: the grid times {seeds} seeds is {n_flights:,} flights; "
                           f"the limit is {MAX_FLIGHTS:,} per campaign (split it)")
     for c in axes["controller"]:
-        if c not in CONTROLLERS:
-            raise ConfigError(f"grid.controller: {c!r} is not one of {', '.join(CONTROLLERS)}")
+        one_of(c, CONTROLLERS, "grid.controller")
     for axis, named in (("wind", winds), ("fault", faults)):
         for label in axes[axis]:
             if axis not in grid:

@@ -20,14 +20,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._cascade_kernel import OUTER_TIME, PHI_PREV, PHI_REF, THETA_PREV, THETA_REF, U1
-from ._cascade_kernel import cascade_sample
+from ._cascade_kernel import (PHI_REF, THETA_REF, U1, cascade_sample, horizon_references,
+                              mpc_state, record_outer_step)
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from .controller import ControlCommand
 from .mixer import limit_thrust, net_rotor_speed, thrust_range
 from .observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettings
 from .params import QuadrotorParams
-from .plant import earth_velocity, euler_rates
+from .plant import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
 from .state import PHI, POSITION, PSI, THETA
 from .trajectories import Trajectory
@@ -78,8 +78,7 @@ class LpvMpcCascade:
         self.params, self.position, self.mpc_settings = params, position, mpc
         self.sample_time = mpc.period
         self.mpc = AttitudeMpc(params, mpc)
-        self._gains = None  # the paper's continuous gains (position.continuous_gains)
-        self._k = continuous_gains(position)  # the gains flown; reset() takes self._gains
+        self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
         self._tick = 0
         self._memory = np.zeros(6)
         self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
@@ -91,7 +90,6 @@ class LpvMpcCascade:
         self._tick = 0
         phi, theta = float(state[PHI]), float(state[THETA])
         self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0)
-        self._k = self._gains if self._gains is not None else continuous_gains(self.position)
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate | None:
         """The disturbance believed to act now; the paper's cascade estimates none."""
@@ -99,13 +97,12 @@ class LpvMpcCascade:
 
     def _outer_step(self, t: float, state: np.ndarray, trajectory: Trajectory,
                     estimate: DisturbanceEstimate | None) -> None:
-        p, m = self.params, self._memory
+        p = self.params
         u1, phi_ref, theta_ref = position_control(
             self.position, p.mass, p.gravity, state[POSITION], earth_velocity(state),
             trajectory.sample(t), self._gains,
             None if estimate is None else estimate.acceleration)
-        m[PHI_PREV], m[THETA_PREV] = m[PHI_REF], m[THETA_REF]
-        m[U1], m[PHI_REF], m[THETA_REF], m[OUTER_TIME] = u1, phi_ref, theta_ref, t
+        record_outer_step(self._memory, u1, phi_ref, theta_ref, t)
 
     def _horizon(self, t: float, trajectory: Trajectory) -> tuple[list, list]:
         """The horizon instants t + i Ts, i = 1..N (exactly the simulator's sample instants)
@@ -116,15 +113,9 @@ class LpvMpcCascade:
 
     def horizon_references(self, t: float, trajectory: Trajectory) -> np.ndarray:
         """[phi, theta, psi] references (rad) at t + i Ts, i = 1..N (SPEC section 5)."""
-        m = self._memory
-        ramp = self.mpc_settings.reference == "ramp"
         times, yaws = self._horizon(t, trajectory)
-        refs = np.empty((len(times), 3))
-        for i, (ti, yaw) in enumerate(zip(times, yaws)):
-            frac = (ti - m[OUTER_TIME]) / self.position.period if ramp else 0.0
-            refs[i] = (m[PHI_REF] + frac * (m[PHI_REF] - m[PHI_PREV]),
-                       m[THETA_REF] + frac * (m[THETA_REF] - m[THETA_PREV]), yaw)
-        return refs
+        return horizon_references(self._memory, np.array(times), np.array(yaws),
+                                  self.mpc_settings.reference == "ramp", self.position.period)
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
@@ -152,10 +143,8 @@ class LpvMpcCascade:
         if outer:
             self._outer_step(t, state, trajectory, estimate)
         u1, limited = limit_thrust(self.params, float(self._memory[U1]))
-        phi_dot, theta_dot, psi_dot = euler_rates(state).tolist()
-        x = np.array([state[PHI], phi_dot, state[THETA], theta_dot, state[PSI], psi_dot])
-        out = self.mpc.step(x, net_rotor_speed(rotor_speeds), u1,
-                            self.horizon_references(t, trajectory),
+        out = self.mpc.step(mpc_state(np.asarray(state, float)), net_rotor_speed(rotor_speeds),
+                            u1, self.horizon_references(t, trajectory),
                             None if estimate is None else estimate.moment)
         return u1, limited, out.moments.tolist(), out.solve_us, out.fallback
 
@@ -173,7 +162,7 @@ class LpvMpcCascade:
         u1, limited, u, du, status = cascade_sample(
             np.asarray(state, float), net_rotor_speed(rotor_speeds), outer, t, reference,
             yaw_now, np.array(times), np.array(yaws), self.mpc_settings.reference == "ramp",
-            self._memory, *self._k, force, moment, self._vehicle, *self.mpc.kernel_arguments())
+            self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
         solve_us = (time.perf_counter() - started) * 1e6
         self.mpc.commit(u, status == 1)
         return u1, bool(limited), u.tolist(), solve_us, status != 1

@@ -21,7 +21,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .outputs import prepare_out, safe_stem  # noqa: E402
-from .validation import ConfigError, repeated  # noqa: E402
+from .validation import ConfigError, one_of, repeated  # noqa: E402
 
 EXIT_CONFIG = 2
 MAX_SEEDS = 10_000
@@ -64,8 +64,7 @@ def _names(text: str, option: str, known) -> list[str]:
     if not names:
         raise ConfigError(f"{option}: name at least one of {', '.join(known)}")
     for n in names:
-        if n not in known:
-            raise ConfigError(f"{option}: {n!r} is not one of {', '.join(known)}")
+        one_of(n, known, option)
     twice = repeated(names)
     if twice:
         raise ConfigError(f"{option}: {', '.join(twice)} named more than once")

@@ -33,7 +33,7 @@ from .mixer import inputs_from_rotor_speeds, net_rotor_speed
 from .params import QuadrotorParams
 from ._jit import jit
 from .plant import derivative_kernel, plant_constants, rotate_to_earth
-from .validation import ConfigError, bounded, validate
+from .validation import ConfigError, bounded, one_of, validate
 
 
 DISTURBANCE_SOURCES = ("auto", "observer", "estimator")
@@ -85,9 +85,7 @@ class OffsetFreeSettings:
     disturbance_source: str = "auto"
 
     def __post_init__(self) -> None:
-        if self.disturbance_source not in DISTURBANCE_SOURCES:
-            raise ConfigError(f"offset_free.disturbance_source: {self.disturbance_source!r} is "
-                              f"not one of {', '.join(DISTURBANCE_SOURCES)}")
+        one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
         for name, n in (("poles_xy", 2), ("poles_z", 2), ("attitude_q", 3), ("attitude_r", 3),
                         ("attitude_s", 3)):
             if len(getattr(self, name)) != n:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from .validation import ConfigError, bounded, validate
+from .validation import ConfigError, bounded, one_of, validate
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 """Multiply a speed in rpm by this to get rad/s."""
@@ -116,8 +116,7 @@ def validate_params(p: QuadrotorParams) -> None:
         Naming the offending field and, for hover, by how much it misses.
     """
     validate(p, "params")
-    if p.layout not in LAYOUTS:
-        raise ConfigError(f"params.layout: {p.layout!r} is not one of {', '.join(LAYOUTS)}")
+    one_of(p.layout, LAYOUTS, "params.layout")
     if len(p.parasitic_drag) != 3:
         raise ConfigError(f"params.parasitic_drag: need 3 values, got {p.parasitic_drag!r}")
     if p.rotor_max_rpm <= p.rotor_min_rpm:
@@ -159,8 +158,7 @@ PRESETS: dict[str, dict] = {
 
 def preset(name: str, **overrides) -> QuadrotorParams:
     """The preset ``name`` (:data:`PRESETS`) with some fields overridden."""
-    if name not in PRESETS:
-        raise ConfigError(f"params.preset: {name!r} is not one of {', '.join(PRESETS)}")
+    one_of(name, PRESETS, "params.preset")
     return replace(QuadrotorParams(), **{**PRESETS[name], **overrides})
 
 

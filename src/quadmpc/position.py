@@ -86,17 +86,9 @@ def sampled_eigenvalues(k1: float, k2: float, period: float) -> np.ndarray:
 
 
 @jit(inline=True)
-def _virtual_accelerations(k1, k2, error, error_rate, acceleration_ref):
+def virtual_accelerations(k1, k2, error, error_rate, acceleration_ref):
+    """v = xi_ddot_ref - k1 e - k2 e_dot (eq 19-20 with feed-forward), m/s^2; per-axis gains."""
     return acceleration_ref - k1 * error - k2 * error_rate
-
-
-def virtual_accelerations(gains: tuple[np.ndarray, np.ndarray], error: np.ndarray,
-                          error_rate: np.ndarray, acceleration_ref: np.ndarray) -> np.ndarray:
-    """v = xi_ddot_ref - k1 e - k2 e_dot (eq 19-20 with feed-forward), m/s^2."""
-    k1, k2 = gains
-    return _virtual_accelerations(np.asarray(k1, float), np.asarray(k2, float),
-                                  np.asarray(error, float), np.asarray(error_rate, float),
-                                  np.asarray(acceleration_ref, float))
 
 
 @jit
@@ -167,7 +159,7 @@ def position_law(position, velocity, ref_position, ref_velocity, ref_acceleratio
     :func:`position_control`, called by it and by the compiled cascade sample."""
     error = ref_position - position                                         # eq 18
     error_rate = ref_velocity - velocity
-    v = _virtual_accelerations(k1, k2, error, error_rate, ref_acceleration) - disturbance
+    v = virtual_accelerations(k1, k2, error, error_rate, ref_acceleration) - disturbance
     v[2] = max(v[2], -0.9 * gravity)  # never ask for less than 10 % of hover thrust
     phi_ref, theta_ref = attitude_references(v, yaw_ref, gravity, max_tilt)
     return total_thrust(v[2], phi_ref, theta_ref, mass, gravity), phi_ref, theta_ref

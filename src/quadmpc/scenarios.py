@@ -34,7 +34,7 @@ from .position import PositionSettings
 from .simulator import Envelope, fly
 from .state import state_at_rest
 from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
-from .validation import bounded, validate
+from .validation import bounded, one_of, validate
 from .wind import WindSettings
 
 STARTS = ("reference", "takeoff")
@@ -103,13 +103,10 @@ class Scenario:
         if not self.plant_step <= self.mpc.period:
             raise ConfigError(f"plant_step: must be <= mpc.period ({self.mpc.period:g} s), "
                               f"got {self.plant_step!r}")
-        if self.start not in STARTS:
-            raise ConfigError(f"start: {self.start!r} is not one of {', '.join(STARTS)}")
+        one_of(self.start, STARTS, "start")
         from .registry import CONTROLLERS
 
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f"controller: {self.controller!r} is not one of "
-                              f"{', '.join(CONTROLLERS)}")
+        one_of(self.controller, CONTROLLERS, "controller")
         if self.steady_from is not None and not self.steady_from < self.duration:
             raise ConfigError(f"steady_from: {self.steady_from:g} s must be before the end of "
                               f"the flight (duration {self.duration:g} s)")
@@ -231,10 +228,9 @@ def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
         kind = config.convert(kind, str, "trajectory.kind")
     if kind is None:
         cls, start = type(base), config.as_table(base)
-    elif kind in TRAJECTORIES:
-        cls, start = TRAJECTORIES[kind], {}
     else:
-        raise ConfigError(f"trajectory.kind: {kind!r} is not one of {', '.join(TRAJECTORIES)}")
+        one_of(kind, TRAJECTORIES, "trajectory.kind")
+        cls, start = TRAJECTORIES[kind], {}
     return config.build(cls, {**start, **table}, "trajectory")
 
 

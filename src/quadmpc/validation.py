@@ -60,6 +60,12 @@ def bounded(default, *, gt=None, ge=None, lt=None, le=None, **field_kwargs):
     return dataclasses.field(default=default, metadata={"bounds": bounds}, **field_kwargs)
 
 
+def one_of(value, choices, field: str) -> None:
+    """Refuse ``value`` unless it is one of ``choices``: one line naming ``field``."""
+    if value not in choices:
+        raise ConfigError(f"{field}: {value!r} is not one of {', '.join(choices)}")
+
+
 def repeated(names: list) -> list:
     """The names that occur more than once in ``names``, sorted."""
     return sorted({n for n in names if names.count(n) > 1})

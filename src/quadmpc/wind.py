@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from ._jit import jit
-from .validation import ConfigError, bounded, validate
+from .validation import ConfigError, bounded, one_of, validate
 
 FT = 0.3048  # m
 KNOT = 0.514444  # m/s
@@ -88,9 +88,7 @@ class WindSettings:
     sample_time: float = bounded(0.02, ge=1e-3, le=10.0)
 
     def __post_init__(self) -> None:
-        if self.turbulence not in W20_PRESETS:
-            raise ConfigError(f"wind.turbulence: {self.turbulence!r} is not one of "
-                              f"{', '.join(W20_PRESETS)}")
+        one_of(self.turbulence, W20_PRESETS, "wind.turbulence")
         validate(self, "wind")
         if self.gust_amplitude > 0 and math.hypot(*self.gust_direction) == 0:
             raise ConfigError("wind.gust_direction: must not be zero")

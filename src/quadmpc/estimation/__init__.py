@@ -22,7 +22,7 @@ import numpy as np
 
 from ..plant import earth_velocity, rotation_matrix
 from ..rotations import quat_exp, quat_matrix
-from ..validation import ConfigError, bounded, validate
+from ..validation import bounded, one_of, validate
 
 ESTIMATORS = ("truth", "ekf", "raw")
 
@@ -61,9 +61,7 @@ class EstimatorSettings:
     rate_time_constant: float = bounded(0.02, ge=1e-3, le=1e4)
 
     def __post_init__(self) -> None:
-        if self.kind not in ESTIMATORS:
-            raise ConfigError(f"estimator.kind: {self.kind!r} is not one of "
-                              f"{', '.join(ESTIMATORS)}")
+        one_of(self.kind, ESTIMATORS, "estimator.kind")
         validate(self, "estimator")
 
 

@@ -21,7 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..validation import ConfigError, bounded, validate
+from ..validation import bounded, one_of, validate
 
 PLANT_KINDS = ("quadmpc", "rotorpy")
 
@@ -51,8 +51,7 @@ class PlantSettings:
     rotor_aero: bool = False
 
     def __post_init__(self) -> None:
-        if self.kind not in PLANT_KINDS:
-            raise ConfigError(f"plant.kind: {self.kind!r} is not one of {', '.join(PLANT_KINDS)}")
+        one_of(self.kind, PLANT_KINDS, "plant.kind")
         validate(self, "plant")
         if self.kind == "rotorpy":
             from .rotorpy_backend import require_rotorpy
