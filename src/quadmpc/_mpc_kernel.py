@@ -209,8 +209,8 @@ def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, 
 
 @jit
 def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
-    """``attitude_mpc.safe_moments`` in the scaled rotor rows: the largest alpha * moments
-    (0 <= alpha <= 1) that keeps every rotor inside its limits."""
+    """The largest alpha * moments (0 <= alpha <= 1) that keeps every rotor inside its limits,
+    in the rotor rows scaled by Omega_max^2 (``attitude_mpc.safe_moments``)."""
     alpha = 1.0
     for rotor in range(4):
         base = minv_scaled[rotor, 0] * u1
@@ -241,8 +241,16 @@ def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler,
         for k in range(3):
             u[k] = u_prev[k] + du[k]                                        # eq 35
         return u, du, status, iterations
+    return fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
+        status, iterations
+
+
+@jit
+def fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled):
+    """When the QP fails: the unconstrained optimum's first move, scaled towards zero moments
+    until every rotor is inside its limits (:func:`safe_moments_scaled`)."""
     unconstrained = lu_solve(H, -f)
+    u = np.empty(3)
     for k in range(3):
         u[k] = u_prev[k] + unconstrained[k]
-    return safe_moments_scaled(u1, u, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
-        status, iterations
+    return safe_moments_scaled(u1, u, minv_scaled, lower_sq_scaled)

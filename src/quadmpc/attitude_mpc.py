@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from ._mpc_kernel import mpc_step, qp_data
+from ._mpc_kernel import fallback_moments, mpc_step, qp_data, safe_moments_scaled
 from .mixer import inverse_mixing_matrix
 from .params import QuadrotorParams
 from .validation import ConfigError, bounded, one_of, validate
@@ -202,16 +202,9 @@ def safe_moments(p: QuadrotorParams, u1: float, moments: np.ndarray) -> np.ndarr
     With U1 already inside :func:`quadmpc.mixer.thrust_range`, zero moments are
     feasible, and the feasible set is convex, so this is always safe.
     """
-    m_inv = inverse_mixing_matrix(p)
-    base = m_inv[:, 0] * u1
-    direction = m_inv[:, 1:] @ moments
-    alpha = 1.0
-    for b, d in zip(base, direction):
-        if d > 0:
-            alpha = min(alpha, (p.rotor_max**2 - b) / d)
-        elif d < 0:
-            alpha = min(alpha, (p.rotor_min**2 - b) / d)
-    return max(alpha, 0.0) * moments
+    return safe_moments_scaled(float(u1), np.asarray(moments, float),
+                               np.ascontiguousarray(inverse_mixing_matrix(p) / p.rotor_max**2),
+                               p.rotor_min**2 / p.rotor_max**2)
 
 
 @dataclass
@@ -249,9 +242,9 @@ class AttitudeMpc:
         self._minv_scaled = np.ascontiguousarray(
             inverse_mixing_matrix(params) / params.rotor_max**2)
         self._lower_sq = params.rotor_min**2 / params.rotor_max**2
+        self.fused = settings.solver == "compiled"  # no Python back-end: one compiled call
         self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
                                   settings.warm_start)
-        self.fused = settings.solver == "compiled"
         self._static = (self._w_y_diag, self._w_u_diag, settings.period,
                         settings.discretization == "euler", settings.horizon,
                         self._minv_scaled, self._lower_sq, self.constraint_rows)
@@ -310,8 +303,7 @@ class AttitudeMpc:
             u = self.u_prev + du[:N_MOMENTS]                                   # eq 35
         else:
             self.fallbacks += 1
-            unconstrained = np.linalg.solve(H, -f)[:N_MOMENTS]
-            u = safe_moments(self.params, u1, self.u_prev + unconstrained)
+            u = fallback_moments(H, f, self.u_prev, u1, self._minv_scaled, self._lower_sq)
             du = np.zeros_like(f)
         self.u_prev = u
         return MpcStep(u.copy(), du, not ok, (time.perf_counter() - start) * 1e6)

@@ -131,11 +131,22 @@ def _derivative(c, s, inputs, omega_net, fe, wb, wind, drag, out):
 
 
 @jit(inline=True)
+def euler_equations(c, p, q, r, inputs, omega_net, mx, my, mz):
+    """Body angular acceleration (rad/s^2) of eq 11 at rates p, q, r with the moments
+    U2..U4 of ``inputs`` and a disturbance (mx, my, mz) (N m): I w' = -w x (I w) - w x h
+    + U + d, the gyroscopic torque -w x h with h = Jtp Omega z_body (SPEC 2, corrected sign)."""
+    ixx, iyy, izz, jtp = c[2], c[3], c[4], c[5]
+    return (((iyy - izz) * q * r - jtp * q * omega_net + inputs[1] + mx) / ixx,
+            ((izz - ixx) * p * r + jtp * p * omega_net + inputs[2] + my) / iyy,
+            ((ixx - iyy) * p * q + inputs[3] + mz) / izz)
+
+
+@jit(inline=True)
 def derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, omega_net, fe, wb, wind,
                            drag, out):
     """:func:`_derivative` with the attitude's cosines and sines (phi, theta, psi) given, for
     kernels that need them for more than eq 11 (the rotor aerodynamics)."""
-    m, g, ixx, iyy, izz, jtp = c[0], c[1], c[2], c[3], c[4], c[5]
+    m, g = c[0], c[1]
     u, v, w, pr, qr, rr = s[0], s[1], s[2], s[3], s[4], s[5]
     r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
     r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
@@ -154,10 +165,8 @@ def derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, omega_net, fe, 
     out[0] = v * rr - w * qr + g * st + d1x / m                       # eq 11
     out[1] = w * pr - u * rr - g * ct * sf + d1y / m
     out[2] = u * qr - v * pr - g * ct * cf + (inputs[0] + d1z) / m
-    # gyroscopic torque -omega x h, h = Jtp Omega z_body (SPEC 2, corrected sign)
-    out[3] = ((iyy - izz) * qr * rr - jtp * qr * omega_net + inputs[1] + wb[3]) / ixx
-    out[4] = ((izz - ixx) * pr * rr + jtp * pr * omega_net + inputs[2] + wb[4]) / iyy
-    out[5] = ((ixx - iyy) * pr * qr + inputs[3] + wb[5]) / izz
+    out[3], out[4], out[5] = euler_equations(c, pr, qr, rr, inputs, omega_net, wb[3], wb[4],
+                                             wb[5])
     out[6] = r00 * u + r01 * v + r02 * w                                # eq 1
     out[7] = r10 * u + r11 * v + r12 * w
     out[8] = r20 * u + r21 * v + r22 * w

@@ -20,7 +20,8 @@ import numpy as np
 
 from ._jit import jit
 from .disturbances import draw_disturbance
-from .plant import rk4_trajectory
+from .mixer import SPIN
+from .plants.rigid_body import fly_held
 
 
 @jit(inline=True)
@@ -49,7 +50,8 @@ def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_
     minv, mix : ndarray (4, 4)
         The nominal inverse mixer, and the plant's mixer times each rotor's efficiency.
     rotor_limits : ndarray (2,)
-        The plant's rotor speed range (rad/s).
+        The plant's rotor speed range (rad/s); the plant itself flies through
+        :func:`quadmpc.plants.rigid_body.fly_held`, as :class:`RigidBodyPlant` does.
     c, state, drag
         :func:`quadmpc.plant.plant_constants` of the plant, its 12-state, drag gains.
     wind_velocity, wind_dt, wind_on
@@ -73,17 +75,10 @@ def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_
             k = min(max(k, 0), wind_velocity.shape[0] - 1)
             for i in range(3):
                 wind[j, i] = wind_velocity[k, i]
-    for i in range(4):
-        out[4 + i] = min(max(out[i], rotor_limits[0]), rotor_limits[1])
-    for row in range(4):
-        acc = 0.0
-        for i in range(4):
-            acc += mix[row, i] * out[4 + i] * out[4 + i]
-        out[8 + row] = acc
     for i in range(3):
         out[12 + i] = wind[0, i]
-    net = out[4] - out[5] + out[6] - out[7]                                 # eq 12
-    rk4_trajectory(c, state, out[8:12], net, force_earth, wrench, h, n, wind, drag, path)
+    fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind, drag,
+             out[4:8], out[8:12], path)
 
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,16 +1,18 @@
-"""Dense QP back-ends for the attitude MPC.
+"""Dense QP back-ends for the attitude MPC, called from Python.
 
 Each solves ``min 0.5 x'Hx + f'x  s.t.  lower <= A x <= upper`` and returns
 ``(x, ok)``; ``ok`` is False when the solver reports anything but an optimum,
-so the caller can fall back instead of raising. DAQP is the default: it was
-the fastest exact solver on this QP (``docs/solvers.md``).
+so the caller can fall back instead of raising. The default, ``"compiled"``, is not
+here: quadmpc's own solver (:mod:`quadmpc.qp_kernel`) runs inside the one compiled MPC
+step. DAQP, the fastest exact solver called from Python, is the reference
+(``docs/solvers.md``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-SOLVERS = ("daqp", "quadprog", "compiled")
+SOLVERS = ("compiled", "daqp", "quadprog")
 
 
 class DaqpSolver:
@@ -57,26 +59,11 @@ class QuadprogSolver:
         return x, bool(np.all(np.isfinite(x)))
 
 
-class CompiledSolver:
-    """quadmpc's own dual active-set solver (:mod:`quadmpc.qp_kernel`), callable from
-    compiled code; verified against DAQP (tests/test_qp_kernel.py)."""
-
-    name = "compiled"
-
-    def __init__(self, n_constraints: int, warm_start: bool = True):
-        from .qp_kernel import solve_qp
-
-        self._solve = solve_qp
-
-    def __call__(self, H, f, A, lower, upper):
-        x, status, _, _ = self._solve(H, f, A, lower, upper)
-        return x, status == 1
-
-
 def make_solver(name: str, n_constraints: int, warm_start: bool = True):
-    """The back-end called ``name`` (one of :data:`SOLVERS`)."""
+    """The back-end called ``name`` from Python (``"compiled"`` has none: it is solved inside
+    the compiled MPC step, :func:`quadmpc._mpc_kernel.mpc_step`, and gives None)."""
     if name == "compiled":
-        return CompiledSolver(n_constraints, warm_start)
+        return None
     if name == "daqp":
         return DaqpSolver(n_constraints, warm_start)
     if name == "quadprog":

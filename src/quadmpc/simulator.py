@@ -154,7 +154,7 @@ class PlantSide:
         self._wind, self._path, self._out = fused_arrays(n_sub)
         self._fused_static = (
             np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant.rotor_mixing,
-            np.array([plant.params.rotor_min, plant.params.rotor_max]), plant.constants)
+            plant.rotor_limits, plant.constants)
         self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
                            self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
                            d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,

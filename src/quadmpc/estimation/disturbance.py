@@ -20,8 +20,8 @@ and ``f_k = accel_k - b_a`` and the inputs U the flight computer commanded:
 
       w+ = w + (h / I) (known(w) + d_m),  d_m+ = d_m,   measured: w_k
 
-  ``known`` is eq 11's Euler equations with the commanded moments and the
-  gyroscopic term of the commanded rotor speeds; the gains place the error
+  ``known`` is eq 11's Euler equations (:func:`quadmpc.plant.euler_equations`) with the
+  commanded moments and the gyroscopic term of the commanded rotor speeds; the gains place the error
   eigenvalues at exp(-h / tau_w), exp(-h / tau_m) (:func:`quadmpc.observer.observer_gains`).
 
 The channel reads the filter's state but never writes it, so the 15-state EKF and
@@ -38,6 +38,7 @@ from .._jit import jit
 from ..mixer import mixing_matrix
 from ..observer import DisturbanceEstimate, observer_gains
 from ..params import QuadrotorParams
+from ..plant import euler_equations, plant_constants
 from ..rotations import quat_exp, quat_matrix, quat_multiply
 
 
@@ -46,20 +47,19 @@ def disturbance_interval(q_start, imu, h, gyro_bias, accel_bias, constants, mix,
                          gains, rates, estimate):
     """Fold one controller sample's ``imu`` (n, 6) into ``estimate`` (6,) and ``rates`` (3,).
 
-    ``q_start`` (4,) is the attitude at the sample's start; ``constants`` = [m, Ixx, Iyy,
-    Izz, Jtp]; the rotors spun at ``rotor_speeds`` (rad/s) over the sample, giving the
-    inputs ``mix @ rotor_speeds^2`` (eq 13-14); ``gains`` = [alpha, L1 (3), L2 (3)].
-    ``estimate`` = [force as an acceleration (3, earth), moment (3, body)].
+    ``q_start`` (4,) is the attitude at the sample's start; ``constants`` are
+    :func:`quadmpc.plant.plant_constants`; the rotors spun at ``rotor_speeds`` (rad/s) over
+    the sample, giving the inputs ``mix @ rotor_speeds^2`` (eq 13-14); ``gains`` = [alpha,
+    L1 (3), L2 (3)]. ``estimate`` = [force as an acceleration (3, earth), moment (3, body)].
     """
     q, dq, qm, R = q_start.copy(), np.empty(4), np.empty(4), np.empty((3, 3))
-    m, inertia, jtp = constants[0], constants[1:4], constants[4]
     inputs = np.zeros(4)
     for row in range(4):
         for i in range(4):
             inputs[row] += mix[row, i] * rotor_speeds[i] * rotor_speeds[i]
     omega_net = rotor_speeds[0] - rotor_speeds[1] + rotor_speeds[2] - rotor_speeds[3]  # eq 12
     alpha = gains[0]
-    thrust = inputs[0] / m
+    thrust = inputs[0] / constants[0]
     for k in range(imu.shape[0]):
         wx, wy, wz = imu[k, 0] - gyro_bias[0], imu[k, 1] - gyro_bias[1], imu[k, 2] - gyro_bias[2]
         fx, fy = imu[k, 3] - accel_bias[0], imu[k, 4] - accel_bias[1]
@@ -74,13 +74,11 @@ def disturbance_interval(q_start, imu, h, gyro_bias, accel_bias, constants, mix,
         quat_multiply(q, dq, qm)
         for i in range(4):
             q[i] = qm[i]
-        p, qr, r = rates[0], rates[1], rates[2]
-        known = ((inertia[1] - inertia[2]) * qr * r - jtp * qr * omega_net + inputs[1],
-                 (inertia[2] - inertia[0]) * p * r + jtp * p * omega_net + inputs[2],
-                 (inertia[0] - inertia[1]) * p * qr + inputs[3])
+        rate_change = euler_equations(constants, rates[0], rates[1], rates[2], inputs,
+                                      omega_net, estimate[3], estimate[4], estimate[5])
         measured = (wx, wy, wz)
         for i in range(3):
-            predicted = rates[i] + h * (known[i] + estimate[3 + i]) / inertia[i]
+            predicted = rates[i] + h * rate_change[i]
             err = measured[i] - predicted
             rates[i] = predicted + gains[1 + i] * err
             estimate[3 + i] += gains[4 + i] * err
@@ -129,7 +127,7 @@ class DisturbanceChannel:
         gains = [observer_gains(z_w, z_m, h / i) for i in params.inertia]
         self._gains = np.array([1.0 - math.exp(-h / tau_f), *[g[0] for g in gains],
                                 *[g[1] for g in gains]])
-        self._constants = np.array([params.mass, *params.inertia, params.jtp])
+        self._constants = plant_constants(params)
         self._mix = np.ascontiguousarray(mixing_matrix(params))
         self._vehicle = params
 

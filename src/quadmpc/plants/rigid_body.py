@@ -1,9 +1,9 @@
 """quadmpc's own plant: eq 1-16 (SPEC section 2), with motors and rotor aerodynamics as options.
 
 With both options off (the default, the paper's plant) the rotors spin at the
-saturated command at once and :func:`quadmpc.plant.integrate` flies eq 1-16
-exactly as before. With either on, one compiled RK4 (:func:`_rk4_extended`)
-integrates, per step,
+saturated command at once and :func:`fly_held` flies eq 1-16 with the inputs held
+(the same kernel as the simulator's one-call plant side). With either on, one compiled
+RK4 (:func:`_rk4_extended`) integrates, per step,
 
 - first-order motors ``Omega_i' = (Omega_cmd,i - Omega_i) / tau_m``, optionally
   rate-limited, solved exactly (:func:`motor_speeds`) at each stage's time;
@@ -24,10 +24,10 @@ import math
 import numpy as np
 
 from .._jit import jit
-from ..mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed, rotor_geometry
+from ..mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometry
 from ..mixer import SPIN, saturate_rotor_speeds
 from ..params import QuadrotorParams
-from ..plant import derivative_at_attitude, integrate, plant_constants, rk4_trajectory, substeps
+from ..plant import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
 from . import PlantSettings, PlantStep
 
 
@@ -164,6 +164,18 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
     return s.copy(), w1.copy()
 
 
+@jit
+def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, drag, spinning,
+             applied, path):
+    """The paper's plant over ``n`` RK4 steps of ``h`` s: the rotors spin at the command
+    clipped to ``rotor_limits`` (into ``spinning``), give ``mix @ spinning^2`` (into
+    ``applied``, held), and ``path`` (n + 1, 12) receives the states (path[0] = ``state``)."""
+    for i in range(4):
+        spinning[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
+    net = _rotor_inputs(mix, spin, spinning, applied)
+    rk4_trajectory(c, state, applied, net, fe, wb, h, n, wind, drag, path)
+
+
 class RigidBodyPlant:
     """quadmpc's plant (``[plant] kind = "quadmpc"``): holds the state over a flight."""
 
@@ -184,6 +196,7 @@ class RigidBodyPlant:
         self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
                                *params.parasitic_drag]) * float(settings.rotor_aero)
         self._rate_limit = settings.motor_rate_limit or math.inf
+        self.rotor_limits = np.array([params.rotor_min, params.rotor_max])
         self.state = np.zeros(12)
         self.rotor_speeds = np.zeros(4)
         self.record = False  # the simulator sets it when an IMU needs the sub-step states
@@ -206,19 +219,13 @@ class RigidBodyPlant:
         target = saturate_rotor_speeds(self.params, commanded_speeds)
         n = substeps(duration, self.plant_step)
         if not self.extended:  # the paper's plant: rotors at the command, inputs held
-            applied = inputs_from_rotor_speeds(self.params, target, self.efficiency)
-            self.rotor_speeds = target
-            if self.record:
-                path = np.empty((n + 1, 12))
-                rk4_trajectory(self.constants, self.state, applied, net_rotor_speed(target),
-                               np.asarray(force_earth, float), np.asarray(wrench_body, float),
-                               duration / n, n, np.asarray(wind, float), self.drag, path)
-                self.state = path[n].copy()
-                return PlantStep(self.state, target, applied, path)
-            self.state = integrate(self.params, self.state, applied, net_rotor_speed(target),
-                                   force_earth, wrench_body, duration, self.plant_step,
-                                   self.constants, wind, self.drag)
-            return PlantStep(self.state, target, applied)
+            path, spinning, applied = np.empty((n + 1, 12)), np.empty(4), np.empty(4)
+            fly_held(np.asarray(commanded_speeds, float), self.rotor_limits, self._mix, SPIN,
+                     self.constants, self.state, np.asarray(force_earth, float),
+                     np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float),
+                     self.drag, spinning, applied, path)
+            self.state, self.rotor_speeds = path[n].copy(), spinning
+            return PlantStep(self.state, spinning, applied, path if self.record else None)
         self.state, end_speeds = _rk4_extended(
             self.constants, self.state, self.rotor_speeds, target,
             self.params.motor_time_constant, self._rate_limit, self.settings.motor_dynamics,
