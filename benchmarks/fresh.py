@@ -50,16 +50,11 @@ for _ in range(flights):
         wall, us = fly(s, fused)
         out[name].append(wall)
         out[name + "_us"].append(us)
-# the MPC step alone, one compiled call, over every step of a flight (inputs recorded on the
-# blocks path, which calls AttitudeMpc.step)
+# the MPC step alone, one compiled call, replayed over every step of a flight
 from quadmpc.attitude_mpc import AttitudeMpc
-steps, original = [], AttitudeMpc.step
-def recording(self, x, omega_net, u1, references, disturbance=None):
-    steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
-    return original(self, x, omega_net, u1, references, disturbance)
-AttitudeMpc.step = recording
-fly(blocks, False)
-AttitudeMpc.step = original
+sys.path.insert(0, sys.argv[2])
+from capture import capture_steps
+steps = capture_steps()
 mpc = AttitudeMpc(default.params, default.mpc)
 alone = []
 for _ in range(flights):
@@ -91,7 +86,8 @@ print(json.dumps({"flight_s": statistics.median(walls)}))
 
 def child(code: str, flights: int, **env) -> dict:
     environ = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", **env}
-    out = subprocess.run([sys.executable, "-c", code, str(flights)], check=True,
+    out = subprocess.run([sys.executable, "-c", code, str(flights),
+                          os.path.dirname(os.path.abspath(__file__))], check=True,
                          capture_output=True, text=True, env=environ).stdout
     return json.loads(out.strip().splitlines()[-1])
 

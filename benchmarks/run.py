@@ -52,29 +52,15 @@ from quadmpc.attitude_mpc import (AttitudeMpc, augmented_model, discretize,  # n
 from quadmpc.reference_mpc import paper_condensed_matrices, paper_linear_term  # noqa: E402
 from quadmpc.scenarios import builtin, simulate  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).parent))
+from capture import capture_steps  # noqa: E402
+
 US = 1e6
 
 
 def stats(samples_us) -> str:
     a = np.asarray(samples_us)
     return f"{np.median(a):.1f} | {np.percentile(a, 99):.1f} | {np.max(a):.1f}"
-
-
-def capture_steps():
-    """Every inner step's MPC inputs on the 100 s disturbed circle."""
-    steps = []
-    original = AttitudeMpc.step
-
-    def recording(self, x, omega_net, u1, references, disturbance=None):
-        steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
-        return original(self, x, omega_net, u1, references, disturbance)
-
-    AttitudeMpc.step = recording
-    try:
-        simulate(builtin("circle-disturbed"), seed=0)
-    finally:
-        AttitudeMpc.step = original
-    return steps
 
 
 def time_parts(steps, repeats: int) -> dict[str, np.ndarray]:
@@ -262,14 +248,14 @@ def section_offset_free(args) -> None:
     flights = len(medians["lpv-mpc"]["mpc"])
     print(f"## Offset-free cascade, 100 s disturbed circle, medians of per-flight medians over "
           f"{flights} alternating flights\n")
-    print("| controller | MPC step (us) | controller step, observer included (us) |\n"
-          "|---|---|---|")
+    print("| controller | solve_us: the compiled inner sample (us) | controller step, observer "
+          "included (us) |\n|---|---|---|")
     for name, m in medians.items():
         print(f"| {name} | {statistics.median(m['mpc']):.1f} | "
               f"{statistics.median(m['step']):.1f} |")
     ratio = {k: statistics.median(medians["lpv-mpc-of"][k]) / statistics.median(
         medians["lpv-mpc"][k]) for k in ("mpc", "step")}
-    print(f"\nlpv-mpc-of / lpv-mpc: MPC step {ratio['mpc']:.2f}x, controller step "
+    print(f"\nlpv-mpc-of / lpv-mpc: inner sample {ratio['mpc']:.2f}x, controller step "
           f"{ratio['step']:.2f}x\n")
 
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
-from .qp_kernel import lu_solve, solve_qp
+from ._linalg import lu_solve
+from .qp_kernel import solve_qp
 
 _SERIES_TOLERANCE = 1e-18
 _MAX_TERMS = 40

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
+from ._linalg import chol_solve, cholesky, dot, lu_solve
 
 TOLERANCE = 1e-10
 """Constraint violation (in the scaled rows, O(1)) below which a constraint counts as met."""
@@ -29,87 +30,6 @@ MAX_ITERATIONS = 200
 DEPENDENCE = 1e-10
 """A new constraint whose normal is this close (relatively) to the span of the active ones
 is treated as dependent on them."""
-
-
-@jit
-def _chol_solve(L, b):
-    """H^-1 b with H = L L' (L lower triangular)."""
-    n = L.shape[0]
-    y = np.empty(n)
-    for i in range(n):
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * y[k]
-        y[i] = acc / L[i, i]
-    x = np.empty(n)
-    _upper_solve(L.T, y, x)
-    return x
-
-
-@jit(inline=True)
-def _upper_solve(U, y, x):
-    """x = U^-1 y for an upper triangular U (back substitution)."""
-    n = U.shape[0]
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= U[i, k] * x[k]
-        x[i] = acc / U[i, i]
-
-
-@jit(inline=True)
-def _dot(a, b):
-    """a'b of two vectors (numba's ``@`` compiles a BLAS binding: seconds of compile time)."""
-    acc = 0.0
-    for k in range(a.shape[0]):
-        acc += a[k] * b[k]
-    return acc
-
-
-@jit
-def lu_solve(S, b):
-    """S^-1 b by Gaussian elimination with partial pivoting (what LAPACK's dgesv does; a
-    loop here compiles in a fraction of numba's ``np.linalg.solve``); raises when singular."""
-    n = S.shape[0]
-    M, x = S.copy(), b.copy()
-    for c in range(n):
-        pivot = c
-        for i in range(c + 1, n):
-            if abs(M[i, c]) > abs(M[pivot, c]):
-                pivot = i
-        if M[pivot, c] == 0.0:
-            raise np.linalg.LinAlgError("singular matrix")
-        if pivot != c:
-            for k in range(n):
-                M[c, k], M[pivot, k] = M[pivot, k], M[c, k]
-            x[c], x[pivot] = x[pivot], x[c]
-        for i in range(c + 1, n):
-            factor = M[i, c] / M[c, c]
-            for k in range(c, n):
-                M[i, k] -= factor * M[c, k]
-            x[i] -= factor * x[c]
-    _upper_solve(M, x, x)  # in place: x[i] is read before it is written
-    return x
-
-
-@jit
-def cholesky(H):
-    """The lower Cholesky factor of the positive definite ``H`` (numba's LAPACK call costs
-    more than these few hundred flops at 12 x 12); raises on a non-positive pivot."""
-    n = H.shape[0]
-    L = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            acc = H[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                if not acc > 0.0:
-                    raise np.linalg.LinAlgError("QP Hessian is not positive definite")
-                L[i, i] = np.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    return L
 
 
 @jit(inline=True)
@@ -120,7 +40,7 @@ def _most_violated(A, x, lower, upper, active):
     for i in range(A.shape[0]):
         if active[i] != 0:
             continue
-        ax = _dot(A[i], x)
+        ax = dot(A[i], x)
         if lower[i] - ax > worst:
             worst, p, sp = lower[i] - ax, i, 1.0
         elif ax - upper[i] > worst:
@@ -134,9 +54,9 @@ def _directions(A, rows, signs, q, hinv_rows, hinv_np, S, rhs, z):
     the ``q`` active constraints; ``S``, ``rhs`` are work arrays."""
     for a in range(q):
         ra = rows[a]
-        rhs[a] = signs[a] * _dot(A[ra], hinv_np)
+        rhs[a] = signs[a] * dot(A[ra], hinv_np)
         for b in range(q):
-            S[a, b] = signs[a] * signs[b] * _dot(A[ra], hinv_rows[rows[b]])
+            S[a, b] = signs[a] * signs[b] * dot(A[ra], hinv_rows[rows[b]])
     r = lu_solve(S[:q, :q], rhs[:q]) if q > 0 else np.zeros(0)
     for k in range(z.shape[0]):
         acc = hinv_np[k]
@@ -156,7 +76,7 @@ def solve_qp(H, f, A, lower, upper):
     """
     n, m = H.shape[0], A.shape[0]
     L = cholesky(H)
-    x = _chol_solve(L, f)
+    x = chol_solve(L, f)
     for k in range(n):
         x[k] = -x[k]
     active = np.zeros(m, dtype=np.int64)
@@ -172,7 +92,7 @@ def solve_qp(H, f, A, lower, upper):
         if p < 0:
             return x, 1, iteration, active
         if not known[p]:
-            solved = _chol_solve(L, A[p])
+            solved = chol_solve(L, A[p])
             for k in range(n):
                 hinv_rows[p, k] = solved[k]
             known[p] = True
@@ -189,9 +109,9 @@ def solve_qp(H, f, A, lower, upper):
                     t1, k_drop = lam[j] / r[j], j
             # n_p' z relative to n_p' H^-1 n_p: the part of n_p outside span(N); with q = n
             # or n_p dependent on N it is 0 (up to rounding) and only the dual step is taken
-            zn = _dot(z, n_p)
-            step_primal = q < n and zn > DEPENDENCE * _dot(hinv_np, n_p)
-            t2 = (b_p - _dot(n_p, x)) / zn if step_primal else np.inf
+            zn = dot(z, n_p)
+            step_primal = q < n and zn > DEPENDENCE * dot(hinv_np, n_p)
+            t2 = (b_p - dot(n_p, x)) / zn if step_primal else np.inf
             if t1 == np.inf and t2 == np.inf:
                 return x, -1, iteration, active
             t = min(t1, t2)

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from .._jit import jit
+from .._linalg import cholesky, lower_solve
 from ..plant import rotate_to_earth
 from ..rotations import quat_exp, quat_from_euler, quat_log, quat_matrix, quat_multiply
 
@@ -172,13 +173,12 @@ def pose_update(x, P, z, variances):
 
     With ``S = L L'`` (Cholesky, 6 x 6) and ``Y = L^-1 H P`` (6 x 15): ``dx = Y' L^-1 r``,
     ``P -= Y' Y`` (symmetric by construction) and the NIS ``r' S^-1 r = |L^-1 r|^2``;
-    no LAPACK call and one allocation (this runs 100 times a second). Returns the NIS
+    no LAPACK call (:mod:`quadmpc._linalg`; this runs 100 times a second). Returns the NIS
     (6 degrees of freedom).
     """
     work = np.empty(5 * 4 + 3 * 6 + 6 * 6 + 6 * N_ERROR + N_ERROR)
     q, dq = work[0:4], work[12:16]
     r, w = work[20:26], work[29:35]
-    L = work[38:74].reshape(6, 6)
     Y = work[74:74 + 6 * N_ERROR].reshape(6, N_ERROR)
     dx = work[74 + 6 * N_ERROR:]
     _pose_residual(x, z, work[0:20], work[26:29], r)
@@ -187,25 +187,15 @@ def pose_update(x, P, z, variances):
         row = DP + i if i < 3 else DTH + i - 3
         for c in range(N_ERROR):
             Y[i, c] = P[row, c]
-    for i in range(6):  # S = H P H' + V, its Cholesky factor into L
-        for j in range(i + 1):
-            col = DP + j if j < 3 else DTH + j - 3
-            acc = Y[i, col]
-            if i == j:
-                acc += variances[0] if i < 3 else variances[1]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
-    for i in range(6):  # forward substitution: w = L^-1 r, Y = L^-1 H P
-        acc = r[i]
-        for k in range(i):
-            acc -= L[i, k] * w[k]
-        w[i] = acc / L[i, i]
-        for c in range(N_ERROR):
-            acc = Y[i, c]
-            for k in range(i):
-                acc -= L[i, k] * Y[k, c]
-            Y[i, c] = acc / L[i, i]
+    S = work[38:74].reshape(6, 6)  # S = H P H' + V
+    for i in range(6):
+        for j in range(6):
+            S[i, j] = Y[i, DP + j if j < 3 else DTH + j - 3]
+        S[i, i] += variances[0] if i < 3 else variances[1]
+    L = cholesky(S)
+    lower_solve(L, r, w)  # w = L^-1 r
+    for c in range(N_ERROR):  # Y = L^-1 H P, column by column, in place
+        lower_solve(L, Y[:, c], Y[:, c])
     nis = 0.0
     for i in range(6):
         nis += w[i] * w[i]

@@ -1,0 +1,27 @@
+"""Recording the MPC's inputs during a flight, for the benchmarks that replay them."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from quadmpc.attitude_mpc import AttitudeMpc
+from quadmpc.scenarios import builtin, simulate
+
+
+def capture_steps(name: str = "circle-disturbed", seed: int = 0) -> list:
+    """Every inner step's MPC inputs (x, Omega, U1, references, previous moments) of a 100 s
+    flight of the built-in ``name``. It flies the blocks path (DAQP), the one that calls
+    :meth:`AttitudeMpc.step`; the default path calls the step's kernel from compiled code."""
+    scenario = builtin(name)
+    steps, original = [], AttitudeMpc.step
+
+    def recording(self, x, omega_net, u1, references, disturbance=None):
+        steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
+        return original(self, x, omega_net, u1, references, disturbance)
+
+    AttitudeMpc.step = recording
+    try:
+        simulate(scenario.with_(mpc=replace(scenario.mpc, solver="daqp")), seed=seed)
+    finally:
+        AttitudeMpc.step = original
+    return steps
