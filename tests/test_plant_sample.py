@@ -30,6 +30,7 @@ COLUMNS = ("state", "rotor_speeds", "applied_inputs", "force_earth", "wrench_bod
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)  # the sample-by-sample loop
     scenario = CASES[name].with_(duration=30.0)
     fused = simulate(scenario, seed=4)
     monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)  # every block called from Python
@@ -43,11 +44,12 @@ def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
     assert np.any(fused.log.wrench_body != 0.0) or "saturating" in name
 
 
-def test_the_fused_path_is_the_one_flown():
-    """The paper's plant takes the fused path (with or without sensors); a plant option
-    does not."""
+def test_the_fused_path_is_the_one_flown(monkeypatch):
+    """Flown sample by sample, the paper's plant takes the fused path (with or without
+    sensors); a plant option does not."""
     from quadmpc.plants import PlantSettings
 
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
     seen = []
     original = simulator.PlantSide._advance_fused
 

@@ -12,6 +12,8 @@ the disturbance estimate stay in Python (they are Python objects a user can repl
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._jit import jit
@@ -23,6 +25,22 @@ from .position import position_law
 U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
 # vehicle layout: what the kernel needs of the vehicle and the outer loop
 MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD = range(6)
+
+
+@jit
+def yaw_on_reference_branch(state, yaw_ref):
+    """``state`` (12,) with its yaw moved by whole turns to within pi of ``yaw_ref`` (rad).
+
+    An estimator or a quaternion reports yaw in (-pi, pi]; the MPC's model and references
+    live on the reference's continuous branch. The state itself is returned when it is
+    already there, else a moved copy.
+    """
+    gap = state[11] - yaw_ref
+    if abs(gap) <= math.pi:
+        return state
+    moved = state.copy()
+    moved[11] -= 2.0 * math.pi * np.round(gap / (2.0 * math.pi))
+    return moved
 
 
 @jit

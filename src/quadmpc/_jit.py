@@ -9,6 +9,7 @@ source runs, and ``tests/test_kernels.py`` checks compiled against plain.
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 
@@ -51,3 +52,37 @@ def matmul(a, b):
                 for c in range(m):
                     out[i, c] += aij * b[j, c]
     return out
+
+
+
+HAS_CLOCK = ENABLED and os.name == "posix" and hasattr(time, "CLOCK_MONOTONIC")
+"""Whether :func:`clock_us` works here: compiled, on POSIX (libc's ``clock_gettime``, the
+clock behind ``time.perf_counter``). Compiled flights need it for their timings."""
+
+if not HAS_CLOCK:
+    def clock_us(buffer):
+        """The monotonic clock (us); plain Python here (no compiled flights)."""
+        return time.perf_counter() * 1e6
+else:
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    # bound by symbol name, not by address, so the compiled callers stay cacheable
+    _clock_gettime = types.ExternalFunction("clock_gettime",
+                                            types.int32(types.int32, types.voidptr))
+    _CLOCK_ID = time.CLOCK_MONOTONIC
+
+    @intrinsic
+    def _data_pointer(typingctx, array):
+        def codegen(context, builder, signature, args):
+            data = context.make_array(array)(context, builder, args[0]).data
+            return builder.bitcast(data, cgutils.voidptr_t)
+        return types.voidptr(array), codegen
+
+    @jit(inline=True)
+    def clock_us(buffer):
+        """The monotonic clock (us), from compiled code; ``buffer`` is an int64 (2,) work
+        array (C's ``timespec``). About 25 ns a call."""
+        _clock_gettime(_CLOCK_ID, _data_pointer(buffer))
+        return buffer[0] * 1e6 + buffer[1] * 1e-3

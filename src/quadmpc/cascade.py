@@ -21,7 +21,8 @@ from dataclasses import replace
 import numpy as np
 
 from ._cascade_kernel import (PHI_REF, THETA_REF, U1, cascade_sample, horizon_references,
-                              mpc_state, record_outer_step)
+                              mpc_state, record_outer_step,
+                              yaw_on_reference_branch)
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from .controller import ControlCommand
 from .mixer import limit_thrust, net_rotor_speed, thrust_range
@@ -29,7 +30,7 @@ from .observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettin
 from .params import QuadrotorParams
 from .plant import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
-from .state import PHI, POSITION, PSI, THETA
+from .state import PHI, POSITION, THETA
 from .trajectories import Trajectory
 from .validation import ConfigError
 
@@ -43,21 +44,6 @@ def outer_inner_ratio(position: PositionSettings, mpc: MpcSettings,
         raise ConfigError(f"{field}: {position.period:g} s must be a whole multiple "
                           f"of mpc.period {mpc.period:g} s")
     return int(round(ratio))
-
-
-def yaw_on_reference_branch(state: np.ndarray, yaw_ref: float) -> np.ndarray:
-    """``state`` with its yaw moved by whole turns to within pi of ``yaw_ref``.
-
-    An estimator or a quaternion reports yaw in (-pi, pi]; the MPC's model and
-    references live on the reference's continuous branch. The state is returned
-    unchanged (the same object) when it is already there.
-    """
-    gap = float(state[PSI]) - yaw_ref
-    if abs(gap) <= math.pi:
-        return state
-    moved = np.array(state, float)
-    moved[PSI] -= 2.0 * math.pi * round(gap / (2.0 * math.pi))
-    return moved
 
 
 class LpvMpcCascade:
@@ -120,7 +106,7 @@ class LpvMpcCascade:
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
         yaw_now = trajectory.yaw_at(t)
-        state = yaw_on_reference_branch(state, yaw_now)
+        state = yaw_on_reference_branch(np.asarray(state, float), yaw_now)
         estimate = self._estimate(state, rotor_speeds)
         outer = self._tick % self._ratio == 0
         self._tick += 1
@@ -137,6 +123,27 @@ class LpvMpcCascade:
             solve_us=solve_us, fallback=fallback, u1_limited=limited,
             disturbance_estimate=None if estimate is None else np.concatenate(
                 [self.params.mass * estimate.acceleration, estimate.moment]))
+
+    def flight_kernel_arguments(self) -> tuple | None:
+        """What :func:`quadmpc._flight_kernel.fly_cascade` needs to fly this cascade
+        (ratio, ramp, the cascade's arrays, its observer's or None), or None when the
+        MPC has no compiled twin (another solver). The arrays are advanced in place;
+        :meth:`after_compiled_flight` takes up the rest."""
+        if not self.mpc.fused or type(self) not in (LpvMpcCascade, OffsetFreeCascade):
+            return None  # a subclass may change any step: it flies sample by sample
+        return (self._ratio, self.mpc_settings.reference == "ramp",
+                (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments()),
+                self._observer_arguments())
+
+    def _observer_arguments(self) -> tuple | None:
+        return None  # the paper's cascade estimates no disturbance
+
+    def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
+        """A compiled flight took ``samples`` steps, ending on ``u_prev`` with ``fallbacks``
+        QP fallbacks: the controller carries on from there."""
+        self._tick += samples
+        self.mpc.u_prev = u_prev
+        self.mpc.fallbacks += fallbacks
 
     def _step_blocks(self, t, state, rotor_speeds, trajectory, estimate, outer):
         """The inner sample block by block: position law, thrust limit, MPC step."""
@@ -208,6 +215,13 @@ class OffsetFreeCascade(LpvMpcCascade):
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         super().reset(state, rotor_speeds)
         self.observer.reset(None)
+
+    def _observer_arguments(self) -> tuple | None:
+        return self.observer.kernel_arguments() if self._source is None else None
+
+    def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
+        super().after_compiled_flight(samples, u_prev, fallbacks)
+        self.observer.absorb()
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate:
         if self._source is None:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mixer import inputs_from_rotor_speeds, net_rotor_speed
+from .mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed
 from .params import QuadrotorParams
 from ._jit import jit
 from .plant import derivative_kernel, plant_constants, rotate_to_earth
@@ -212,3 +212,15 @@ class DisturbanceObserver:
         self._previous = state.copy()
         self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())
         return self.estimate
+
+    def kernel_arguments(self) -> tuple:
+        """The observer's arrays for :func:`quadmpc._flight_kernel.observe`, which updates
+        them in place (:meth:`absorb` then refreshes the estimate)."""
+        if self._previous is None:
+            self._previous = np.zeros(12)
+        return (self._constants, self._previous, self._y_hat, self._d_hat, self._l1, self._l2,
+                self._scale, np.array(mixing_matrix(self.params)), self.period)
+
+    def absorb(self) -> None:
+        """Take up a compiled flight's updates of the arrays :meth:`kernel_arguments` gave."""
+        self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())

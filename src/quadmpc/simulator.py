@@ -13,6 +13,7 @@ controller's sample instants.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import deque
@@ -22,10 +23,12 @@ import numpy as np
 
 from . import mixer
 from .controller import ControlCommand, Controller
-from ._jit import ENABLED as _JIT_ENABLED
+from ._jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
+from ._flight_kernel import INSIDE, NOT_FINITE, TOO_TILTED, fly_cascade, outside_envelope
 from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
 from .faults import FaultSettings, delay_steps, plant_params
+from .observer import DisturbanceObserver, OffsetFreeSettings
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
 from .plant_sample import fused_arrays, plant_sample
@@ -34,8 +37,8 @@ from .plants.rigid_body import RigidBodyPlant
 from .wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from .sensors import SensorSettings, Sensors
-from .state import PHI, THETA, X, Y, Z
-from .trajectories import Trajectory
+from .state import PHI, THETA, X, Z
+from .trajectories import TRAJECTORIES, Trajectory
 from .validation import bounded, validate
 
 
@@ -43,6 +46,10 @@ FUSE_PLANT_SIDE = _JIT_ENABLED
 """Fly quadmpc's paper plant through the one-call plant-side kernel
 (:mod:`quadmpc.plant_sample`) when compiled; False calls the blocks one by one (the
 equivalence tests and the benchmarks compare the two)."""
+
+COMPILE_FLIGHTS = _JIT_ENABLED and HAS_CLOCK
+"""Fly a flight made only of blocks with compiled twins as one compiled call
+(:mod:`quadmpc._flight_kernel`); False runs every flight sample by sample in Python."""
 
 NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 """Exceptions a flight turns into ``status = "failed"`` instead of raising."""
@@ -70,17 +77,17 @@ class Envelope:
 def envelope_violation(envelope: Envelope, state: np.ndarray,
                        reference_position: np.ndarray) -> str | None:
     """Why ``state`` is outside ``envelope``, or None when it is inside."""
-    s = state.tolist()  # plain floats: this runs every sample, numpy scalars are slow here
-    if not math.isfinite(math.fsum(s)):
+    verdict = outside_envelope(state, reference_position, envelope.max_tilt_deg,
+                               envelope.max_position_error)
+    if verdict == INSIDE:
+        return None
+    if verdict == NOT_FINITE:
         return "state is not finite"
-    tilt = math.degrees(max(abs(s[PHI]), abs(s[THETA])))
-    if tilt > envelope.max_tilt_deg:
+    if verdict == TOO_TILTED:
+        tilt = math.degrees(max(abs(state[PHI]), abs(state[THETA])))
         return f"tilt {tilt:.1f} deg exceeds {envelope.max_tilt_deg:g} deg"
-    r = reference_position.tolist()
-    error = math.sqrt((s[X] - r[0]) ** 2 + (s[Y] - r[1]) ** 2 + (s[Z] - r[2]) ** 2)
-    if error > envelope.max_position_error:
-        return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
-    return None
+    error = float(np.linalg.norm(state[X:Z + 1] - reference_position))
+    return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
 
 
 class Sensing:
@@ -173,6 +180,15 @@ class PlantSide:
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
+
+    def kernel_arguments(self) -> tuple | None:
+        """(static, h, n, env) arguments of :func:`quadmpc.plant_sample.plant_sample` for a
+        compiled flight, or None when this plant side has Python in it (another plant,
+        sensors, state noise or a command delay)."""
+        if not self.fused or self.sensing is not None or self.noise_sigma is not None \
+                or self.in_flight:
+            return None
+        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -275,14 +291,31 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     side.plant.reset(state, rotor_speeds)
     controller.reset(state, rotor_speeds)
     log = FlightLog.allocate(n_steps)
-    status, reason, failed_at = "ok", "", math.nan
-    for k in range(n_steps):
+    kernel = _compiled_flight(controller, side, trajectory)
+    if kernel is not None:
+        k, reason, state = _fly_compiled(kernel, controller, side, trajectory, envelope, state,
+                                         log)
+    else:
+        k, reason, state = _fly_samples(controller, side, trajectory, envelope, state,
+                                        rotor_speeds, log)
+    if k == n_steps and not reason:
+        reason = envelope_violation(envelope, state, trajectory.sample(duration).position) or ""
+    status, failed_at = ("failed", min(k * ts, duration)) if reason else ("ok", math.nan)
+    return FlightResult(log=log.truncated(k), params=params, status=status, reason=reason,
+                        failed_at=failed_at, controller=controller.name,
+                        unit_noise=side.disturbance.unit_noise)
+
+
+def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, log):
+    """:func:`fly`'s loop sample by sample, for any blocks: (samples flown, why it stopped
+    early or "", the last state)."""
+    ts, sensing = controller.sample_time, side.sensing
+    for k in range(log.t.shape[0]):
         t = k * ts
         ref = trajectory.sample(t)
-        reason = envelope_violation(envelope, state, ref.position) or ""
+        reason = envelope_violation(envelope, state, ref.position)
         if reason:
-            status, failed_at = "failed", t
-            break
+            return k, reason, state
         started = time.perf_counter()
         try:
             seen = side.measure(state)
@@ -294,17 +327,59 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
             new_state, rotor_speeds, commanded, applied, dist, wind_now = \
                 side.advance(t, command)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
-            status, failed_at = "failed", t
-            reason = f"numerical failure: {type(exc).__name__}: {exc}"
-            break
+            return k, f"numerical failure: {type(exc).__name__}: {exc}", state
         log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
                    step_us, wind_now)
         state = new_state
-    else:
-        k = n_steps
-        reason = envelope_violation(envelope, state, trajectory.sample(duration).position) or ""
-        if reason:
-            status, failed_at = "failed", duration
-    return FlightResult(log=log.truncated(k), params=params, status=status, reason=reason,
-                        failed_at=failed_at, controller=controller.name,
-                        unit_noise=side.disturbance.unit_noise)
+    return log.t.shape[0], "", state
+
+
+def _compiled_flight(controller, side: PlantSide, trajectory) -> tuple | None:
+    """The controller's and plant side's kernel arguments when every block of the flight
+    has a compiled twin (:mod:`quadmpc._flight_kernel`), else None."""
+    if not COMPILE_FLIGHTS or type(trajectory) not in TRAJECTORIES.values():
+        return None
+    ask = getattr(controller, "flight_kernel_arguments", None)
+    cascade = None if ask is None else ask()
+    plant_side = side.kernel_arguments()
+    return None if cascade is None or plant_side is None else (*cascade, *plant_side)
+
+
+def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
+    """:func:`fly`'s loop as one compiled call: (samples flown, why it stopped early or "",
+    the last state)."""
+    ratio, ramp, cascade, observer, plant_static, h, n_sub, plant_env = kernel
+    n_steps, ts = log.t.shape[0], controller.sample_time
+    horizon = int(cascade[-4])
+    times = np.arange(n_steps + horizon + 1) * ts
+    kinematics, yaws = trajectory.table(times)
+    use_observer = observer is not None
+    if not use_observer:  # the kernel's types stay fixed: an idle observer's arrays
+        observer = _idle_observer()
+    plant, progress = side.plant, np.zeros(2, np.int64)
+    state, spinning = np.array(state, float), np.array(plant.rotor_speeds, float)
+    rows = (log.state, log.velocity, log.attitude_ref, log.inputs, log.applied_inputs,
+            log.rotor_speeds, log.force_earth, log.wrench_body, log.wind, log.solve_us,
+            log.step_us, log.fallback, log.u1_limited, log.disturbance_estimate)
+    reason = ""
+    try:
+        u_prev, fallbacks = fly_cascade(
+            n_steps, ts, ratio, ramp, kinematics, yaws, np.array(
+                [envelope.max_tilt_deg, envelope.max_position_error]), state, spinning,
+            cascade, use_observer, observer, plant_static, h, n_sub, plant_env, rows, progress)
+        controller.after_compiled_flight(int(progress[0]), u_prev, int(fallbacks))
+    except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
+        reason = f"numerical failure: {type(exc).__name__}: {exc}"
+    k = int(progress[0])
+    if progress[1] != INSIDE:
+        reason = envelope_violation(envelope, state, kinematics[k, :3])
+    plant.state, plant.rotor_speeds = state, spinning
+    log.t[:k], log.ref_yaw[:k] = times[:k], yaws[:k]
+    log.ref_position[:k], log.ref_velocity[:k] = kinematics[:k, :3], kinematics[:k, 3:6]
+    return k, reason, state
+
+
+@functools.cache
+def _idle_observer() -> tuple:
+    """Observer arrays for a compiled flight without one (it never reads them)."""
+    return DisturbanceObserver(QuadrotorParams(), OffsetFreeSettings(), 0.1).kernel_arguments()

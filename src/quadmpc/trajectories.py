@@ -87,8 +87,7 @@ class Trajectory(ABC):
         if math.hypot(vel[0], vel[1]) < _MIN_HEADING_SPEED:
             return self._unwrapped_heading_grid(t)
         raw = math.atan2(vel[1], vel[0])
-        guide = self._unwrapped_heading_grid(t)
-        return raw + 2.0 * math.pi * round((guide - raw) / (2.0 * math.pi))
+        return _on_branch(raw, self._unwrapped_heading_grid(t))
 
     def yaw_rate_at(self, t: float) -> float:
         """d(yaw)/dt (rad/s): (xdot yddot - ydot xddot) / (xdot^2 + ydot^2) for the heading."""
@@ -101,6 +100,13 @@ class Trajectory(ABC):
         return float((vel[0] * acc[1] - vel[1] * acc[0]) / speed2)
 
     def _unwrapped_heading_grid(self, t: float) -> float:
+        values = self._heading_branch(t)
+        position = min(max(t / _HEADING_GRID_STEP, 0.0), values.size - 1.0)
+        i = min(int(position), values.size - 2)
+        return float(values[i] + (position - i) * (values[i + 1] - values[i]))
+
+    def _heading_branch(self, t: float) -> np.ndarray:
+        """The unwrapped heading (rad) on a grid of ``_HEADING_GRID_STEP`` from 0 past ``t``."""
         horizon = max(t + 1.0, 120.0)
         if self._branch_cache is None or self._branch_cache[0] < horizon:
             grid = np.arange(0.0, 2.0 * horizon, _HEADING_GRID_STEP)
@@ -117,10 +123,33 @@ class Trajectory(ABC):
                 heading = heading[idx]
             # frozen dataclasses still may cache a derived value
             object.__setattr__(self, "_branch_cache", (grid[-1], np.unwrap(heading)))
-        values = self._branch_cache[1]
-        position = min(max(t / _HEADING_GRID_STEP, 0.0), values.size - 1.0)
-        i = min(int(position), values.size - 2)
-        return float(values[i] + (position - i) * (values[i + 1] - values[i]))
+        return self._branch_cache[1]
+
+    def table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The reference at many instants at once, as :meth:`sample` gives it one by one.
+
+        Parameters
+        ----------
+        times : ndarray (n,)
+            Instants (s).
+
+        Returns
+        -------
+        kinematics : ndarray (n, 9)
+            Position (m), velocity (m/s), acceleration (m/s^2), earth frame, per row.
+        yaw : ndarray (n,)
+            The yaw reference (rad), on the same branch as :meth:`yaw_at`'s.
+        """
+        times = np.asarray(times, float)
+        pos, vel, acc = self.kinematics(times)
+        kinematics = np.ascontiguousarray(np.vstack([pos, vel, acc]).T)
+        if self.yaw != "heading":
+            return kinematics, np.full(times.shape, float(self.yaw))
+        values = self._heading_branch(float(times.max(initial=0.0)))
+        guide = np.interp(times / _HEADING_GRID_STEP, np.arange(values.size), values)
+        raw = np.arctan2(vel[1], vel[0])
+        slow = np.hypot(vel[0], vel[1]) < _MIN_HEADING_SPEED
+        return kinematics, np.where(slow, guide, _on_branch(raw, guide))
 
     def sample(self, t: float) -> ReferenceSample:
         """The full reference at ``t`` (s); treat its arrays as read-only."""
@@ -130,6 +159,11 @@ class Trajectory(ABC):
         pos, vel, acc = self.kinematics(float(t))
         return ReferenceSample(np.asarray(pos, float), np.asarray(vel, float),
                                np.asarray(acc, float), self.yaw_at(float(t)))
+
+
+def _on_branch(raw, guide):
+    """``raw`` (rad; a float or an array) moved by whole turns to within pi of ``guide``."""
+    return raw + 2.0 * math.pi * np.round((guide - raw) / (2.0 * math.pi))
 
 
 def circle_kinematics(radius: float, frequency: float, t, z, z_rate: float):

@@ -1,0 +1,144 @@
+"""Issue 13: a flight of built-in blocks as one compiled call flies the numbers of the
+sample-by-sample loop, stops where it stops, and is taken only when every block has a
+compiled twin."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import quadmpc.simulator as simulator
+from quadmpc.attitude_mpc import MpcSettings
+from quadmpc.cascade import LpvMpcCascade
+from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.estimation import EstimatorSettings
+from quadmpc.faults import FaultSettings
+from quadmpc.params import QuadrotorParams
+from quadmpc.plants import PlantSettings
+from quadmpc.scenarios import builtin, simulate
+from quadmpc.simulator import Envelope
+from quadmpc.trajectories import Circle
+from quadmpc.wind import WindSettings
+
+pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
+                                reason="compiled flights need numba and a POSIX clock")
+
+NARROW = QuadrotorParams(rotor_min_rpm=4650.0, rotor_max_rpm=4850.0)
+CASES = {
+    "paper, SNR noise": builtin("circle-disturbed"),
+    "helix, offset-free": builtin("helix-disturbed").with_(controller="lpv-mpc-of"),
+    "lemniscate, ramped references": builtin("lemniscate-disturbed").with_(
+        mpc=MpcSettings(reference="ramp")),
+    "hover, fixed noise": builtin("hover").with_(
+        disturbance=DisturbanceSettings(enabled=True, noise_sigma=(0.2, 2e-3, 2e-3, 1e-3))),
+    "gusty wind with drag, faults": builtin("helix").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(
+            mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95)),
+        wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate",
+                          gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
+    "rotor limits bind": builtin("circle-disturbed").with_(params=NARROW),
+    "diverges (tilt)": builtin("helix-takeoff").with_(controller="lpv-mpc-of"),
+    "leaves the envelope (position)": builtin("circle-disturbed").with_(
+        envelope=Envelope(max_position_error=0.03)),
+}
+TIMINGS = ("solve_us", "step_us")
+
+
+def both_loops(scenario, monkeypatch, seed=4):
+    compiled = simulate(scenario, seed=seed)
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
+    by_sample = simulate(scenario, seed=seed)
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", True)
+    return compiled, by_sample
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_compiled_flight_equals_the_sample_by_sample_loop(name, monkeypatch):
+    compiled, by_sample = both_loops(CASES[name].with_(duration=40.0), monkeypatch)
+    assert (compiled.status, compiled.reason, compiled.failed_at) == \
+        (by_sample.status, by_sample.reason, by_sample.failed_at)
+    for field in dataclasses.fields(compiled.log):
+        a, b = getattr(compiled.log, field.name), getattr(by_sample.log, field.name)
+        assert a.shape == b.shape, field.name
+        if field.name in TIMINGS:
+            continue
+        a, b = a.astype(float), b.astype(float)
+        scale = max(1.0, np.nanmax(np.abs(b), initial=0.0))
+        same = (np.abs(a - b) <= 1e-9 * scale) | (np.isnan(a) & np.isnan(b))
+        assert same.all(), field.name
+    assert np.array_equal(compiled.unit_noise, by_sample.unit_noise)
+
+
+def test_the_cases_reach_what_they_are_named_for(monkeypatch):
+    """The equivalence above covers binding limits, the offset-free estimate and both stops."""
+    bound = simulate(CASES["rotor limits bind"].with_(duration=40.0), seed=4).log
+    speeds = bound.rotor_speeds
+    at_limit = (speeds <= NARROW.rotor_min + 0.01) | (speeds >= NARROW.rotor_max - 0.01)
+    assert at_limit.mean() > 0.01 and bound.u1_limited.any()
+    of = simulate(CASES["helix, offset-free"].with_(duration=40.0), seed=4).log
+    assert np.isfinite(of.disturbance_estimate).all()
+    assert np.abs(of.disturbance_estimate).max() > 0.0
+    assert "tilt" in simulate(CASES["diverges (tilt)"], seed=4).reason
+    assert "position error" in simulate(CASES["leaves the envelope (position)"], seed=4).reason
+
+
+def test_the_controller_carries_on_from_a_compiled_flight(monkeypatch):
+    """After the flight the controller holds what the sample-by-sample loop leaves it."""
+    scenario = builtin("circle-disturbed").with_(duration=20.0, params=NARROW)
+    ends = []
+    for compile_flights in (True, False):
+        monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", compile_flights)
+        cascade = LpvMpcCascade(scenario.params, scenario.position, scenario.mpc)
+        simulate(scenario, seed=1, controller=cascade)
+        ends.append((cascade._tick, cascade.mpc.fallbacks, cascade.mpc.u_prev.copy(),
+                     cascade._memory.copy()))
+    (tick_a, fall_a, u_a, mem_a), (tick_b, fall_b, u_b, mem_b) = ends
+    assert tick_a == tick_b == 200 and fall_a == fall_b
+    assert np.allclose(u_a, u_b, rtol=1e-9, atol=1e-12)
+    assert np.allclose(mem_a, mem_b, rtol=1e-9, atol=1e-12)
+
+
+class _OwnStep(LpvMpcCascade):
+    def step(self, t, state, rotor_speeds, trajectory):
+        return super().step(t, state, rotor_speeds, trajectory)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _OwnCircle(Circle):
+    pass
+
+
+def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypatch):
+    taken = []
+    kernel = simulator.fly_cascade
+
+    def spy(*args):
+        taken.append(True)
+        return kernel(*args)
+
+    monkeypatch.setattr(simulator, "fly_cascade", spy)
+    base = builtin("circle").with_(duration=1.0)
+
+    def flies_compiled(scenario, **kw):
+        taken.clear()
+        simulate(scenario, **kw)
+        return bool(taken)
+
+    assert flies_compiled(base)
+    assert flies_compiled(base.with_(controller="lpv-mpc-of"))
+    assert not flies_compiled(base.with_(mpc=MpcSettings(solver="daqp")))
+    assert not flies_compiled(base.with_(controller="lqr"))
+    assert not flies_compiled(base.with_(estimator=EstimatorSettings(kind="ekf")))
+    assert not flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))
+    assert not flies_compiled(base.with_(faults=FaultSettings(state_noise=(0.01, 0.0, 0.0, 0.0))))
+    assert not flies_compiled(base.with_(plant=PlantSettings(motor_dynamics=True)))
+    assert not flies_compiled(base, controller=_OwnStep(base.params))
+    assert not flies_compiled(base.with_(trajectory=_OwnCircle()))
+
+
+def test_compiled_flight_timings_describe_the_controller():
+    """Timed inside the compiled loop: every step timed, the whole step at least its solve."""
+    log = simulate(builtin("circle-disturbed").with_(duration=20.0)).log
+    assert np.all(np.isfinite(log.solve_us)) and np.all(log.solve_us > 0.0)
+    assert np.all(log.step_us >= log.solve_us)
+    assert np.median(log.solve_us) < 1000.0  # a compiled step, not a compile
