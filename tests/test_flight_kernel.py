@@ -1,4 +1,4 @@
-"""Issue 13: a flight of built-in blocks as one compiled call flies the numbers of the
+"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) tracker) as one compiled call flies the numbers of the
 sample-by-sample loop, stops where it stops, and is taken only when every block has a
 compiled twin."""
 
@@ -37,6 +37,10 @@ CASES = {
         wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate",
                           gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
     "rotor limits bind": builtin("circle-disturbed").with_(params=NARROW),
+    "se3, disturbed lemniscate": builtin("lemniscate-disturbed").with_(controller="se3"),
+    "se3, limits bind until it tilts over, constant yaw": builtin("helix-takeoff").with_(
+        controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
+            yaw=0.5)),
     "diverges (tilt)": builtin("helix-takeoff").with_(controller="lpv-mpc-of"),
     "leaves the envelope (position)": builtin("circle-disturbed").with_(
         envelope=Envelope(max_position_error=0.03)),
@@ -110,13 +114,16 @@ class _OwnCircle(Circle):
 
 def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypatch):
     taken = []
-    kernel = simulator.fly_cascade
+    kernels = dict(simulator.KERNELS)
 
-    def spy(*args):
-        taken.append(True)
-        return kernel(*args)
+    def spying(kernel):
+        def spy(*args):
+            taken.append(True)
+            return kernel(*args)
+        return spy
 
-    monkeypatch.setattr(simulator, "fly_cascade", spy)
+    for name, kernel in kernels.items():
+        monkeypatch.setitem(simulator.KERNELS, name, spying(kernel))
     base = builtin("circle").with_(duration=1.0)
 
     def flies_compiled(scenario, **kw):
@@ -127,6 +134,7 @@ def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypat
     assert flies_compiled(base)
     assert flies_compiled(base.with_(controller="lpv-mpc-of"))
     assert not flies_compiled(base.with_(mpc=MpcSettings(solver="daqp")))
+    assert flies_compiled(base.with_(controller="se3"))
     assert not flies_compiled(base.with_(controller="lqr"))
     assert not flies_compiled(base.with_(estimator=EstimatorSettings(kind="ekf")))
     assert not flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))

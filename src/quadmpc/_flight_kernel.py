@@ -22,11 +22,20 @@ import numpy as np
 from ._cascade_kernel import PHI_REF, THETA_REF, cascade_sample, yaw_on_reference_branch
 from ._jit import clock_us, jit
 from .observer import measured_outputs, observer_update
-from .plant import rotate_to_earth
+from .baselines.se3 import euler_from_rotation, geometric_control
+from .plant import rotate_to_earth, rotation_matrix
 from .plant_sample import plant_sample
 
 INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
 """Verdicts of :func:`outside_envelope`."""
+
+STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
+    STEP_US, FALLBACK, LIMITED, ESTIMATE = range(14)
+"""Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
+LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
+              "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
+              "u1_limited", "disturbance_estimate")
+"""The :class:`~quadmpc.results.FlightLog` fields the kernels write, in index order."""
 
 
 @jit
@@ -66,30 +75,46 @@ def observe(observer, k, state, spinning, force, moment):
 
 
 @jit
-def fly_cascade(n_steps, ts, ratio, ramp, kinematics, yaws, envelope, state, spinning,
-                cascade, use_observer, observer, plant_static, h, n_sub, plant_env, log,
+def fly_sample(k, t, inputs, state, spinning, plant, log):
+    """Log sample ``k`` (the state at ``t`` and what the plant side does with ``inputs``),
+    then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
+    plant_static, h, n_sub, env = plant
+    path, out, wrench, force_earth = env[-2], env[-1], env[-4], env[-6]
+    log[STATE][k] = state
+    rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
+    log[INPUTS][k] = inputs
+    plant_sample(t, inputs, *plant_static, state, h, n_sub, *env)
+    log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
+    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
+    spinning[:] = out[4:8]
+    state[:] = path[n_sub]
+
+
+@jit
+def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
                 progress):
-    """Fly ``n_steps`` samples of ``ts`` s; the arrays passed are advanced in place.
+    """Fly ``n_steps`` samples of ``ts`` s of the cascade; the arrays passed are advanced in
+    place.
 
     Parameters
     ----------
-    kinematics, yaws : ndarray (n_steps + N + 1, 9), (n_steps + N + 1,)
-        The reference at every sample instant k ts, then N more (the last horizon).
+    reference : tuple of ndarray
+        Kinematics (n_steps + N + 1, 9), yaw and yaw rate (n_steps + N + 1,) at every
+        sample instant k ts, then N more (the last horizon):
+        :meth:`quadmpc.trajectories.Trajectory.table`.
     envelope : ndarray (2,)
         Largest tilt (deg) and position error (m).
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
-    cascade : tuple
-        ``(memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
-        minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`.
-    use_observer, observer
-        Whether the offset-free observer runs, and its arrays (see :func:`observe`).
-    plant_static, h, n_sub, plant_env
-        :func:`plant_sample`'s arguments before and after the state.
+    controller : tuple
+        ``(ratio, ramp, cascade, use_observer, observer)``: inner samples per outer one,
+        whether references ramp, ``(memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period,
+        euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
+        whether the offset-free observer runs, and its arrays (see :func:`observe`).
+    plant : tuple
+        ``(static, h, n_sub, env)``: :func:`plant_sample`'s arguments around the state.
     log : tuple of ndarray
-        Rows to fill: state, velocity, attitude reference, inputs, applied inputs,
-        commanded rotor speeds, disturbance force (earth) and wrench (body), wind, solve
-        and step times (us), fallback, U1 limited, disturbance estimate.
+        The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
     progress : ndarray (2,) int64
         Receives the sample reached and its envelope verdict (the sample a numerical
         error stopped at, if one is raised).
@@ -98,18 +123,15 @@ def fly_cascade(n_steps, ts, ratio, ramp, kinematics, yaws, envelope, state, spi
     -------
     (u_prev (3,), number of QP fallbacks)
     """
+    kinematics, yaws, _ = reference
+    ratio, ramp, cascade, use_observer, observer = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
         lower_sq, rows = cascade
-    states, velocity, attitude_ref, inputs_log, applied, commanded, force_log, wrench_log, \
-        wind_log, solve_us, step_us, fallback, limited_log, estimate_log = log
-    path, out, wrench, force_earth = plant_env[-2], plant_env[-1], plant_env[-4], plant_env[-6]
     clock, inputs = np.zeros(2, np.int64), np.empty(4)
     force, moment = np.zeros(3), np.zeros(3)
     fallbacks = 0
     for k in range(n_steps):
-        progress[0] = k
-        progress[1] = outside_envelope(state, kinematics[k], envelope[0], envelope[1])
-        if progress[1] != INSIDE:
+        if not inside(k, state, kinematics, envelope, progress):
             return u_prev, fallbacks
         t = k * ts
         started = clock_us(clock)
@@ -124,23 +146,56 @@ def fly_cascade(n_steps, ts, ratio, ramp, kinematics, yaws, envelope, state, spi
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq, rows)
         now = clock_us(clock)
-        solve_us[k], step_us[k] = now - solve_start, now - started
+        log[SOLVE_US][k], log[STEP_US][k] = now - solve_start, now - started
         u_prev = u
         fallbacks += status != 1
         inputs[0], inputs[1], inputs[2], inputs[3] = u1, u[0], u[1], u[2]
-        states[k] = state
-        rotate_to_earth(state, state[0], state[1], state[2], velocity[k], 0)
-        attitude_ref[k, 0], attitude_ref[k, 1], attitude_ref[k, 2] = \
-            memory[PHI_REF], memory[THETA_REF], yaws[k]
-        inputs_log[k] = inputs
-        fallback[k], limited_log[k] = status != 1, limited
+        attitude = log[ATTITUDE_REF][k]
+        attitude[0], attitude[1], attitude[2] = memory[PHI_REF], memory[THETA_REF], yaws[k]
+        log[FALLBACK][k], log[LIMITED][k] = status != 1, limited
         if use_observer:
-            estimate_log[k, 0:3] = vehicle[0] * force
-            estimate_log[k, 3:6] = moment
-        plant_sample(t, inputs, *plant_static, state, h, n_sub, *plant_env)
-        commanded[k], spinning[:], applied[k], wind_log[k] = out[0:4], out[4:8], out[8:12], \
-            out[12:15]
-        force_log[k], wrench_log[k] = force_earth, wrench
-        state[:] = path[n_sub]
+            log[ESTIMATE][k, 0:3] = vehicle[0] * force
+            log[ESTIMATE][k, 3:6] = moment
+        fly_sample(k, t, inputs, state, spinning, plant, log)
     progress[0], progress[1] = n_steps, INSIDE
     return u_prev, fallbacks
+
+
+@jit
+def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
+            progress):
+    """:func:`fly_cascade` for the SE(3) tracker (:mod:`quadmpc.baselines.se3`):
+    ``controller`` is ``(constants, gains)`` of its geometric law. Returns (zeros, 0)."""
+    kinematics, yaws, yaw_rates = reference
+    c, gains = controller
+    clock, velocity = np.zeros(2, np.int64), np.empty(3)
+    for k in range(n_steps):
+        if not inside(k, state, kinematics, envelope, progress):
+            return np.zeros(3), 0
+        started = clock_us(clock)
+        rotation = rotation_matrix(state[9], state[10], state[11])
+        for i in range(3):
+            velocity[i] = rotation[i, 0] * state[0] + rotation[i, 1] * state[1] \
+                + rotation[i, 2] * state[2]
+        ref = kinematics[k]
+        inputs, desired = geometric_control(c, gains, rotation, state[6:9].copy(), velocity,
+                                            state[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],
+                                            yaws[k], yaw_rates[k])
+        log[ATTITUDE_REF][k] = euler_from_rotation(desired)
+        log[SOLVE_US][k], log[STEP_US][k] = 0.0, clock_us(clock) - started
+        fly_sample(k, k * ts, inputs, state, spinning, plant, log)
+    progress[0], progress[1] = n_steps, INSIDE
+    return np.zeros(3), 0
+
+
+@jit
+def inside(k, state, kinematics, envelope, progress):
+    """Whether sample ``k`` may fly: ``state`` inside the envelope (else ``progress`` holds
+    k and the verdict)."""
+    progress[0] = k
+    progress[1] = outside_envelope(state, kinematics[k], envelope[0], envelope[1])
+    return progress[1] == INSIDE
+
+
+KERNELS = {"cascade": fly_cascade, "se3": fly_se3}
+"""The compiled flights by the name a controller's ``flight_kernel_arguments`` gives."""

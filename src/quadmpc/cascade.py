@@ -125,15 +125,22 @@ class LpvMpcCascade:
                 [self.params.mass * estimate.acceleration, estimate.moment]))
 
     def flight_kernel_arguments(self) -> tuple | None:
-        """What :func:`quadmpc._flight_kernel.fly_cascade` needs to fly this cascade
-        (ratio, ramp, the cascade's arrays, its observer's or None), or None when the
-        MPC has no compiled twin (another solver). The arrays are advanced in place;
-        :meth:`after_compiled_flight` takes up the rest."""
+        """``("cascade", horizon, arguments)``: the kernel, the reference samples it needs
+        past the flight's end and the arguments of :func:`quadmpc._flight_kernel.fly_cascade`
+        to fly this cascade as one compiled call, or None when the MPC has no compiled twin
+        (another solver). The arrays are advanced in place; :meth:`after_compiled_flight`
+        takes up the rest."""
         if not self.mpc.fused or type(self) not in (LpvMpcCascade, OffsetFreeCascade):
             return None  # a subclass may change any step: it flies sample by sample
-        return (self._ratio, self.mpc_settings.reference == "ramp",
-                (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments()),
-                self._observer_arguments())
+        observer = self._observer_arguments()
+        idle = observer is None  # the kernel's types stay fixed: an idle observer's arrays
+        if idle:
+            observer = DisturbanceObserver(self.params, OffsetFreeSettings(),
+                                           self.sample_time).kernel_arguments()
+        cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
+        ramp = self.mpc_settings.reference == "ramp"
+        return "cascade", self.mpc_settings.horizon, (self._ratio, ramp, cascade, not idle,
+                                                      observer)
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance

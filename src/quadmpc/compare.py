@@ -17,7 +17,7 @@ import numpy as np
 
 from . import plots, report
 from .metrics import flat_metrics
-from .execution import SERIAL, fly_all
+from .execution import SERIAL, fly_all, run_job
 from .outputs import safe_stem
 from .scenarios import Scenario
 
@@ -117,6 +117,16 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
                      scenarios=()) -> list[Path]:
     """Write compare.json / .csv / .md, per-scenario overlay figures and the first seed's
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) into ``out``."""
+    tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
+    list((pool or SERIAL).map(run_job, jobs))
+    return tables + [argument[3] for function, argument in jobs if function is plots.render]
+
+
+def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
+                    scenarios=()) -> tuple[list[Path], list[tuple]]:
+    """Write the comparison's tables into ``out`` now; return their paths and the jobs that
+    write its flight logs and figures (``(function, argument)`` pairs for
+    :func:`quadmpc.execution.run_job`, to spread over worker processes)."""
     scenarios_by_label = {s.label: s for s in scenarios}
     out.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)
@@ -130,10 +140,6 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     (out / "compare.md").write_text(comparison_markdown(summary, seeds))
     paths.append(out / "compare.md")
     first_seed = list(seeds)[0]
-    for (label, controller, seed), result in results.items():  # logs for animate / report
-        if seed == first_seed and label in scenarios_by_label:
-            report.write_flight(out, scenarios_by_label[label].with_(controller=controller),
-                                result, seed)
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     jobs = []
@@ -145,9 +151,12 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
             names.append("disturbance")  # estimates against what was applied
         if any(not np.isnan(r.log.estimate).all() for r in flights.values()):
             names.append("estimation")  # the state estimate against the truth
-        for name in names:
-            jobs.append((name, flights, scenario,
-                         fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
-    list((pool or SERIAL).map(plots.render, jobs))
-    return paths + [job[3] for job in jobs]
-
+        jobs += [(plots.render, (name, flights, scenario,
+                                 fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
+                 for name in names]
+    for (label, controller, seed), result in results.items():  # logs for animate / report
+        if seed == first_seed and label in scenarios_by_label:
+            jobs.append((report.write_flight_job,
+                         (out, scenarios_by_label[label].with_(controller=controller), result,
+                          seed)))
+    return paths, jobs

@@ -78,6 +78,13 @@ def fly_job(job: tuple[Scenario, int]):
     return simulate(scenario, seed=seed)
 
 
+def run_job(job: tuple):
+    """``function(argument)`` of a ``(function, argument)`` job: one map over a pool can
+    then mix kinds of work (figures, log files), keeping every worker busy to the end."""
+    function, argument = job
+    return function(argument)
+
+
 PROGRESS = [True]
 """Whether long commands show a progress bar (the CLI's ``--quiet`` clears it); tqdm also
 stays silent when standard error is not a terminal."""

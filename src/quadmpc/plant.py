@@ -17,6 +17,7 @@ from .params import QuadrotorParams
 from .state import N_STATES
 
 
+@jit
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """Body-to-earth rotation R = Rz(psi) Ry(theta) Rx(phi), eq 2 (corrected).
 

@@ -45,6 +45,16 @@ def path_3d(results: dict, title: str = ""):
     return fig
 
 
+def _lay_out(fig, title: str = "") -> None:
+    """The figure's title and fixed margins (inches, so any size keeps them): measuring
+    every tick label for ``tight_layout`` took a third of each figure's time."""
+    if title:
+        fig.suptitle(title)
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=0.9 / width, right=1.0 - 0.25 / width, bottom=0.6 / height,
+                        top=1.0 - (0.6 if title else 0.4) / height, hspace=0.15, wspace=0.3)
+
+
 def position_velocity(results: dict, title: str = ""):
     """x, y, z position and velocity against the reference (paper Fig 4-6, 10-12)."""
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
@@ -61,8 +71,7 @@ def position_velocity(results: dict, title: str = ""):
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 
@@ -80,8 +89,7 @@ def attitude(results: dict, title: str = ""):
             ax.set_ylabel(f"{name} (deg)")
             ax.legend(fontsize=8)
         axes[-1, col].set_xlabel("t (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 
@@ -96,8 +104,7 @@ def inputs(results: dict, title: str = ""):
         axes[row].set_ylabel(unit)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 
@@ -115,8 +122,7 @@ def rotor_speeds(results: dict, title: str = ""):
         axes[row].set_ylabel(f"rotor {row + 1} (rpm)")
     axes[0].legend(fontsize=8, title="dashed: limits")
     axes[-1].set_xlabel("t (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 
@@ -131,7 +137,7 @@ def tracking_error(results: dict, title: str = ""):
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
+    _lay_out(fig)
     return fig
 
 
@@ -159,8 +165,7 @@ def disturbance_estimate(results: dict, title: str = ""):
     axes[0, 1].legend(fontsize=8)
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 
@@ -189,8 +194,7 @@ def estimation(results: dict, title: str = ""):
     axes[0, 0].legend(fontsize=8, title="shaded: ±2σ")
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
+    _lay_out(fig, title)
     return fig
 
 

@@ -5,17 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import report
-from .compare import run_comparison, write_comparison
-from .execution import fly_all, workers_pool
+from .compare import comparison_jobs, run_comparison
+from .execution import fly_all, run_job, workers_pool
 from .plots import paper_figure_jobs, render
 from .scenarios import PAPER_SCENARIOS, builtin
 
 REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
-
-
-def _write_flight_job(job) -> dict:
-    out, scenario, result, seed = job
-    return report.write_flight(out, scenario, result, seed)
 
 
 def reproduce(out: Path, seed: int = 0, workers: int = 2,
@@ -34,26 +29,24 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     scenarios = [builtin(name) for name in PAPER_SCENARIOS]
-    # The two controllers with kernels of their own go first, so that on a cold compile
-    # cache the two workers compile different kernels at once (then share them on disk).
-    compile_first = {"lpv-mpc": 0, "se3": 1}
+    # On a cold compile cache one worker compiles the compiled flight (lpv-mpc) while the
+    # other compiles the baselines and the plant side (se3, lqr, lqr-i); they share the
+    # kernels on disk, and lpv-mpc-of (the compiled flight again) comes last.
+    compile_first = {"lpv-mpc": 0, "se3": 1, "lqr": 2, "lqr-i": 3}
     jobs = sorted(((s.with_(controller=c), seed) for s in scenarios for c in controllers),
-                  key=lambda job: (job[0].label, compile_first.get(job[0].controller, 2)))
+                  key=lambda job: (job[0].label, compile_first.get(job[0].controller, 4)))
     with workers_pool(workers) as pool:
         known = {(job.label, job.controller, seed): r
                  for (job, _), r in zip(jobs, fly_all(jobs, workers, pool))}
         results = [known[(s.label, "lpv-mpc", seed)] for s in scenarios]
         rows, flights = run_comparison(scenarios, controllers, (seed,), workers, known, pool)
-        entries = list(pool.map(_write_flight_job,
-                                [(out, s, r, seed) for s, r in zip(scenarios, results)]))
-        figure_jobs = []
+        _, jobs = comparison_jobs(out, rows, flights, (seed,), scenarios)  # logs included
         for name in ("circle", "helix"):
             pair = {("with disturbance" if s.disturbed else "without disturbance"): r
                     for s, r in zip(scenarios, results) if s.name == name}
-            figure_jobs += paper_figure_jobs(pair, out / "figures", name)
-        list(pool.map(render, figure_jobs))
-        write_comparison(out, rows, flights, (seed,), pool,
-                         [s for s in scenarios])
+            jobs[:0] = [(render, job) for job in paper_figure_jobs(pair, out / "figures", name)]
+        list(pool.map(run_job, jobs))  # one pass over the pool: no worker idles in between
+    entries = [report.flight_entry(s, r) for s, r in zip(scenarios, results)]
     report.write_summary(out, entries, seed)
     report.write_table3(out, entries)
     from .report_html import write_report

@@ -13,7 +13,6 @@ controller's sample instants.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from collections import deque
@@ -24,11 +23,11 @@ import numpy as np
 from . import mixer
 from .controller import ControlCommand, Controller
 from ._jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import INSIDE, NOT_FINITE, TOO_TILTED, fly_cascade, outside_envelope
+from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE, TOO_TILTED,
+                             outside_envelope)
 from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
 from .faults import FaultSettings, delay_steps, plant_params
-from .observer import DisturbanceObserver, OffsetFreeSettings
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
 from .plant_sample import fused_arrays, plant_sample
@@ -340,46 +339,33 @@ def _compiled_flight(controller, side: PlantSide, trajectory) -> tuple | None:
     if not COMPILE_FLIGHTS or type(trajectory) not in TRAJECTORIES.values():
         return None
     ask = getattr(controller, "flight_kernel_arguments", None)
-    cascade = None if ask is None else ask()
+    controller_side = None if ask is None else ask()
     plant_side = side.kernel_arguments()
-    return None if cascade is None or plant_side is None else (*cascade, *plant_side)
+    return None if controller_side is None or plant_side is None else \
+        (*controller_side, plant_side)
 
 
 def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
     """:func:`fly`'s loop as one compiled call: (samples flown, why it stopped early or "",
     the last state)."""
-    ratio, ramp, cascade, observer, plant_static, h, n_sub, plant_env = kernel
+    name, lookahead, arguments, plant_side = kernel
     n_steps, ts = log.t.shape[0], controller.sample_time
-    horizon = int(cascade[-4])
-    times = np.arange(n_steps + horizon + 1) * ts
-    kinematics, yaws = trajectory.table(times)
-    use_observer = observer is not None
-    if not use_observer:  # the kernel's types stay fixed: an idle observer's arrays
-        observer = _idle_observer()
+    times = np.arange(n_steps + lookahead + 1) * ts  # the flight's instants, then a horizon
+    reference = trajectory.table(times)
     plant, progress = side.plant, np.zeros(2, np.int64)
     state, spinning = np.array(state, float), np.array(plant.rotor_speeds, float)
-    rows = (log.state, log.velocity, log.attitude_ref, log.inputs, log.applied_inputs,
-            log.rotor_speeds, log.force_earth, log.wrench_body, log.wind, log.solve_us,
-            log.step_us, log.fallback, log.u1_limited, log.disturbance_estimate)
     reason = ""
     try:
-        u_prev, fallbacks = fly_cascade(
-            n_steps, ts, ratio, ramp, kinematics, yaws, np.array(
-                [envelope.max_tilt_deg, envelope.max_position_error]), state, spinning,
-            cascade, use_observer, observer, plant_static, h, n_sub, plant_env, rows, progress)
-        controller.after_compiled_flight(int(progress[0]), u_prev, int(fallbacks))
+        ends = KERNELS[name](n_steps, ts, reference, np.array(
+            [envelope.max_tilt_deg, envelope.max_position_error]), state, spinning, arguments,
+            plant_side, tuple(getattr(log, f) for f in LOG_FIELDS), progress)
+        controller.after_compiled_flight(int(progress[0]), *ends)
     except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
         reason = f"numerical failure: {type(exc).__name__}: {exc}"
     k = int(progress[0])
     if progress[1] != INSIDE:
-        reason = envelope_violation(envelope, state, kinematics[k, :3])
+        reason = envelope_violation(envelope, state, reference[0][k, :3])
     plant.state, plant.rotor_speeds = state, spinning
-    log.t[:k], log.ref_yaw[:k] = times[:k], yaws[:k]
-    log.ref_position[:k], log.ref_velocity[:k] = kinematics[:k, :3], kinematics[:k, 3:6]
+    log.t[:k], log.ref_yaw[:k] = times[:k], reference[1][:k]
+    log.ref_position[:k], log.ref_velocity[:k] = reference[0][:k, :3], reference[0][:k, 3:6]
     return k, reason, state
-
-
-@functools.cache
-def _idle_observer() -> tuple:
-    """Observer arrays for a compiled flight without one (it never reads them)."""
-    return DisturbanceObserver(QuadrotorParams(), OffsetFreeSettings(), 0.1).kernel_arguments()

@@ -125,7 +125,7 @@ class Trajectory(ABC):
             object.__setattr__(self, "_branch_cache", (grid[-1], np.unwrap(heading)))
         return self._branch_cache[1]
 
-    def table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference at many instants at once, as :meth:`sample` gives it one by one.
 
         Parameters
@@ -137,19 +137,23 @@ class Trajectory(ABC):
         -------
         kinematics : ndarray (n, 9)
             Position (m), velocity (m/s), acceleration (m/s^2), earth frame, per row.
-        yaw : ndarray (n,)
-            The yaw reference (rad), on the same branch as :meth:`yaw_at`'s.
+        yaw, yaw_rate : ndarray (n,)
+            The yaw reference (rad), on the same branch as :meth:`yaw_at`'s, and its rate
+            (rad/s) as :meth:`yaw_rate_at` gives it.
         """
         times = np.asarray(times, float)
         pos, vel, acc = self.kinematics(times)
         kinematics = np.ascontiguousarray(np.vstack([pos, vel, acc]).T)
         if self.yaw != "heading":
-            return kinematics, np.full(times.shape, float(self.yaw))
+            return kinematics, np.full(times.shape, float(self.yaw)), np.zeros(times.shape)
         values = self._heading_branch(float(times.max(initial=0.0)))
         guide = np.interp(times / _HEADING_GRID_STEP, np.arange(values.size), values)
         raw = np.arctan2(vel[1], vel[0])
-        slow = np.hypot(vel[0], vel[1]) < _MIN_HEADING_SPEED
-        return kinematics, np.where(slow, guide, _on_branch(raw, guide))
+        speed2 = vel[0] ** 2 + vel[1] ** 2
+        slow = speed2 < _MIN_HEADING_SPEED**2
+        rate = np.divide(vel[0] * acc[1] - vel[1] * acc[0], speed2, out=np.zeros(times.shape),
+                         where=~slow)
+        return kinematics, np.where(slow, guide, _on_branch(raw, guide)), rate
 
     def sample(self, t: float) -> ReferenceSample:
         """The full reference at ``t`` (s); treat its arrays as read-only."""

@@ -123,6 +123,15 @@ class Se3Tracker:
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         """Stateless: nothing to reset."""
 
+    def flight_kernel_arguments(self) -> tuple | None:
+        """``("se3", 0, arguments)`` of :func:`quadmpc._flight_kernel.fly_se3` (as
+        :meth:`quadmpc.cascade.LpvMpcCascade.flight_kernel_arguments`) to fly this tracker as
+        one compiled call; None for a subclass (it may change the step)."""
+        return ("se3", 0, (self._constants, self.gains)) if type(self) is Se3Tracker else None
+
+    def after_compiled_flight(self, samples: int, *_) -> None:
+        """Stateless: nothing to take up."""
+
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
         ref = trajectory.sample(t)
