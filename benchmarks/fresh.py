@@ -5,11 +5,13 @@
 Each process (single-threaded BLAS, the compile cache warm) flies one 100 s disturbed circle
 to warm up, then, alternating in the same process:
 
-- **default**: today's path (each inner sample of the cascade one compiled call, the MPC
-  step with its QP inside it; the plant side one compiled call);
+- **default**: today's path, the whole flight one compiled call (``_flight_kernel``);
+- **sample**: the flight sample by sample from Python, each inner sample of the cascade one
+  compiled call (the MPC step with its QP inside it) and the plant side one compiled call
+  (``simulator.COMPILE_FLIGHTS = False``);
 - **blocks**: the path before issue 13's fusions (the cascade's blocks from Python, the QP
   by DAQP from Python, every plant-side block called from Python), timed in the same
-  process so the ratio is fair;
+  process so the ratios are fair;
 
 and reports the MPC step alone (``AttitudeMpc.step``, one compiled call, replayed over every
 step of a flight), the controller's timed call (``solve_us``: on the default path the whole
@@ -36,18 +38,21 @@ from quadmpc.scenarios import builtin, simulate
 flights = int(sys.argv[1])
 default = builtin("circle-disturbed")
 blocks = default.with_(mpc=replace(default.mpc, solver="daqp"))
-compiled = simulator.FUSE_PLANT_SIDE
-def fly(scenario, fused):
-    simulator.FUSE_PLANT_SIDE = fused and compiled
+compiled = simulator.FUSE_PLANT_SIDE, simulator.COMPILE_FLIGHTS
+PATHS = (("default", default, True, True), ("sample", default, True, False),
+         ("blocks", blocks, False, False))
+def fly(scenario, fused, whole):
+    simulator.FUSE_PLANT_SIDE = fused and compiled[0]
+    simulator.COMPILE_FLIGHTS = whole and compiled[1]
     t0 = time.perf_counter()
     result = simulate(scenario)
     return time.perf_counter() - t0, result.log.solve_us
-for s, fused in ((default, True), (blocks, False)):
-    fly(s, fused)
-out = {"default": [], "blocks": [], "default_us": [], "blocks_us": []}
+for _, s, fused, whole in PATHS:
+    fly(s, fused, whole)
+out = {name + key: [] for name, *_ in PATHS for key in ("", "_us")}
 for _ in range(flights):
-    for name, s, fused in (("default", default, True), ("blocks", blocks, False)):
-        wall, us = fly(s, fused)
+    for name, s, fused, whole in PATHS:
+        wall, us = fly(s, fused, whole)
         out[name].append(wall)
         out[name + "_us"].append(us)
 # the MPC step alone, one compiled call, replayed over every step of a flight
@@ -63,7 +68,7 @@ for _ in range(flights):
         alone.append(mpc.step(x, omega, u1, refs).solve_us)
 result = {"mpc_alone": {"median_us": float(np.median(alone)),
                         "p99_us": float(np.percentile(alone, 99))}}
-for name in ("default", "blocks"):
+for name, *_ in PATHS:
     us = np.concatenate(out[name + "_us"])
     result[name] = {"flight_s": statistics.median(out[name]),
                     "step_median_us": float(np.median(us)),
@@ -101,29 +106,33 @@ def main() -> int:
     print(f"## Issue 13 figures, {args.processes} fresh processes x {args.flights} flights "
           "of each path (100 s disturbed circle, lpv-mpc)\n")
     print("| process | MPC step alone, one compiled call: median / p99 (us) | controller's "
-          "timed call (solve_us), default | same, blocks (AttitudeMpc.step with DAQP) | "
-          "flight (s), default | flight (s), blocks | blocks / default | peak memory (MiB) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "timed call (solve_us): default | same, sample | same, blocks (AttitudeMpc.step "
+          "with DAQP) | flight (s): default | sample | blocks | sample / default | "
+          "blocks / default | peak memory (MiB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for i, r in enumerate(runs, 1):
-        d, b, a = r["default"], r["blocks"], r["mpc_alone"]
+        d, s, b, a = r["default"], r["sample"], r["blocks"], r["mpc_alone"]
         print(f"| {i} | {a['median_us']:.1f} / {a['p99_us']:.1f} | "
-              f"{d['step_median_us']:.1f} / {d['step_p99_us']:.1f} | "
-              f"{b['step_median_us']:.1f} / {b['step_p99_us']:.1f} | {d['flight_s']:.4f} | "
-              f"{b['flight_s']:.4f} | {b['flight_s'] / d['flight_s']:.2f}x | "
+              + " | ".join(f"{p['step_median_us']:.1f} / {p['step_p99_us']:.1f}"
+                           for p in (d, s, b))
+              + f" | {d['flight_s']:.4f} | {s['flight_s']:.4f} | {b['flight_s']:.4f} | "
+              f"{s['flight_s'] / d['flight_s']:.2f}x | {b['flight_s'] / d['flight_s']:.2f}x | "
               f"{r['peak_mib']:.0f} |")
 
     def med(path, key):
         return statistics.median(r[path][key] for r in runs)
 
+    def ratio(path):
+        return statistics.median(r[path]["flight_s"] / r["default"]["flight_s"] for r in runs)
+
     plain = child(_PLAIN, 3, QUADMPC_JIT="0")["flight_s"]
-    ratio = statistics.median(r["blocks"]["flight_s"] / r["default"]["flight_s"] for r in runs)
     print(f"\nmedians over the processes: MPC step alone {med('mpc_alone', 'median_us'):.1f} us "
           f"(p99 {med('mpc_alone', 'p99_us'):.1f}); the controller's timed call "
-          f"{med('default', 'step_median_us'):.1f} us (p99 {med('default', 'step_p99_us'):.1f}) "
-          f"against {med('blocks', 'step_median_us'):.1f} us (p99 "
-          f"{med('blocks', 'step_p99_us'):.1f}) on the blocks path; 100 s flight "
-          f"{med('default', 'flight_s'):.4f} s against {med('blocks', 'flight_s'):.4f} s "
-          f"({ratio:.2f}x); "
+          + "; ".join(f"{p} {med(p, 'step_median_us'):.1f} us (p99 {med(p, 'step_p99_us'):.1f})"
+                      for p in ("default", "sample", "blocks"))
+          + f"; 100 s flight {med('default', 'flight_s'):.4f} s, sample by sample "
+          f"{med('sample', 'flight_s'):.4f} s ({ratio('sample'):.2f}x), blocks "
+          f"{med('blocks', 'flight_s'):.4f} s ({ratio('blocks'):.2f}x); "
           f"plain Python (QUADMPC_JIT=0, one process, median of 3): {plain:.2f} s "
           f"({plain / med('default', 'flight_s'):.0f}x the default); peak memory "
           f"{statistics.median(r['peak_mib'] for r in runs):.0f} MiB\n")

@@ -1,6 +1,6 @@
-"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) tracker) as one compiled call flies the numbers of the
-sample-by-sample loop, stops where it stops, and is taken only when every block has a
-compiled twin."""
+"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) tracker) as one compiled
+call flies the numbers of the sample-by-sample loop, stops where it stops, and is taken only
+when every block has a compiled twin."""
 
 import dataclasses
 
