@@ -150,3 +150,19 @@ def test_compiled_flight_timings_describe_the_controller():
     assert np.all(np.isfinite(log.solve_us)) and np.all(log.solve_us > 0.0)
     assert np.all(log.step_us >= log.solve_us)
     assert np.median(log.solve_us) < 1000.0  # a compiled step, not a compile
+
+
+def test_a_numerical_failure_in_a_compiled_flight_is_recorded_not_raised(monkeypatch):
+    """The kernel stops at a sample with an exception: the flight is failed there, its
+    earlier rows kept."""
+    kernel = simulator.KERNELS["cascade"]
+
+    def breaks_at_sample_20(n_steps, *args):
+        kernel(20, *args)  # flies 20 samples and leaves progress at 20
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setitem(simulator.KERNELS, "cascade", breaks_at_sample_20)
+    result = simulate(builtin("circle").with_(duration=5.0))
+    assert result.status == "failed" and result.failed_at == pytest.approx(2.0)
+    assert "ZeroDivisionError" in result.reason and len(result.log.t) == 20
+    assert np.isfinite(result.log.state).all() and result.log.t[-1] == pytest.approx(1.9)

@@ -1,14 +1,15 @@
-"""A whole flight of the cascade on quadmpc's own plant as one compiled call.
+"""A whole flight of built-in blocks on quadmpc's own plant as one compiled call.
 
 :func:`quadmpc.simulator.fly` wires Figure 2's blocks sample by sample in Python, for any
 controller, plant, trajectory and estimator. When every block of a flight is a built-in
-one with a compiled twin (a built-in trajectory, ``lpv-mpc`` or ``lpv-mpc-of`` with the
-compiled MPC, the paper plant, no sensors, state noise or command delay), the same loop
-runs here instead: the reference comes from a table computed before the flight
-(:meth:`quadmpc.trajectories.Trajectory.table`), and each sample calls the same kernels
-the Python loop calls: the envelope check, the offset-free observer
-(:func:`quadmpc.observer.observer_update`), the cascade's inner sample
-(:func:`quadmpc._cascade_kernel.cascade_sample`) and the plant side
+one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
+compiled MPC, or ``se3``; the paper plant; no sensors, state noise or command delay), the
+same loop runs here instead: the reference comes from a table computed before the flight
+(:meth:`quadmpc.trajectories.Trajectory.table`), and each sample calls the kernels the
+Python loop calls: the envelope check, the controller (the offset-free observer,
+:func:`quadmpc.observer.observer_update`, and the cascade's inner sample,
+:func:`quadmpc._cascade_kernel.cascade_sample`; or the geometric law,
+:func:`quadmpc.baselines.se3.geometric_control`) and the plant side
 (:func:`quadmpc.plant_sample.plant_sample`), writing the log's arrays in place.
 ``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
 """

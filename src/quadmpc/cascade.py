@@ -223,8 +223,13 @@ class OffsetFreeCascade(LpvMpcCascade):
         super().reset(state, rotor_speeds)
         self.observer.reset(None)
 
+    def flight_kernel_arguments(self) -> tuple | None:
+        if self._source is not None:  # it flies on an estimator's estimates: in Python
+            return None
+        return super().flight_kernel_arguments()
+
     def _observer_arguments(self) -> tuple | None:
-        return self.observer.kernel_arguments() if self._source is None else None
+        return self.observer.kernel_arguments()
 
     def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
         super().after_compiled_flight(samples, u_prev, fallbacks)
