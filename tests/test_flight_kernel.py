@@ -1,4 +1,4 @@
-"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) tracker) as one compiled
+"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) and LQR trackers) as one compiled
 call flies the numbers of the sample-by-sample loop, stops where it stops, and is taken only
 when every block has a compiled twin."""
 
@@ -38,6 +38,10 @@ CASES = {
                           gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
     "rotor limits bind": builtin("circle-disturbed").with_(params=NARROW),
     "se3, disturbed lemniscate": builtin("lemniscate-disturbed").with_(controller="se3"),
+    "lqr, disturbed helix": builtin("helix-disturbed").with_(controller="lqr"),
+    "lqr-i, take-off in gusty wind": builtin("helix-takeoff").with_(
+        controller="lqr-i", wind=WindSettings(enabled=True, mean_speed=3.0,
+                                              turbulence="light")),
     "se3, limits bind until it tilts over, constant yaw": builtin("helix-takeoff").with_(
         controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
             yaw=0.5)),
@@ -135,7 +139,8 @@ def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypat
     assert flies_compiled(base.with_(controller="lpv-mpc-of"))
     assert not flies_compiled(base.with_(mpc=MpcSettings(solver="daqp")))
     assert flies_compiled(base.with_(controller="se3"))
-    assert not flies_compiled(base.with_(controller="lqr"))
+    assert flies_compiled(base.with_(controller="lqr"))
+    assert flies_compiled(base.with_(controller="lqr-i"))
     assert not flies_compiled(base.with_(estimator=EstimatorSettings(kind="ekf")))
     assert not flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))
     assert not flies_compiled(base.with_(faults=FaultSettings(state_noise=(0.01, 0.0, 0.0, 0.0))))

@@ -3,15 +3,15 @@
 :func:`quadmpc.simulator.fly` wires Figure 2's blocks sample by sample in Python, for any
 controller, plant, trajectory and estimator. When every block of a flight is a built-in
 one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
-compiled MPC, or ``se3``; the paper plant; no sensors, state noise or command delay), the
-same loop runs here instead: the reference comes from a table computed before the flight
-(:meth:`quadmpc.trajectories.Trajectory.table`), and each sample calls the kernels the
-Python loop calls: the envelope check, the controller (the offset-free observer,
-:func:`quadmpc.observer.observer_update`, and the cascade's inner sample,
-:func:`quadmpc._cascade_kernel.cascade_sample`; or the geometric law,
-:func:`quadmpc.baselines.se3.geometric_control`) and the plant side
-(:func:`quadmpc.plant_sample.plant_sample`), writing the log's arrays in place.
-``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
+compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors, state noise or
+command delay), the same loop runs here instead: the reference comes from a table
+computed before the flight (:meth:`quadmpc.trajectories.Trajectory.table`), and each
+sample calls the kernels the Python loop calls: the envelope check, the controller (the
+offset-free observer, :func:`quadmpc.observer.observer_update`, and the cascade's inner
+sample, :func:`quadmpc._cascade_kernel.cascade_sample`; the geometric law,
+:func:`quadmpc.baselines.se3.geometric_control`; or :func:`quadmpc.baselines.lqr.lqr_law`)
+and the plant side (:func:`quadmpc.plant_sample.plant_sample`), writing the log's arrays
+in place. ``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import numpy as np
 from ._cascade_kernel import PHI_REF, THETA_REF, cascade_sample, yaw_on_reference_branch
 from ._jit import clock_us, jit
 from .observer import measured_outputs, observer_update
+from .baselines.lqr import lqr_law
 from .baselines.se3 import euler_from_rotation, geometric_control
 from .plant import rotate_to_earth, rotation_matrix
 from .plant_sample import plant_sample
@@ -190,6 +191,28 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
 
 
 @jit
+def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
+            progress):
+    """:func:`fly_se3` for the LQR tracker (:mod:`quadmpc.baselines.lqr`): ``controller``
+    is ``(gain, integral, mass, gravity, position limit, velocity limit, sample time)`` of
+    :func:`~quadmpc.baselines.lqr.lqr_law`; the integral is advanced in place."""
+    kinematics, yaws, yaw_rates = reference
+    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time = controller
+    clock = np.zeros(2, np.int64)
+    for k in range(n_steps):
+        if not inside(k, state, kinematics, envelope, progress):
+            return np.zeros(3), 0
+        started = clock_us(clock)
+        inputs, attitude = lqr_law(gain, state, kinematics[k], yaws[k], yaw_rates[k], integral,
+                                   mass, gravity, position_limit, velocity_limit, sample_time)
+        log[ATTITUDE_REF][k] = attitude
+        log[SOLVE_US][k], log[STEP_US][k] = 0.0, clock_us(clock) - started
+        fly_sample(k, k * ts, inputs, state, spinning, plant, log)
+    progress[0], progress[1] = n_steps, INSIDE
+    return np.zeros(3), 0
+
+
+@jit
 def inside(k, state, kinematics, envelope, progress):
     """Whether sample ``k`` may fly: ``state`` inside the envelope (else ``progress`` holds
     k and the verdict)."""
@@ -198,5 +221,5 @@ def inside(k, state, kinematics, envelope, progress):
     return progress[1] == INSIDE
 
 
-KERNELS = {"cascade": fly_cascade, "se3": fly_se3}
+KERNELS = {"cascade": fly_cascade, "se3": fly_se3, "lqr": fly_lqr}
 """The compiled flights by the name a controller's ``flight_kernel_arguments`` gives."""

@@ -21,9 +21,10 @@ from ..attitude_mpc import discretize
 from ..controller import ControlCommand
 from ..validation import bounded, validate
 from ..params import QuadrotorParams
-from ..plant import earth_velocity
+from .._jit import jit
+from ..plant import rotate_to_earth
 from ..position import attitude_references, total_thrust
-from ..state import BODY_RATES, BODY_VELOCITY, PHI, POSITION, PSI, R, THETA, X
+from ..state import X
 from ..trajectories import Trajectory
 from .linearization import hover_jacobians
 
@@ -99,14 +100,59 @@ def design_lqr(p: QuadrotorParams, s: LqrSettings) -> tuple[np.ndarray, np.ndarr
     return K, Ad, Bd
 
 
-def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
-    norm = float(np.linalg.norm(v))
-    return v if norm <= limit else v * (limit / norm)
+@jit(inline=True)
+def _clipped_into(v, limit, out, at):
+    """out[at:at+3] = ``v`` (3,) scaled down to norm ``limit`` if it is longer."""
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    scale = 1.0 if norm <= limit else limit / norm
+    for i in range(3):
+        out[at + i] = v[i] * scale
 
 
-def _rz_transpose(yaw: float, v: np.ndarray) -> np.ndarray:
+@jit(inline=True)
+def _heading_frame_into(yaw, v, out, at):
+    """out[at:at+3] = Rz(yaw)^T ``v``: an earth vector in the reference's heading frame."""
     c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+    out[at], out[at + 1], out[at + 2] = c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]
+
+
+@jit
+def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, position_limit,
+            velocity_limit, sample_time):
+    """The tracker's step: inputs [U1 (N), U2..U4 (N m)] and the attitude reference (rad).
+
+    ``reference`` is [position, velocity, acceleration] (9,) at yaw ``yaw`` (rad) turning
+    at ``yaw_rate`` (rad/s). The error state is expressed in the heading frame, the
+    feed-forward from eq 21-24; with integral action (``gain`` with 15 columns) the
+    integral of the clipped position error (3,) is read, then advanced in place.
+    """
+    phi_ff, theta_ff = attitude_references(reference[6:9], yaw, gravity)
+    errors = np.empty(6)
+    for i in range(3):
+        errors[i] = state[6 + i] - reference[i]
+    rotate_to_earth(state, state[0], state[1], state[2], errors, 3)
+    for i in range(3):
+        errors[3 + i] -= reference[3 + i]
+    clipped = np.empty(6)
+    _clipped_into(errors[0:3], position_limit, clipped, 0)
+    _clipped_into(errors[3:6], velocity_limit, clipped, 3)
+    e = np.empty(gain.shape[1])
+    _heading_frame_into(yaw, clipped[3:6], e, 0)
+    e[3], e[4], e[5] = state[3], state[4], state[5] - yaw_rate
+    _heading_frame_into(yaw, clipped[0:3], e, 6)
+    e[9], e[10] = state[9] - phi_ff, state[10] - theta_ff
+    gap = state[11] - yaw
+    e[11] = gap - 2.0 * math.pi * np.round(gap / (2.0 * math.pi))  # IEEE remainder
+    if e.shape[0] > 12:
+        _heading_frame_into(yaw, integral, e, 12)
+        for i in range(3):
+            integral[i] += sample_time * clipped[i]
+    inputs = np.zeros(4)
+    for i in range(4):
+        for j in range(e.shape[0]):
+            inputs[i] -= gain[i, j] * e[j]
+    inputs[0] += total_thrust(reference[8], phi_ff, theta_ff, mass, gravity)
+    return inputs, np.array([phi_ff, theta_ff, yaw])
 
 
 class LqrTracker:
@@ -125,34 +171,27 @@ class LqrTracker:
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self._integral = np.zeros(3)
 
-    def error_state(self, state: np.ndarray, trajectory: Trajectory, t: float):
-        """(error vector, clipped earth-frame position error (m), feed-forward U1 (N),
-        attitude reference (rad)) at ``t``; the integral states are read, not advanced."""
-        p = self.params
-        ref = trajectory.sample(t)
-        yaw = ref.yaw
-        phi_ff, theta_ff = attitude_references(ref.acceleration, yaw, p.gravity)
-        u1_ff = total_thrust(ref.acceleration[2], phi_ff, theta_ff, p.mass, p.gravity)
-        pos_err = _clip_norm(state[POSITION] - ref.position, self.settings.position_error_limit)
-        vel_err = _clip_norm(earth_velocity(state) - ref.velocity,
-                             self.settings.velocity_error_limit)
-        e = np.empty(12)
-        e[BODY_VELOCITY] = _rz_transpose(yaw, vel_err)
-        e[BODY_RATES] = state[BODY_RATES]
-        e[R] -= trajectory.yaw_rate_at(t)
-        e[POSITION] = _rz_transpose(yaw, pos_err)
-        e[PHI], e[THETA] = state[PHI] - phi_ff, state[THETA] - theta_ff
-        e[PSI] = math.remainder(state[PSI] - yaw, 2.0 * math.pi)
-        if self.settings.integral:
-            e = np.concatenate([e, _rz_transpose(yaw, self._integral)])
-        return e, pos_err, u1_ff, np.array([phi_ff, theta_ff, yaw])
-
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
-        e, pos_err, u1_ff, attitude_ref = self.error_state(state, trajectory, t)
-        if self.settings.integral:
-            self._integral += self.sample_time * pos_err
-        inputs = -self.gain @ e
-        inputs[0] += u1_ff
+        ref = trajectory.sample(t)
+        inputs, attitude_ref = lqr_law(
+            self.gain, np.asarray(state, float), np.concatenate(
+                [ref.position, ref.velocity, ref.acceleration]), ref.yaw,
+            trajectory.yaw_rate_at(t), *self._law_arguments())
         return ControlCommand(inputs=inputs, attitude_ref=attitude_ref)
 
+    def _law_arguments(self) -> tuple:
+        s, p = self.settings, self.params
+        return (self._integral, p.mass, p.gravity, s.position_error_limit,
+                s.velocity_error_limit, self.sample_time)
+
+    def flight_kernel_arguments(self) -> tuple | None:
+        """``("lqr", 0, arguments)`` of :func:`quadmpc._flight_kernel.fly_lqr` (as
+        :meth:`quadmpc.cascade.LpvMpcCascade.flight_kernel_arguments`); the integral is
+        advanced in place. None for a subclass (it may change the step)."""
+        if type(self) is not LqrTracker:
+            return None
+        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments())
+
+    def after_compiled_flight(self, samples: int, *_) -> None:
+        """The integral was advanced in place: nothing to take up."""
