@@ -1,7 +1,7 @@
 """quadmpc performance figures on the machine it runs on (issue 4).
 
     python benchmarks/run.py [--repeats 5] [--campaign-flights 200] [--campaign-workers 1,2]
-                             [--only mpc|flight|reproduce|campaign]
+                             [--only mpc|flight|reproduce|campaign|compiled|...]
 
 The 1000-flight target:  python benchmarks/run.py --only campaign --campaign-flights 1000 \
                              --campaign-workers 2
@@ -21,7 +21,8 @@ Prints, as Markdown:
    step (observer included), flown alternately in the same run, and the ratio;
 7. plants: one RK4 step of the paper's plant and of the extended plant (motors
    + rotor aerodynamics), a 100 s flight on each, and one on the RotorPy backend;
-8. estimation: the EKF's cost per IMU sample and a 100 s flight with it.
+8. estimation: the EKF's cost per IMU sample and a 100 s flight with it;
+9. each controller's compiled flight against its sample-by-sample loop (``--only compiled``).
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -402,9 +403,34 @@ def section_estimation(args) -> None:
           f"against the issue's baseline path: {ekf_time / med[BASELINE]:.2f}x\n")
 
 
-SECTIONS = {"flight": section_flight, "mpc": section_mpc, "reproduce": section_reproduce,
-            "campaign": section_campaign, "offset-free": section_offset_free,
-            "plants": section_plants, "estimation": section_estimation}
+def section_compiled(args) -> None:
+    """Each controller with a compiled flight: that flight against the same blocks flown
+    sample by sample from Python, alternating in the same process."""
+    import quadmpc.simulator as simulator
+
+    repeats = max(args.repeats, 5)
+    print(f"## Compiled flights against the sample-by-sample loop (100 s disturbed helix, "
+          f"median of {repeats}, alternating)\n")
+    print("| controller | compiled (s) | sample by sample (s) | ratio |\n|---|---|---|---|")
+    for controller in ("lpv-mpc", "lpv-mpc-of", "se3", "lqr", "lqr-i"):
+        scenario = builtin("helix-disturbed").with_(controller=controller)
+        times = {True: [], False: []}
+        for _ in range(repeats + 1):  # the first round warms both paths up
+            for compiled in times:
+                simulator.COMPILE_FLIGHTS = compiled
+                t0 = time.perf_counter()
+                simulate(scenario)
+                times[compiled].append(time.perf_counter() - t0)
+        simulator.COMPILE_FLIGHTS = True
+        on, off = (statistics.median(times[c][1:]) for c in (True, False))
+        print(f"| {controller} | {on:.4f} | {off:.4f} | {off / on:.1f}x |")
+    print()
+
+
+SECTIONS = {"flight": section_flight, "compiled": section_compiled, "mpc": section_mpc,
+            "reproduce": section_reproduce, "campaign": section_campaign,
+            "offset-free": section_offset_free, "plants": section_plants,
+            "estimation": section_estimation}
 
 
 def main() -> int:
