@@ -74,7 +74,7 @@ def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
     return refs
 
 
-@jit
+@jit(inline=True)
 def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
                    ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
                    euler, horizon, minv_scaled, lower_sq_scaled, rows):

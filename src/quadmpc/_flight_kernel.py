@@ -56,7 +56,7 @@ def outside_envelope(state, reference_position, max_tilt_deg, max_position_error
     return TOO_FAR if math.sqrt(error) > max_position_error else INSIDE
 
 
-@jit
+@jit(inline=True)
 def observe(observer, k, state, spinning, force, moment):
     """The offset-free observer's step (:meth:`quadmpc.observer.DisturbanceObserver.update`)
     at sample ``k``: its estimate into ``force`` (m/s^2) and ``moment`` (N m)."""
@@ -76,16 +76,19 @@ def observe(observer, k, state, spinning, force, moment):
     moment[:] = d_hat[3:]
 
 
-@jit
+@jit(inline=True)
 def fly_sample(k, t, inputs, state, spinning, plant, log):
     """Log sample ``k`` (the state at ``t`` and what the plant side does with ``inputs``),
     then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
-    plant_static, h, n_sub, env = plant
-    path, out, wrench, force_earth = env[-2], env[-1], env[-4], env[-6]
+    (minv, mix, rotor_limits, c), h, n_sub, env = plant
+    drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
+        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
     log[STATE][k] = state
     rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
     log[INPUTS][k] = inputs
-    plant_sample(t, inputs, *plant_static, state, h, n_sub, *env)
+    plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
+                 wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
+                 snr_db, period, force_earth, moment_body, wrench, wind, path, out)
     log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
     log[FORCE][k], log[WRENCH][k] = force_earth, wrench
     spinning[:] = out[4:8]
@@ -212,7 +215,7 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
     return np.zeros(3), 0
 
 
-@jit
+@jit(inline=True)
 def inside(k, state, kinematics, envelope, progress):
     """Whether sample ``k`` may fly: ``state`` inside the envelope (else ``progress`` holds
     k and the verdict)."""

@@ -27,9 +27,12 @@ except ImportError:
 def jit(func=None, *, inline: bool = False):
     """Compile ``func`` in nopython mode with an on-disk cache, or return it unchanged.
 
-    ``inline=True`` inlines a small helper into its compiled callers (numba IR level):
-    array arguments then cost nothing to pass, which matters in the per-stage helpers
-    of the plant kernels.
+    ``inline=True`` inlines a function into its compiled callers (numba IR level): array
+    arguments then cost nothing to pass, which matters in the per-stage helpers of the
+    plant kernels; and the stages of a compiled flight (the cascade sample, the MPC step,
+    the plant side) compile as one unit instead of libraries linked and optimised again at
+    every level: the flight runs 10 % faster and its first compile takes 2-3 s less
+    (docs/performance.md). Called from Python, such a function is compiled on its own.
     """
     if func is None:
         return lambda f: jit(f, inline=inline)

@@ -174,7 +174,7 @@ def rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon):
     return lower, upper
 
 
-@jit
+@jit(inline=True)
 def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq_scaled):
     """H, f and the rotor bounds of one inner step.
@@ -225,7 +225,7 @@ def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
     return max(alpha, 0.0) * moments
 
 
-@jit
+@jit(inline=True)
 def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
              minv_scaled, lower_sq_scaled, rows):
     """The whole inner step in one compiled call: :func:`qp_data`, the QP

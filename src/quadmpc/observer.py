@@ -140,7 +140,7 @@ def known_derivative(c, s, inputs, omega_net, out):
     out[3], out[4], out[5] = d[3], d[4], d[5]
 
 
-@jit
+@jit(inline=True)
 def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat, l1, l2,
                     scale):
     """One observer step, in place: ``y_hat`` (6,) the output estimates, ``d_hat`` (6,)

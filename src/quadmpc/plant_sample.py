@@ -35,7 +35,7 @@ def commanded_speeds(minv, inputs, out):
         out[i] = math.copysign(math.sqrt(abs(w)), w)
 
 
-@jit
+@jit(inline=True)
 def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_velocity,
                  wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
                  snr_db, period, force_earth, moment_body, wrench, wind, path, out):

@@ -164,7 +164,7 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
     return s.copy(), w1.copy()
 
 
-@jit
+@jit(inline=True)
 def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, drag, spinning,
              applied, path):
     """The paper's plant over ``n`` RK4 steps of ``h`` s: the rotors spin at the command
