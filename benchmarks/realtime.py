@@ -10,7 +10,9 @@ reference); every QP's DAQP iteration count, DAQP's own setup + solve time (C, n
 the wall time of the Python call around it are recorded, and the same QP is solved again by
 quadmpc's compiled solver (the default, inside the one-call MPC step): its iterations and the
 wall time of its call from Python (dispatch included, so an upper bound on its compiled
-time). Prints Markdown. Single-threaded BLAS, like the CLI.
+time). Each flight is then flown again on the default path (the whole flight one compiled
+call), whose log times the whole inner sample inside compiled code. Prints Markdown.
+Single-threaded BLAS, like the CLI.
 """
 
 from __future__ import annotations
@@ -70,12 +72,14 @@ def _flight(job):
                             mean_heading_deg=float(rng.uniform(-180, 180)),
                             turbulence=["light", "moderate"][rng.integers(2)])
         controller = ["lpv-mpc", "lpv-mpc-of"][rng.integers(2)]
-        simulate(scenario.with_(controller=controller, params=params, wind=wind,
-                                mpc=replace(scenario.mpc, solver="daqp")),
-                 seed=int(rng.integers(2**31)))
+        flight = scenario.with_(controller=controller, params=params, wind=wind)
+        flight_seed = int(rng.integers(2**31))
+        simulate(flight.with_(mpc=replace(scenario.mpc, solver="daqp")), seed=flight_seed)
     finally:
         daqp.solve = real
-    return np.array(records, dtype=float)
+    # the same flight on the default path: one compiled call, the inner sample timed inside it
+    compiled = simulate(flight, seed=flight_seed).log.solve_us
+    return np.array(records, dtype=float), compiled
 
 
 def main() -> int:
@@ -90,7 +94,8 @@ def main() -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         parts = list(pool.map(_flight, [(i, args.seed) for i in range(args.flights)],
                               chunksize=8))
-    data = np.vstack([p for p in parts if p.size])
+    data = np.vstack([p for p, _ in parts if p.size])
+    in_flight = np.concatenate([c for _, c in parts])
     iterations, solve, call, active, ok, ours_iterations, ours_call, ours_ok = data.T
     n = len(data)
     print(f"## The attitude QP in real time: {n:,} QPs from {args.flights} randomized 100 s "
@@ -102,6 +107,10 @@ def main() -> int:
                      ("compiled solver, the call from Python (µs)", ours_call)):
         q = np.percentile(v, [50, 99, 99.9])
         print(f"| {label} | {q[0]:.1f} | {q[1]:.1f} | {q[2]:.1f} | {v.max():.1f} |")
+    q = np.percentile(in_flight, [50, 99, 99.9])
+    print(f"| the whole inner sample (position law, MPC step, compiled QP) timed inside the "
+          f"compiled flight, {in_flight.size:,} samples (µs) | {q[0]:.1f} | {q[1]:.1f} | "
+          f"{q[2]:.1f} | {in_flight.max():.1f} |")
     print(f"\nQPs with at least one active rotor constraint: {np.mean(active > 0):.2%}; "
           f"failed (fallback): DAQP {np.sum(ok == 0):.0f}, compiled {np.sum(ours_ok == 0):.0f}")
     return 0
