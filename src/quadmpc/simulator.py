@@ -8,7 +8,9 @@ with an estimator, the plant's states at the IMU instants -> sensors (IMU, pose)
 Faults sit on the plant side: the controllers see (possibly noisy) states and
 are built from the nominal parameters; the plant flies the perturbed ones.
 Everything the controller commanded and the plant received is logged at the
-controller's sample instants.
+controller's sample instants. When every block has a compiled twin (built-in trajectory,
+controller and plant, no sensors, state noise or delay) the same loop runs as one compiled
+call (:mod:`quadmpc._flight_kernel`); any other block flies this module's Python loop.
 """
 
 from __future__ import annotations
