@@ -179,9 +179,7 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
             return np.zeros(3), 0
         started = clock_us(clock)
         rotation = rotation_matrix(state[9], state[10], state[11])
-        for i in range(3):
-            velocity[i] = rotation[i, 0] * state[0] + rotation[i, 1] * state[1] \
-                + rotation[i, 2] * state[2]
+        rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
         ref = kinematics[k]
         inputs, desired = geometric_control(c, gains, rotation, state[6:9].copy(), velocity,
                                             state[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],

@@ -8,6 +8,7 @@ source runs, and ``tests/test_kernels.py`` checks compiled against plain.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import time
 
@@ -57,10 +58,11 @@ def matmul(a, b):
     return out
 
 
-
-HAS_CLOCK = ENABLED and os.name == "posix" and hasattr(time, "CLOCK_MONOTONIC")
-"""Whether :func:`clock_us` works here: compiled, on POSIX (libc's ``clock_gettime``, the
-clock behind ``time.perf_counter``). Compiled flights need it for their timings."""
+HAS_CLOCK = (ENABLED and os.name == "posix" and hasattr(time, "CLOCK_MONOTONIC")
+             and ctypes.sizeof(ctypes.c_long) == 8)
+"""Whether :func:`clock_us` works here: compiled, on 64-bit POSIX (libc's ``clock_gettime``,
+the clock behind ``time.perf_counter``, whose ``timespec`` is two int64 there). Compiled
+flights need it for their timings."""
 
 if not HAS_CLOCK:
     def clock_us(buffer):
