@@ -29,9 +29,9 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     scenarios = [builtin(name) for name in PAPER_SCENARIOS]
-    # On a cold compile cache one worker compiles the compiled flight (lpv-mpc) while the
-    # other compiles the baselines and the plant side (se3, lqr, lqr-i); they share the
-    # kernels on disk, and lpv-mpc-of (the compiled flight again) comes last.
+    # On a cold compile cache one worker compiles the cascades' compiled flight (lpv-mpc)
+    # while the other compiles the baselines' (se3, lqr, lqr-i); lpv-mpc-of, the cascades'
+    # flight again, comes last, by when it is on disk.
     compile_first = {"lpv-mpc": 0, "se3": 1, "lqr": 2, "lqr-i": 3}
     jobs = sorted(((s.with_(controller=c), seed) for s in scenarios for c in controllers),
                   key=lambda job: (job[0].label, compile_first.get(job[0].controller, 4)))
