@@ -23,6 +23,7 @@ from quadmpc.wind import WindSettings
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
 
+NOISE = (0.01, 0.02, 0.002, 0.01)
 NARROW = QuadrotorParams(rotor_min_rpm=4650.0, rotor_max_rpm=4850.0)
 CASES = {
     "paper, SNR noise": builtin("circle-disturbed"),
@@ -46,6 +47,14 @@ CASES = {
         controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
             yaw=0.5)),
     "diverges (tilt)": builtin("helix-takeoff").with_(controller="lpv-mpc-of"),
+    "state noise, offset-free": builtin("helix-disturbed").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(state_noise=NOISE)),
+    "state noise, lqr-i": builtin("circle-disturbed").with_(
+        controller="lqr-i", faults=FaultSettings(state_noise=NOISE)),
+    "delay of 3 samples, se3": builtin("lemniscate-disturbed").with_(
+        controller="se3", faults=FaultSettings(control_delay=0.03)),
+    "delay and noise, lpv-mpc, tilts over": builtin("circle-disturbed").with_(
+        faults=FaultSettings(control_delay=0.1, state_noise=NOISE)),
     "leaves the envelope (position)": builtin("circle-disturbed").with_(
         envelope=Envelope(max_position_error=0.03)),
 }
@@ -88,6 +97,11 @@ def test_the_cases_reach_what_they_are_named_for(monkeypatch):
     assert np.abs(of.disturbance_estimate).max() > 0.0
     assert "tilt" in simulate(CASES["diverges (tilt)"], seed=4).reason
     assert "position error" in simulate(CASES["leaves the envelope (position)"], seed=4).reason
+    delayed = simulate(CASES["delay of 3 samples, se3"].with_(duration=1.0), seed=4).log
+    weight = CASES["delay of 3 samples, se3"].params.weight
+    assert np.allclose(delayed.inputs[:3], [weight, 0.0, 0.0, 0.0])  # hover until it arrives
+    assert not np.allclose(delayed.inputs[3], [weight, 0.0, 0.0, 0.0])
+    assert np.isnan(delayed.attitude_ref[:3]).all() and np.isfinite(delayed.attitude_ref[3:]).all()
 
 
 def test_the_controller_carries_on_from_a_compiled_flight(monkeypatch):
@@ -142,8 +156,8 @@ def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypat
     assert flies_compiled(base.with_(controller="lqr"))
     assert flies_compiled(base.with_(controller="lqr-i"))
     assert not flies_compiled(base.with_(estimator=EstimatorSettings(kind="ekf")))
-    assert not flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))
-    assert not flies_compiled(base.with_(faults=FaultSettings(state_noise=(0.01, 0.0, 0.0, 0.0))))
+    assert flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))
+    assert flies_compiled(base.with_(faults=FaultSettings(state_noise=NOISE)))
     assert not flies_compiled(base.with_(plant=PlantSettings(motor_dynamics=True)))
     assert not flies_compiled(base, controller=_OwnStep(base.params))
     assert not flies_compiled(base.with_(trajectory=_OwnCircle()))

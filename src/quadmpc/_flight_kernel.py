@@ -3,8 +3,8 @@
 :func:`quadmpc.simulator.fly` wires Figure 2's blocks sample by sample in Python, for any
 controller, plant, trajectory and estimator. When every block of a flight is a built-in
 one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
-compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors, state noise or
-command delay), the same loop runs here instead: the reference comes from a table
+compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors or estimator),
+the same loop runs here instead: the reference comes from a table
 computed before the flight (:meth:`quadmpc.trajectories.Trajectory.table`), and each
 sample calls the kernels the Python loop calls: the envelope check, the controller (the
 offset-free observer, :func:`quadmpc.observer.observer_update`, and the cascade's inner
@@ -34,6 +34,11 @@ INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
 STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
     STEP_US, FALLBACK, LIMITED, ESTIMATE = range(14)
 """Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
+COMMAND, ATTITUDE, SOLVE, FALLEN_BACK, THRUST_LIMITED, DISTURBANCE = 0, 4, 7, 8, 9, 10
+COMMAND_SIZE = 16
+"""Layout of a command record (16,): what a controller decided at one sample, as the delay
+line holds it and the log takes it: inputs (4), attitude reference (3), solve time (us),
+fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none)."""
 LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
               "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
               "u1_limited", "disturbance_estimate")
@@ -77,15 +82,40 @@ def observe(observer, k, state, spinning, force, moment):
 
 
 @jit(inline=True)
+def sensed(k, state, plant):
+    """What the controller sees at sample ``k``: the state, plus the plant side's pre-drawn
+    measurement noise (``faults.state_noise``) when there is any."""
+    noise = plant[4]
+    return state + noise[k] if noise.shape[0] > 0 else state
+
+
+@jit(inline=True)
+def send(k, t, command, step_us, state, spinning, plant, log):
+    """Sample ``k``'s command record through the delay line (``faults.control_delay``: the
+    record of ``len(line)`` samples ago comes out), into the log, and flown."""
+    line = plant[5]
+    applied = command
+    if line.shape[0] > 0:
+        slot = k % line.shape[0]
+        applied = line[slot].copy()
+        line[slot] = command
+    log[INPUTS][k] = applied[COMMAND:COMMAND + 4]
+    log[ATTITUDE_REF][k] = applied[ATTITUDE:ATTITUDE + 3]
+    log[SOLVE_US][k], log[STEP_US][k] = applied[SOLVE], step_us
+    log[FALLBACK][k], log[LIMITED][k] = applied[FALLEN_BACK] != 0.0, applied[THRUST_LIMITED] != 0.0
+    log[ESTIMATE][k] = applied[DISTURBANCE:DISTURBANCE + 6]
+    fly_sample(k, t, applied[COMMAND:COMMAND + 4], state, spinning, plant, log)
+
+
+@jit(inline=True)
 def fly_sample(k, t, inputs, state, spinning, plant, log):
-    """Log sample ``k`` (the state at ``t`` and what the plant side does with ``inputs``),
+    """Log sample ``k``'s state (at ``t``) and what the plant side does with ``inputs``,
     then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
-    (minv, mix, rotor_limits, c), h, n_sub, env = plant
+    (minv, mix, rotor_limits, c), h, n_sub, env = plant[0], plant[1], plant[2], plant[3]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
     log[STATE][k] = state
     rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    log[INPUTS][k] = inputs
     plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
                  wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
                  snr_db, period, force_earth, moment_body, wrench, wind, path, out)
@@ -93,6 +123,19 @@ def fly_sample(k, t, inputs, state, spinning, plant, log):
     log[FORCE][k], log[WRENCH][k] = force_earth, wrench
     spinning[:] = out[4:8]
     state[:] = path[n_sub]
+
+
+def command_record(command) -> np.ndarray:
+    """A :class:`~quadmpc.controller.ControlCommand` as a command record (the delay line's
+    initial hover commands)."""
+    record = np.full(COMMAND_SIZE, np.nan)
+    record[COMMAND:COMMAND + 4] = command.inputs
+    record[ATTITUDE:ATTITUDE + 3] = command.attitude_ref
+    record[SOLVE], record[FALLEN_BACK] = command.solve_us, command.fallback
+    record[THRUST_LIMITED] = command.u1_limited
+    if command.disturbance_estimate is not None:
+        record[DISTURBANCE:DISTURBANCE + 6] = command.disturbance_estimate
+    return record
 
 
 @jit
@@ -117,7 +160,9 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
         whether the offset-free observer runs, and its arrays (see :func:`observe`).
     plant : tuple
-        ``(static, h, n_sub, env)``: :func:`plant_sample`'s arguments around the state.
+        ``(static, h, n_sub, env, noise, delay line)``: :func:`plant_sample`'s arguments
+        around the state; the measurement noise (n_steps, 12) added to what the controller
+        sees, or (0, 12); the delay line of command records (d, 16), or (0, 16).
     log : tuple of ndarray
         The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
     progress : ndarray (2,) int64
@@ -132,7 +177,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     ratio, ramp, cascade, use_observer, observer = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
         lower_sq, rows = cascade
-    clock, inputs = np.zeros(2, np.int64), np.empty(4)
+    clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     force, moment = np.zeros(3), np.zeros(3)
     fallbacks = 0
     for k in range(n_steps):
@@ -140,7 +185,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             return u_prev, fallbacks
         t = k * ts
         started = clock_us(clock)
-        seen = yaw_on_reference_branch(state, yaws[k])
+        seen = yaw_on_reference_branch(sensed(k, state, plant), yaws[k])
         if use_observer:
             observe(observer, k, seen, spinning, force, moment)
         horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
@@ -151,17 +196,17 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq, rows)
         now = clock_us(clock)
-        log[SOLVE_US][k], log[STEP_US][k] = now - solve_start, now - started
         u_prev = u
         fallbacks += status != 1
-        inputs[0], inputs[1], inputs[2], inputs[3] = u1, u[0], u[1], u[2]
-        attitude = log[ATTITUDE_REF][k]
-        attitude[0], attitude[1], attitude[2] = memory[PHI_REF], memory[THETA_REF], yaws[k]
-        log[FALLBACK][k], log[LIMITED][k] = status != 1, limited
+        command[COMMAND], command[COMMAND + 1:COMMAND + 4] = u1, u
+        command[ATTITUDE], command[ATTITUDE + 1], command[ATTITUDE + 2] = \
+            memory[PHI_REF], memory[THETA_REF], yaws[k]
+        command[SOLVE], command[FALLEN_BACK], command[THRUST_LIMITED] = \
+            now - solve_start, status != 1, limited
         if use_observer:
-            log[ESTIMATE][k, 0:3] = vehicle[0] * force
-            log[ESTIMATE][k, 3:6] = moment
-        fly_sample(k, t, inputs, state, spinning, plant, log)
+            command[DISTURBANCE:DISTURBANCE + 3] = vehicle[0] * force
+            command[DISTURBANCE + 3:DISTURBANCE + 6] = moment
+        send(k, t, command, now - started, state, spinning, plant, log)
     progress[0], progress[1] = n_steps, INSIDE
     return u_prev, fallbacks
 
@@ -173,20 +218,22 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
     ``controller`` is ``(constants, gains)`` of its geometric law. Returns (zeros, 0)."""
     kinematics, yaws, yaw_rates = reference
     c, gains = controller
-    clock, velocity = np.zeros(2, np.int64), np.empty(3)
+    clock, velocity, command = np.zeros(2, np.int64), np.empty(3), np.full(COMMAND_SIZE, np.nan)
+    command[SOLVE:DISTURBANCE] = 0.0
     for k in range(n_steps):
         if not inside(k, state, kinematics, envelope, progress):
             return np.zeros(3), 0
         started = clock_us(clock)
-        rotation = rotation_matrix(state[9], state[10], state[11])
-        rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
+        seen = sensed(k, state, plant)
+        rotation = rotation_matrix(seen[9], seen[10], seen[11])
+        rotate_to_earth(seen, seen[0], seen[1], seen[2], velocity, 0)
         ref = kinematics[k]
-        inputs, desired = geometric_control(c, gains, rotation, state[6:9].copy(), velocity,
-                                            state[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],
+        inputs, desired = geometric_control(c, gains, rotation, seen[6:9].copy(), velocity,
+                                            seen[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],
                                             yaws[k], yaw_rates[k])
-        log[ATTITUDE_REF][k] = euler_from_rotation(desired)
-        log[SOLVE_US][k], log[STEP_US][k] = 0.0, clock_us(clock) - started
-        fly_sample(k, k * ts, inputs, state, spinning, plant, log)
+        command[COMMAND:COMMAND + 4] = inputs
+        command[ATTITUDE:ATTITUDE + 3] = euler_from_rotation(desired)
+        send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)
     progress[0], progress[1] = n_steps, INSIDE
     return np.zeros(3), 0
 
@@ -199,16 +246,18 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
     :func:`~quadmpc.baselines.lqr.lqr_law`; the integral is advanced in place."""
     kinematics, yaws, yaw_rates = reference
     gain, integral, mass, gravity, position_limit, velocity_limit, sample_time = controller
-    clock = np.zeros(2, np.int64)
+    clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
+    command[SOLVE:DISTURBANCE] = 0.0
     for k in range(n_steps):
         if not inside(k, state, kinematics, envelope, progress):
             return np.zeros(3), 0
         started = clock_us(clock)
-        inputs, attitude = lqr_law(gain, state, kinematics[k], yaws[k], yaw_rates[k], integral,
-                                   mass, gravity, position_limit, velocity_limit, sample_time)
-        log[ATTITUDE_REF][k] = attitude
-        log[SOLVE_US][k], log[STEP_US][k] = 0.0, clock_us(clock) - started
-        fly_sample(k, k * ts, inputs, state, spinning, plant, log)
+        inputs, attitude = lqr_law(gain, sensed(k, state, plant), kinematics[k], yaws[k],
+                                   yaw_rates[k], integral, mass, gravity, position_limit,
+                                   velocity_limit, sample_time)
+        command[COMMAND:COMMAND + 4] = inputs
+        command[ATTITUDE:ATTITUDE + 3] = attitude
+        send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)
     progress[0], progress[1] = n_steps, INSIDE
     return np.zeros(3), 0
 

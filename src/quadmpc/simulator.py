@@ -9,7 +9,7 @@ Faults sit on the plant side: the controllers see (possibly noisy) states and
 are built from the nominal parameters; the plant flies the perturbed ones.
 Everything the controller commanded and the plant received is logged at the
 controller's sample instants. When every block has a compiled twin (built-in trajectory,
-controller and plant, no sensors, state noise or delay) the same loop runs as one compiled
+controller and plant, no sensors or estimator) the same loop runs as one compiled
 call (:mod:`quadmpc._flight_kernel`); any other block flies this module's Python loop.
 """
 
@@ -25,8 +25,8 @@ import numpy as np
 from . import mixer
 from .controller import ControlCommand, Controller
 from ._jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE, TOO_TILTED,
-                             outside_envelope)
+from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
+                             TOO_TILTED, command_record, outside_envelope)
 from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
 from .faults import FaultSettings, delay_steps, plant_params
@@ -182,14 +182,18 @@ class PlantSide:
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
 
-    def kernel_arguments(self) -> tuple | None:
-        """(static, h, n, env) arguments of :func:`quadmpc.plant_sample.plant_sample` for a
-        compiled flight, or None when this plant side has Python in it (another plant,
-        sensors, state noise or a command delay)."""
-        if not self.fused or self.sensing is not None or self.noise_sigma is not None \
-                or self.in_flight:
+    def kernel_arguments(self, n_steps: int) -> tuple | None:
+        """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
+        arguments of :func:`quadmpc.plant_sample.plant_sample`, the measurement noise of
+        every sample drawn now (the same stream :meth:`measure` draws from, so the same
+        numbers) and the delay line of command records; None when this plant side has
+        Python in it (another plant, sensors)."""
+        if not self.fused or self.sensing is not None:
             return None
-        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env
+        noise = np.zeros((0, 12)) if self.noise_sigma is None else \
+            self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
+        line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
+        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise, line
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -292,7 +296,7 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     side.plant.reset(state, rotor_speeds)
     controller.reset(state, rotor_speeds)
     log = FlightLog.allocate(n_steps)
-    kernel = _compiled_flight(controller, side, trajectory)
+    kernel = _compiled_flight(controller, side, trajectory, n_steps)
     if kernel is not None:
         k, reason, state = _fly_compiled(kernel, controller, side, trajectory, envelope, state,
                                          log)
@@ -335,16 +339,16 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
     return log.t.shape[0], "", state
 
 
-def _compiled_flight(controller, side: PlantSide, trajectory) -> tuple | None:
+def _compiled_flight(controller, side: PlantSide, trajectory, n_steps: int) -> tuple | None:
     """The controller's and plant side's kernel arguments when every block of the flight
-    has a compiled twin (:mod:`quadmpc._flight_kernel`), else None."""
+    has a compiled twin (:mod:`quadmpc._flight_kernel`), else None (and no random draw
+    taken: the Python loop then draws the same numbers)."""
     if not COMPILE_FLIGHTS or type(trajectory) not in TRAJECTORIES.values():
         return None
     ask = getattr(controller, "flight_kernel_arguments", None)
     controller_side = None if ask is None else ask()
-    plant_side = side.kernel_arguments()
-    return None if controller_side is None or plant_side is None else \
-        (*controller_side, plant_side)
+    plant_side = None if controller_side is None else side.kernel_arguments(n_steps)
+    return None if plant_side is None else (*controller_side, plant_side)
 
 
 def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
