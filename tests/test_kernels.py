@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from quadmpc import _mpc_kernel as K
+from quadmpc import _jit, _mpc_kernel as K
 from quadmpc.attitude_mpc import (MpcSettings, condensed_cost, discretize, lpv_matrices,
                                   prediction_matrices, rotor_constraint_bounds,
                                   rotor_constraint_rows, weight_matrices)
@@ -110,3 +110,16 @@ def test_plain_path_flight_equals_compiled_flight():
     compiled = simulate(builtin("helix-disturbed").with_(duration=8.0), seed=2).log.state
     assert plain.shape == compiled.shape
     assert np.allclose(plain, compiled, rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(not _jit.HAS_CLOCK, reason="the compiled clock needs numba on 64-bit POSIX")
+def test_the_compiled_clock_counts_microseconds():
+    """Timed against time.perf_counter over a sleep: the same clock, in microseconds."""
+    import time
+
+    buffer = np.zeros(2, np.int64)
+    _jit.clock_us(buffer)  # compile (or load) first
+    c0, p0 = _jit.clock_us(buffer), time.perf_counter()
+    time.sleep(0.05)
+    c1, p1 = _jit.clock_us(buffer), time.perf_counter()
+    assert c1 > c0 and (c1 - c0) == pytest.approx((p1 - p0) * 1e6, rel=0.05, abs=200.0)

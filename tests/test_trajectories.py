@@ -67,3 +67,19 @@ def test_yaw_rate_matches_differences_of_yaw(traj):
     for t in np.linspace(0.5, 90.0, 13):
         numeric = (traj.yaw_at(t + h) - traj.yaw_at(t - h)) / (2 * h)
         assert traj.yaw_rate_at(t) == pytest.approx(numeric, abs=1e-6)
+
+
+@pytest.mark.parametrize("traj", [Circle(), Helix(), Lemniscate(frequency=0.2), Hover(),
+                                  Circle(yaw=0.4), Hover(x=1.0, yaw=-2.0)])
+def test_the_table_gives_what_the_instants_give(traj):
+    """A compiled flight's reference table equals the one-instant calls, yaw branch included
+    (over 2.5 laps of the circle, 20 of the fast lemniscate)."""
+    times = np.arange(1011) * 0.1
+    kinematics, yaw, yaw_rate = traj.table(times)
+    for i in range(0, times.size, 37):
+        s = traj.sample(times[i])
+        assert np.allclose(kinematics[i], np.concatenate([s.position, s.velocity,
+                                                          s.acceleration]), rtol=0, atol=1e-12)
+        assert yaw[i] == pytest.approx(traj.yaw_at(times[i]), abs=1e-12)
+        assert yaw_rate[i] == pytest.approx(traj.yaw_rate_at(times[i]), abs=1e-12)
+    assert np.all(np.abs(np.diff(yaw)) < math.pi)  # one continuous branch
