@@ -239,15 +239,27 @@ LONG_CAMPAIGN = """
     duration = 600.0
     [grid]
     controller = ["lpv-mpc"]
-    scenario = ["circle-disturbed"]
+    scenario = ["slow.toml"]
 """
+# DAQP from Python keeps each flight in the sample-by-sample loop (0.1-0.4 s a flight): a
+# compiled flight would end the whole campaign before the signal arrives.
+SLOW_SCENARIO = """
+    base = "circle-disturbed"
+    [mpc]
+    solver = "daqp"
+"""
+
+
+def _long_campaign(tmp_path, duration: float = 600.0) -> str:
+    _toml(tmp_path, SLOW_SCENARIO, "slow.toml")
+    return _toml(tmp_path, LONG_CAMPAIGN.replace("600.0", f"{duration}"), "c.toml")
 
 
 # 11. killing the driver leaves no orphan workers
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_11_workers_die_with_the_driver(tmp_path, sig):
-    cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", _toml(tmp_path, LONG_CAMPAIGN, "c.toml"),
+    cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", _long_campaign(tmp_path),
            "--out", str(tmp_path / "o"), "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
@@ -266,7 +278,7 @@ def test_11_workers_die_with_the_driver(tmp_path, sig):
 
 # 12. Ctrl-C stores every flight in progress
 def test_12_ctrl_c_stores_the_flights_in_progress(tmp_path):
-    campaign = _toml(tmp_path, LONG_CAMPAIGN.replace("600.0", "200.0"), "c.toml")
+    campaign = _long_campaign(tmp_path, 200.0)
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", campaign, "--out", str(out),
            "--workers", "2"]
