@@ -135,8 +135,11 @@ def test_an_interrupted_sweep_resumes(tmp_path, workers):
         duration = 20.0
         [grid]
         controller = ["lpv-mpc"]
-        scenario = ["circle-disturbed"]
+        scenario = ["slow.toml"]
     """))
+    # DAQP from Python keeps the flights in the sample-by-sample loop, so that the signal
+    # arrives while the campaign runs (compiled, all 200 take about a second)
+    (tmp_path / "slow.toml").write_text('base = "circle-disturbed"\n[mpc]\nsolver = "daqp"\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", str(campaign_file), "--out", str(out),
            "--workers", workers]
