@@ -160,3 +160,14 @@ def test_step_timings_exclude_compilation(tmp_path):
                    check=True, capture_output=True)
     entry = json.loads((out / "summary.json").read_text())["scenarios"][0]
     assert entry["mpc_solve_us"]["max"] < 20_000  # loading the compile cache takes > 100 ms
+
+
+def test_reproduce_draws_the_report_the_folder_gives(reproduced):
+    """reproduce draws the report's 3-D section from the flights it holds, in a worker;
+    ``quadmpc report`` on the folder (its logs read back) gives the same page, byte for byte."""
+    from quadmpc.report_html import write_report
+
+    written = (reproduced / "report.html").read_bytes()
+    assert b'id="path3d"' in written
+    write_report(reproduced)
+    assert (reproduced / "report.html").read_bytes() == written

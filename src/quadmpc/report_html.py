@@ -80,31 +80,45 @@ def _campaign_verdict(path: Path) -> tuple[str, str]:
     return verdict, _table(list(df.columns), df.values.tolist())
 
 
-def _interactive_paths(out: Path, limit: int = 8) -> str:
+INTERACTIVE_LOGS = 8
+"""How many flight logs the interactive 3-D path draws (the first by file name)."""
+
+
+def _interactive_paths(out: Path) -> str:
     """A plotly 3-D figure of reference and flown paths of the folder's flight logs."""
     import pandas as pd
+
+    logs = sorted((out / "flights").glob("*.parquet")) if (out / "flights").is_dir() else []
+    logs = [p for p in logs if not p.name.startswith("part-")][:INTERACTIVE_LOGS]
+    if not logs:
+        return "<p>No flight logs in this folder.</p>"
+    first = pd.read_parquet(logs[0], columns=["x_ref", "y_ref", "z_ref"])
+    flown = {p.stem: pd.read_parquet(p, columns=["x", "y", "z"]).to_numpy().T for p in logs}
+    return interactive_paths(first.to_numpy().T, flown)
+
+
+def interactive_paths(reference, flown: dict) -> str:
+    """The interactive 3-D section: the ``reference`` path (3, n) and each ``flown`` one
+    ({name: (3, n)}, m), drawn by plotly with its script embedded."""
     import plotly.graph_objects as go
     import plotly.io as pio
 
-    logs = sorted((out / "flights").glob("*.parquet"))[:limit] if (out / "flights").is_dir() \
-        else []
-    logs = [p for p in logs if not p.name.startswith("part-")]
-    if not logs:
-        return "<p>No flight logs in this folder.</p>"
     fig = go.Figure()
-    first = pd.read_parquet(logs[0])
-    fig.add_trace(go.Scatter3d(x=first["x_ref"], y=first["y_ref"], z=first["z_ref"],
-                               mode="lines", name="reference", line={"color": "gray",
-                                                                      "dash": "dash"}))
-    for path in logs:
-        df = pd.read_parquet(path, columns=["x", "y", "z"])
-        step = max(1, len(df) // 1500)
-        fig.add_trace(go.Scatter3d(x=df["x"][::step], y=df["y"][::step], z=df["z"][::step],
-                                   mode="lines", name=path.stem))
+    fig.add_trace(go.Scatter3d(x=reference[0], y=reference[1], z=reference[2], mode="lines",
+                               name="reference", line={"color": "gray", "dash": "dash"}))
+    for name, (x, y, z) in flown.items():
+        step = max(1, len(x) // 1500)
+        fig.add_trace(go.Scatter3d(x=x[::step], y=y[::step], z=z[::step], mode="lines",
+                                   name=name))
     fig.update_layout(height=560, margin={"l": 0, "r": 0, "t": 30, "b": 0},
                       scene={"xaxis_title": "x (m)", "yaxis_title": "y (m)",
                              "zaxis_title": "z (m)"}, title="flown paths (drag to rotate)")
     return pio.to_html(fig, include_plotlyjs=True, full_html=False, div_id="path3d")
+
+
+def interactive_paths_job(job: tuple) -> str:
+    """:func:`interactive_paths` of one ``(reference, flown)`` (for a pool)."""
+    return interactive_paths(*job)
 
 
 def _figures(out: Path) -> str:
@@ -135,8 +149,12 @@ text-align:left}.verdict td{background:#f6fff6}img.figure{max-width:100%}
 pre{background:#f6f6f6;padding:1em;overflow:auto;font-size:12px}"""
 
 
-def write_report(out: Path) -> Path:
-    """Write ``out/report.html`` from what ``out`` holds; returns its path."""
+def write_report(out: Path, interactive: str | None = None) -> Path:
+    """Write ``out/report.html`` from what ``out`` holds; returns its path.
+
+    ``interactive`` is the 3-D section when the caller drew it already (from the flights it
+    holds: :func:`interactive_paths`); by default it is drawn from the folder's logs.
+    """
     out = Path(out)
     sections = []
     if (out / "compare.json").is_file():
@@ -159,7 +177,8 @@ def write_report(out: Path) -> Path:
     if (out / "table3.md").is_file():
         sections.append(("Table 3: the paper (quoted) and quadmpc (measured)",
                          f"<pre>{html.escape((out / 'table3.md').read_text())}</pre>"))
-    sections += [("Interactive 3-D path", _interactive_paths(out)),
+    sections += [("Interactive 3-D path",
+                  _interactive_paths(out) if interactive is None else interactive),
                  ("Figures", _figures(out)),
                  ("Configuration and version",
                   _configuration(out) + f"<p>quadmpc {html.escape(__version__)}</p>")]

@@ -8,6 +8,7 @@ from . import report
 from .compare import comparison_jobs, run_comparison
 from .execution import fly_all, run_job, workers_pool
 from .plots import paper_figure_jobs, render
+from .report_html import INTERACTIVE_LOGS, interactive_paths_job, write_report
 from .scenarios import PAPER_SCENARIOS, builtin
 
 REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
@@ -45,11 +46,20 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
             pair = {("with disturbance" if s.disturbed else "without disturbance"): r
                     for s, r in zip(scenarios, results) if s.name == name}
             jobs[:0] = [(render, job) for job in paper_figure_jobs(pair, out / "figures", name)]
-        list(pool.map(run_job, jobs))  # one pass over the pool: no worker idles in between
+        jobs.insert(0, _interactive_job(jobs))  # the longest single job goes first
+        interactive = list(pool.map(run_job, jobs))[0]  # one pass: no worker idles between
     entries = [report.flight_entry(s, r) for s, r in zip(scenarios, results)]
     report.write_summary(out, entries, seed)
     report.write_table3(out, entries)
-    from .report_html import write_report
-
-    write_report(out)
+    write_report(out, interactive)
     return entries
+
+
+def _interactive_job(jobs: list[tuple]) -> tuple:
+    """The report's interactive 3-D section as a pool job, drawn from the flights the log
+    jobs write: the same first logs by file name that :func:`write_report` would read."""
+    logs = sorted(((report.scenario_key(argument[1]) + ".parquet", argument[2])
+                   for function, argument in jobs if function is report.write_flight_job),
+                  key=lambda log: log[0])[:INTERACTIVE_LOGS]
+    flown = {name.removesuffix(".parquet"): result.log.state[:, 6:9].T for name, result in logs}
+    return interactive_paths_job, (logs[0][1].log.ref_position.T, flown)
