@@ -116,3 +116,16 @@ def test_bad_wind_settings_are_named():
         WindSettings(turbulence="hurricane")
     with pytest.raises(ConfigError, match="wind.gust_duration"):
         WindSettings(gust_duration=0.0)
+
+
+def test_the_plant_holds_each_wind_sample_until_the_next():
+    """At a sample instant the plant sees that sample, until just before the next one; past
+    the series' end the last sample holds."""
+    field = WindField(WindSettings(enabled=True, mean_speed=3.0, turbulence="moderate"), 2.0, 1)
+    dt = field.settings.sample_time
+    k = 7
+    held = field.held(k * dt, dt / 4, 4)
+    assert np.array_equal(held, np.repeat(field.velocity[k:k + 1], 4, axis=0))
+    assert np.array_equal(field.held(k * dt - dt / 4, dt / 4, 2), field.velocity[[k - 1, k]])
+    assert np.array_equal(field.held(1e3, 0.1, 3), np.repeat(field.velocity[-1:], 3, axis=0))
+    assert not np.array_equal(field.velocity[k - 1], field.velocity[k])  # it does vary

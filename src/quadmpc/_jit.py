@@ -32,8 +32,8 @@ def jit(func=None, *, inline: bool = False):
     arguments then cost nothing to pass, which matters in the per-stage helpers of the
     plant kernels; and the stages of a compiled flight (the cascade sample, the MPC step,
     the plant side) compile as one unit instead of libraries linked and optimised again at
-    every level: the flight runs 10 % faster and its first compile takes 2-3 s less
-    (docs/performance.md). Called from Python, such a function is compiled on its own.
+    every level: the flight ran 10 % faster (7.2 -> 6.5 ms) and its first compile took 1-3 s
+    less (docs/performance.md). Called from Python, such a function is compiled on its own.
     """
     if func is None:
         return lambda f: jit(f, inline=inline)
@@ -88,6 +88,6 @@ else:
     @jit(inline=True)
     def clock_us(buffer):
         """The monotonic clock (us), from compiled code; ``buffer`` is an int64 (2,) work
-        array (C's ``timespec``). About 25 ns a call."""
+        array (C's ``timespec``). About 18 ns a call (measured in a compiled loop)."""
         _clock_gettime(_CLOCK_ID, _data_pointer(buffer))
         return buffer[0] * 1e6 + buffer[1] * 1e-3

@@ -263,10 +263,11 @@ class AttitudeMpc:
         compiled callers (the cascade's one-call sample); :meth:`commit` takes the result."""
         return (self._constants, self.u_prev, *self._static)
 
-    def commit(self, u: np.ndarray, ok: bool) -> None:
-        """Record a step a compiled caller took: the moments ``u`` now act, a fallback counts."""
+    def commit(self, u: np.ndarray, fallbacks: int) -> None:
+        """Record what a compiled caller flew (one step or a whole flight): the moments ``u``
+        act now, after ``fallbacks`` QP fallbacks."""
         self.u_prev = u
-        self.fallbacks += not ok
+        self.fallbacks += fallbacks
 
     def step(self, x: np.ndarray, omega_net: float, u1: float,
              references: np.ndarray, disturbance: np.ndarray | None = None) -> MpcStep:

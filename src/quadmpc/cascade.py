@@ -149,15 +149,14 @@ class LpvMpcCascade:
         """A compiled flight took ``samples`` steps, ending on ``u_prev`` with ``fallbacks``
         QP fallbacks: the controller carries on from there."""
         self._tick += samples
-        self.mpc.u_prev = u_prev
-        self.mpc.fallbacks += fallbacks
+        self.mpc.commit(u_prev, fallbacks)
 
     def _step_blocks(self, t, state, rotor_speeds, trajectory, estimate, outer):
         """The inner sample block by block: position law, thrust limit, MPC step."""
         if outer:
             self._outer_step(t, state, trajectory, estimate)
         u1, limited = limit_thrust(self.params, float(self._memory[U1]))
-        out = self.mpc.step(mpc_state(np.asarray(state, float)), net_rotor_speed(rotor_speeds),
+        out = self.mpc.step(mpc_state(state), net_rotor_speed(rotor_speeds),
                             u1, self.horizon_references(t, trajectory),
                             None if estimate is None else estimate.moment)
         return u1, limited, out.moments.tolist(), out.solve_us, out.fallback
@@ -174,11 +173,11 @@ class LpvMpcCascade:
             (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
         started = time.perf_counter()
         u1, limited, u, du, status = cascade_sample(
-            np.asarray(state, float), net_rotor_speed(rotor_speeds), outer, t, reference,
+            state, net_rotor_speed(rotor_speeds), outer, t, reference,
             yaw_now, np.array(times), np.array(yaws), self.mpc_settings.reference == "ramp",
             self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
         solve_us = (time.perf_counter() - started) * 1e6
-        self.mpc.commit(u, status == 1)
+        self.mpc.commit(u, int(status != 1))
         return u1, bool(limited), u.tolist(), solve_us, status != 1
 
 

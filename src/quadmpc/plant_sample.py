@@ -22,6 +22,7 @@ from ._jit import jit
 from .disturbances import draw_disturbance
 from .mixer import SPIN
 from .plants.rigid_body import fly_held
+from .wind import held_wind
 
 
 @jit(inline=True)
@@ -67,14 +68,10 @@ def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_
     if dist_on:
         draw_disturbance(t, inputs, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
                          moment_body, wrench)
-    for j in range(n):
-        for i in range(3):
-            wind[j, i] = 0.0
-        if wind_on:  # held from the last wind sample at or before each step
-            k = int(math.floor((t + j * h) / wind_dt + 1e-9))
-            k = min(max(k, 0), wind_velocity.shape[0] - 1)
-            for i in range(3):
-                wind[j, i] = wind_velocity[k, i]
+    if wind_on:
+        held_wind(wind_velocity, wind_dt, t, h, wind)
+    else:
+        wind[:] = 0.0
     for i in range(3):
         out[12 + i] = wind[0, i]
     fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind, drag,

@@ -140,7 +140,7 @@ class PlantSide:
         self.sensor_rng = np.random.default_rng([seed, 2])
         self.sample_time = sample_time
         n_sub = substeps(sample_time, plant_step)
-        self.sub_offsets = np.arange(n_sub) * (sample_time / n_sub)
+        self.n_sub, self._h = n_sub, sample_time / n_sub
         self.wind_enabled, self.air = wind.enabled, WindField(wind, duration + sample_time, seed)
         self.still_air = np.zeros((n_sub, 3))
         self.disturbance = PaperDisturbance(disturbance, duration, seed)
@@ -168,7 +168,6 @@ class PlantSide:
                            d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
                            d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
                            self._out)
-        self._h = self.sample_time / n_sub
 
     def _advance_fused(self, t: float, command: ControlCommand):
         """:meth:`advance` for the paper plant through :func:`quadmpc.plant_sample.plant_sample`."""
@@ -222,7 +221,7 @@ class PlantSide:
             return self._advance_fused(t, command)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
-        wind_now = self.air.at(t + self.sub_offsets) if self.wind_enabled else self.still_air
+        wind_now = self.air.held(t, self._h, self.n_sub) if self.wind_enabled else self.still_air
         step = self._fly(commanded, wind_now, dist)
         return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
 

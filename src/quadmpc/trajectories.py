@@ -149,11 +149,13 @@ class Trajectory(ABC):
         values = self._heading_branch(float(times.max(initial=0.0)))
         guide = np.interp(times / _HEADING_GRID_STEP, np.arange(values.size), values)
         raw = np.arctan2(vel[1], vel[0])
-        speed2 = vel[0] ** 2 + vel[1] ** 2
-        slow = speed2 < _MIN_HEADING_SPEED**2
+        speed2 = vel[0] ** 2 + vel[1] ** 2  # the same tests as _yaw's and yaw_rate_at's
+        still = speed2 < _MIN_HEADING_SPEED**2
         rate = np.divide(vel[0] * acc[1] - vel[1] * acc[0], speed2, out=np.zeros(times.shape),
-                         where=~slow)
-        return kinematics, np.where(slow, guide, _on_branch(raw, guide)), rate
+                         where=~still)
+        yaw = np.where(np.hypot(vel[0], vel[1]) < _MIN_HEADING_SPEED, guide,
+                       _on_branch(raw, guide))
+        return kinematics, yaw, rate
 
     def sample(self, t: float) -> ReferenceSample:
         """The full reference at ``t`` (s); treat its arrays as read-only."""

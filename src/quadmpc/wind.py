@@ -237,7 +237,19 @@ class WindField:
         if settings.gust_amplitude > 0:
             self.velocity += gust_velocity(settings, self.times)
 
-    def at(self, times: np.ndarray) -> np.ndarray:
-        """Wind (len(times), 3) held from the last sample at or before each time."""
-        idx = np.floor(np.asarray(times) / self.settings.sample_time + 1e-9).astype(int)
-        return self.velocity[np.clip(idx, 0, len(self.velocity) - 1)]
+    def held(self, t: float, h: float, n: int) -> np.ndarray:
+        """The wind (n, 3) held over ``n`` steps of ``h`` s from ``t`` (:func:`held_wind`)."""
+        out = np.empty((n, 3))
+        held_wind(self.velocity, self.settings.sample_time, t, h, out)
+        return out
+
+
+@jit
+def held_wind(velocity, sample_time, t, h, out):
+    """``out[j]`` = the wind (m/s, earth) at ``t + j h``, held from the last sample of
+    ``velocity`` (one every ``sample_time`` s) at or before it; for the plant's RK4 steps."""
+    last = velocity.shape[0] - 1
+    for j in range(out.shape[0]):
+        k = min(max(int(math.floor((t + j * h) / sample_time + 1e-9)), 0), last)
+        for i in range(3):
+            out[j, i] = velocity[k, i]
