@@ -98,13 +98,6 @@ def draw_disturbance(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, 
             wrench[2 + i] = moment_body[i - 1] + noise
 
 
-@jit
-def _draw(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
-          moment_body, wrench):
-    draw_disturbance(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
-                     moment_body, wrench)
-
-
 class PaperDisturbance:
     """Seeded generator of the eq 15-16 disturbance on a fixed ``period`` clock.
 
@@ -135,7 +128,7 @@ class PaperDisturbance:
         the SNR rule is updated with the inputs commanded at those instants.
         """
         if self.settings.enabled:
-            _draw(t, np.asarray(commanded, float), self.unit_noise, self.clock, self.sum_squares,
-                  self.sigma_fixed, self.settings.snr_db, self.settings.period,
-                  self.moment_body, self.wrench)
+            draw_disturbance(t, np.asarray(commanded, float), self.unit_noise, self.clock,
+                             self.sum_squares, self.sigma_fixed, self.settings.snr_db,
+                             self.settings.period, self.moment_body, self.wrench)
         return DisturbanceSample(self.force_earth, self.wrench.copy())
