@@ -1,0 +1,63 @@
+"""The build compiles the built-in flights into the package, and that machine code loads
+from wherever the package is installed, with other file times, without compiling again."""
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from quadmpc._jit import ENABLED
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+# Flies what the build compiled, from the tree in argv[1], then counts per kernel called
+# from Python how many signatures it loaded from the cache and how many it compiled.
+PROBE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import quadmpc
+assert quadmpc.__file__.startswith(sys.argv[1]), quadmpc.__file__
+from numba.core.registry import CPUDispatcher
+from quadmpc._precompile import GROUPS, compile_group
+for group in GROUPS:
+    compile_group(group)
+hits = misses = 0
+for name, module in list(sys.modules.items()):
+    if name.startswith("quadmpc"):
+        for value in vars(module).values():
+            if isinstance(value, CPUDispatcher):
+                hits += sum(value.stats.cache_hits.values())
+                misses += sum(value.stats.cache_misses.values())
+print(hits, misses)
+"""
+
+
+@pytest.mark.skipif(not ENABLED, reason="numba is off: nothing is compiled ahead")
+def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
+    for name in ("setup.py", "pyproject.toml", "README.md"):
+        shutil.copy(PROJECT / name, tmp_path)  # build a copy: the checkout stays untouched
+    shutil.copytree(PROJECT / "src", tmp_path / "src",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "QUADMPC_PRECOMPILE", "QUADMPC_JIT")}
+    built = tmp_path / "built"
+    subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(built)],
+                   cwd=tmp_path, env=env, check=True, capture_output=True)
+    shipped = {p.name.split("-")[0] for p in (built / "quadmpc").rglob("*.nbi")}
+    assert {"_flight_kernel.fly_cascade", "_flight_kernel.fly_se3",
+            "_flight_kernel.fly_lqr"} <= shipped
+
+    installed = tmp_path / "site-packages"  # as pip unpacks a wheel: new files, new times
+    shutil.copytree(built, installed, copy_function=shutil.copy)
+    later = time.time() + 3600.0
+    for source in installed.rglob("*.py"):
+        os.utime(source, (later, later))
+    probe = subprocess.run([sys.executable, "-c", PROBE, str(installed)], env=env,
+                           check=True, capture_output=True, text=True)
+    hits, misses = map(int, probe.stdout.split())
+    assert hits >= 3  # at least the three flight kernels came from the cache
+    assert misses == 0  # and nothing the paper's flights call had to be compiled
