@@ -19,25 +19,52 @@ from concurrent.futures import ProcessPoolExecutor
 
 from ._jit import ENABLED
 
-GROUPS = (("lpv-mpc", "lpv-mpc-of"), ("lqr", "lqr-i", "se3"))
-"""Controllers compiled together; the two groups share no flight kernel, so two processes
-compile them side by side (the cascades' kernel alone is most of the time)."""
+ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+
+GROUPS = (
+    ("estimators", ALL_CONTROLLERS, ({"estimator": "ekf"}, {"estimator": "raw"})),
+    ("cascades", ("lpv-mpc", "lpv-mpc-of"), ({},)),
+    ("baselines", ("lqr", "lqr-i", "se3"), ({},)),
+    ("plant effects", ALL_CONTROLLERS, ({"motor_dynamics": True, "rotor_aero": True},)),
+)
+"""What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
+four scenarios once per variant. The cascades and the baselines on the paper's plant fly as
+one compiled call each; with an estimator or the plant's extra effects the same blocks fly
+sample by sample (their own kernels). Longest first, so that two processes finish together:
+the groups share few kernels, and each process compiles what it needs only once."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""
 
 
-def compile_group(controllers: tuple[str, ...]) -> float:
-    """Fly ``SECONDS`` of each of the paper's four scenarios with each of ``controllers``
-    (compiling or loading every kernel those flights use); returns the wall time (s)."""
-    from .scenarios import PAPER_SCENARIOS, builtin, simulate
+def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) -> list:
+    """The compiling flights: ``SECONDS`` of each paper scenario, per controller and
+    variant (``estimator``: its kind, with sensors; other keys: ``[plant]`` fields)."""
+    from .estimation import EstimatorSettings
+    from .plants import PlantSettings
+    from .scenarios import PAPER_SCENARIOS, builtin
+
+    flights = []
+    for variant in variants:
+        changes = dict(variant)
+        if "estimator" in changes:
+            changes["estimator"] = EstimatorSettings(kind=changes["estimator"])
+        if changes.keys() - {"estimator"}:
+            changes = {"plant": PlantSettings(**changes)}
+        flights += [builtin(name).with_(controller=controller, duration=SECONDS,
+                                        steady_from=None, **changes)
+                    for controller in controllers for name in PAPER_SCENARIOS]
+    return flights
+
+
+def compile_group(group: tuple) -> float:
+    """Fly a group of :data:`GROUPS` (compiling, or loading, every kernel its flights use);
+    returns the wall time (s)."""
+    from .scenarios import simulate
 
     start = time.perf_counter()
-    for controller in controllers:
-        for name in PAPER_SCENARIOS:
-            scenario = builtin(name).with_(controller=controller, duration=SECONDS,
-                                           steady_from=None)
-            simulate(scenario, seed=0)
+    for scenario in variant_scenarios(*group[1:]):
+        simulate(scenario, seed=0)
     return time.perf_counter() - start
 
 
@@ -59,7 +86,7 @@ def main() -> int:
     if not times:
         print("quadmpc: numba is off (QUADMPC_JIT=0 or not installed); nothing compiled")
         return 0
-    groups = ", ".join(f"{'/'.join(g)} {t:.1f} s" for g, t in zip(GROUPS, times))
+    groups = ", ".join(f"{group[0]} {t:.1f} s" for group, t in zip(GROUPS, times))
     print(f"quadmpc: compiled the built-in flights in {time.perf_counter() - start:.1f} s "
           f"({groups})")
     return 0
