@@ -377,30 +377,42 @@ def section_estimation(args) -> None:
     import quadmpc.simulator as simulator
     from dataclasses import replace
 
-    flights = {"truth feedback": scenario, "EKF, 500 Hz IMU + 100 Hz pose": ekf}
-    med = alternating_flight_times(flights, max(args.repeats, 5))
-    # the truth-feedback flight as it flew when issue 10 was filed: every plant-side block from
-    # Python (this controller, lqr-i, has no QP), alternated with the EKF flight
-    simulator.FUSE_PLANT_SIDE, fused = False, simulator.FUSE_PLANT_SIDE
+    # The EKF flight runs the sample-by-sample loop; issue 10's ratio compares it with truth
+    # feedback on that same loop. The truth flight's whole-flight compiled call (issue 13)
+    # is timed too, for scale, but it is not the ratio's denominator.
+    repeats = max(args.repeats, 5)
+    simulator.COMPILE_FLIGHTS, compiled = False, simulator.COMPILE_FLIGHTS
     try:
-        before = alternating_flight_times(
-            {BASELINE:
-             scenario.with_(mpc=replace(scenario.mpc, solver="daqp"))}, max(args.repeats, 5))
+        med = alternating_flight_times({TRUTH: scenario, EKF_FLIGHT: ekf}, repeats)
     finally:
-        simulator.FUSE_PLANT_SIDE = fused
-    med.update(before)
+        simulator.COMPILE_FLIGHTS = compiled
+    med.update(alternating_flight_times({TRUTH_COMPILED: scenario}, repeats))
+    # the truth-feedback flight as it flew when issue 10 was filed: every plant-side block from
+    # Python (this controller, lqr-i, has no QP)
+    simulator.FUSE_PLANT_SIDE, fused = False, simulator.FUSE_PLANT_SIDE
+    simulator.COMPILE_FLIGHTS = False
+    try:
+        med.update(alternating_flight_times(
+            {BASELINE: scenario.with_(mpc=replace(scenario.mpc, solver="daqp"))}, repeats))
+    finally:
+        simulator.FUSE_PLANT_SIDE, simulator.COMPILE_FLIGHTS = fused, compiled
     print("## Estimation (lqr-i, circle disturbed)\n\nEKF update per IMU sample (propagation, "
           "pose updates, the Python call around them, amortised), median over "
-          f"{max(args.repeats, 5)} passes:\n")
+          f"{repeats} passes:\n")
     for name, v in per_sample.items():
         print(f"- {name}: {statistics.median(v):.2f} us")
     print()
     print("| 100 s flight | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
-    ekf_time = med["EKF, 500 Hz IMU + 100 Hz pose"]
-    print(f"\nEKF / truth feedback, whole flight: {ekf_time / med['truth feedback']:.2f}x; "
-          f"against the issue's baseline path: {ekf_time / med[BASELINE]:.2f}x\n")
+    print(f"\nEKF / truth feedback on the same loop: {med[EKF_FLIGHT] / med[TRUTH]:.2f}x; "
+          f"against the issue's baseline path: {med[EKF_FLIGHT] / med[BASELINE]:.2f}x; "
+          f"against the compiled truth flight: {med[EKF_FLIGHT] / med[TRUTH_COMPILED]:.1f}x\n")
+
+
+TRUTH = "truth feedback, sample by sample (the EKF flight's loop)"
+TRUTH_COMPILED = "truth feedback, the whole flight compiled"
+EKF_FLIGHT = "EKF, 500 Hz IMU + 100 Hz pose"
 
 
 def section_compiled(args) -> None:

@@ -310,3 +310,21 @@ def test_python_constructors_validate_declared_ranges():
         Circle(radius=-2.0)
     with pytest.raises(ConfigError, match="seed"):
         builtin("circle").with_(seed=-3)
+
+
+@pytest.mark.parametrize("module,cls,field,value", [
+    ("faults", "FaultSettings", "state_noise", True),
+    ("faults", "FaultSettings", "rotor_efficiency", (1.0, 1.0, 1.0)),
+    ("sensors", "SensorSettings", "gyro_bias", 0.02),
+    ("disturbances", "DisturbanceSettings", "noise_sigma", [0.1, 0.1, 0.1, 0.1]),
+    ("attitude_mpc", "MpcSettings", "q", (10.0, 10.0, 10.0, 10.0)),
+    ("params", "QuadrotorParams", "parasitic_drag", None),
+])
+def test_python_constructors_refuse_wrong_shapes(module, cls, field, value):
+    # a tuple-valued setting given a scalar, a list or another length from Python gets the
+    # same one-line error a TOML file gets, naming the field (not a TypeError from len())
+    import importlib
+
+    settings = getattr(importlib.import_module(f"quadmpc.{module}"), cls)
+    with pytest.raises(ConfigError, match=rf"\.{field}: need a tuple of \d numbers"):
+        settings(**{field: value})

@@ -68,9 +68,6 @@ class MpcSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
             raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
-        for name in ("q", "r", "s"):
-            if len(getattr(self, name)) != 3:
-                raise ConfigError(f"mpc.{name}: need three weights, got {getattr(self, name)!r}")
         validate(self, "mpc")
         for name, allowed in (("discretization", ("zoh", "euler")),
                               ("reference", ("hold", "ramp")), ("solver", SOLVERS)):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
-from .validation import ConfigError, bounded, validate
+from .validation import bounded, validate
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,6 @@ class DisturbanceSettings:
     period: float = bounded(0.1, ge=1e-3, le=100.0)
 
     def __post_init__(self) -> None:
-        if len(self.force_earth) != 3 or len(self.moment_body) != 3:
-            raise ConfigError("disturbance.force_earth/moment_body: need three components each")
-        if self.noise_sigma is not None and len(self.noise_sigma) != 4:
-            raise ConfigError("disturbance.noise_sigma: need four values (U1..U4)")
         validate(self, "disturbance")
 
 

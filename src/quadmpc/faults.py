@@ -48,9 +48,6 @@ class FaultSettings:
     control_delay: float = bounded(0.0, ge=0.0, le=10.0)
 
     def __post_init__(self) -> None:
-        for name, n in (("rotor_efficiency", 4), ("state_noise", 4)):
-            if len(getattr(self, name)) != n:
-                raise ConfigError(f"faults.{name}: need {n} values, got {getattr(self, name)!r}")
         validate(self, "faults")
 
     @property

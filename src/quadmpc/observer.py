@@ -33,7 +33,7 @@ from .mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed
 from .params import QuadrotorParams
 from ._jit import jit
 from .plant import derivative_kernel, plant_constants, rotate_to_earth
-from .validation import ConfigError, bounded, one_of, validate
+from .validation import bounded, one_of, validate
 
 
 DISTURBANCE_SOURCES = ("auto", "observer", "estimator")
@@ -86,11 +86,6 @@ class OffsetFreeSettings:
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
-        for name, n in (("poles_xy", 2), ("poles_z", 2), ("attitude_q", 3), ("attitude_r", 3),
-                        ("attitude_s", 3)):
-            if len(getattr(self, name)) != n:
-                raise ConfigError(f"offset_free.{name}: need {n} values, "
-                                  f"got {getattr(self, name)!r}")
         validate(self, "offset_free")
 
 

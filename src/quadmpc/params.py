@@ -117,8 +117,6 @@ def validate_params(p: QuadrotorParams) -> None:
     """
     validate(p, "params")
     one_of(p.layout, LAYOUTS, "params.layout")
-    if len(p.parasitic_drag) != 3:
-        raise ConfigError(f"params.parasitic_drag: need 3 values, got {p.parasitic_drag!r}")
     if p.rotor_max_rpm <= p.rotor_min_rpm:
         raise ConfigError(
             f"params.rotor_max_rpm: {p.rotor_max_rpm} rpm must exceed "

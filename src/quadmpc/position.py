@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
-from .validation import ConfigError, bounded, validate
+from .validation import bounded, validate
 
 
 @dataclass(frozen=True)
@@ -37,10 +37,6 @@ class PositionSettings:
     max_tilt_deg: float = bounded(35.0, gt=0.0, lt=90.0)
 
     def __post_init__(self) -> None:
-        for name in ("poles_xy", "poles_z"):
-            if len(getattr(self, name)) != 2:
-                raise ConfigError(f"position.{name}: need two negative poles, "
-                                  f"got {getattr(self, name)!r}")
         validate(self, "position")
 
 

@@ -13,7 +13,10 @@ rules (``rotor_max_rpm > rotor_min_rpm``) stay in the class that owns them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import types
+import typing
 from dataclasses import dataclass
 
 
@@ -94,9 +97,32 @@ def check_field(f: dataclasses.Field, value, where: str) -> None:
 
 
 def validate(instance, section: str) -> None:
-    """Check every declared range of the dataclass ``instance``.
+    """Check every declared range of the dataclass ``instance``, and that each field
+    annotated as a fixed-length tuple holds one of that length.
 
     Messages say ``section.field``, or ``field`` for an empty ``section``.
     """
+    shapes = tuple_shapes(type(instance))
     for f in dataclasses.fields(instance):
-        check_field(f, getattr(instance, f.name), f"{section}.{f.name}" if section else f.name)
+        value, where = getattr(instance, f.name), f"{section}.{f.name}" if section else f.name
+        if f.name in shapes:
+            n, optional = shapes[f.name]
+            if not (isinstance(value, tuple) and len(value) == n or optional and value is None):
+                raise ConfigError(f"{where}: need a tuple of {n} numbers, got {value!r}")
+        check_field(f, value, where)
+
+
+@functools.cache
+def tuple_shapes(cls) -> dict[str, tuple[int, bool]]:
+    """The fields of dataclass ``cls`` annotated ``tuple[float, ...n]`` (or that or None):
+    their length and whether None is allowed. Settings passed from Python then get the same
+    one-line error for a wrong shape as a TOML file gets (:mod:`quadmpc.config`)."""
+    shapes = {}
+    for name, hint in typing.get_type_hints(cls).items():
+        union = typing.get_origin(hint) in (typing.Union, types.UnionType)
+        options = typing.get_args(hint) if union else (hint,)
+        for option in options:
+            args = typing.get_args(option)
+            if typing.get_origin(option) is tuple and args and set(args) <= {float, int}:
+                shapes[name] = (len(args), type(None) in options)
+    return shapes
