@@ -13,6 +13,7 @@ from quadmpc.cascade import LpvMpcCascade
 from quadmpc.disturbances import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.faults import FaultSettings
+from quadmpc.observer import OffsetFreeSettings
 from quadmpc.params import QuadrotorParams
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
@@ -46,7 +47,8 @@ CASES = {
     "se3, limits bind until it tilts over, constant yaw": builtin("helix-takeoff").with_(
         controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
             yaw=0.5)),
-    "diverges (tilt)": builtin("helix-takeoff").with_(controller="lpv-mpc-of"),
+    "diverges (tilt)": builtin("helix-takeoff").with_(  # the law without its closing limit
+        controller="lpv-mpc-of", offset_free=OffsetFreeSettings(max_closing_speed=100.0)),
     "state noise, offset-free": builtin("helix-disturbed").with_(
         controller="lpv-mpc-of", faults=FaultSettings(state_noise=NOISE)),
     "state noise, lqr-i": builtin("circle-disturbed").with_(

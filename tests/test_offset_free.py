@@ -14,7 +14,8 @@ from quadmpc.faults import delay_steps
 from quadmpc.observer import (OffsetFreeSettings, augmented_detectable, error_matrix,
                               observer_gains)
 from quadmpc.params import QuadrotorParams
-from quadmpc.position import discrete_error_gains, error_gains, sampled_eigenvalues
+from quadmpc.position import (closing_limited_error, discrete_error_gains, error_gains,
+                              sampled_eigenvalues)
 from quadmpc.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.state import PSI
@@ -173,3 +174,32 @@ def test_control_delay_is_the_same_time_for_every_controller():
     assert delay_steps(0.1, 0.1) == 1 and delay_steps(0.1, 0.01) == 10
     assert delay_steps(0.05, 0.1) == 1 and delay_steps(0.0, 0.1) == 0
     assert delay_steps(0.25, 0.1) == 3  # rounded up to whole samples
+
+
+@pytest.mark.parametrize("scale", [0.01, 0.5, 3.0, 40.0])
+def test_the_closing_speed_limit_shrinks_only_large_errors(scale):
+    rng = np.random.default_rng(7)
+    k1, k2 = -rng.uniform(5.0, 60.0, 3), -rng.uniform(3.0, 15.0, 3)
+    error = rng.normal(size=3) * scale
+    limited = closing_limited_error(k1, k2, error, 2.0)
+    asked = np.linalg.norm(k1 / k2 * error)
+    assert np.linalg.norm(k1 / k2 * limited) <= 2.0 + 1e-12
+    if asked <= 2.0:
+        assert np.array_equal(limited, error)
+    else:  # the same direction, closed at the limit
+        assert np.isclose(np.linalg.norm(k1 / k2 * limited), 2.0)
+        assert np.allclose(limited / np.linalg.norm(limited), error / np.linalg.norm(error))
+
+
+def test_the_closing_limit_lets_it_take_off_and_leaves_tracking_alone():
+    # From rest 5 m below and 2 m beside its reference the unlimited law climbs at full thrust to 11 m/s,
+    # then cuts thrust to stop with the rotors at their floor and tilts over; closing at
+    # 2 m/s it flies. On a tracking flight the limit never acts: the same numbers.
+    takeoff = builtin("helix-takeoff").with_(controller="lpv-mpc-of", duration=30.0)
+    unlimited = OffsetFreeSettings(max_closing_speed=100.0)
+    assert "tilt" in simulate(takeoff.with_(offset_free=unlimited)).reason
+    flown = simulate(takeoff)
+    assert flown.status == "ok" and max(flown.rmse(20.0)[a] for a in "xyz") < 1e-3
+    tracking = builtin("helix-disturbed").with_(controller="lpv-mpc-of", duration=30.0)
+    limited, free = simulate(tracking), simulate(tracking.with_(offset_free=unlimited))
+    assert np.array_equal(limited.log.state, free.log.state)

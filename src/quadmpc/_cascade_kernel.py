@@ -24,7 +24,7 @@ from .position import position_law
 # memory layout: the cascade's state between samples
 U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
 # vehicle layout: what the kernel needs of the vehicle and the outer loop
-MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD = range(6)
+MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING = range(7)
 
 
 @jit
@@ -92,8 +92,9 @@ def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times
     k1, k2, force, moment
         The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
         disturbance in the prediction (N m); zeros for the paper's cascade.
-    vehicle : ndarray (6,)
-        [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s)].
+    vehicle : ndarray (7,)
+        [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
+        closing speed (m/s, inf for the paper's cascade)].
     c ... rows
         :func:`quadmpc._mpc_kernel.mpc_step`'s arguments.
 
@@ -106,7 +107,7 @@ def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times
         rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
         u1, phi_ref, theta_ref = position_law(
             state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now, k1,
-            k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT])
+            k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT], vehicle[MAX_CLOSING])
         record_outer_step(memory, u1, phi_ref, theta_ref, t)
     u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
     refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])

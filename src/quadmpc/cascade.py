@@ -20,8 +20,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._cascade_kernel import (PHI_REF, THETA_REF, U1, cascade_sample, horizon_references,
-                              mpc_state, record_outer_step,
+from ._cascade_kernel import (MAX_CLOSING, PHI_REF, THETA_REF, U1, cascade_sample,
+                              horizon_references, mpc_state, record_outer_step,
                               yaw_on_reference_branch)
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from .controller import ControlCommand
@@ -68,7 +68,7 @@ class LpvMpcCascade:
         self._tick = 0
         self._memory = np.zeros(6)
         self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
-                                  *thrust_range(params), position.period])
+                                  *thrust_range(params), position.period, math.inf])
         self._no_reference = np.zeros(9)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
@@ -87,7 +87,7 @@ class LpvMpcCascade:
         u1, phi_ref, theta_ref = position_control(
             self.position, p.mass, p.gravity, state[POSITION], earth_velocity(state),
             trajectory.sample(t), self._gains,
-            None if estimate is None else estimate.acceleration)
+            None if estimate is None else estimate.acceleration, self._vehicle[MAX_CLOSING])
         record_outer_step(self._memory, u1, phi_ref, theta_ref, t)
 
     def _horizon(self, t: float, trajectory: Trajectory) -> tuple[list, list]:
@@ -206,6 +206,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         k_z = discrete_error_gains(settings.poles_z, outer.period)
         self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
         self.observer = DisturbanceObserver(params, settings, mpc.period)
+        self._vehicle[MAX_CLOSING] = settings.max_closing_speed
         self._source = None
 
     def take_disturbances_from(self, estimator) -> None:

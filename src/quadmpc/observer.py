@@ -69,6 +69,10 @@ class OffsetFreeSettings:
         ``auto``: the estimator's disturbance estimates when it makes them (the EKF),
         else this cascade's observer; ``observer``: always the observer; ``estimator``:
         always the estimator's (a flight without one is refused).
+    max_closing_speed : float
+        Largest speed (m/s) at which the outer loop closes a position error
+        (:func:`quadmpc.position.closing_limited_error`); errors that ask for less, as in
+        tracking, see the linear law unchanged.
     """
 
     outer_period: float | None = bounded(0.1, ge=1e-3, le=10.0)
@@ -83,6 +87,7 @@ class OffsetFreeSettings:
     estimate_force: bool = True
     estimate_moment: bool = True
     disturbance_source: str = "auto"
+    max_closing_speed: float = bounded(2.0, gt=0.0, le=100.0)
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")

@@ -87,6 +87,22 @@ def virtual_accelerations(k1, k2, error, error_rate, acceleration_ref):
     return acceleration_ref - k1 * error - k2 * error_rate
 
 
+@jit(inline=True)
+def closing_limited_error(k1, k2, error, max_closing_speed):
+    """The position error eq 19 acts on, shrunk so that the closing speed it asks for,
+    ``|(k1 / k2) e|`` (m/s; the law is ``v = a_ref - k2 ((k1 / k2) e + e_dot)``), is at
+    most ``max_closing_speed``. Unchanged below that (inf: the law as published); above
+    it, a large error (a take-off below the reference) is closed at that speed instead of
+    with an acceleration that saturates the thrust and leaves no moment authority."""
+    closing = 0.0
+    for i in range(3):
+        closing += (k1[i] / k2[i] * error[i]) ** 2
+    closing = math.sqrt(closing)
+    if closing <= max_closing_speed:
+        return error
+    return error * (max_closing_speed / closing)
+
+
 @jit
 def attitude_references(v: np.ndarray, yaw_ref: float, gravity: float,
                         max_tilt: float = math.radians(35.0)) -> tuple[float, float]:
@@ -119,7 +135,8 @@ def total_thrust(v_z: float, phi_ref: float, theta_ref: float, mass: float,
 def position_control(settings: PositionSettings, mass: float, gravity: float,
                      position: np.ndarray, velocity: np.ndarray, reference,
                      gains: tuple[np.ndarray, np.ndarray] | None = None,
-                     disturbance: np.ndarray | None = None) -> tuple[float, float, float]:
+                     disturbance: np.ndarray | None = None,
+                     max_closing_speed: float = math.inf) -> tuple[float, float, float]:
     """One outer-loop sample: (U1 in N, phi_ref, theta_ref in rad), eq 18-24.
 
     Parameters
@@ -133,6 +150,9 @@ def position_control(settings: PositionSettings, mass: float, gravity: float,
     disturbance : ndarray (3,), optional
         Estimated disturbance acceleration (m/s^2, earth frame), subtracted from the
         virtual acceleration so the thrust vector cancels it (the offset-free cascade).
+    max_closing_speed : float
+        Largest closing speed (m/s) the position error may ask for
+        (:func:`closing_limited_error`); inf (the paper's law): no limit.
     """
     k1, k2 = continuous_gains(settings) if gains is None else gains
     return position_law(np.asarray(position, float), np.asarray(velocity, float),
@@ -142,7 +162,7 @@ def position_control(settings: PositionSettings, mass: float, gravity: float,
                         np.asarray(k1, float), np.asarray(k2, float),
                         _NO_DISTURBANCE if disturbance is None
                         else np.asarray(disturbance, float),
-                        mass, gravity, math.radians(settings.max_tilt_deg))
+                        mass, gravity, math.radians(settings.max_tilt_deg), max_closing_speed)
 
 
 _NO_DISTURBANCE = np.zeros(3)
@@ -150,10 +170,11 @@ _NO_DISTURBANCE = np.zeros(3)
 
 @jit
 def position_law(position, velocity, ref_position, ref_velocity, ref_acceleration, yaw_ref,
-                 k1, k2, disturbance, mass, gravity, max_tilt):
+                 k1, k2, disturbance, mass, gravity, max_tilt, max_closing_speed):
     """(U1 in N, phi_ref, theta_ref in rad) of eq 18-24 from arrays: the kernel of
     :func:`position_control`, called by it and by the compiled cascade sample."""
-    error = ref_position - position                                         # eq 18
+    error = closing_limited_error(k1, k2, ref_position - position,         # eq 18
+                                  max_closing_speed)
     error_rate = ref_velocity - velocity
     v = virtual_accelerations(k1, k2, error, error_rate, ref_acceleration) - disturbance
     v[2] = max(v[2], -0.9 * gravity)  # never ask for less than 10 % of hover thrust
