@@ -192,9 +192,9 @@ def test_the_closing_speed_limit_shrinks_only_large_errors(scale):
 
 
 def test_the_closing_limit_lets_it_take_off_and_leaves_tracking_alone():
-    # From rest 5 m below and 2 m beside its reference the unlimited law climbs at full thrust to 11 m/s,
-    # then cuts thrust to stop with the rotors at their floor and tilts over; closing at
-    # 2 m/s it flies. On a tracking flight the limit never acts: the same numbers.
+    # From rest 5 m below and 2 m beside its reference the unlimited law climbs at full
+    # thrust to 11 m/s, then cuts thrust to stop with the rotors at their floor and tilts
+    # over; closing at 2 m/s it flies. On a tracking flight the limit never acts.
     takeoff = builtin("helix-takeoff").with_(controller="lpv-mpc-of", duration=30.0)
     unlimited = OffsetFreeSettings(max_closing_speed=100.0)
     assert "tilt" in simulate(takeoff.with_(offset_free=unlimited)).reason

@@ -50,6 +50,11 @@ def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
     shipped = {p.name.split("-")[0] for p in (built / "quadmpc").rglob("*.nbi")}
     assert {"_flight_kernel.fly_cascade", "_flight_kernel.fly_se3",
             "_flight_kernel.fly_lqr"} <= shipped
+    from quadmpc._compile_cache import MANIFEST, SEEN
+
+    listed = (built / "quadmpc" / "__pycache__" / MANIFEST).read_text().split()[1:]
+    assert len(listed) == len(list((built / "quadmpc").rglob("*.nb[ic]")))
+    assert not (built / "quadmpc" / "__pycache__" / SEEN).exists()  # decided after install
 
     installed = tmp_path / "site-packages"  # as pip unpacks a wheel: new files, new times
     shutil.copytree(built, installed, copy_function=shutil.copy)
@@ -61,3 +66,33 @@ def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
     hits, misses = map(int, probe.stdout.split())
     assert hits >= 3  # at least the three flight kernels came from the cache
     assert misses == 0  # and nothing the paper's flights call had to be compiled
+
+
+def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
+    from quadmpc._compile_cache import drop_stale, write_manifest
+
+    package = tmp_path / "quadmpc"
+    shutil.copytree(PROJECT / "src" / "quadmpc", package,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    pycache = package / "__pycache__"
+    pycache.mkdir()
+
+    def cache_file(name: str) -> Path:
+        (pycache / name).write_bytes(b"machine code")
+        return pycache / name
+
+    leftover = cache_file("position.position_law-160.py311.nbi")  # from unknown sources
+    assert drop_stale(package) == 1 and not leftover.exists()
+    fresh = cache_file("_flight_kernel.fly_cascade-142.py311.1.nbc")  # compiled since
+    assert drop_stale(package) == 0 and fresh.exists()
+    # an edit of a callee's file makes every cache suspect, the caller's unchanged file's too
+    position = package / "position.py"
+    position.write_text(position.read_text() + "\n# edited\n")
+    assert drop_stale(package) == 1 and not fresh.exists()
+    # what the build compiled survives the first import after install; what an earlier
+    # version compiled at run time, in the same folder, does not
+    shipped = cache_file("_flight_kernel.fly_cascade-142.py311.2.nbc")
+    assert write_manifest(package) == 1
+    earlier = cache_file("_flight_kernel.fly_se3-200.py311.1.nbc")
+    assert drop_stale(package) == 1 and shipped.exists() and not earlier.exists()
+    assert drop_stale(package) == 0 and shipped.exists()

@@ -20,6 +20,9 @@ try:
     import numba
 
     ENABLED = True
+    from ._compile_cache import drop_stale
+
+    drop_stale()  # before any kernel loads: caches left by other sources of this package
 except ImportError:
     numba = None
     ENABLED = False

@@ -17,6 +17,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+from ._compile_cache import write_manifest
 from ._jit import ENABLED
 
 ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
@@ -86,6 +87,7 @@ def main() -> int:
     if not times:
         print("quadmpc: numba is off (QUADMPC_JIT=0 or not installed); nothing compiled")
         return 0
+    write_manifest()
     groups = ", ".join(f"{group[0]} {t:.1f} s" for group, t in zip(GROUPS, times))
     print(f"quadmpc: compiled the built-in flights in {time.perf_counter() - start:.1f} s "
           f"({groups})")
