@@ -19,20 +19,25 @@ from concurrent.futures import ProcessPoolExecutor
 
 from ._compile_cache import write_manifest
 from ._jit import ENABLED
+from .estimation import EstimatorSettings
+from .plants import PlantSettings
 
 ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
 GROUPS = (
-    ("estimators", ALL_CONTROLLERS, ({"estimator": "ekf"}, {"estimator": "raw"})),
+    ("estimators", ALL_CONTROLLERS, ({"estimator": EstimatorSettings(kind="ekf")},
+                                     {"estimator": EstimatorSettings(kind="raw")})),
     ("cascades", ("lpv-mpc", "lpv-mpc-of"), ({},)),
     ("baselines", ("lqr", "lqr-i", "se3"), ({},)),
-    ("plant effects", ALL_CONTROLLERS, ({"motor_dynamics": True, "rotor_aero": True},)),
+    ("plant effects", ALL_CONTROLLERS,
+     ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
-four scenarios once per variant. The cascades and the baselines on the paper's plant fly as
-one compiled call each; with an estimator or the plant's extra effects the same blocks fly
-sample by sample (their own kernels). Longest first, so that two processes finish together:
-the groups share few kernels, and each process compiles what it needs only once."""
+four scenarios once per variant (scenario fields to change). The cascades and the baselines
+on the paper's plant fly as one compiled call each; with an estimator (and its sensors) or
+the plant's extra effects the same blocks fly sample by sample (their own kernels). Longest
+first, so that two processes finish together: the groups share few kernels, and each
+process compiles what it needs only once."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""
@@ -40,22 +45,12 @@ SECONDS = 1.0
 
 def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) -> list:
     """The compiling flights: ``SECONDS`` of each paper scenario, per controller and
-    variant (``estimator``: its kind, with sensors; other keys: ``[plant]`` fields)."""
-    from .estimation import EstimatorSettings
-    from .plants import PlantSettings
+    variant."""
     from .scenarios import PAPER_SCENARIOS, builtin
 
-    flights = []
-    for variant in variants:
-        changes = dict(variant)
-        if "estimator" in changes:
-            changes["estimator"] = EstimatorSettings(kind=changes["estimator"])
-        if changes.keys() - {"estimator"}:
-            changes = {"plant": PlantSettings(**changes)}
-        flights += [builtin(name).with_(controller=controller, duration=SECONDS,
-                                        steady_from=None, **changes)
-                    for controller in controllers for name in PAPER_SCENARIOS]
-    return flights
+    return [builtin(name).with_(controller=controller, duration=SECONDS, steady_from=None,
+                                **variant)
+            for variant in variants for controller in controllers for name in PAPER_SCENARIOS]
 
 
 def compile_group(group: tuple) -> float:
