@@ -1,5 +1,6 @@
 """The build compiles the built-in flights into the package, and that machine code loads
-from wherever the package is installed, with other file times, without compiling again."""
+from wherever the package is installed, with other file times, without compiling again;
+on import, cache files that may not match the package's sources are dropped."""
 
 import os
 import shutil
