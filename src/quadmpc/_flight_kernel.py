@@ -20,8 +20,9 @@ import math
 
 import numpy as np
 
-from ._cascade_kernel import PHI_REF, THETA_REF, cascade_sample, yaw_on_reference_branch
+from ._cascade_kernel import MASS, PHI_REF, THETA_REF, cascade_sample, yaw_on_reference_branch
 from ._jit import clock_us, jit
+from .mixer import SPIN, net_rotor_speed, rotor_inputs
 from .observer import measured_outputs, observer_update
 from .baselines.lqr import lqr_law
 from .baselines.se3 import euler_from_rotation, geometric_control
@@ -70,12 +71,9 @@ def observe(observer, k, state, spinning, force, moment):
         measured_outputs(state, y_hat)
         d_hat[:] = 0.0
     else:
-        inputs = np.zeros(4)
-        for i in range(4):
-            for j in range(4):
-                inputs[i] += mix[i, j] * spinning[j] * spinning[j]
-        observer_update(c, previous, state, inputs, spinning[0] - spinning[1] + spinning[2]
-                        - spinning[3], period, y_hat, d_hat, l1, l2, scale)
+        inputs = np.empty(4)
+        net = rotor_inputs(mix, SPIN, spinning, inputs)
+        observer_update(c, previous, state, inputs, net, period, y_hat, d_hat, l1, l2, scale)
     previous[:] = state
     force[:] = d_hat[:3]
     moment[:] = d_hat[3:]
@@ -191,7 +189,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
         solve_start = clock_us(clock)
         u1, limited, u, _, status = cascade_sample(
-            seen, spinning[0] - spinning[1] + spinning[2] - spinning[3], k % ratio == 0, t,
+            seen, net_rotor_speed(spinning), k % ratio == 0, t,
             kinematics[k], yaws[k], horizon_times, yaws[k + 1:k + 1 + horizon], ramp, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq, rows)
@@ -204,7 +202,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         command[SOLVE], command[FALLEN_BACK], command[THRUST_LIMITED] = \
             now - solve_start, status != 1, limited
         if use_observer:
-            command[DISTURBANCE:DISTURBANCE + 3] = vehicle[0] * force
+            command[DISTURBANCE:DISTURBANCE + 3] = vehicle[MASS] * force
             command[DISTURBANCE + 3:DISTURBANCE + 6] = moment
         send(k, t, command, now - started, state, spinning, plant, log)
     progress[0], progress[1] = n_steps, INSIDE

@@ -62,6 +62,7 @@ class LpvMpcCascade:
                  mpc: MpcSettings = MpcSettings()):
         self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
+        self._ramp = mpc.reference == "ramp"  # horizon references ramped on, else held
         self.sample_time = mpc.period
         self.mpc = AttitudeMpc(params, mpc)
         self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
@@ -101,7 +102,7 @@ class LpvMpcCascade:
         """[phi, theta, psi] references (rad) at t + i Ts, i = 1..N (SPEC section 5)."""
         times, yaws = self._horizon(t, trajectory)
         return horizon_references(self._memory, np.array(times), np.array(yaws),
-                                  self.mpc_settings.reference == "ramp", self.position.period)
+                                  self._ramp, self.position.period)
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
@@ -138,9 +139,8 @@ class LpvMpcCascade:
             observer = DisturbanceObserver(self.params, OffsetFreeSettings(),
                                            self.sample_time).kernel_arguments()
         cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
-        ramp = self.mpc_settings.reference == "ramp"
-        return "cascade", self.mpc_settings.horizon, (self._ratio, ramp, cascade, not idle,
-                                                      observer)
+        return "cascade", self.mpc_settings.horizon, (self._ratio, self._ramp, cascade,
+                                                      not idle, observer)
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance
@@ -174,7 +174,7 @@ class LpvMpcCascade:
         started = time.perf_counter()
         u1, limited, u, du, status = cascade_sample(
             state, net_rotor_speed(rotor_speeds), outer, t, reference,
-            yaw_now, np.array(times), np.array(yaws), self.mpc_settings.reference == "ramp",
+            yaw_now, np.array(times), np.array(yaws), self._ramp,
             self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
         solve_us = (time.perf_counter() - started) * 1e6
         self.mpc.commit(u, int(status != 1))

@@ -15,6 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ._jit import jit
 from .params import QuadrotorParams
 
 
@@ -85,9 +86,25 @@ def rotor_speeds_from_inputs(p: QuadrotorParams, inputs: np.ndarray) -> np.ndarr
     return np.copysign(np.sqrt(np.abs(w)), w)
 
 
+@jit
 def net_rotor_speed(omega: np.ndarray) -> float:
     """Omega = Omega1 - Omega2 + Omega3 - Omega4 (rad/s), eq 12."""
     return float(omega[0] - omega[1] + omega[2] - omega[3])
+
+
+@jit(inline=True)
+def rotor_inputs(mix, spin, omega, inputs):
+    """The inputs U (4,) of rotors spinning at ``omega`` (rad/s) through the mixer ``mix``
+    (eq 13-14, ``mix @ omega^2``) into ``inputs``, for compiled callers; returns the net
+    rotor speed of eq 12, ``sum(spin_i omega_i)`` (rad/s; ``spin`` is :data:`SPIN`)."""
+    net = 0.0
+    for row in range(4):
+        acc = 0.0
+        for i in range(4):
+            acc += mix[row, i] * omega[i] * omega[i]
+        inputs[row] = acc
+        net += spin[row] * omega[row]
+    return net
 
 
 def thrust_range(p: QuadrotorParams) -> tuple[float, float]:

@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from .._jit import jit
-from ..mixer import mixing_matrix
+from ..mixer import SPIN, mixing_matrix, rotor_inputs
 from ..observer import DisturbanceEstimate, observer_gains
 from ..params import QuadrotorParams
 from ..plant import euler_equations, plant_constants
@@ -53,11 +53,8 @@ def disturbance_interval(q_start, imu, h, gyro_bias, accel_bias, constants, mix,
     L1 (3), L2 (3)]. ``estimate`` = [force as an acceleration (3, earth), moment (3, body)].
     """
     q, dq, qm, R = q_start.copy(), np.empty(4), np.empty(4), np.empty((3, 3))
-    inputs = np.zeros(4)
-    for row in range(4):
-        for i in range(4):
-            inputs[row] += mix[row, i] * rotor_speeds[i] * rotor_speeds[i]
-    omega_net = rotor_speeds[0] - rotor_speeds[1] + rotor_speeds[2] - rotor_speeds[3]  # eq 12
+    inputs = np.empty(4)
+    omega_net = rotor_inputs(mix, SPIN, rotor_speeds, inputs)  # eq 12-14
     alpha = gains[0]
     thrust = inputs[0] / constants[0]
     for k in range(imu.shape[0]):

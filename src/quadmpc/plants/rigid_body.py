@@ -25,7 +25,7 @@ import numpy as np
 
 from .._jit import jit
 from ..mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometry
-from ..mixer import SPIN, saturate_rotor_speeds
+from ..mixer import SPIN, rotor_inputs, saturate_rotor_speeds
 from ..params import QuadrotorParams
 from ..plant import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
 from . import PlantSettings, PlantStep
@@ -52,19 +52,6 @@ def motor_speeds(omega0, cmd, tau, rate_limit, t, out):
             out[i] = omega0[i] + sign * rate_limit * t
         else:
             out[i] = cmd[i] - sign * rate_limit * tau * math.exp(-(t - ramp) / tau)
-
-
-@jit(inline=True)
-def _rotor_inputs(mix, spin, omega, inputs):
-    """U (4,) of the rotors at ``omega`` through ``mix``; returns the net speed of eq 12."""
-    net = 0.0
-    for row in range(4):
-        acc = 0.0
-        for i in range(4):
-            acc += mix[row, i] * omega[i] * omega[i]
-        inputs[row] = acc
-        net += spin[row] * omega[row]
-    return net
 
 
 @jit(inline=True)
@@ -131,11 +118,11 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
         s[i] = s0[i]
     for i in range(4):
         w0[i] = wm[i] = w1[i] = cmd[i]
-    net0 = net1 = netm = _rotor_inputs(mix, spin, cmd, u1)
+    net0 = net1 = netm = rotor_inputs(mix, spin, cmd, u1)
     um[:] = u1
     if motor_on:
         motor_speeds(omega0, cmd, tau, rate_limit, 0.0, w1)
-        net1 = _rotor_inputs(mix, spin, w1, u1)
+        net1 = rotor_inputs(mix, spin, w1, u1)
     for step in range(n):
         air = wind[step]
         if motor_on:  # the rotors at this step's start, middle and end (exact)
@@ -143,9 +130,9 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
                 w0[i], u0[i] = w1[i], u1[i]
             net0 = net1
             motor_speeds(omega0, cmd, tau, rate_limit, (step + 0.5) * h, wm)
-            netm = _rotor_inputs(mix, spin, wm, um)
+            netm = rotor_inputs(mix, spin, wm, um)
             motor_speeds(omega0, cmd, tau, rate_limit, (step + 1.0) * h, w1)
-            net1 = _rotor_inputs(mix, spin, w1, u1)
+            net1 = rotor_inputs(mix, spin, w1, u1)
         else:
             for i in range(4):
                 u0[i] = u1[i]
@@ -172,7 +159,7 @@ def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, d
     ``applied``, held), and ``path`` (n + 1, 12) receives the states (path[0] = ``state``)."""
     for i in range(4):
         spinning[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
-    net = _rotor_inputs(mix, spin, spinning, applied)
+    net = rotor_inputs(mix, spin, spinning, applied)
     rk4_trajectory(c, state, applied, net, fe, wb, h, n, wind, drag, path)
 
 
@@ -216,7 +203,6 @@ class RigidBodyPlant:
         self.rotor_speeds = saturate_rotor_speeds(self.params, np.array(rotor_speeds, float))
 
     def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body) -> PlantStep:
-        target = saturate_rotor_speeds(self.params, commanded_speeds)
         n = substeps(duration, self.plant_step)
         if not self.extended:  # the paper's plant: rotors at the command, inputs held
             path, spinning, applied = np.empty((n + 1, 12)), np.empty(4), np.empty(4)
@@ -227,7 +213,8 @@ class RigidBodyPlant:
             self.state, self.rotor_speeds = path[n].copy(), spinning
             return PlantStep(self.state, spinning, applied, path if self.record else None)
         self.state, end_speeds = _rk4_extended(
-            self.constants, self.state, self.rotor_speeds, target,
+            self.constants, self.state, self.rotor_speeds,
+            saturate_rotor_speeds(self.params, commanded_speeds),
             self.params.motor_time_constant, self._rate_limit, self.settings.motor_dynamics,
             self._mix, SPIN, self._geometry, self._aero, np.asarray(force_earth, float),
             np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float), self.drag)
