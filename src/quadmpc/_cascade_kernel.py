@@ -5,8 +5,8 @@ step: every ``ratio``-th sample the position law (eq 18-24,
 :func:`quadmpc.position.position_law`) refreshes U1 and the roll/pitch references; U1 is
 limited to what the rotors give; the MPC state takes the Euler rates of eq 3
 (:func:`quadmpc.plant.euler_rates`); the horizon references are held or ramped; then the
-whole MPC step (:func:`quadmpc._mpc_kernel.mpc_step`). The trajectory, the yaw branch and
-the disturbance estimate stay in Python (they are Python objects a user can replace);
+whole MPC step (:func:`quadmpc._actuator_mpc_kernel.attitude_step`). The trajectory, the yaw
+branch and the disturbance estimate stay in Python (they are Python objects a user can replace);
 ``tests/test_qp_kernel.py`` flies both paths of both cascades to 1e-9.
 """
 
@@ -17,7 +17,8 @@ import math
 import numpy as np
 
 from ._jit import jit
-from ._mpc_kernel import mpc_step
+from ._actuator_mpc_kernel import attitude_step
+from .mixer import net_rotor_speed
 from .plant import euler_rates, rotate_to_earth
 from .position import position_law
 
@@ -75,15 +76,18 @@ def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
 
 
 @jit(inline=True)
-def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
+def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
                    ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
-                   euler, horizon, minv_scaled, lower_sq_scaled, rows):
+                   euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau):
     """One inner sample; ``memory`` (6,) is updated in place.
 
     Parameters
     ----------
     state : ndarray (12,)
         The measured state, its yaw on the reference's branch.
+    spinning : ndarray (4,)
+        The rotor speeds (rad/s) spinning now (eq 12's Omega, and the actuator-aware MPC's
+        initial moments).
     outer : bool
         Whether the position loop runs at this sample (at ``t``, on ``reference`` =
         [position, velocity, acceleration] (9,) and ``yaw_now``).
@@ -95,8 +99,8 @@ def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times
     vehicle : ndarray (7,)
         [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
         closing speed (m/s, inf for the paper's cascade)].
-    c ... rows
-        :func:`quadmpc._mpc_kernel.mpc_step`'s arguments.
+    c ... tau
+        :func:`quadmpc._actuator_mpc_kernel.attitude_step`'s arguments.
 
     Returns
     -------
@@ -111,7 +115,8 @@ def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times
         record_outer_step(memory, u1, phi_ref, theta_ref, t)
     u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
     refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])
-    u, du, status, _ = mpc_step(c, mpc_state(state), u_prev, u_prev + moment, omega_net, u1,
-                                refs.reshape(-1), w_y, w_u, period, euler, horizon, minv_scaled,
-                                lower_sq_scaled, rows)
+    u, du, status, _ = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
+                                     net_rotor_speed(spinning), u1, refs.reshape(-1), w_y, w_u,
+                                     period, euler, horizon, minv_scaled, lower_sq_scaled, rows,
+                                     mixing, tau)
     return u1, u1 != memory[U1], u, du, status

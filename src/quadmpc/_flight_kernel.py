@@ -22,7 +22,7 @@ import numpy as np
 
 from ._cascade_kernel import MASS, PHI_REF, THETA_REF, cascade_sample, yaw_on_reference_branch
 from ._jit import clock_us, jit
-from .mixer import SPIN, net_rotor_speed, rotor_inputs
+from .mixer import SPIN, rotor_inputs
 from .observer import measured_outputs, observer_update
 from .baselines.lqr import lqr_law
 from .baselines.se3 import euler_from_rotation, geometric_control
@@ -155,8 +155,9 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     controller : tuple
         ``(ratio, ramp, cascade, use_observer, observer)``: inner samples per outer one,
         whether references ramp, ``(memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period,
-        euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
-        whether the offset-free observer runs, and its arrays (see :func:`observe`).
+        euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau)`` of
+        :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
+        :func:`observe`).
     plant : tuple
         ``(static, h, n_sub, env, noise, delay line)``: :func:`plant_sample`'s arguments
         around the state; the measurement noise (n_steps, 12) added to what the controller
@@ -174,7 +175,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     kinematics, yaws, _ = reference
     ratio, ramp, cascade, use_observer, observer = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
-        lower_sq, rows = cascade
+        lower_sq, rows, mixing, tau = cascade
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     force, moment = np.zeros(3), np.zeros(3)
     fallbacks = 0
@@ -189,10 +190,10 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
         solve_start = clock_us(clock)
         u1, limited, u, _, status = cascade_sample(
-            seen, net_rotor_speed(spinning), k % ratio == 0, t,
+            seen, spinning, k % ratio == 0, t,
             kinematics[k], yaws[k], horizon_times, yaws[k + 1:k + 1 + horizon], ramp, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
-            minv_scaled, lower_sq, rows)
+            minv_scaled, lower_sq, rows, mixing, tau)
         now = clock_us(clock)
         u_prev = u
         fallbacks += status != 1

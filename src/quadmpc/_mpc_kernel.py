@@ -114,7 +114,7 @@ def condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon):
     the lower block-Toeplitz G, ``G[i, j] = B_(i-j)``) and the free response
     ``P_(i+1) x + B_i u_prev``; H = G' W G + W_u is summed block by block from them.
     """
-    ny, n = 3, 3 * horizon
+    ny = 3
     blocks = np.empty((horizon, ny, 3))
     err = np.empty(ny * horizon)            # free response - reference
     rows, nxt = np.zeros((ny, 6)), np.empty((ny, 6))
@@ -140,6 +140,14 @@ def condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon):
             for k in range(3):
                 acc += blocks[i, r, k] * u_prev[k]
             err[ny * i + r] = acc - refs[ny * i + r]
+    return cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+
+
+@jit(inline=True)
+def cost_from_step_responses(blocks, err, w_y, w_u, horizon):
+    """H = G' W G + W_u and f = G' W err of eq 34 from the step-response blocks of the lower
+    block-Toeplitz G (``G[i, j] = blocks[i - j]``) and the free-response error ``err``."""
+    ny, n = 3, 3 * horizon
     H = np.zeros((n, n))
     f = np.zeros(n)
     for a in range(horizon):

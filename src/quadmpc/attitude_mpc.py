@@ -15,14 +15,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from ._mpc_kernel import fallback_moments, mpc_step, qp_data, safe_moments_scaled
-from .mixer import inverse_mixing_matrix
+from ._actuator_mpc_kernel import attitude_step, lag_qp_data, spinning_moments_of
+from ._mpc_kernel import fallback_moments, qp_data, safe_moments_scaled
+from .mixer import inverse_mixing_matrix, mixing_matrix
 from .params import QuadrotorParams
 from .validation import ConfigError, bounded, one_of, validate
 from .plant import plant_constants
 from .qp import SOLVERS, make_solver
 
 N_MODEL_STATES, N_MOMENTS, N_OUTPUTS = 6, 3, 3
+WEIGHT_PERIOD = 0.1
+"""Sample time (s) at which the weights mean what they say (the paper's Table 2): at another
+period the output weights scale with T / 0.1 and the Delta-u weights with 0.1 / T, so the
+cost approximates the same integral (see :func:`weight_matrices`)."""
 
 OUTPUT_MATRIX = np.zeros((N_OUTPUTS, N_MODEL_STATES))
 OUTPUT_MATRIX[0, 0] = OUTPUT_MATRIX[1, 2] = OUTPUT_MATRIX[2, 4] = 1.0
@@ -37,6 +42,9 @@ class MpcSettings:
     ----------
     horizon : int
         N_p = N_c (steps).
+    horizon_time : float or None
+        The horizon in seconds instead (rounded to whole samples of ``period``); None:
+        ``horizon`` steps.
     period : float
         Inner sample time Ts (s).
     q, r, s : tuple of float
@@ -56,6 +64,7 @@ class MpcSettings:
     """
 
     horizon: int = bounded(4, ge=1, le=50)
+    horizon_time: float | None = bounded(None, gt=0.0, le=10.0)
     period: float = bounded(0.1, ge=1e-3, le=1.0)
     q: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), ge=0.0, le=1e9)
     r: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), gt=0.0, le=1e9)
@@ -69,6 +78,12 @@ class MpcSettings:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
             raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
         validate(self, "mpc")
+        if self.horizon_time is not None:
+            steps = round(self.horizon_time / self.period)
+            if not 1 <= steps <= 50:
+                raise ConfigError(f"mpc.horizon_time: {self.horizon_time:g} s is {steps} samples "
+                                  f"of mpc.period {self.period:g} s; 1 to 50 are allowed")
+            object.__setattr__(self, "horizon", steps)
         for name, allowed in (("discretization", ("zoh", "euler")),
                               ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
             one_of(getattr(self, name), allowed, f"mpc.{name}")
@@ -97,6 +112,23 @@ def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,
     B = np.zeros((6, 3))
     B[1, 0], B[3, 1], B[5, 2] = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
     return A, B
+
+
+def lag_model_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float, omega_net: float,
+                       tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous actuator-aware model (A 9x9, G 9x6) of :mod:`quadmpc._actuator_mpc_kernel`.
+
+    The state appends the moments the rotors give now, ``m`` (N m), to eq 25-26's six; they
+    follow the commands with the motor lag ``m' = (u - m) / tau``; G's first three columns
+    are the commanded moments, the last three a moment disturbance acting at once.
+    Discretize with :func:`discretize` (ZOH of [[A, G], [0, 0]]).
+    """
+    A6, B6 = lpv_matrices(p, phi_dot, theta_dot, omega_net)
+    A = np.zeros((9, 9))
+    A[:6, :6], A[:6, 6:], A[6:, 6:] = A6, B6, -np.eye(3) / tau
+    G = np.zeros((9, 6))
+    G[6:, :3], G[:6, 3:] = np.eye(3) / tau, B6
+    return A, G
 
 
 def discretize(A: np.ndarray, B: np.ndarray, period: float,
@@ -153,10 +185,17 @@ def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int,
 
 
 def weight_matrices(settings: MpcSettings) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked output weight diag(Q,...,Q,S) and input weight diag(R,...,R) of eq 32."""
+    """Stacked output weight diag(Q,...,Q,S) and input weight diag(R,...,R) of eq 32.
+
+    Q and R are per sample of :data:`WEIGHT_PERIOD`: the stage cost sum approximates
+    ``int e'Q e dt / 0.1 + int u''R u' dt * 0.1``, so at period T, Q scales by T / 0.1 and R
+    (on Delta u = u' T) by 0.1 / T; S, a terminal cost, stays. At 0.1 s both factors are 1.0
+    exactly: the paper's weights are unchanged.
+    """
     n = settings.horizon
-    w_y = np.diag(np.concatenate([np.tile(settings.q, n - 1), settings.s]))
-    w_u = np.diag(np.tile(settings.r, n))
+    ratio = settings.period / WEIGHT_PERIOD
+    w_y = np.diag(np.concatenate([np.tile(np.asarray(settings.q) * ratio, n - 1), settings.s]))
+    w_u = np.diag(np.tile(np.asarray(settings.r) / ratio, n))
     return w_y, w_u
 
 
@@ -229,9 +268,13 @@ class MpcStep:
 class AttitudeMpc:
     """The LPV-MPC of eq 25-35; keeps the previous input and the solver's warm start."""
 
-    def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings()):
+    def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings(),
+                 motor_lag: float = 0.0):
         self.params = params
         self.settings = settings
+        self.motor_lag = float(motor_lag)  # s; 0: the paper's model (moments act at once)
+        self._mixing = np.ascontiguousarray(mixing_matrix(params))
+        self._commanded_speeds = np.full(4, params.hover_rotor_speed)
         self.constraint_rows = rotor_constraint_rows(params, settings.horizon)
         self._constants = plant_constants(params)
         w_y, w_u = weight_matrices(settings)
@@ -244,7 +287,8 @@ class AttitudeMpc:
                                   settings.warm_start)
         self._static = (self._w_y_diag, self._w_u_diag, settings.period,
                         settings.discretization == "euler", settings.horizon,
-                        self._minv_scaled, self._lower_sq, self.constraint_rows)
+                        self._minv_scaled, self._lower_sq, self.constraint_rows, self._mixing,
+                        self.motor_lag)
         self.u_prev = np.zeros(N_MOMENTS)
         self.fallbacks = 0
 
@@ -256,8 +300,9 @@ class AttitudeMpc:
         self.fallbacks = 0
 
     def kernel_arguments(self) -> tuple:
-        """(constants, u_prev, the static arguments) of :func:`_mpc_kernel.mpc_step` for
-        compiled callers (the cascade's one-call sample); :meth:`commit` takes the result."""
+        """(constants, u_prev, the static arguments) of
+        :func:`quadmpc._actuator_mpc_kernel.attitude_step` for compiled callers (the
+        cascade's one-call sample); :meth:`commit` takes the result."""
         return (self._constants, self.u_prev, *self._static)
 
     def commit(self, u: np.ndarray, fallbacks: int) -> None:
@@ -267,7 +312,8 @@ class AttitudeMpc:
         self.fallbacks += fallbacks
 
     def step(self, x: np.ndarray, omega_net: float, u1: float,
-             references: np.ndarray, disturbance: np.ndarray | None = None) -> MpcStep:
+             references: np.ndarray, disturbance: np.ndarray | None = None,
+             spinning: np.ndarray | None = None) -> MpcStep:
         """One receding-horizon step.
 
         Parameters
@@ -284,18 +330,23 @@ class AttitudeMpc:
             Estimated moment disturbance (N m) acting with the inputs; the prediction
             (free response) includes it, the rotor limits apply to the inputs alone
             (offset-free MPC, Pannocchia & Rawlings 2003).
+        spinning : ndarray (4,), optional
+            Rotor speeds (rad/s) spinning now: the actuator-aware model (``motor_lag`` > 0)
+            starts from the moments they give; default: what was commanded last.
         """
         start = time.perf_counter()
-        u_free = self.u_prev if disturbance is None else self.u_prev + disturbance
-        # eq 25-34 and the rotor bounds in one compiled pass (quadmpc._mpc_kernel)
+        moment = _NO_MOMENT if disturbance is None else np.asarray(disturbance, float)
+        if spinning is None:  # used by the actuator-aware model only
+            spinning = self._commanded_speeds if self.motor_lag <= 0.0 else \
+                np.sqrt(np.maximum(self._mixing_inverse_of(self.u_prev, u1), 0.0))
         if self.fused:  # the whole step, QP and fallback included, in one compiled call
-            u, du, status, _ = mpc_step(self._constants, x, self.u_prev, u_free, omega_net, u1,
-                                        references.reshape(-1), *self._static)
+            u, du, status, _ = attitude_step(self._constants, x, np.asarray(spinning, float),
+                                             self.u_prev, moment, omega_net, u1,
+                                             references.reshape(-1), *self._static)
             self.fallbacks += status != 1
             self.u_prev = u
             return MpcStep(u.copy(), du, status != 1, (time.perf_counter() - start) * 1e6)
-        H, f, lower, upper = qp_data(self._constants, x, self.u_prev, u_free, omega_net, u1,
-                                     references.reshape(-1), *self._static[:-1])
+        H, f, lower, upper = self._qp_data(x, spinning, moment, omega_net, u1, references)
         du, ok = self.solver(H, f, self.constraint_rows, lower, upper)
         if ok:
             u = self.u_prev + du[:N_MOMENTS]                                   # eq 35
@@ -305,3 +356,22 @@ class AttitudeMpc:
             du = np.zeros_like(f)
         self.u_prev = u
         return MpcStep(u.copy(), du, not ok, (time.perf_counter() - start) * 1e6)
+
+    def _qp_data(self, x, spinning, moment, omega_net, u1, references):
+        """H, f and the rotor bounds for a QP back-end called from Python."""
+        w_y, w_u, period, euler, horizon, minv_scaled, lower_sq = self._static[:7]
+        refs = references.reshape(-1)
+        if self.motor_lag <= 0.0:
+            return qp_data(self._constants, x, self.u_prev, self.u_prev + moment, omega_net, u1,
+                           refs, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq)
+        spinning_moments = spinning_moments_of(self._mixing, np.asarray(spinning, float))
+        return lag_qp_data(self._constants, x, spinning_moments, self.u_prev, moment, omega_net,
+                           u1, refs, w_y, w_u, period, self.motor_lag, horizon, minv_scaled,
+                           lower_sq)
+
+    def _mixing_inverse_of(self, moments: np.ndarray, u1: float) -> np.ndarray:
+        """Omega^2 (rad^2/s^2) of the inputs [u1, moments]."""
+        return inverse_mixing_matrix(self.params) @ np.concatenate([[u1], moments])
+
+
+_NO_MOMENT = np.zeros(N_MOMENTS)

@@ -59,12 +59,12 @@ class LpvMpcCascade:
     name = "lpv-mpc"
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
-                 mpc: MpcSettings = MpcSettings()):
+                 mpc: MpcSettings = MpcSettings(), motor_lag: float = 0.0):
         self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
         self._ramp = mpc.reference == "ramp"  # horizon references ramped on, else held
         self.sample_time = mpc.period
-        self.mpc = AttitudeMpc(params, mpc)
+        self.mpc = AttitudeMpc(params, mpc, motor_lag)
         self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
         self._tick = 0
         self._memory = np.zeros(6)
@@ -158,7 +158,7 @@ class LpvMpcCascade:
         u1, limited = limit_thrust(self.params, float(self._memory[U1]))
         out = self.mpc.step(mpc_state(state), net_rotor_speed(rotor_speeds),
                             u1, self.horizon_references(t, trajectory),
-                            None if estimate is None else estimate.moment)
+                            None if estimate is None else estimate.moment, rotor_speeds)
         return u1, limited, out.moments.tolist(), out.solve_us, out.fallback
 
     def _step_compiled(self, t, state, rotor_speeds, trajectory, yaw_now, estimate, outer):
@@ -173,7 +173,7 @@ class LpvMpcCascade:
             (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
         started = time.perf_counter()
         u1, limited, u, du, status = cascade_sample(
-            state, net_rotor_speed(rotor_speeds), outer, t, reference,
+            state, np.asarray(rotor_speeds, float), outer, t, reference,
             yaw_now, np.array(times), np.array(yaws), self._ramp,
             self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
         solve_us = (time.perf_counter() - started) * 1e6
@@ -182,6 +182,19 @@ class LpvMpcCascade:
 
 
 _ZERO3 = np.zeros(3)
+
+
+def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
+                    params: QuadrotorParams) -> MpcSettings:
+    """The attitude MPC settings of ``lpv-mpc-of``: its own inner period, horizon (s) and
+    weights, the rest from ``[mpc]``. The roll/pitch/yaw Delta-u weights are per unit of
+    angular acceleration, ``r_k / I_k^2`` (so one tuning means the same on every airframe)."""
+    period = settings.inner_period or mpc.period
+    inertia = np.array([params.ixx, params.iyy, params.izz])
+    r = tuple(float(v) for v in np.asarray(settings.attitude_r) / inertia**2)
+    horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
+    return replace(mpc, period=period, horizon_time=horizon, q=settings.attitude_q, r=r,
+                   s=settings.attitude_s)
 
 
 class OffsetFreeCascade(LpvMpcCascade):
@@ -199,13 +212,13 @@ class OffsetFreeCascade(LpvMpcCascade):
                  mpc: MpcSettings = MpcSettings(),
                  settings: OffsetFreeSettings = OffsetFreeSettings()):
         outer = replace(position, period=settings.outer_period or position.period)
-        super().__init__(params, outer, replace(mpc, q=settings.attitude_q, r=settings.attitude_r,
-                                                s=settings.attitude_s))
+        super().__init__(params, outer, offset_free_mpc(mpc, settings, params),
+                         params.motor_time_constant if settings.motor_model else 0.0)
         self.settings = settings
         k_xy = discrete_error_gains(settings.poles_xy, outer.period)
         k_z = discrete_error_gains(settings.poles_z, outer.period)
         self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
-        self.observer = DisturbanceObserver(params, settings, mpc.period)
+        self.observer = DisturbanceObserver(params, settings, self.sample_time)
         self._vehicle[MAX_CLOSING] = settings.max_closing_speed
         self._source = None
 

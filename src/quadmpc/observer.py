@@ -45,6 +45,13 @@ class OffsetFreeSettings:
 
     Attributes
     ----------
+    inner_period : float or None
+        Attitude MPC sample time (s), 2 ms to 0.1 s; None: ``mpc.period``.
+    horizon_time : float or None
+        The MPC's horizon (s), rounded to whole inner samples; None: ``[mpc]``'s horizon.
+    motor_model : bool
+        Model the motor lag ``params.motor_time_constant`` in the attitude MPC's prediction
+        (:mod:`quadmpc._actuator_mpc_kernel`); off: the paper's model.
     outer_period : float or None
         Position-loop sample time (s), a whole multiple of ``mpc.period``; None:
         ``position.period`` (the paper's 0.4 s). Default 0.1 s: a loop held for 0.4 s
@@ -55,9 +62,11 @@ class OffsetFreeSettings:
         (:func:`quadmpc.position.discrete_error_gains`). z acts through thrust
         directly, x and y through the attitude loop, hence the stiffer z poles.
     attitude_q, attitude_r, attitude_s : tuple of float
-        The attitude MPC's weights Q, R (on Delta u) and S for this cascade (the
-        paper's Table 2 values stay with ``lpv-mpc``); horizon, period, solver and
-        discretization come from ``[mpc]``.
+        The attitude MPC's weights Q (1/rad^2), R and S for this cascade, per sample of
+        0.1 s (:func:`quadmpc.attitude_mpc.weight_matrices`); R weighs the change of the
+        commanded angular acceleration, (rad/s^2)^-2, i.e. ``R_k / I_k^2`` on Delta u (the
+        paper's Table 2 values stay with ``lpv-mpc``); solver and discretization come
+        from ``[mpc]``.
     force_time_constant, moment_time_constant : float
         Time constants (s) of the disturbance estimates' error (observer eigenvalue
         exp(-T / tau)).
@@ -75,12 +84,15 @@ class OffsetFreeSettings:
         tracking, see the linear law unchanged.
     """
 
-    outer_period: float | None = bounded(0.1, ge=1e-3, le=10.0)
-    poles_xy: tuple[float, float] = bounded((-4.0, -6.0), ge=-100.0, lt=0.0)
-    poles_z: tuple[float, float] = bounded((-12.0, -18.0), ge=-100.0, lt=0.0)
-    attitude_q: tuple[float, float, float] = bounded((100.0, 100.0, 10.0), ge=0.0, le=1e9)
-    attitude_r: tuple[float, float, float] = bounded((1.0, 1.0, 1.0), gt=0.0, le=1e9)
-    attitude_s: tuple[float, float, float] = bounded((200.0, 200.0, 20.0), ge=0.0, le=1e9)
+    inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
+    horizon_time: float | None = bounded(0.2, gt=0.0, le=2.0)
+    motor_model: bool = True
+    outer_period: float | None = bounded(0.02, ge=1e-3, le=10.0)
+    poles_xy: tuple[float, float] = bounded((-3.0, -4.5), ge=-100.0, lt=0.0)
+    poles_z: tuple[float, float] = bounded((-8.0, -12.0), ge=-100.0, lt=0.0)
+    attitude_q: tuple[float, float, float] = bounded((30.0, 30.0, 3.0), ge=0.0, le=1e9)
+    attitude_r: tuple[float, float, float] = bounded((1e-5, 1e-5, 4e-5), gt=0.0, le=1e9)
+    attitude_s: tuple[float, float, float] = bounded((60.0, 60.0, 6.0), ge=0.0, le=1e9)
     force_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
     moment_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
     state_time_constant: float = bounded(0.05, ge=1e-3, le=1e4)

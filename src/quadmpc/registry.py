@@ -6,7 +6,7 @@ from dataclasses import replace
 from typing import Callable
 
 from .baselines import LqrTracker, Se3Tracker
-from .cascade import LpvMpcCascade, OffsetFreeCascade, outer_inner_ratio
+from .cascade import LpvMpcCascade, OffsetFreeCascade, offset_free_mpc, outer_inner_ratio
 from .controller import Controller
 
 
@@ -43,7 +43,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
 
 SAMPLE_TIMES: dict[str, Callable[..., float]] = {
     "lpv-mpc": lambda s: s.mpc.period,
-    "lpv-mpc-of": lambda s: s.mpc.period,
+    "lpv-mpc-of": lambda s: s.offset_free.inner_period or s.mpc.period,
     "lqr": lambda s: s.lqr.sample_time,
     "lqr-i": lambda s: s.lqr.sample_time,
     "se3": lambda s: s.se3.sample_time,
@@ -58,7 +58,8 @@ def check_controller_settings(scenario) -> None:
     elif scenario.controller == "lpv-mpc-of":
         own = scenario.offset_free.outer_period
         outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
-                          scenario.mpc, "offset_free.outer_period" if own else "position.period")
+                          offset_free_mpc(scenario.mpc, scenario.offset_free, scenario.params),
+                          "offset_free.outer_period" if own else "position.period")
 
 
 def controller_sample_time(scenario) -> float:

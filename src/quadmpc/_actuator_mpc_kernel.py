@@ -1,0 +1,223 @@
+"""Compiled inner step of the actuator-aware attitude MPC: eq 25-35 with the motor lag.
+
+The paper's model (eq 25-26) lets U2..U4 act on the rates at once. Real rotors lag: per
+rotor ``Omega' = (Omega_cmd - Omega) / tau``, and the small-signal thrust and moments obey
+the same first-order lag with the same tau (SPEC section 12). So the prediction model
+carries the moments the rotors give now, ``m``, as three more states::
+
+    z = [phi, phi', theta, theta', psi, psi', m2, m3, m4]
+    z' = [[A, B], [0, -I/tau]] z + [0; I/tau] u + [B; 0] d
+
+with A, B of eq 25-26 at the scheduling point, u the commanded moments and d the estimated
+moment disturbance (acting at once, not through the rotors). The whole model is
+discretized by zero-order hold (:func:`zoh_block`, exact), condensed in output space with
+the cumulative step responses of eq 33, and solved as the same Delta-u QP with the rotor
+rows on the *commanded* rotor speeds at every horizon step. The rotor speeds the model
+predicts spinning are convex combinations of the commanded ones and of those spinning now
+(a first-order lag is an average), so they stay inside the limits whenever the commands do
+and the rotors spin inside them now: no further rows are needed (docs/controllers.md,
+``tests/test_actuator_mpc.py`` checks it). The readable twin is
+:func:`quadmpc.attitude_mpc.lag_model_matrices` with ``scipy.linalg.expm``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import jit
+from ._mpc_kernel import cost_from_step_responses, fallback_moments, mpc_step, rotor_bounds
+from .qp_kernel import solve_qp
+
+N_LAG_STATES = 9
+"""Attitude states and the three moments the rotors give now."""
+_TAYLOR_TERMS = 14
+_SCALED_NORM = 0.5
+
+
+@jit
+def lag_model(c, x, omega_net, tau):
+    """(A 9x9, G 9x6) of the lag-augmented model: G = [input columns, disturbance columns].
+
+    ``c`` is [m, g, Ixx, Iyy, Izz, Jtp]; ``x`` the 6 attitude states (for the scheduling
+    rates), ``tau`` the motor time constant (s).
+    """
+    ixx, iyy, izz, jtp = c[2], c[3], c[4], c[5]
+    A = np.zeros((N_LAG_STATES, N_LAG_STATES))
+    A[0, 1] = 1.0
+    A[2, 3] = 1.0
+    A[4, 5] = 1.0
+    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
+    A[1, 5] = (iyy - izz) / ixx * x[3]
+    A[3, 1] = jtp * omega_net / iyy
+    A[3, 5] = (izz - ixx) / iyy * x[1]
+    A[5, 1] = (ixx - iyy) / izz * x[3] / 2.0
+    A[5, 3] = (ixx - iyy) / izz * x[1] / 2.0
+    inertia = (ixx, iyy, izz)
+    G = np.zeros((N_LAG_STATES, 6))
+    for k in range(3):
+        A[2 * k + 1, 6 + k] = 1.0 / inertia[k]  # the spinning moments act on the rates
+        A[6 + k, 6 + k] = -1.0 / tau
+        G[6 + k, k] = 1.0 / tau                 # the command drives the lag
+        G[2 * k + 1, 3 + k] = 1.0 / inertia[k]  # the disturbance acts at once
+    return A, G
+
+
+@jit
+def zoh_block(A, G, period):
+    """(Phi, Gamma) = (e^(A T), int_0^T e^(A s) ds G): exp([[A, G], [0, 0]] T) by scaling and
+    squaring a Taylor series of its top block row.
+
+    With Z = [[A, G], [0, 0]], the top row of Z^k is [A^k, A^(k-1) G], so the series needs
+    only n x (n + m) products; squaring [[Phi, Gamma], [0, I]] gives [[Phi^2, Phi Gamma +
+    Gamma], [0, I]]. ``A T`` is scaled below norm 1/2, where 14 terms reach 1e-17.
+    """
+    n, m = G.shape
+    norm = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += abs(A[i, j])
+        norm = max(norm, row * period)
+    squarings = 0
+    while norm > _SCALED_NORM:
+        norm *= 0.5
+        squarings += 1
+    h = period / 2.0**squarings
+    width = n + m
+    total = np.zeros((n, width))
+    term = np.zeros((n, width))
+    for i in range(n):
+        total[i, i] = 1.0
+        for j in range(n):
+            term[i, j] = A[i, j] * h
+        for j in range(m):
+            term[i, n + j] = G[i, j] * h
+    nxt = np.empty((n, width))
+    for k in range(2, _TAYLOR_TERMS + 2):
+        for i in range(n):
+            for j in range(width):
+                total[i, j] += term[i, j]
+        for i in range(n):
+            for j in range(width):
+                acc = 0.0
+                for c in range(n):
+                    acc += A[i, c] * term[c, j]
+                nxt[i, j] = acc * h / k
+        term, nxt = nxt, term
+    for _ in range(squarings):
+        for i in range(n):
+            for j in range(width):
+                acc = total[i, j] if j >= n else 0.0
+                for c in range(n):
+                    acc += total[i, c] * total[c, j]
+                nxt[i, j] = acc
+        total, nxt = nxt, total
+    return total[:, :n].copy(), total[:, n:].copy()
+
+
+@jit
+def lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon):
+    """Step responses and free-response error over the horizon (output space, eq 33).
+
+    ``blocks[i] = C sum_{l<=i} Phi^l B_d`` (the blocks of G) and ``err`` the free response
+    (commands held at ``u_prev``, the disturbance constant) minus the references.
+    """
+    n = Phi.shape[0]
+    blocks = np.empty((horizon, 3, 3))
+    err = np.empty(3 * horizon)
+    free, nxt = z.copy(), np.empty(n)
+    rows, rows_next = np.zeros((3, n)), np.empty((3, n))  # C Phi^i
+    for r in range(3):
+        rows[r, 2 * r] = 1.0
+    for i in range(horizon):
+        for r in range(3):
+            for k in range(3):
+                acc = blocks[i - 1, r, k] if i > 0 else 0.0
+                for s in range(n):
+                    acc += rows[r, s] * Gamma[s, k]
+                blocks[i, r, k] = acc
+            for col in range(n):
+                acc = 0.0
+                for s in range(n):
+                    acc += rows[r, s] * Phi[s, col]
+                rows_next[r, col] = acc
+        rows, rows_next = rows_next, rows
+        for s in range(n):
+            acc = 0.0
+            for col in range(n):
+                acc += Phi[s, col] * free[col]
+            for k in range(3):
+                acc += Gamma[s, k] * u_prev[k] + Gamma[s, 3 + k] * disturbance[k]
+            nxt[s] = acc
+        free, nxt = nxt, free
+        for r in range(3):
+            err[3 * i + r] = free[2 * r] - refs[3 * i + r]
+    return blocks, err
+
+
+@jit(inline=True)
+def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs, w_y, w_u,
+                period, tau, horizon, minv_scaled, lower_sq_scaled):
+    """H, f and the rotor bounds of one actuator-aware inner step.
+
+    Parameters
+    ----------
+    x : ndarray (6,)
+        [phi, phi', theta, theta', psi, psi'] (rad, rad/s).
+    spinning_moments : ndarray (3,)
+        U2..U4 (N m) the rotors give now.
+    u_prev : ndarray (3,)
+        The moments commanded last sample (N m); the rotor rows bound the new commands.
+    disturbance : ndarray (3,)
+        Estimated moment disturbance (N m).
+    tau : float
+        Motor time constant of the model (s).
+    """
+    A, G = lag_model(c, x, omega_net, tau)
+    Phi, Gamma = zoh_block(A, G, period)
+    z = np.empty(N_LAG_STATES)
+    for k in range(6):
+        z[k] = x[k]
+    for k in range(3):
+        z[6 + k] = spinning_moments[k]
+    blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
+    H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
+    return H, f, lower, upper
+
+
+@jit(inline=True)
+def spinning_moments_of(mixing, spinning):
+    """U2..U4 (N m) of rotors spinning at ``spinning`` (rad/s): eq 13-14's moment rows."""
+    out = np.empty(3)
+    for row in range(3):
+        acc = 0.0
+        for i in range(4):
+            acc += mixing[row + 1, i] * spinning[i] * spinning[i]
+        out[row] = acc
+    return out
+
+
+@jit(inline=True)
+def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, w_y, w_u, period, euler,
+                  horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau):
+    """One inner step of either attitude MPC in one compiled call: the paper's model
+    (:func:`quadmpc._mpc_kernel.mpc_step`, the moment estimate added to the held inputs)
+    when ``tau`` is 0, else the actuator-aware one on the rotors ``spinning`` (rad/s).
+
+    Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
+    """
+    if tau <= 0.0:
+        return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u, period,
+                        euler, horizon, minv_scaled, lower_sq_scaled, rows)
+    H, f, lower, upper = lag_qp_data(c, x, spinning_moments_of(mixing, spinning), u_prev,
+                                     moment, omega_net, u1, refs, w_y, w_u, period, tau,
+                                     horizon, minv_scaled, lower_sq_scaled)
+    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
+    u = np.empty(3)
+    if status == 1:
+        for k in range(3):
+            u[k] = u_prev[k] + du[k]                                        # eq 35
+        return u, du, status, iterations
+    return fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
+        status, iterations
