@@ -241,10 +241,12 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
 def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
             progress):
     """:func:`fly_se3` for the LQR tracker (:mod:`quadmpc.baselines.lqr`): ``controller``
-    is ``(gain, integral, mass, gravity, position limit, velocity limit, sample time)`` of
-    :func:`~quadmpc.baselines.lqr.lqr_law`; the integral is advanced in place."""
+    is ``(gain, integral, mass, gravity, position limit, velocity limit, sample time, mixing,
+    lagged)`` of :func:`~quadmpc.baselines.lqr.lqr_law`; the integral is advanced in
+    place."""
     kinematics, yaws, yaw_rates = reference
-    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time = controller
+    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time, mixing, \
+        lagged = controller
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     command[SOLVE:DISTURBANCE] = 0.0
     for k in range(n_steps):
@@ -253,7 +255,7 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
         started = clock_us(clock)
         inputs, attitude = lqr_law(gain, sensed(k, state, plant), kinematics[k], yaws[k],
                                    yaw_rates[k], integral, mass, gravity, position_limit,
-                                   velocity_limit, sample_time)
+                                   velocity_limit, sample_time, spinning, mixing, lagged)
         command[COMMAND:COMMAND + 4] = inputs
         command[ATTITUDE:ATTITUDE + 3] = attitude
         send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)

@@ -100,14 +100,13 @@ class Scenario:
 
     def __post_init__(self) -> None:
         validate(self, "")
+        if not self.plant_step <= self.mpc.period:
+            raise ConfigError(f"plant_step: must be <= mpc.period ({self.mpc.period:g} s), "
+                              f"got {self.plant_step!r}")
         one_of(self.start, STARTS, "start")
-        from .registry import CONTROLLERS, controller_sample_time
+        from .registry import CONTROLLERS
 
         one_of(self.controller, CONTROLLERS, "controller")
-        sample = controller_sample_time(self)
-        if not self.plant_step <= sample + 1e-12:
-            raise ConfigError(f"plant_step: must be <= the controller's sample time "
-                              f"({sample:g} s), got {self.plant_step!r}")
         if self.steady_from is not None and not self.steady_from < self.duration:
             raise ConfigError(f"steady_from: {self.steady_from:g} s must be before the end of "
                               f"the flight (duration {self.duration:g} s)")

@@ -12,13 +12,14 @@ serves the whole turning path. An integral of the position error is an option.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from ..attitude_mpc import discretize
 from ..controller import ControlCommand
+from ..mixer import mixing_matrix
 from ..validation import bounded, validate
 from ..params import QuadrotorParams
 from .._jit import jit
@@ -39,6 +40,10 @@ class LqrSettings:
         Controller sample time (s); the default equals the MPC's inner period.
     integral : bool
         Add integrals of the position error to the state (rejects constant forces).
+    motor_model : bool
+        Model the motor lag ``params.motor_time_constant``: the four inputs the rotors give
+        now join the state, ``u_a' = (u - u_a) / tau`` (the same model option as
+        ``lpv-mpc-of``'s, docs/controllers.md), and the gain feeds them back.
     max_position_error, max_velocity_error : float
         m, m/s.
     max_tilt_error, max_yaw_error : float
@@ -57,8 +62,9 @@ class LqrSettings:
         instead of flipping the vehicle on a linear law.
     """
 
-    sample_time: float = bounded(0.1, ge=1e-3, le=1.0)
+    sample_time: float = bounded(0.02, ge=1e-3, le=1.0)
     integral: bool = False
+    motor_model: bool = True
     max_position_error: float = bounded(0.05, gt=0.0, le=1e3)
     max_velocity_error: float = bounded(0.2, gt=0.0, le=1e3)
     max_tilt_error: float = bounded(0.3, gt=0.0, le=10.0)
@@ -85,16 +91,44 @@ def bryson_weights(s: LqrSettings) -> tuple[np.ndarray, np.ndarray]:
     return np.diag(1.0 / np.square(per_state)), np.diag(1.0 / np.square(per_input))
 
 
+def scaled_to_airframe(s: LqrSettings, p: QuadrotorParams) -> LqrSettings:
+    """The input limits of ``s`` (set for the default airframe, the Hummingbird) scaled to
+    ``p``'s mass and inertia, so that they ask for the same accelerations on any airframe."""
+    base = QuadrotorParams()
+    return replace(s, max_thrust_deviation=s.max_thrust_deviation * p.mass / base.mass,
+                   max_moment=s.max_moment * p.ixx / base.ixx,
+                   max_yaw_moment=s.max_yaw_moment * p.izz / base.izz)
+
+
+def lagged_model(A: np.ndarray, B: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous model with the inputs the rotors give, ``u_a``, as four more states:
+    ``x' = A x + B u_a``, ``u_a' = (u - u_a) / tau`` (SPEC section 12)."""
+    n, m = B.shape
+    A_lag = np.block([[A, B], [np.zeros((m, n)), -np.eye(m) / tau]])
+    return A_lag, np.vstack([np.zeros((n, m)), np.eye(m) / tau])
+
+
 def design_lqr(p: QuadrotorParams, s: LqrSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(K, Ad, Bd): discrete gain and model, u = -K e (with integral states last if enabled)."""
+    """(K, Ad, Bd): discrete gain and model, u = -K e; the error state is the 12 of the
+    plant, then the integral states if enabled, then the 4 lagged inputs if modelled."""
     A, B = hover_jacobians(p)
     Ad, Bd = discretize(A, B, s.sample_time)
+    n = Ad.shape[0]
     if s.integral:
-        n = Ad.shape[0]
         Ad = np.block([[Ad, np.zeros((n, 3))],
                        [s.sample_time * np.eye(3, n, X), np.eye(3)]])
         Bd = np.vstack([Bd, np.zeros((3, 4))])
     Q, Rw = bryson_weights(s)
+    if s.motor_model:
+        A_lag, B_lag = lagged_model(A, B, p.motor_time_constant)
+        Phi, Gamma = discretize(A_lag, B_lag, s.sample_time)
+        m, k = Bd.shape[1], Ad.shape[0]
+        Ad_full = np.zeros((k + m, k + m))
+        Ad_full[:k, :k] = Ad
+        Ad_full[:n, :n], Ad_full[:n, k:] = Phi[:n, :n], Phi[:n, n:]
+        Ad_full[k:, k:] = Phi[n:, n:]
+        Ad, Bd = Ad_full, np.vstack([Gamma[:n], np.zeros((k - n, m)), Gamma[n:]])
+        Q = np.block([[Q, np.zeros((k, m))], [np.zeros((m, k)), np.zeros((m, m))]])
     P = solve_discrete_are(Ad, Bd, Q, Rw)
     K = np.linalg.solve(Rw + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
     return K, Ad, Bd
@@ -118,13 +152,15 @@ def _heading_frame_into(yaw, v, out, at):
 
 @jit
 def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, position_limit,
-            velocity_limit, sample_time):
+            velocity_limit, sample_time, spinning, mixing, lagged):
     """The tracker's step: inputs [U1 (N), U2..U4 (N m)] and the attitude reference (rad).
 
     ``reference`` is [position, velocity, acceleration] (9,) at yaw ``yaw`` (rad) turning
     at ``yaw_rate`` (rad/s). The error state is expressed in the heading frame, the
-    feed-forward from eq 21-24; with integral action (``gain`` with 15 columns) the
-    integral of the clipped position error (3,) is read, then advanced in place.
+    feed-forward from eq 21-24; with integral action (3 more columns of ``gain``) the
+    integral of the clipped position error (3,) is read, then advanced in place; with the
+    motor model (``lagged``, 4 last columns) the inputs the rotors ``spinning`` (rad/s) give
+    through ``mixing`` (eq 13-14), less the feed-forward, close the loop too.
     """
     phi_ff, theta_ff = attitude_references(reference[6:9], yaw, gravity)
     errors = np.empty(6)
@@ -143,15 +179,25 @@ def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, posi
     e[9], e[10] = state[9] - phi_ff, state[10] - theta_ff
     gap = state[11] - yaw
     e[11] = gap - 2.0 * math.pi * np.round(gap / (2.0 * math.pi))  # IEEE remainder
-    if e.shape[0] > 12:
+    thrust_ff = total_thrust(reference[8], phi_ff, theta_ff, mass, gravity)
+    n_lag = 4 if lagged else 0
+    if e.shape[0] - n_lag > 12:
         _heading_frame_into(yaw, integral, e, 12)
         for i in range(3):
             integral[i] += sample_time * clipped[i]
+    if lagged:
+        at = e.shape[0] - 4
+        for row in range(4):
+            acc = 0.0
+            for i in range(4):
+                acc += mixing[row, i] * spinning[i] * spinning[i]
+            e[at + row] = acc
+        e[at] -= thrust_ff
     inputs = np.zeros(4)
     for i in range(4):
         for j in range(e.shape[0]):
             inputs[i] -= gain[i, j] * e[j]
-    inputs[0] += total_thrust(reference[8], phi_ff, theta_ff, mass, gravity)
+    inputs[0] += thrust_ff
     return inputs, np.array([phi_ff, theta_ff, yaw])
 
 
@@ -165,8 +211,11 @@ class LqrTracker:
         self.params, self.settings = params, settings
         self.name = "lqr-i" if settings.integral else "lqr"
         self.sample_time = settings.sample_time
-        self.gain, self.model_a, self.model_b = design_lqr(params, settings)
+        self.gain, self.model_a, self.model_b = design_lqr(
+            params, scaled_to_airframe(settings, params))
         self._integral = np.zeros(3)
+        self._mixing = np.ascontiguousarray(mixing_matrix(params))
+        self._spinning = np.full(4, params.hover_rotor_speed)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self._integral = np.zeros(3)
@@ -177,7 +226,8 @@ class LqrTracker:
         inputs, attitude_ref = lqr_law(
             self.gain, np.asarray(state, float), np.concatenate(
                 [ref.position, ref.velocity, ref.acceleration]), ref.yaw,
-            trajectory.yaw_rate_at(t), *self._law_arguments())
+            trajectory.yaw_rate_at(t), *self._law_arguments(),
+            np.asarray(rotor_speeds, float), self._mixing, self.settings.motor_model)
         return ControlCommand(inputs=inputs, attitude_ref=attitude_ref)
 
     def _law_arguments(self) -> tuple:
@@ -191,7 +241,8 @@ class LqrTracker:
         advanced in place. None for a subclass (it may change the step)."""
         if type(self) is not LqrTracker:
             return None
-        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments())
+        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments(),
+                          self._mixing, self.settings.motor_model)
 
     def after_compiled_flight(self, samples: int, *_) -> None:
         """The integral was advanced in place: nothing to take up."""

@@ -1,0 +1,132 @@
+"""Real actuators: the motor lag in the models of lpv-mpc-of and the LQR (issue 19).
+
+Each tracker but the paper's flies both presets with motor dynamics on at the preset's own
+lag (the Crazyflie's 72 ms among them); the lag model is what makes the difference (with it
+off the same flights fail); the compiled actuator-aware step equals its readable twin; the
+rotor limits hold where narrowed limits make them bind.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from quadmpc import builtin, simulate
+from quadmpc._actuator_mpc_kernel import lag_model, lag_qp_data, zoh_block
+from quadmpc.attitude_mpc import discretize, lag_model_matrices
+from quadmpc.mixer import inverse_mixing_matrix
+from quadmpc.params import RPM_TO_RAD_S, preset
+from quadmpc.plant import plant_constants
+from quadmpc.plants import PlantSettings
+
+RNG = np.random.default_rng(7)
+
+
+def real_vehicle(name, vehicle, controller, duration=20.0, **faults):
+    """``name`` flown by ``controller`` on ``vehicle`` with its motors' own lag."""
+    s = builtin(name)
+    return replace(s, params=preset(vehicle), plant=PlantSettings(motor_dynamics=True),
+                   controller=controller, duration=duration,
+                   faults=replace(s.faults, **faults))
+
+
+CASES = [(vehicle, controller, name)
+         for vehicle, names in (("hummingbird", ("circle", "helix", "circle-disturbed",
+                                                 "helix-disturbed")),
+                                ("crazyflie", ("circle", "helix")))
+         for controller in ("lpv-mpc-of", "lqr", "lqr-i", "se3") for name in names]
+
+
+@pytest.mark.parametrize("vehicle,controller,name", CASES)
+def test_every_tracker_but_the_papers_flies_its_preset_motor_lag(vehicle, controller, name):
+    result = simulate(real_vehicle(name, vehicle, controller))
+    assert result.status == "ok"
+    worst = max(result.rmse(5.0)[axis] for axis in "xyz")
+    assert worst < 0.03, (vehicle, controller, name, result.rmse(5.0))
+
+
+@pytest.mark.parametrize("controller,switch", [("lpv-mpc-of", "offset_free"), ("lqr-i", "lqr")])
+def test_without_the_lag_model_the_crazyflie_flips(controller, switch):
+    """The negative control: the same tracker, rates and tuning, the lag left out."""
+    s = real_vehicle("circle", "crazyflie", controller, duration=10.0)
+    blind = replace(s, **{switch: replace(getattr(s, switch), motor_model=False)})
+    assert simulate(s).status == "ok"
+    assert simulate(blind).status == "failed"
+
+
+@pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
+def test_lpv_mpc_of_flies_a_20_ms_delay_at_its_presets_lag(vehicle):
+    result = simulate(real_vehicle("circle", vehicle, "lpv-mpc-of", control_delay=0.02))
+    assert result.status == "ok"
+    assert max(result.rmse(10.0)[axis] for axis in "xyz") < 0.01
+
+
+def test_compiled_zoh_equals_the_matrix_exponential():
+    p = preset("crazyflie")
+    c = plant_constants(p)
+    for period, tau in ((0.002, 0.072), (0.02, 0.005), (0.1, 0.005), (0.1, 0.3)):
+        x = RNG.normal(size=6)
+        A, G = lag_model(c, x, 300.0, tau)
+        A_ref, G_ref = lag_model_matrices(p, x[1], x[3], 300.0, tau)
+        np.testing.assert_array_equal(A, A_ref)
+        np.testing.assert_array_equal(G, G_ref)
+        Phi, Gamma = zoh_block(A, G, period)
+        Phi_ref, Gamma_ref = discretize(A_ref, G_ref, period)
+        np.testing.assert_allclose(Phi, Phi_ref, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(Gamma, Gamma_ref, rtol=1e-10, atol=1e-14 * abs(Gamma).max())
+        block = np.zeros((15, 15))
+        block[:9, :9], block[:9, 9:] = A, G
+        np.testing.assert_allclose(Phi, expm(block * period)[:9, :9], rtol=1e-10, atol=1e-14)
+
+
+def test_condensed_cost_predicts_what_the_model_flies():
+    """H, f of the compiled step against a brute-force rollout of the discrete model: the
+    cost of any plan is 0.5 dU'H dU + f'dU + const, and f is the cost's gradient at 0."""
+    p = preset("hummingbird")
+    c, horizon, period, tau = plant_constants(p), 6, 0.02, 0.05
+    x, moments = RNG.normal(size=6) * 0.1, RNG.normal(size=3) * 0.01
+    u_prev, d = RNG.normal(size=3) * 0.01, RNG.normal(size=3) * 1e-3
+    refs = RNG.normal(size=3 * horizon) * 0.1
+    w_y, w_u = RNG.uniform(1, 10, 3 * horizon), RNG.uniform(1, 10, 3 * horizon)
+    minv = np.eye(4)
+    H, f, _, _ = lag_qp_data(c, x, moments, u_prev, d, 100.0, p.weight, refs, w_y, w_u,
+                             period, tau, horizon, minv, 0.01)
+    A, G = lag_model_matrices(p, x[1], x[3], 100.0, tau)
+    Phi, Gamma = discretize(A, G, period)
+
+    def cost(plan):
+        z, u, total = np.concatenate([x, moments]), u_prev.copy(), 0.0
+        for i in range(horizon):
+            u = u + plan[3 * i:3 * i + 3]
+            z = Phi @ z + Gamma[:, :3] @ u + Gamma[:, 3:] @ d
+            e = z[[0, 2, 4]] - refs[3 * i:3 * i + 3]
+            total += 0.5 * (e * w_y[3 * i:3 * i + 3]) @ e
+            total += 0.5 * (plan[3 * i:3 * i + 3] * w_u[3 * i:3 * i + 3]) @ plan[3 * i:3 * i + 3]
+        return total
+
+    zero = cost(np.zeros(3 * horizon))
+    for _ in range(3):
+        plan = RNG.normal(size=3 * horizon) * 0.01
+        np.testing.assert_allclose(cost(plan) - zero, 0.5 * plan @ H @ plan + f @ plan,
+                                   rtol=1e-9)
+
+
+def test_rotor_limits_hold_where_narrowed_limits_bind():
+    """A Crazyflie whose rotors may spin only within 20 % of hover: the commands reach the
+    narrowed limits (they bind) and neither commands nor the lagging rotors leave them."""
+    s = real_vehicle("circle-disturbed", "crazyflie", "lpv-mpc-of", duration=10.0)
+    hover = s.params.hover_rotor_speed
+    narrow = replace(s.params, rotor_min=0.8 * hover, rotor_max=1.2 * hover)
+    result = simulate(replace(s, params=narrow))
+    df = result.to_dataframe()
+    commanded = df[[f"rotor{i}_rpm" for i in range(1, 5)]].to_numpy() * RPM_TO_RAD_S
+    applied = df[[f"U{i}_applied" for i in range(1, 5)]].to_numpy()
+    spinning = np.sqrt(applied[1:] @ inverse_mixing_matrix(narrow).T)  # what the rotors gave
+    tolerance = 1e-6 * hover
+    assert result.status == "ok"
+    assert commanded.max() >= narrow.rotor_max - 1e-3 * hover  # the limits bind
+    assert commanded.max() <= narrow.rotor_max + tolerance
+    assert commanded.min() >= narrow.rotor_min - tolerance
+    assert spinning.max() <= narrow.rotor_max + tolerance
+    assert spinning.min() >= narrow.rotor_min - tolerance
