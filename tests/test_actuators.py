@@ -96,7 +96,8 @@ def test_condensed_cost_predicts_what_the_model_flies():
     Phi, Gamma = discretize(A, G, period)
 
     def cost(plan):
-        z, u, total = np.concatenate([x, moments]), u_prev.copy(), 0.0
+        inertia = np.array([p.ixx, p.iyy, p.izz])
+        z, u, total = np.concatenate([x, moments / inertia]), u_prev.copy(), 0.0
         for i in range(horizon):
             u = u + plan[3 * i:3 * i + 3]
             z = Phi @ z + Gamma[:, :3] @ u + Gamma[:, 3:] @ d

@@ -47,8 +47,12 @@ CASES = {
     "se3, limits bind until it tilts over, constant yaw": builtin("helix-takeoff").with_(
         controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
             yaw=0.5)),
-    "diverges (tilt)": builtin("helix-takeoff").with_(  # the law without its closing limit
-        controller="lpv-mpc-of", offset_free=OffsetFreeSettings(max_closing_speed=100.0)),
+    "diverges (tilt)": builtin("helix-takeoff").with_(  # the 0.1 s law, no closing limit
+        controller="lpv-mpc-of", offset_free=OffsetFreeSettings(
+            inner_period=None, horizon_time=None, motor_model=False, outer_period=0.1,
+            poles_xy=(-4.0, -6.0), poles_z=(-12.0, -18.0), attitude_q=(100.0, 100.0, 10.0),
+            attitude_r=(1.156e-5, 1.156e-5, 3.6e-5), attitude_s=(200.0, 200.0, 20.0),
+            max_closing_speed=100.0)),
     "state noise, offset-free": builtin("helix-disturbed").with_(
         controller="lpv-mpc-of", faults=FaultSettings(state_noise=NOISE)),
     "state noise, lqr-i": builtin("circle-disturbed").with_(

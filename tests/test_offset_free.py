@@ -2,6 +2,7 @@
 branch, and the physical control delay."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -19,6 +20,13 @@ from quadmpc.position import (closing_limited_error, discrete_error_gains, error
 from quadmpc.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.state import PSI
+
+
+TENTH_SECOND = OffsetFreeSettings(
+    inner_period=None, horizon_time=None, motor_model=False, outer_period=0.1,
+    poles_xy=(-4.0, -6.0), poles_z=(-12.0, -18.0), attitude_q=(100.0, 100.0, 10.0),
+    attitude_r=(1.156e-5, 1.156e-5, 3.6e-5), attitude_s=(200.0, 200.0, 20.0))
+"""lpv-mpc-of's defaults before the actuator-aware ones (0.1 s, no lag model; R = I in N m)."""
 
 
 @pytest.mark.parametrize("poles,expected", [((-1.0, -2.0), [0.697, -0.057]),
@@ -154,7 +162,14 @@ def test_rotor_limits_hold_when_full_compensation_is_impossible(monkeypatch):
         H, f, lower, upper = real(*args)
         return H, f, lower - 1e6, upper + 1e6
 
+    real_lag = mpc_module.lag_qp_data
+
+    def unconstrained_lag(*args):
+        H, f, lower, upper = real_lag(*args)
+        return H, f, lower - 1e6, upper + 1e6
+
     monkeypatch.setattr(mpc_module, "qp_data", unconstrained)  # the path with a Python QP call
+    monkeypatch.setattr(mpc_module, "lag_qp_data", unconstrained_lag)
     dropped = simulate(scenario.with_(mpc=MpcSettings(solver="daqp")))
     rpm = dropped.log.rotor_speeds * 60.0 / (2.0 * math.pi)
     assert rpm.max() > 5300.0 * 1.01 or rpm.min() < 4200.0 * 0.99
@@ -167,7 +182,8 @@ def test_outer_period_must_divide_into_inner_samples():
         builtin("circle").with_(controller="lpv-mpc-of",
                                 offset_free=OffsetFreeSettings(outer_period=0.25))
     cascade = OffsetFreeCascade(QuadrotorParams(), settings=OffsetFreeSettings(outer_period=0.4))
-    assert cascade.position.period == 0.4 and cascade._ratio == 4
+    assert cascade.position.period == 0.4
+    assert cascade._ratio == round(0.4 / OffsetFreeSettings().inner_period)
 
 
 def test_control_delay_is_the_same_time_for_every_controller():
@@ -195,9 +211,13 @@ def test_the_closing_limit_lets_it_take_off_and_leaves_tracking_alone():
     # From rest 5 m below and 2 m beside its reference the unlimited law climbs at full
     # thrust to 11 m/s, then cuts thrust to stop with the rotors at their floor and tilts
     # over; closing at 2 m/s it flies. On a tracking flight the limit never acts.
+    # The limit was needed at the earlier 0.1 s defaults (no lag model, stiff poles); at the
+    # 50 Hz actuator-aware defaults the unlimited law flies the take-off too.
     takeoff = builtin("helix-takeoff").with_(controller="lpv-mpc-of", duration=30.0)
     unlimited = OffsetFreeSettings(max_closing_speed=100.0)
-    assert "tilt" in simulate(takeoff.with_(offset_free=unlimited)).reason
+    at_0_1_s = replace(TENTH_SECOND, max_closing_speed=100.0)
+    assert "tilt" in simulate(takeoff.with_(offset_free=at_0_1_s)).reason
+    assert simulate(takeoff.with_(offset_free=TENTH_SECOND)).status == "ok"
     flown = simulate(takeoff)
     assert flown.status == "ok" and max(flown.rmse(20.0)[a] for a in "xyz") < 1e-3
     tracking = builtin("helix-disturbed").with_(controller="lpv-mpc-of", duration=30.0)

@@ -5,8 +5,8 @@ rotor ``Omega' = (Omega_cmd - Omega) / tau``, and the small-signal thrust and mo
 the same first-order lag with the same tau (SPEC section 12). So the prediction model
 carries the moments the rotors give now, ``m``, as three more states::
 
-    z = [phi, phi', theta, theta', psi, psi', m2, m3, m4]
-    z' = [[A, B], [0, -I/tau]] z + [0; I/tau] u + [B; 0] d
+    z = [phi, phi', theta, theta', psi, psi', m2/Ixx, m3/Iyy, m4/Izz]
+    z' = [[A, I], [0, -I/tau]] z + [0; B/tau] u + [B; 0] d
 
 with A, B of eq 25-26 at the scheduling point, u the commanded moments and d the estimated
 moment disturbance (acting at once, not through the rotors). The whole model is
@@ -39,7 +39,9 @@ def lag_model(c, x, omega_net, tau):
     """(A 9x9, G 9x6) of the lag-augmented model: G = [input columns, disturbance columns].
 
     ``c`` is [m, g, Ixx, Iyy, Izz, Jtp]; ``x`` the 6 attitude states (for the scheduling
-    rates), ``tau`` the motor time constant (s).
+    rates), ``tau`` the motor time constant (s). The lag states are the spinning moments
+    per unit inertia, ``m_k / I_k`` (rad/s^2): so A's entries stay O(1/tau) on any
+    airframe (1/I is 6e4 on the Crazyflie) and the matrix exponential needs few squarings.
     """
     ixx, iyy, izz, jtp = c[2], c[3], c[4], c[5]
     A = np.zeros((N_LAG_STATES, N_LAG_STATES))
@@ -55,9 +57,9 @@ def lag_model(c, x, omega_net, tau):
     inertia = (ixx, iyy, izz)
     G = np.zeros((N_LAG_STATES, 6))
     for k in range(3):
-        A[2 * k + 1, 6 + k] = 1.0 / inertia[k]  # the spinning moments act on the rates
+        A[2 * k + 1, 6 + k] = 1.0               # the spinning moments act on the rates
         A[6 + k, 6 + k] = -1.0 / tau
-        G[6 + k, k] = 1.0 / tau                 # the command drives the lag
+        G[6 + k, k] = 1.0 / (tau * inertia[k])  # the command drives the lag
         G[2 * k + 1, 3 + k] = 1.0 / inertia[k]  # the disturbance acts at once
     return A, G
 
@@ -179,7 +181,7 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
     for k in range(6):
         z[k] = x[k]
     for k in range(3):
-        z[6 + k] = spinning_moments[k]
+        z[6 + k] = spinning_moments[k] / c[2 + k]
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
     H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)

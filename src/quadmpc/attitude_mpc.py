@@ -118,16 +118,18 @@ def lag_model_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float, ome
                        tau: float) -> tuple[np.ndarray, np.ndarray]:
     """Continuous actuator-aware model (A 9x9, G 9x6) of :mod:`quadmpc._actuator_mpc_kernel`.
 
-    The state appends the moments the rotors give now, ``m`` (N m), to eq 25-26's six; they
-    follow the commands with the motor lag ``m' = (u - m) / tau``; G's first three columns
-    are the commanded moments, the last three a moment disturbance acting at once.
+    The state appends the moments the rotors give now per unit inertia, ``m_k / I_k``
+    (rad/s^2), to eq 25-26's six; they follow the commands with the motor lag
+    ``m' = (u - m) / tau``; G's first three columns are the commanded moments, the last
+    three a moment disturbance acting at once.
     Discretize with :func:`discretize` (ZOH of [[A, G], [0, 0]]).
     """
     A6, B6 = lpv_matrices(p, phi_dot, theta_dot, omega_net)
     A = np.zeros((9, 9))
-    A[:6, :6], A[:6, 6:], A[6:, 6:] = A6, B6, -np.eye(3) / tau
+    A[:6, :6], A[6:, 6:] = A6, -np.eye(3) / tau
+    A[[1, 3, 5], [6, 7, 8]] = 1.0  # m_k / I_k is the angular acceleration it gives
     G = np.zeros((9, 6))
-    G[6:, :3], G[:6, 3:] = np.eye(3) / tau, B6
+    G[6:, :3], G[:6, 3:] = B6[[1, 3, 5]] / tau, B6
     return A, G
 
 
