@@ -131,3 +131,18 @@ def test_rotor_limits_hold_where_narrowed_limits_bind():
     assert commanded.min() >= narrow.rotor_min - tolerance
     assert spinning.max() <= narrow.rotor_max + tolerance
     assert spinning.min() >= narrow.rotor_min - tolerance
+
+
+def test_predicted_rotor_speeds_are_the_spinning_ones_when_the_model_is_right():
+    """With the plant's motors exactly the model's, the rotor speeds the cascade predicts
+    from its commands are those the rotors spin: the flight is the measured one; with a weak
+    rotor (the model now wrong) it still flies, the observer taking up the difference."""
+    s = real_vehicle("circle", "crazyflie", "lpv-mpc-of", duration=10.0)
+    measured = simulate(s)
+    blind = replace(s, offset_free=replace(s.offset_free, rotor_speeds="predicted"))
+    predicted = simulate(blind)
+    assert measured.status == predicted.status == "ok"
+    np.testing.assert_allclose(predicted.log.state, measured.log.state, atol=1e-6)
+    weak = simulate(replace(blind, faults=replace(blind.faults,
+                                                  rotor_efficiency=(0.8, 1.0, 1.0, 1.0))))
+    assert weak.status == "ok" and max(weak.rmse(5.0)[a] for a in "xyz") < 0.01

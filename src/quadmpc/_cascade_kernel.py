@@ -104,7 +104,7 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
 
     Returns
     -------
-    (U1 (N), whether it was limited, moments (3,), plan, QP status)
+    (U1 (N), whether it was limited, moments (3,), plan, QP status, QP iterations)
     """
     if outer:
         velocity = np.empty(3)
@@ -115,8 +115,8 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
         record_outer_step(memory, u1, phi_ref, theta_ref, t)
     u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
     refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])
-    u, du, status, _ = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
+    u, du, status, iterations = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
                                      net_rotor_speed(spinning), u1, refs.reshape(-1), w_y, w_u,
                                      period, euler, horizon, minv_scaled, lower_sq_scaled, rows,
                                      mixing, tau)
-    return u1, u1 != memory[U1], u, du, status
+    return u1, u1 != memory[U1], u, du, status, iterations

@@ -189,7 +189,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             observe(observer, k, seen, spinning, force, moment)
         horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
         solve_start = clock_us(clock)
-        u1, limited, u, _, status = cascade_sample(
+        u1, limited, u, _, status, _ = cascade_sample(
             seen, spinning, k % ratio == 0, t,
             kinematics[k], yaws[k], horizon_times, yaws[k + 1:k + 1 + horizon], ramp, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,

@@ -293,6 +293,7 @@ class AttitudeMpc:
                         self.motor_lag)
         self.u_prev = np.zeros(N_MOMENTS)
         self.fallbacks = 0
+        self.last_iterations = -1  # active-set iterations of the last compiled step
 
     def reset(self, u_prev: np.ndarray | None = None) -> None:
         """Forget the previous input (and warm start) before a new flight."""
@@ -342,9 +343,9 @@ class AttitudeMpc:
             spinning = self._commanded_speeds if self.motor_lag <= 0.0 else \
                 np.sqrt(np.maximum(self._mixing_inverse_of(self.u_prev, u1), 0.0))
         if self.fused:  # the whole step, QP and fallback included, in one compiled call
-            u, du, status, _ = attitude_step(self._constants, x, np.asarray(spinning, float),
-                                             self.u_prev, moment, omega_net, u1,
-                                             references.reshape(-1), *self._static)
+            u, du, status, self.last_iterations = attitude_step(
+                self._constants, x, np.asarray(spinning, float), self.u_prev, moment, omega_net,
+                u1, references.reshape(-1), *self._static)
             self.fallbacks += status != 1
             self.u_prev = u
             return MpcStep(u.copy(), du, status != 1, (time.perf_counter() - start) * 1e6)

@@ -25,7 +25,8 @@ from ._cascade_kernel import (MAX_CLOSING, PHI_REF, THETA_REF, U1, cascade_sampl
                               yaw_on_reference_branch)
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from .controller import ControlCommand
-from .mixer import limit_thrust, net_rotor_speed, thrust_range
+from .mixer import (limit_thrust, net_rotor_speed, rotor_speeds_from_inputs,
+                    saturate_rotor_speeds, thrust_range)
 from .observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettings
 from .params import QuadrotorParams
 from .plant import earth_velocity
@@ -172,7 +173,7 @@ class LpvMpcCascade:
         force, moment = (_ZERO3, _ZERO3) if estimate is None else \
             (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
         started = time.perf_counter()
-        u1, limited, u, du, status = cascade_sample(
+        u1, limited, u, du, status, self.mpc.last_iterations = cascade_sample(
             state, np.asarray(rotor_speeds, float), outer, t, reference,
             yaw_now, np.array(times), np.array(yaws), self._ramp,
             self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
@@ -221,6 +222,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         self.observer = DisturbanceObserver(params, settings, self.sample_time)
         self._vehicle[MAX_CLOSING] = settings.max_closing_speed
         self._source = None
+        self._predicted = None
 
     def take_disturbances_from(self, estimator) -> None:
         """Fly on ``estimator``'s disturbance estimates (a
@@ -235,9 +237,26 @@ class OffsetFreeCascade(LpvMpcCascade):
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         super().reset(state, rotor_speeds)
         self.observer.reset(None)
+        predicted = self.settings.rotor_speeds == "predicted"
+        self._predicted = np.array(rotor_speeds, float) if predicted else None
+
+    def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
+             trajectory: Trajectory) -> ControlCommand:
+        """The cascade's sample; with ``rotor_speeds = "predicted"`` the observer and the MPC
+        take the rotor speeds from the motor model driven by the commands instead of from
+        the rotors (``Omega+ = Omega_cmd + (Omega - Omega_cmd) exp(-T / tau)``, exact for
+        a command held over the sample)."""
+        if self._predicted is None:
+            return super().step(t, state, rotor_speeds, trajectory)
+        command = super().step(t, state, self._predicted, trajectory)
+        commanded = saturate_rotor_speeds(self.params,
+                                          rotor_speeds_from_inputs(self.params, command.inputs))
+        decay = math.exp(-self.sample_time / self.params.motor_time_constant)
+        self._predicted = commanded + (self._predicted - commanded) * decay
+        return command
 
     def flight_kernel_arguments(self) -> tuple | None:
-        if self._source is not None:  # it flies on an estimator's estimates: in Python
+        if self._source is not None or self._predicted is not None:  # flown from Python
             return None
         return super().flight_kernel_arguments()
 

@@ -52,6 +52,11 @@ class OffsetFreeSettings:
     motor_model : bool
         Model the motor lag ``params.motor_time_constant`` in the attitude MPC's prediction
         (:mod:`quadmpc._actuator_mpc_kernel`); off: the paper's model.
+    rotor_speeds : str
+        Where the observer's known part and the MPC's spinning moments come from:
+        ``measured`` (the rotor speeds the plant reports, as ESC telemetry gives them) or
+        ``predicted`` (the motor model driven by the commands, for a vehicle that does not
+        measure them; flown sample by sample).
     outer_period : float or None
         Position-loop sample time (s), a whole multiple of ``mpc.period``; None:
         ``position.period`` (the paper's 0.4 s). Default 0.1 s: a loop held for 0.4 s
@@ -87,6 +92,7 @@ class OffsetFreeSettings:
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
     horizon_time: float | None = bounded(0.2, gt=0.0, le=2.0)
     motor_model: bool = True
+    rotor_speeds: str = "measured"
     outer_period: float | None = bounded(0.02, ge=1e-3, le=10.0)
     poles_xy: tuple[float, float] = bounded((-3.0, -4.5), ge=-100.0, lt=0.0)
     poles_z: tuple[float, float] = bounded((-8.0, -12.0), ge=-100.0, lt=0.0)
@@ -103,6 +109,7 @@ class OffsetFreeSettings:
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
+        one_of(self.rotor_speeds, ("measured", "predicted"), "offset_free.rotor_speeds")
         validate(self, "offset_free")
 
 

@@ -1,0 +1,112 @@
+"""Issue 19's cost figures: the actuator-aware inner loop at lpv-mpc-of's defaults.
+
+    python benchmarks/actuators.py [--flights 5] [--qps 1000000]
+
+1. **Flight time, same process, alternating**: the paper's flight (``lpv-mpc``, disturbed
+   circle, 100 s, 0.1 s inner loop: 1,000 QPs) and ``lpv-mpc-of`` at its defaults (50 Hz,
+   0.2 s horizon, motor lag in the model: 5,000 QPs) on the Hummingbird with its motors'
+   dynamics on, each one compiled call. Medians over ``--flights`` and their ratio.
+2. **The MPC step**: flights of ``lpv-mpc-of`` at its defaults flown sample by sample
+   (each inner sample one compiled call), over seeds, both presets, circle and helix (the
+   Hummingbird's disturbed too), until ``--qps`` QPs: the timed call's median, p99, p99.9
+   and max (us), and the QP's active-set iterations (median, p99.9, max) and fallbacks.
+
+Prints Markdown. Run with ``OPENBLAS_NUM_THREADS=1`` on a quiet machine (SPEC section 10).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import statistics
+import time
+from dataclasses import replace
+
+import numpy as np
+
+import quadmpc.simulator as simulator
+from quadmpc.params import preset
+from quadmpc.plants import PlantSettings
+from quadmpc.registry import make_controller
+from quadmpc.scenarios import builtin, simulate
+
+
+def real_vehicle(name: str, vehicle: str, seed: int = 0):
+    """``name`` flown by lpv-mpc-of at its defaults on ``vehicle`` with its motors' lag."""
+    return replace(builtin(name), params=preset(vehicle), controller="lpv-mpc-of",
+                   plant=PlantSettings(motor_dynamics=True), seed=seed)
+
+
+def flight_times(flights: int) -> tuple[list[float], list[float]]:
+    """Wall times (s) of the paper's flight and of the default real-vehicle flight."""
+    paper, real = builtin("circle-disturbed"), real_vehicle("circle-disturbed", "hummingbird")
+    simulate(paper), simulate(real)  # compile / warm
+    out = ([], [])
+    for _ in range(flights):
+        for times, scenario in zip(out, (paper, real)):
+            start = time.perf_counter()
+            simulate(scenario)
+            times.append(time.perf_counter() - start)
+    return out
+
+
+def step_statistics(qps: int) -> dict[str, float]:
+    """Per-step time (us) and QP iterations over at least ``qps`` compiled MPC steps."""
+    cases = [("hummingbird", n) for n in ("circle", "helix", "circle-disturbed",
+                                          "helix-disturbed")]
+    cases += [("crazyflie", n) for n in ("circle", "helix")]
+    simulator.COMPILE_FLIGHTS = False
+    times, iterations, fallbacks = [], [], 0
+    for seed in itertools.count():
+        for vehicle, name in cases:
+            scenario = real_vehicle(name, vehicle, seed)
+            controller = make_controller(scenario)
+            inner = controller.step
+            counts = []
+
+            def counted(*args, _inner=inner, _counts=counts, _mpc=controller.mpc):
+                command = _inner(*args)
+                _counts.append(_mpc.last_iterations)
+                return command
+
+            controller.step = counted
+            result = simulate(scenario, controller=controller)
+            times.extend(result.log.solve_us.tolist())
+            iterations.extend(counts)
+            fallbacks += int(result.log.fallback.sum())
+            if len(iterations) >= qps:
+                simulator.COMPILE_FLIGHTS = True
+                return _summary(np.array(times), np.array(iterations), fallbacks)
+    raise AssertionError("unreachable")
+
+
+def _summary(times: np.ndarray, iterations: np.ndarray, fallbacks: int) -> dict[str, float]:
+    return {"qps": len(iterations), "median_us": float(np.median(times)),
+            "p99_us": float(np.percentile(times, 99)),
+            "p999_us": float(np.percentile(times, 99.9)), "max_us": float(times.max()),
+            "iterations_median": float(np.median(iterations)),
+            "iterations_p999": float(np.percentile(iterations, 99.9)),
+            "iterations_max": int(iterations.max()), "fallbacks": fallbacks}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--flights", type=int, default=5)
+    parser.add_argument("--qps", type=int, default=1_000_000)
+    args = parser.parse_args()
+    paper, real = flight_times(args.flights)
+    mp, mr = statistics.median(paper), statistics.median(real)
+    print("| flight (100 s, compiled) | median wall time | QPs |\n|---|---|---|")
+    print(f"| paper: lpv-mpc, 0.1 s | {mp * 1e3:.1f} ms | 1,000 |")
+    print(f"| lpv-mpc-of defaults, Hummingbird motors | {mr * 1e3:.1f} ms | 5,000 |")
+    print(f"\nratio (same process, {args.flights} alternating flights each): {mr / mp:.1f}x\n")
+    s = step_statistics(args.qps)
+    print("| QPs | step median | p99 | p99.9 | max | iterations median / p99.9 / max "
+          "| fallbacks |\n|---|---|---|---|---|---|---|")
+    print(f"| {s['qps']:,} | {s['median_us']:.1f} us | {s['p99_us']:.1f} us | "
+          f"{s['p999_us']:.1f} us | {s['max_us']:.0f} us | {s['iterations_median']:.0f} / "
+          f"{s['iterations_p999']:.0f} / {s['iterations_max']} | {s['fallbacks']} |")
+
+
+if __name__ == "__main__":
+    main()
