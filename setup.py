@@ -12,7 +12,7 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 _RUN_PRECOMPILE = ("import sys; sys.path.insert(0, sys.argv[1]); "
-                   "from quadmpc._precompile import main; sys.exit(main())")
+                   "from quadmpc._numba.precompile import main; sys.exit(main())")
 
 
 class BuildPyPrecompiled(build_py):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from quadmpc.attitude_mpc import AttitudeMpc
+from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
 from quadmpc.scenarios import builtin, simulate
 
 

@@ -33,7 +33,7 @@ _CHILD = """
 import json, resource, statistics, sys, time
 from dataclasses import replace
 import numpy as np
-import quadmpc.simulator as simulator
+import quadmpc.simulation.flight as simulator
 from quadmpc.scenarios import builtin, simulate
 flights = int(sys.argv[1])
 default = builtin("circle-disturbed")
@@ -56,7 +56,7 @@ for _ in range(flights):
         out[name].append(wall)
         out[name + "_us"].append(us)
 # the MPC step alone, one compiled call, replayed over every step of a flight
-from quadmpc.attitude_mpc import AttitudeMpc
+from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
 sys.path.insert(0, sys.argv[2])
 from capture import capture_steps
 steps = capture_steps()

@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from quadmpc.attitude_mpc import AttitudeMpc
-from quadmpc.params import QuadrotorParams
+from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
+from quadmpc.model.params import QuadrotorParams
 from quadmpc.scenarios import builtin, simulate
 
 
@@ -129,7 +129,7 @@ def solver_proxsuite():
 
 def solver_quadmpc_daqp():
     """What quadmpc flies: DAQP warm-started from the previous active set."""
-    from quadmpc.qp import DaqpSolver
+    from quadmpc.controllers.lpv_mpc.qp import DaqpSolver
 
     return DaqpSolver(16, warm_start=True)
 

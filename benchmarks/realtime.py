@@ -35,10 +35,10 @@ def _flight(job):
 
     import daqp
 
-    from quadmpc.params import QuadrotorParams
-    from quadmpc.qp_kernel import solve_qp
+    from quadmpc.model.params import QuadrotorParams
+    from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
     from quadmpc.scenarios import builtin, simulate
-    from quadmpc.wind import WindSettings
+    from quadmpc.environment.wind import WindSettings
 
     index, seed = job
     rng = np.random.default_rng([seed, index])

@@ -47,10 +47,10 @@ if os.environ.get("OPENBLAS_NUM_THREADS") != "1":
 import numpy as np  # noqa: E402
 from scipy.optimize import LinearConstraint, minimize  # noqa: E402
 
-from quadmpc import _mpc_kernel as K  # noqa: E402
-from quadmpc.attitude_mpc import (AttitudeMpc, augmented_model, discretize,  # noqa: E402
+from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K  # noqa: E402
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (AttitudeMpc, augmented_model, discretize,  # noqa: E402
                                   lpv_matrices, rotor_constraint_rows)
-from quadmpc.reference_mpc import paper_condensed_matrices, paper_linear_term  # noqa: E402
+from quadmpc.controllers.lpv_mpc.paper_condensing import paper_condensed_matrices, paper_linear_term  # noqa: E402
 from quadmpc.scenarios import builtin, simulate  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -109,7 +109,7 @@ def straightforward_step(params, settings, rows, x, omega, u1, refs, u_prev):
     H, F, _ = paper_condensed_matrices(At, Bt, Ct, settings.q, settings.r, settings.s,
                                        settings.horizon)
     f = paper_linear_term(F, np.concatenate([x, u_prev]), refs)
-    from quadmpc.attitude_mpc import rotor_constraint_bounds
+    from quadmpc.controllers.lpv_mpc.attitude_mpc import rotor_constraint_bounds
 
     lo, hi = rotor_constraint_bounds(params, u1, u_prev, settings.horizon)
     res = minimize(lambda z: 0.5 * z @ H @ z + f @ z, np.zeros(f.size),
@@ -163,8 +163,8 @@ def command_time(args: list[str], env=None) -> float:
 _CAMPAIGN_CODE = """
 import json, resource, sys, time
 from pathlib import Path
-from quadmpc.campaign import campaign_from_table
-from quadmpc.sweep import sweep
+from quadmpc.experiments.campaign import campaign_from_table
+from quadmpc.experiments.sweep import sweep
 n, workers, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
 table = {"name": "bench", "seeds": n, "duration": 100.0,
          "grid": {"controller": ["lpv-mpc"], "scenario": ["circle-disturbed"]}}
@@ -264,8 +264,8 @@ def section_plants(args) -> None:
     """The extended plant and the RotorPy backend against the paper's plant, same run."""
     import math
 
-    from quadmpc.mixer import SPIN, mixing_matrix, rotor_geometry
-    from quadmpc.plant import _rk4, plant_constants
+    from quadmpc.model.mixer import SPIN, mixing_matrix, rotor_geometry
+    from quadmpc.model.dynamics import _rk4, plant_constants
     from quadmpc.plants import PlantSettings
     from quadmpc.plants.rigid_body import _rk4_extended
 
@@ -357,7 +357,7 @@ def section_estimation(args) -> None:
         simulate(ekf)
     finally:
         Ekf.step, Ekf.observe_inputs = original, original_inputs
-    from quadmpc.sensors import Sensors
+    from quadmpc.estimation.sensors import Sensors
 
     filters = {"with the disturbance channel": Ekf(),
                "without it": Ekf(EstimatorSettings(kind="ekf", disturbances=False))}
@@ -374,7 +374,7 @@ def section_estimation(args) -> None:
                 filt.step(imu, poses)
                 n_imu += imu.shape[0]
             per_sample[name].append((time.perf_counter() - t0) / n_imu * US)
-    import quadmpc.simulator as simulator
+    import quadmpc.simulation.flight as simulator
     from dataclasses import replace
 
     # The EKF flight runs the sample-by-sample loop; issue 10's ratio compares it with truth
@@ -418,7 +418,7 @@ EKF_FLIGHT = "EKF, 500 Hz IMU + 100 Hz pose"
 def section_compiled(args) -> None:
     """Each controller with a compiled flight: that flight against the same blocks flown
     sample by sample from Python, alternating in the same process."""
-    import quadmpc.simulator as simulator
+    import quadmpc.simulation.flight as simulator
 
     repeats = max(args.repeats, 5)
     print(f"## Compiled flights against the sample-by-sample loop (100 s disturbed helix, "

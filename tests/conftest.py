@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from quadmpc.params import QuadrotorParams
+from quadmpc.model.params import QuadrotorParams
 
 
 @pytest.fixture

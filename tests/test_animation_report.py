@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadmpc.animation import BODY_COLOR, AnimationSettings, animate, frame_indices
+from quadmpc.outputs.animation import BODY_COLOR, AnimationSettings, animate, frame_indices
 from quadmpc.cli import main
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.validation import ConfigError
@@ -124,8 +124,8 @@ def test_the_report_opens_in_a_headless_browser(compared, tmp_path):
 
 
 def test_report_command_for_a_campaign_folder(tmp_path):
-    from quadmpc.campaign import campaign_from_table
-    from quadmpc.sweep import sweep
+    from quadmpc.experiments.campaign import campaign_from_table
+    from quadmpc.experiments.sweep import sweep
 
     table = {"name": "r", "seeds": 1, "duration": 2.0,
              "grid": {"controller": ["lqr", "se3"], "scenario": ["hover"]}}

@@ -3,13 +3,13 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.baselines import LqrSettings, LqrTracker, Se3Tracker
-from quadmpc.baselines.linearization import hover_jacobians, numeric_jacobians
-from quadmpc.baselines.lqr import design_lqr
-from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.controllers.baselines import LqrSettings, LqrTracker, Se3Tracker
+from quadmpc.model.linearization import hover_jacobians, numeric_jacobians
+from quadmpc.controllers.baselines.lqr import design_lqr
+from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.simulator import fly
-from quadmpc.state import PHI, POSITION, state_at_rest
+from quadmpc.simulation.flight import fly
+from quadmpc.model.state import PHI, POSITION, state_at_rest
 from quadmpc.trajectories import Hover
 
 

@@ -165,7 +165,7 @@ def test_step_timings_exclude_compilation(tmp_path):
 def test_reproduce_draws_the_report_the_folder_gives(reproduced):
     """reproduce draws the report's 3-D section from the flights it holds, in a worker;
     ``quadmpc report`` on the folder (its logs read back) gives the same page, byte for byte."""
-    from quadmpc.report_html import write_report
+    from quadmpc.outputs.report_html import write_report
 
     written = (reproduced / "report.html").read_bytes()
     assert b'id="path3d"' in written

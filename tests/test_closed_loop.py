@@ -43,7 +43,7 @@ def test_rotor_speeds_stay_in_limits_on_disturbed_helix(flights):
 
 
 def test_rotor_limits_hold_when_they_bind():
-    from quadmpc.params import QuadrotorParams
+    from quadmpc.model.params import QuadrotorParams
 
     # a take-off from the ground with rotor limits close to hover: the QP must bind
     narrow = QuadrotorParams(rotor_min_rpm=4000.0, rotor_max_rpm=5600.0)
@@ -104,7 +104,7 @@ def test_lemniscate_and_hover_fly(flights):
 
 
 def test_a_numerical_failure_is_recorded_not_raised():
-    from quadmpc.cascade import LpvMpcCascade
+    from quadmpc.controllers.lpv_mpc.cascade import LpvMpcCascade
 
     scenario = builtin("circle")
 
@@ -121,8 +121,8 @@ def test_a_numerical_failure_is_recorded_not_raised():
 
 
 def test_ramp_references_extrapolate_the_outer_loop():
-    from quadmpc.attitude_mpc import MpcSettings
-    from quadmpc.cascade import LpvMpcCascade
+    from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
+    from quadmpc.controllers.lpv_mpc.cascade import LpvMpcCascade
 
     scenario = builtin("circle")
     ramp = LpvMpcCascade(scenario.params, scenario.position, MpcSettings(reference="ramp"))

@@ -41,7 +41,7 @@ def test_readme_scenario_example_loads():
 def test_campaigns_md_example_loads():
     import tomllib
 
-    from quadmpc.campaign import campaign_from_table
+    from quadmpc.experiments.campaign import campaign_from_table
 
     (block,) = _toml_blocks(DOCS / "campaigns.md")
     campaign = campaign_from_table(tomllib.loads(block))

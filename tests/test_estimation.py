@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from scipy.stats import chi2, ttest_1samp
 
-from quadmpc.disturbances import DisturbanceSettings
+from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import DisturbanceEstimator, EstimatorSettings
 from quadmpc.estimation.ekf import Ekf
-from quadmpc.observer import OffsetFreeSettings
-from quadmpc.registry import make_controller
+from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
+from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, scenario_from_table, simulate
-from quadmpc.sensors import SensorSettings
+from quadmpc.estimation.sensors import SensorSettings
 from quadmpc.validation import ConfigError
 
 EKF = EstimatorSettings(kind="ekf")
@@ -84,7 +84,7 @@ def test_latency_is_fused_at_the_time_of_measurement():
 
 
 def test_every_controller_flies_on_the_estimate():
-    from quadmpc.registry import CONTROLLERS
+    from quadmpc.controllers.registry import CONTROLLERS
 
     for name in CONTROLLERS:
         result = simulate(builtin("circle").with_(controller=name, estimator=EKF,
@@ -199,7 +199,7 @@ def test_a_disturbance_source_that_cannot_be_met_is_refused(table):
 
 
 def test_a_users_disturbance_estimator_is_what_lpv_mpc_of_compensates():
-    from quadmpc.observer import DisturbanceEstimate
+    from quadmpc.controllers.lpv_mpc.disturbance_observer import DisturbanceEstimate
 
     mass = builtin("hover").params.mass
 

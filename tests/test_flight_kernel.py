@@ -7,19 +7,19 @@ import dataclasses
 import numpy as np
 import pytest
 
-import quadmpc.simulator as simulator
-from quadmpc.attitude_mpc import MpcSettings
-from quadmpc.cascade import LpvMpcCascade
-from quadmpc.disturbances import DisturbanceSettings
+import quadmpc.simulation.flight as simulator
+from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
+from quadmpc.controllers.lpv_mpc.cascade import LpvMpcCascade
+from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
-from quadmpc.faults import FaultSettings
-from quadmpc.observer import OffsetFreeSettings
-from quadmpc.params import QuadrotorParams
+from quadmpc.environment.faults import FaultSettings
+from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
+from quadmpc.model.params import QuadrotorParams
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.simulator import Envelope
+from quadmpc.simulation.flight import Envelope
 from quadmpc.trajectories import Circle
-from quadmpc.wind import WindSettings
+from quadmpc.environment.wind import WindSettings
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")

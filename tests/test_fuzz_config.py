@@ -18,7 +18,7 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 
-from quadmpc.campaign import MAX_FLIGHTS, campaign_from_table  # noqa: E402
+from quadmpc.experiments.campaign import MAX_FLIGHTS, campaign_from_table  # noqa: E402
 from quadmpc.cli import main  # noqa: E402
 from quadmpc.scenarios import _SECTIONS, Scenario, scenario_from_table, simulate  # noqa: E402
 from quadmpc.trajectories import TRAJECTORIES  # noqa: E402

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadmpc.campaign import campaign_from_table, load_campaign
+from quadmpc.experiments.campaign import campaign_from_table, load_campaign
 from quadmpc.cli import main
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.simulator import Envelope
-from quadmpc.sweep import ResultStore, sweep
+from quadmpc.simulation.flight import Envelope
+from quadmpc.experiments.sweep import ResultStore, sweep
 from quadmpc.validation import ConfigError
 
 
@@ -313,12 +313,12 @@ def test_python_constructors_validate_declared_ranges():
 
 
 @pytest.mark.parametrize("module,cls,field,value", [
-    ("faults", "FaultSettings", "state_noise", True),
-    ("faults", "FaultSettings", "rotor_efficiency", (1.0, 1.0, 1.0)),
-    ("sensors", "SensorSettings", "gyro_bias", 0.02),
-    ("disturbances", "DisturbanceSettings", "noise_sigma", [0.1, 0.1, 0.1, 0.1]),
-    ("attitude_mpc", "MpcSettings", "q", (10.0, 10.0, 10.0, 10.0)),
-    ("params", "QuadrotorParams", "parasitic_drag", None),
+    ("environment.faults", "FaultSettings", "state_noise", True),
+    ("environment.faults", "FaultSettings", "rotor_efficiency", (1.0, 1.0, 1.0)),
+    ("estimation.sensors", "SensorSettings", "gyro_bias", 0.02),
+    ("environment.paper_disturbance", "DisturbanceSettings", "noise_sigma", [0.1, 0.1, 0.1, 0.1]),
+    ("controllers.lpv_mpc.attitude_mpc", "MpcSettings", "q", (10.0, 10.0, 10.0, 10.0)),
+    ("model.params", "QuadrotorParams", "parasitic_drag", None),
 ])
 def test_python_constructors_refuse_wrong_shapes(module, cls, field, value):
     # a tuple-valued setting given a scalar, a list or another length from Python gets the

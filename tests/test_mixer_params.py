@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from quadmpc import mixer
-from quadmpc.params import PAPER_TABLE1_THRUST_FACTOR, ConfigError, QuadrotorParams
+from quadmpc.model import mixer
+from quadmpc.model.params import PAPER_TABLE1_THRUST_FACTOR, ConfigError, QuadrotorParams
 
 
 def test_inputs_rotor_speeds_round_trip(params, rng):

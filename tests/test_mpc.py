@@ -2,13 +2,14 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from quadmpc import mixer
-from quadmpc.attitude_mpc import (OUTPUT_MATRIX, AttitudeMpc, MpcSettings, augmented_model,
+from quadmpc.model import mixer
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, AttitudeMpc, MpcSettings,
+                                                      augmented_model,
                                   condensed_cost, discretize, lpv_matrices, prediction_matrices,
                                   rotor_constraint_bounds, rotor_constraint_rows, safe_moments,
                                   weight_matrices)
-from quadmpc.params import QuadrotorParams
-from quadmpc.reference_mpc import paper_condensed_matrices, paper_linear_term
+from quadmpc.model.params import QuadrotorParams
+from quadmpc.controllers.lpv_mpc.paper_condensing import paper_condensed_matrices, paper_linear_term
 
 N = 4
 

@@ -6,19 +6,22 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.attitude_mpc import OUTPUT_MATRIX, MpcSettings, discretize, lpv_matrices
-from quadmpc.cascade import OffsetFreeCascade
-from quadmpc.controller import ControlCommand
-from quadmpc.disturbances import DisturbanceSettings
-from quadmpc.faults import delay_steps
-from quadmpc.observer import (OffsetFreeSettings, augmented_detectable, error_matrix,
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, MpcSettings, discretize,
+                                                      lpv_matrices)
+from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
+from quadmpc.controllers.interface import ControlCommand
+from quadmpc.environment.paper_disturbance import DisturbanceSettings
+from quadmpc.environment.faults import delay_steps
+from quadmpc.controllers.lpv_mpc.disturbance_observer import (OffsetFreeSettings,
+                                                              augmented_detectable, error_matrix,
                               observer_gains)
-from quadmpc.params import QuadrotorParams
-from quadmpc.position import (closing_limited_error, discrete_error_gains, error_gains,
+from quadmpc.model.params import QuadrotorParams
+from quadmpc.controllers.lpv_mpc.position import (closing_limited_error, discrete_error_gains,
+                                                  error_gains,
                               sampled_eigenvalues)
-from quadmpc.registry import CONTROLLERS, make_controller
+from quadmpc.controllers.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.state import PSI
+from quadmpc.model.state import PSI
 
 
 @pytest.mark.parametrize("poles,expected", [((-1.0, -2.0), [0.697, -0.057]),
@@ -146,7 +149,7 @@ def test_rotor_limits_hold_when_full_compensation_is_impossible(monkeypatch):
     assert np.max(np.abs(rpm - 5300.0) < 1.0) or np.max(np.abs(rpm - 4200.0) < 1.0)  # binds
     assert result.metrics()["max_position_error"] < 1.0
 
-    import quadmpc.attitude_mpc as mpc_module
+    import quadmpc.controllers.lpv_mpc.attitude_mpc as mpc_module
 
     real = mpc_module.qp_data
 

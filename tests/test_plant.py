@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc import mixer
-from quadmpc.attitude_mpc import lpv_matrices
-from quadmpc.plant import (earth_velocity, euler_rates, integrate, rotation_matrix,
+from quadmpc.model import mixer
+from quadmpc.controllers.lpv_mpc.attitude_mpc import lpv_matrices
+from quadmpc.model.dynamics import (earth_velocity, euler_rates, integrate, rotation_matrix,
                            state_derivative)
-from quadmpc.state import P, PHI, PSI, Q, R, THETA, W, Z, state_at_rest
+from quadmpc.model.state import P, PHI, PSI, Q, R, THETA, W, Z, state_at_rest
 
 NO_FORCE, NO_WRENCH = np.zeros(3), np.zeros(6)
 
@@ -66,7 +66,7 @@ def test_torque_free_spin_conserves_total_angular_momentum(omega_net):
     """No moment acts (thrust and gravity pass through the centre of mass), the rotors
     spin unevenly (Omega != 0): R (I w + h) must stay constant (SPEC 2, gyroscopic sign).
     A large Jtp makes the gyroscopic term matter; the old sign conserved R (I w - h)."""
-    from quadmpc.params import QuadrotorParams
+    from quadmpc.model.params import QuadrotorParams
 
     p = QuadrotorParams(jtp=3e-5)
     s0 = state_at_rest([0.0, 0.0, 5.0])

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-import quadmpc.simulator as simulator
-from quadmpc.disturbances import DisturbanceSettings
+import quadmpc.simulation.flight as simulator
+from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
-from quadmpc.faults import FaultSettings
+from quadmpc.environment.faults import FaultSettings
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.wind import WindSettings
+from quadmpc.environment.wind import WindSettings
 
 CASES = {
     "paper, SNR noise": builtin("circle-disturbed"),

@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.mixer import mixing_matrix, rotor_geometry
-from quadmpc.params import PRESETS, QuadrotorParams, preset
+from quadmpc.model.mixer import mixing_matrix, rotor_geometry
+from quadmpc.model.params import PRESETS, QuadrotorParams, preset
 from quadmpc.plants import Plant, PlantSettings, PlantStep
 from quadmpc.plants.rigid_body import RigidBodyPlant, _stage
-from quadmpc.mixer import SPIN
-from quadmpc.plant import plant_constants
-from quadmpc.registry import CONTROLLERS
+from quadmpc.model.mixer import SPIN
+from quadmpc.model.dynamics import plant_constants
+from quadmpc.controllers.registry import CONTROLLERS
 from quadmpc.scenarios import builtin, scenario_from_table, simulate
-from quadmpc.state import state_at_rest
+from quadmpc.model.state import state_at_rest
 from quadmpc.validation import ConfigError
 
 def test_plus_layout_is_eq_13_14_entry_for_entry(params):

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.position import (PositionSettings, attitude_references, error_gains,
+from quadmpc.controllers.lpv_mpc.position import (PositionSettings, attitude_references,
+                                                  error_gains,
                               position_control, total_thrust)
 from quadmpc.trajectories import ReferenceSample
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from quadmpc._jit import ENABLED
+from quadmpc._numba.jit import ENABLED
 
 PROJECT = Path(__file__).resolve().parents[1]
 
@@ -23,7 +23,7 @@ sys.path.insert(0, sys.argv[1])
 import quadmpc
 assert quadmpc.__file__.startswith(sys.argv[1]), quadmpc.__file__
 from numba.core.registry import CPUDispatcher
-from quadmpc._precompile import GROUPS, compile_group
+from quadmpc._numba.precompile import GROUPS, compile_group
 for group in GROUPS:
     compile_group(group)
 hits = misses = 0
@@ -51,7 +51,7 @@ def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
     shipped = {p.name.split("-")[0] for p in (built / "quadmpc").rglob("*.nbi")}
     assert {"_flight_kernel.fly_cascade", "_flight_kernel.fly_se3",
             "_flight_kernel.fly_lqr"} <= shipped
-    from quadmpc._compile_cache import MANIFEST, SEEN
+    from quadmpc._numba.cache import MANIFEST, SEEN
 
     listed = (built / "quadmpc" / "__pycache__" / MANIFEST).read_text().split()[1:]
     assert len(listed) == len(list((built / "quadmpc").rglob("*.nb[ic]")))
@@ -70,7 +70,7 @@ def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
 
 
 def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
-    from quadmpc._compile_cache import drop_stale, write_manifest
+    from quadmpc._numba.cache import drop_stale, write_manifest
 
     package = tmp_path / "quadmpc"
     shutil.copytree(PROJECT / "src" / "quadmpc", package,
@@ -87,7 +87,7 @@ def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
     fresh = cache_file("_flight_kernel.fly_cascade-142.py311.1.nbc")  # compiled since
     assert drop_stale(package) == 0 and fresh.exists()
     # an edit of a callee's file makes every cache suspect, the caller's unchanged file's too
-    position = package / "position.py"
+    position = package / "controllers" / "lpv_mpc" / "position.py"
     position.write_text(position.read_text() + "\n# edited\n")
     assert drop_stale(package) == 1 and not fresh.exists()
     # what the build compiled survives the first import after install; what an earlier

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from quadmpc.attitude_mpc import MpcSettings
-from quadmpc.params import QuadrotorParams
-from quadmpc.qp_kernel import TOLERANCE, solve_qp
+from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
+from quadmpc.model.params import QuadrotorParams
+from quadmpc.controllers.lpv_mpc._qp_kernel import TOLERANCE, solve_qp
 from quadmpc.scenarios import builtin, simulate
 
 daqp = pytest.importorskip("daqp")
@@ -14,7 +14,7 @@ daqp = pytest.importorskip("daqp")
 def _flight_qps(count: int) -> list:
     """QPs of real flights: the paper's four, and take-offs and gusts with narrowed rotor
     limits so that the rotor constraints bind."""
-    import quadmpc.qp as qp
+    import quadmpc.controllers.lpv_mpc.qp as qp
 
     captured = []
     original = qp.DaqpSolver.__call__
@@ -114,8 +114,8 @@ def test_the_compiled_cascade_equals_the_blocks_where_limits_bind_and_references
     references, and the offset-free cascade on narrow rotors: at every sample the one-call
     cascade and the blocks (with DAQP from Python) get the same state and command the same
     inputs."""
-    from quadmpc.registry import make_controller
-    from quadmpc.wind import WindSettings
+    from quadmpc.controllers.registry import make_controller
+    from quadmpc.environment.wind import WindSettings
 
     gusty = WindSettings(enabled=True, mean_speed=3.0, turbulence="moderate")
     cases = (("lpv-mpc", "ramp", "helix-takeoff", (3500.0, 5600.0), gusty),

@@ -10,10 +10,10 @@ import time
 import pandas as pd
 import pytest
 
-from quadmpc.campaign import campaign_from_table, load_campaign
+from quadmpc.experiments.campaign import campaign_from_table, load_campaign
 from quadmpc.cli import main
-from quadmpc.params import ConfigError
-from quadmpc.sweep import TIMING_COLUMNS, ResultStore, sweep
+from quadmpc.model.params import ConfigError
+from quadmpc.experiments.sweep import TIMING_COLUMNS, ResultStore, sweep
 
 SMALL = {
     "name": "small", "seeds": 2, "duration": 4.0,
@@ -220,7 +220,7 @@ def test_local_pool_survives_a_killed_worker(tmp_path):
 
 
 def test_one_worker_flies_in_this_process(tmp_path, monkeypatch):
-    import quadmpc.sweep as sweep_module
+    import quadmpc.experiments.sweep as sweep_module
 
     def no_pool(*args, **kwargs):
         raise AssertionError("a process pool was started for workers=1")

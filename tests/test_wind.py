@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from quadmpc.params import ConfigError
-from quadmpc.plant import state_derivative
-from quadmpc.state import state_at_rest
-from quadmpc.wind import (FT, W20_PRESETS, DrydenScales, WindField, WindSettings,
+from quadmpc.model.params import ConfigError
+from quadmpc.model.dynamics import state_derivative
+from quadmpc.model.state import state_at_rest
+from quadmpc.environment.wind import (FT, W20_PRESETS, DrydenScales, WindField, WindSettings,
                           dryden_autocorrelation, dryden_low_altitude, dryden_series,
                           gust_velocity)
 

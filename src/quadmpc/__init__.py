@@ -14,9 +14,11 @@ __version__ = "0.1.0"
 _LAZY = {
     "BUILTINS": "scenarios", "Scenario": "scenarios", "builtin": "scenarios",
     "load_scenario": "scenarios", "simulate": "scenarios",
-    "ConfigError": "params", "QuadrotorParams": "params",
+    "ConfigError": "model.params", "QuadrotorParams": "model.params",
 }
-__all__ = sorted(_LAZY) + ["__version__"]
+_MODULES = {"plots": "outputs.plots"}
+"""Public modules that live in a block's folder: ``from quadmpc import plots``."""
+__all__ = sorted(_LAZY) + sorted(_MODULES) + ["__version__"]
 
 
 def __getattr__(name):
@@ -25,4 +27,8 @@ def __getattr__(name):
         import importlib
 
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    if name in _MODULES:
+        import importlib
+
+        return importlib.import_module(f".{_MODULES[name]}", __name__)
     raise AttributeError(f"module 'quadmpc' has no attribute {name!r}")

@@ -20,7 +20,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from .outputs import prepare_out, safe_stem  # noqa: E402
+from .outputs.folders import prepare_out, safe_stem  # noqa: E402
 from .validation import ConfigError, one_of, repeated  # noqa: E402
 
 EXIT_CONFIG = 2
@@ -90,13 +90,13 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from . import report
+    from .outputs import files as report
     from .scenarios import simulate
 
     scenario = _scenario(args.scenario)
     if args.controller:
         scenario = scenario.with_(controller=args.controller)
-    from .execution import warm_up
+    from .experiments.execution import warm_up
 
     seed = scenario.seed if args.seed is None else args.seed
     out = prepare_out(args.out)
@@ -104,7 +104,7 @@ def cmd_run(args) -> int:
     result = simulate(scenario, seed=seed)
     entry = report.write_flight(out, scenario, result, seed)
     report.write_summary(out, [entry], seed)
-    from .plots import save_paper_figures
+    from .outputs.plots import save_paper_figures
 
     save_paper_figures({report.scenario_key(scenario): result}, out / "figures",
                        report.scenario_key(scenario))
@@ -116,12 +116,12 @@ def cmd_run(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .experiments.reproduce import reproduce
 
     start = time.perf_counter()
     out = prepare_out(args.out)
     entries = reproduce(out, seed=args.seed, workers=args.workers)
-    from .report import console_table
+    from .outputs.files import console_table
 
     print(console_table(entries))
     print(f"\nwrote {out}/: report.html, summary.json, table3.md, table3.csv, compare.md, "
@@ -134,10 +134,10 @@ def cmd_reproduce(args) -> int:
 def cmd_compare(args) -> int:
     from dataclasses import replace
 
-    from .compare import run_comparison, write_comparison
+    from .experiments.compare import run_comparison, write_comparison
     from .estimation import ESTIMATORS
     from .plants import PLANT_KINDS
-    from .registry import CONTROLLERS
+    from .controllers.registry import CONTROLLERS
     from .scenarios import PAPER_SCENARIOS
 
     controllers = _names(args.controllers, "--controllers", CONTROLLERS)
@@ -159,7 +159,7 @@ def cmd_compare(args) -> int:
     out = prepare_out(args.out)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
-    from .report_html import write_report
+    from .outputs.report_html import write_report
 
     write_report(out)
     print((out / "compare.md").read_text())
@@ -168,7 +168,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report_html import write_report
+    from .outputs.report_html import write_report
 
     out = Path(args.folder)
     if not out.is_dir():
@@ -178,7 +178,8 @@ def cmd_report(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animation import (AnimationSettings, animate, default_video_name, load_logged_flight)
+    from .outputs.animation import (AnimationSettings, animate, default_video_name,
+                                    load_logged_flight)
 
     settings = AnimationSettings(fps=args.fps, speed=args.speed, start=args.start, end=args.end)
     if args.compare:
@@ -216,8 +217,8 @@ def cmd_animate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .campaign import load_campaign
-    from .sweep import sweep
+    from .experiments.campaign import load_campaign
+    from .experiments.sweep import sweep
 
     campaign = load_campaign(args.campaign)
     out = prepare_out(args.out if args.out is not None
@@ -270,7 +271,7 @@ def _add_flight_commands(sub) -> None:
     p.add_argument("--controller", default=None, help="overrides the scenario's controller")
     p.set_defaults(func=cmd_run)
 
-    from .compare import DEFAULT_CONTROLLERS
+    from .experiments.compare import DEFAULT_CONTROLLERS
 
     p = sub.add_parser("compare", help="fly several controllers on the same scenarios and seeds")
     p.add_argument("scenario", nargs="*", help="built-in names or .toml files "
@@ -337,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a bad argument (already printed)
         return exc.code if isinstance(exc.code, int) else EXIT_CONFIG
-    from .execution import PROGRESS
+    from .experiments.execution import PROGRESS
 
     PROGRESS[0] = not getattr(args, "quiet", False)
     try:

@@ -21,21 +21,21 @@ from pathlib import Path
 import numpy as np
 
 from . import config
-from .attitude_mpc import MpcSettings
-from .baselines import LqrSettings, Se3Settings
-from .disturbances import DisturbanceSettings
-from .faults import FaultSettings, delay_steps, plant_params
-from .observer import OffsetFreeSettings
+from .controllers.lpv_mpc.attitude_mpc import MpcSettings
+from .controllers.baselines import LqrSettings, Se3Settings
+from .environment.paper_disturbance import DisturbanceSettings
+from .environment.faults import FaultSettings, delay_steps, plant_params
+from .controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
 from .estimation import EstimatorSettings, make_estimator
 from .plants import PlantSettings
-from .sensors import SensorSettings
-from .params import ConfigError, QuadrotorParams, preset
-from .position import PositionSettings
-from .simulator import Envelope, fly
-from .state import state_at_rest
+from .estimation.sensors import SensorSettings
+from .model.params import ConfigError, QuadrotorParams, preset
+from .controllers.lpv_mpc.position import PositionSettings
+from .simulation.flight import Envelope, fly
+from .model.state import state_at_rest
 from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
 from .validation import bounded, one_of, validate
-from .wind import WindSettings
+from .environment.wind import WindSettings
 
 STARTS = ("reference", "takeoff")
 
@@ -60,7 +60,7 @@ class Scenario:
     name : str
     trajectory : Trajectory
     controller : str
-        A name from :data:`quadmpc.registry.CONTROLLERS`.
+        A name from :data:`quadmpc.controllers.registry.CONTROLLERS`.
     duration : float
         Flight time (s).
     plant_step : float
@@ -104,7 +104,7 @@ class Scenario:
             raise ConfigError(f"plant_step: must be <= mpc.period ({self.mpc.period:g} s), "
                               f"got {self.plant_step!r}")
         one_of(self.start, STARTS, "start")
-        from .registry import CONTROLLERS
+        from .controllers.registry import CONTROLLERS
 
         one_of(self.controller, CONTROLLERS, "controller")
         if self.steady_from is not None and not self.steady_from < self.duration:
@@ -159,7 +159,7 @@ class Scenario:
 
 def check_flight_size(s: Scenario) -> None:
     """Refuse a flight whose arrays or integration would not fit (the MAX_* limits above)."""
-    from .registry import check_controller_settings, controller_sample_time
+    from .controllers.registry import check_controller_settings, controller_sample_time
 
     check_controller_settings(s)
     ts = controller_sample_time(s)
@@ -295,7 +295,7 @@ def scenario_to_table(s: Scenario) -> dict:
 
 def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant=None,
              estimator=None):
-    """Fly ``scenario`` and return its :class:`~quadmpc.results.FlightResult`.
+    """Fly ``scenario`` and return its :class:`~quadmpc.simulation.results.FlightResult`.
 
     Parameters
     ----------
@@ -308,7 +308,7 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
     estimator : Estimator, optional
         Fly on this estimator instead of the one ``scenario.estimator`` names.
     """
-    from .registry import make_controller
+    from .controllers.registry import make_controller
 
     ctrl = controller if controller is not None else make_controller(scenario)
     return fly(scenario.params, scenario.trajectory, ctrl, scenario.initial_state(),

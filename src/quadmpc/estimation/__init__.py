@@ -2,8 +2,8 @@
 
 An :class:`Estimator` receives, once per controller sample, the IMU samples of
 that sample and the pose measurements that arrived during it
-(:class:`quadmpc.sensors.Sensors`), and returns the 12-state the controller
-sees (:mod:`quadmpc.state` layout; yaw in (-pi, pi], the controllers accept any
+(:class:`quadmpc.estimation.sensors.Sensors`), and returns the 12-state the controller
+sees (:mod:`quadmpc.model.state` layout; yaw in (-pi, pi], the controllers accept any
 branch). ``[estimator] kind``: ``truth`` (default: the true state, the paper's
 setting), ``ekf`` (:class:`~quadmpc.estimation.ekf.Ekf`, error-state, biases in
 the state), or ``raw`` (:class:`RawFeedback`: the latest pose, velocity from
@@ -20,8 +20,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..plant import earth_velocity, rotation_matrix
-from ..rotations import quat_exp, quat_matrix
+from ..model.dynamics import earth_velocity, rotation_matrix
+from ..model.rotations import quat_exp, quat_matrix
 from ..validation import bounded, one_of, validate
 
 ESTIMATORS = ("truth", "ekf", "raw")
@@ -43,7 +43,7 @@ class EstimatorSettings:
         bias spread (``sensors.gyro_bias_sigma``, ``sensors.accel_bias_sigma``).
     disturbances : bool
         The EKF also estimates the force and moment disturbances
-        (:mod:`quadmpc.estimation.disturbance`); ``lpv-mpc-of`` then takes them from it.
+        (:mod:`quadmpc.estimation.disturbance_channel`); ``lpv-mpc-of`` then takes them from it.
     force_time_constant, moment_time_constant, rate_time_constant : float
         Time constants (s) of that channel: the force filter, the moment estimate's
         error and the body-rate estimate's error.
@@ -73,7 +73,7 @@ class Estimator(Protocol):
 
     def reset(self, state: np.ndarray, sensors) -> None:
         """Start a flight that begins at ``state``; ``sensors`` is the flight's
-        :class:`~quadmpc.sensors.Sensors` (rates, noise figures)."""
+        :class:`~quadmpc.estimation.sensors.Sensors` (rates, noise figures)."""
 
     def step(self, imu: np.ndarray, poses: list) -> np.ndarray:
         """Fold in one controller sample's ``imu`` (n, 6) and arrived ``poses``;
@@ -91,7 +91,8 @@ class DisturbanceEstimator(Estimator, Protocol):
 
     @property
     def disturbance(self):
-        """:class:`~quadmpc.observer.DisturbanceEstimate` now, or None when not estimated."""
+        """:class:`~quadmpc.controllers.lpv_mpc.disturbance_observer.DisturbanceEstimate` now, or
+        None when not estimated."""
 
     def observe_inputs(self, params, rotor_speeds: np.ndarray) -> None:
         """The nominal vehicle and the rotor speeds (rad/s) flown over the coming step's IMU."""
@@ -109,7 +110,8 @@ def make_estimator(settings: EstimatorSettings):
 
 
 def state_from(position, velocity_earth, rotation, rates) -> np.ndarray:
-    """The 12-state of :mod:`quadmpc.state` from earth position and velocity, R and body rates."""
+    """The 12-state of :mod:`quadmpc.model.state` from earth position and velocity, R and body
+    rates."""
     s = np.empty(12)
     s[0:3] = rotation.T @ velocity_earth
     s[3:6] = rates

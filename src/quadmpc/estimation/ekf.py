@@ -1,6 +1,6 @@
 """Error-state extended Kalman filter: IMU propagation, pose updates, IMU biases in the state.
 
-The equations are in :mod:`quadmpc.estimation.ekf_kernels` and docs/estimation.md.
+The equations are in :mod:`quadmpc.estimation._ekf_kernel` and docs/estimation.md.
 The noise model is the sensors' own (their datasheet figures), the filter starts
 at the true initial state with :class:`~quadmpc.estimation.EstimatorSettings`'
 uncertainty. A pose that arrives late (``sensors.pose_latency``) is fused at the
@@ -16,10 +16,10 @@ from collections import deque
 import numpy as np
 
 from . import EstimatorSettings
-from ..plant import earth_velocity
-from ..rotations import quat_from_euler
-from .disturbance import DisturbanceChannel
-from .ekf_kernels import (BA_, BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_state, log_row,
+from ..model.dynamics import earth_velocity
+from ..model.rotations import quat_from_euler
+from .disturbance_channel import DisturbanceChannel
+from ._ekf_kernel import (BA_, BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_state, log_row,
                           pose_update, propagate, run_interval)
 
 

@@ -66,7 +66,7 @@ class PlantStep:
     Attributes
     ----------
     state : ndarray (12,)
-        See :mod:`quadmpc.state`.
+        See :mod:`quadmpc.model.state`.
     rotor_speeds : ndarray (4,)
         Rotor speeds spinning at the end of the sample (rad/s).
     applied_inputs : ndarray (4,)

@@ -14,7 +14,8 @@ RK4 (:func:`_rk4_extended`) integrates, per step,
   rotor drag ``H_i = -Omega_i diag(k_d, k_d, k_z) v_i``, translational lift
   ``k_h (v_ix^2 + v_iy^2)`` along the rotor axis, their moments ``r_i x F_i``,
   and parasitic body drag ``D = -|v_a| diag(c_D) v_a``;
-- everything else through eq 11's own kernel (:func:`quadmpc.plant.derivative_at_attitude`).
+- everything else through eq 11's own kernel
+(:func:`quadmpc.model.dynamics.derivative_at_attitude`).
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ import math
 
 import numpy as np
 
-from .._jit import jit
-from ..mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometry
-from ..mixer import SPIN, rotor_inputs, saturate_rotor_speeds
-from ..params import QuadrotorParams
-from ..plant import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
+from .._numba.jit import jit
+from ..model.mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometry
+from ..model.mixer import SPIN, rotor_inputs, saturate_rotor_speeds
+from ..model.params import QuadrotorParams
+from ..model.dynamics import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
 from . import PlantSettings, PlantStep
 
 

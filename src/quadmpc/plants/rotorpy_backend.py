@@ -3,7 +3,7 @@
 RotorPy (Folk et al., 2023) is an independent simulator: quaternion attitude,
 ``scipy.integrate.solve_ivp`` (RK45), rotor aerodynamics, motor lag. The vehicle
 is the scenario's, converted: mass and inertia, ``k_eta = Ct``, ``k_m = Cq``,
-rotor positions from quadmpc's layout (:func:`quadmpc.mixer.rotor_geometry`) and
+rotor positions from quadmpc's layout (:func:`quadmpc.model.mixer.rotor_geometry`) and
 ``rotor_directions = -spin`` (RotorPy's sign is that of the drag torque about
 +z), rotor limits, and the aerodynamic coefficients and motor time constant of
 ``params``. What RotorPy lacks, this wrapper adds to its state derivative, so
@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from ..mixer import SPIN, inputs_from_rotor_speeds, rotor_geometry, saturate_rotor_speeds
-from ..params import QuadrotorParams
+from ..model.mixer import SPIN, inputs_from_rotor_speeds, rotor_geometry, saturate_rotor_speeds
+from ..model.params import QuadrotorParams
 from ..validation import ConfigError
 from . import PlantSettings, PlantStep
 

@@ -1,0 +1,93 @@
+"""Compile the built-in flights ahead of the first run, into numba's on-disk cache.
+
+``pip install .`` runs this on the freshly built package (``setup.py``'s ``build_py``), so
+the machine code ships inside the wheel, next to the sources, in ``__pycache__``: the first
+``quadmpc reproduce`` then loads it instead of compiling. numba (>= 0.68) keys a cache
+entry on the source file's contents, the function's bytecode, the numba version, the Python
+version and the CPU it was compiled for; where any of those differ from the machine that
+built the wheel, numba compiles on first use as it would without this step.
+
+``python -m quadmpc._numba.precompile`` runs it by hand (e.g. after installing a wheel built on
+another machine); ``QUADMPC_PRECOMPILE=0`` skips it at build time.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from .cache import write_manifest
+from .jit import ENABLED
+from ..estimation import EstimatorSettings
+from ..plants import PlantSettings
+
+ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+
+GROUPS = (
+    ("estimators", ALL_CONTROLLERS, ({"estimator": EstimatorSettings(kind="ekf")},
+                                     {"estimator": EstimatorSettings(kind="raw")})),
+    ("cascades", ("lpv-mpc", "lpv-mpc-of"), ({},)),
+    ("baselines", ("lqr", "lqr-i", "se3"), ({},)),
+    ("plant effects", ALL_CONTROLLERS,
+     ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
+)
+"""What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
+four scenarios once per variant (scenario fields to change). The cascades and the baselines
+on the paper's plant fly as one compiled call each; with an estimator (and its sensors) or
+the plant's extra effects the same blocks fly sample by sample (their own kernels). Longest
+first, so that two processes finish together: the groups share few kernels, and each
+process compiles what it needs only once."""
+
+SECONDS = 1.0
+"""Length of each compiling flight (s): the kernels' types do not depend on it."""
+
+
+def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) -> list:
+    """The compiling flights: ``SECONDS`` of each paper scenario, per controller and
+    variant."""
+    from ..scenarios import PAPER_SCENARIOS, builtin
+
+    return [builtin(name).with_(controller=controller, duration=SECONDS, steady_from=None,
+                                **variant)
+            for variant in variants for controller in controllers for name in PAPER_SCENARIOS]
+
+
+def compile_group(group: tuple) -> float:
+    """Fly a group of :data:`GROUPS` (compiling, or loading, every kernel its flights use);
+    returns the wall time (s)."""
+    from ..scenarios import simulate
+
+    start = time.perf_counter()
+    for scenario in variant_scenarios(*group[1:]):
+        simulate(scenario, seed=0)
+    return time.perf_counter() - start
+
+
+def precompile(workers: int = 2) -> list[float]:
+    """Compile every group of :data:`GROUPS` on up to ``workers`` processes; returns each
+    group's wall time (s). Does nothing (returns ``[]``) when numba is off."""
+    if not ENABLED:
+        return []
+    if workers <= 1:
+        return [compile_group(group) for group in GROUPS]
+    with ProcessPoolExecutor(max_workers=min(workers, len(GROUPS))) as pool:
+        return list(pool.map(compile_group, GROUPS))
+
+
+def main() -> int:
+    """Entry point of ``python -m quadmpc._numba.precompile``: compile, print the times."""
+    start = time.perf_counter()
+    times = precompile()
+    if not times:
+        print("quadmpc: numba is off (QUADMPC_JIT=0 or not installed); nothing compiled")
+        return 0
+    write_manifest()
+    groups = ", ".join(f"{group[0]} {t:.1f} s" for group, t in zip(GROUPS, times))
+    print(f"quadmpc: compiled the built-in flights in {time.perf_counter() - start:.1f} s "
+          f"({groups})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

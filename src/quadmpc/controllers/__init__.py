@@ -1,0 +1,1 @@
+"""Controllers: the interface every law flies on, and the registry of names."""

@@ -1,0 +1,257 @@
+"""Compiled inner step of the attitude MPC: eq 25-34 and the rotor bounds in one pass.
+
+The same mathematics as the readable functions of :mod:`quadmpc.controllers.lpv_mpc.attitude_mpc`
+(``lpv_matrices`` -> ``discretize`` -> ``prediction_matrices`` ->
+``condensed_cost`` -> ``rotor_constraint_bounds``), written as loops over the
+small fixed-size arrays so numba can compile it; ``tests/test_kernels.py``
+checks it against those functions (ZOH against ``scipy.linalg.expm``).
+
+Zero-order hold uses the structure of the augmented block matrix: with
+Z = [[A, B], [0, 0]] T, Z^k = [[(AT)^k, (AT)^(k-1) B T], [0, 0]], so
+A_d = sum (AT)^k / k! and B_d = T sum (AT)^k / (k+1)! B, summed until the
+terms fall below 1e-18 (A contains the unit integrators, so ||AT|| ~ Ts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..._numba.jit import jit
+from ..._numba.linalg import lu_solve
+from ._qp_kernel import solve_qp
+
+_SERIES_TOLERANCE = 1e-18
+_MAX_TERMS = 40
+
+
+@jit
+def discretize(A, B, period, euler):
+    """(A_d, B_d) by zero-order hold (the series of the module docstring) or forward Euler.
+
+    ZOH uses the structure eq 25-26 give A and B: each angle integrates its rate
+    (A[angle, rate] = I), the rates couple among themselves (W, 3 x 3) and the inputs
+    act on the rates (B_w). Then A^k = [[0, W^(k-1)], [0, W^k]] in (angles, rates), and with
+    ``S_p = sum_j (W T)^j / (j + p)!``::
+
+        A_d = [[I, T S_1], [0, S_0]],   B_d = [[T^2 S_2 B_w], [T S_1 B_w]]
+
+    three 3 x 3 series instead of the 6 x 6 one (the same sums, regrouped).
+    """
+    n, m = B.shape
+    Ad = np.eye(n)
+    Bd = np.zeros((n, m))
+    if euler:
+        for i in range(n):
+            for j in range(n):
+                Ad[i, j] += period * A[i, j]
+            for j in range(m):
+                Bd[i, j] = period * B[i, j]
+        return Ad, Bd
+    wt = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            wt[i, j] = A[2 * i + 1, 2 * j + 1] * period
+    term, nxt = np.eye(3), np.empty((3, 3))
+    s0, s1, s2 = np.eye(3), np.eye(3), 0.5 * np.eye(3)  # their j = 0 terms
+    for k in range(1, _MAX_TERMS):
+        largest = 0.0
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += term[i, c] * wt[c, j]
+                nxt[i, j] = acc / k
+                largest = max(largest, abs(nxt[i, j]))
+        for i in range(3):
+            for j in range(3):
+                term[i, j] = nxt[i, j]
+                s0[i, j] += term[i, j]
+                s1[i, j] += term[i, j] / (k + 1)
+                s2[i, j] += term[i, j] / ((k + 1) * (k + 2))
+        if largest < _SERIES_TOLERANCE:
+            break
+    for i in range(3):
+        for j in range(3):
+            Ad[2 * i, 2 * j + 1] = period * s1[i, j]
+            Ad[2 * i + 1, 2 * j + 1] = s0[i, j]
+        for j in range(m):
+            top, bottom = 0.0, 0.0
+            for c in range(3):
+                top += s2[i, c] * B[2 * c + 1, j]
+                bottom += s1[i, c] * B[2 * c + 1, j]
+            Bd[2 * i, j] = period * period * top
+            Bd[2 * i + 1, j] = period * bottom
+    return Ad, Bd
+
+
+@jit
+def lpv_model(c, x, omega_net):
+    """A (6x6), B (6x3) of eq 25-26 from [m, g, Ixx, Iyy, Izz, Jtp], the state and Omega."""
+    ixx, iyy, izz, jtp = c[2], c[3], c[4], c[5]
+    A = np.zeros((6, 6))
+    A[0, 1] = 1.0
+    A[2, 3] = 1.0
+    A[4, 5] = 1.0
+    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
+    A[1, 5] = (iyy - izz) / ixx * x[3]
+    A[3, 1] = jtp * omega_net / iyy
+    A[3, 5] = (izz - ixx) / iyy * x[1]
+    A[5, 1] = (ixx - iyy) / izz * x[3] / 2.0
+    A[5, 3] = (ixx - iyy) / izz * x[1] / 2.0
+    B = np.zeros((6, 3))
+    B[1, 0] = 1.0 / ixx
+    B[3, 1] = 1.0 / iyy
+    B[5, 2] = 1.0 / izz
+    return A, B
+
+
+@jit
+def condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon):
+    """H and f of eq 32-34 in output space (see ``attitude_mpc.prediction_matrices``).
+
+    Only the three angle rows of A_d^i are needed (C picks states 0, 2, 4):
+    ``P_i = C A_d^i`` (3 x 6), the step responses ``B_i = sum_{j<=i} P_j B_d`` (the blocks of
+    the lower block-Toeplitz G, ``G[i, j] = B_(i-j)``) and the free response
+    ``P_(i+1) x + B_i u_prev``; H = G' W G + W_u is summed block by block from them.
+    """
+    ny, n = 3, 3 * horizon
+    blocks = np.empty((horizon, ny, 3))
+    err = np.empty(ny * horizon)            # free response - reference
+    rows, nxt = np.zeros((ny, 6)), np.empty((ny, 6))
+    for r in range(ny):
+        rows[r, 2 * r] = 1.0                # P_0 = C
+    for i in range(horizon):
+        for r in range(ny):
+            for k in range(3):
+                acc = blocks[i - 1, r, k] if i > 0 else 0.0
+                for c in range(6):
+                    acc += rows[r, c] * Bd[c, k]
+                blocks[i, r, k] = acc
+            for c in range(6):
+                acc = 0.0
+                for s in range(6):
+                    acc += rows[r, s] * Ad[s, c]
+                nxt[r, c] = acc
+        for r in range(ny):
+            acc = 0.0
+            for c in range(6):
+                rows[r, c] = nxt[r, c]
+                acc += nxt[r, c] * x[c]
+            for k in range(3):
+                acc += blocks[i, r, k] * u_prev[k]
+            err[ny * i + r] = acc - refs[ny * i + r]
+    H = np.zeros((n, n))
+    f = np.zeros(n)
+    for a in range(horizon):
+        for i in range(a, horizon):          # G[i, a] = B_(i-a) meets row block i
+            for r in range(ny):
+                wr = w_y[ny * i + r]
+                for k in range(3):
+                    wg = wr * blocks[i - a, r, k]
+                    f[3 * a + k] += wg * err[ny * i + r]
+                    for b in range(a + 1):
+                        for m in range(3):
+                            H[3 * a + k, 3 * b + m] += wg * blocks[i - b, r, m]
+    for a in range(n):
+        for b in range(a):
+            H[b, a] = H[a, b]
+        H[a, a] += w_u[a]
+    return H, f
+
+
+@jit
+def rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon):
+    """Bounds on the scaled rotor rows (see ``attitude_mpc.rotor_constraint_bounds``)."""
+    lower = np.empty(4 * horizon)
+    upper = np.empty(4 * horizon)
+    for rotor in range(4):
+        base = minv_scaled[rotor, 0] * u1
+        for k in range(3):
+            base += minv_scaled[rotor, k + 1] * u_prev[k]
+        for j in range(horizon):
+            lower[4 * j + rotor] = lower_sq_scaled - base
+            upper[4 * j + rotor] = 1.0 - base
+    return lower, upper
+
+
+@jit(inline=True)
+def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
+            minv_scaled, lower_sq_scaled):
+    """H, f and the rotor bounds of one inner step.
+
+    Parameters
+    ----------
+    c : ndarray (6,)
+        [m, g, Ixx, Iyy, Izz, Jtp] (:func:`quadmpc.model.dynamics.plant_constants`).
+    x : ndarray (6,)
+        [phi, phi_dot, theta, theta_dot, psi, psi_dot].
+    u_prev : ndarray (3,)
+        Previous moments (N m): the rotor bounds apply to them.
+    u_free : ndarray (3,)
+        The moments the free response assumes act: ``u_prev``, plus an estimated
+        moment disturbance in the offset-free cascade.
+    refs : ndarray (3N,)
+        Stacked [phi, theta, psi] references over the horizon.
+    w_y, w_u : ndarray (3N,)
+        Diagonals of the stacked output and Delta-u weights.
+    minv_scaled : ndarray (4, 4)
+        M^-1 / Omega_max^2; ``lower_sq_scaled`` is Omega_min^2 / Omega_max^2.
+
+    Returns
+    -------
+    H (3N, 3N), f (3N,), lower (4N,), upper (4N,)
+    """
+    A, B = lpv_model(c, x, omega_net)
+    Ad, Bd = discretize(A, B, period, euler)
+    H, f = condense(Ad, Bd, x, u_free, refs, w_y, w_u, horizon)
+    lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
+    return H, f, lower, upper
+
+
+@jit
+def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
+    """The largest alpha * moments (0 <= alpha <= 1) that keeps every rotor inside its limits,
+    in the rotor rows scaled by Omega_max^2 (``attitude_mpc.safe_moments``)."""
+    alpha = 1.0
+    for rotor in range(4):
+        base = minv_scaled[rotor, 0] * u1
+        d = 0.0
+        for k in range(3):
+            d += minv_scaled[rotor, k + 1] * moments[k]
+        if d > 0.0:
+            alpha = min(alpha, (1.0 - base) / d)
+        elif d < 0.0:
+            alpha = min(alpha, (lower_sq_scaled - base) / d)
+    return max(alpha, 0.0) * moments
+
+
+@jit(inline=True)
+def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
+             minv_scaled, lower_sq_scaled, rows):
+    """The whole inner step in one compiled call: :func:`qp_data`, the QP
+    (:func:`quadmpc.controllers.lpv_mpc._qp_kernel.solve_qp` on the rotor ``rows``), eq 35, and the
+    fallback (the unconstrained optimum scaled into the rotor limits) when the QP fails.
+
+    Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
+    """
+    H, f, lower, upper = qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period,
+                                 euler, horizon, minv_scaled, lower_sq_scaled)
+    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
+    u = np.empty(3)
+    if status == 1:
+        for k in range(3):
+            u[k] = u_prev[k] + du[k]                                        # eq 35
+        return u, du, status, iterations
+    return fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
+        status, iterations
+
+
+@jit
+def fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled):
+    """When the QP fails: the unconstrained optimum's first move, scaled towards zero moments
+    until every rotor is inside its limits (:func:`safe_moments_scaled`)."""
+    unconstrained = lu_solve(H, -f)
+    u = np.empty(3)
+    for k in range(3):
+        u[k] = u_prev[k] + unconstrained[k]
+    return safe_moments_scaled(u1, u, minv_scaled, lower_sq_scaled)

@@ -1,0 +1,118 @@
+"""Compiled inner sample of the cascade (:mod:`quadmpc.controllers.lpv_mpc.cascade`): its blocks in
+one call.
+
+The same steps as :meth:`quadmpc.controllers.lpv_mpc.cascade.LpvMpcCascade.step` with the MPC's own
+compiled step: every ``ratio``-th sample the position law (eq 18-24,
+:func:`quadmpc.controllers.lpv_mpc.position.position_law`) refreshes U1 and the roll/pitch
+references; U1 is limited to what the rotors give; the MPC state takes the Euler rates of eq 3
+(:func:`quadmpc.model.dynamics.euler_rates`); the horizon references are held or ramped; then the
+whole MPC step (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.mpc_step`). The trajectory,
+the yaw branch and the disturbance estimate stay in Python (they are Python objects a user can
+replace); ``tests/test_qp_kernel.py`` flies both paths of both cascades to 1e-9.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..._numba.jit import jit
+from ._attitude_mpc_kernel import mpc_step
+from ...model.dynamics import euler_rates, rotate_to_earth
+from .position import position_law
+
+# memory layout: the cascade's state between samples
+U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
+# vehicle layout: what the kernel needs of the vehicle and the outer loop
+MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING = range(7)
+
+
+@jit
+def yaw_on_reference_branch(state, yaw_ref):
+    """``state`` (12,) with its yaw moved by whole turns to within pi of ``yaw_ref`` (rad).
+
+    An estimator or a quaternion reports yaw in (-pi, pi]; the MPC's model and references
+    live on the reference's continuous branch. The state itself is returned when it is
+    already there, else a moved copy.
+    """
+    gap = state[11] - yaw_ref
+    if abs(gap) <= math.pi:
+        return state
+    moved = state.copy()
+    moved[11] -= 2.0 * math.pi * np.round(gap / (2.0 * math.pi))
+    return moved
+
+
+@jit
+def record_outer_step(memory, u1, phi_ref, theta_ref, t):
+    """The position loop ran at ``t``: its U1 and references replace the last ones."""
+    memory[PHI_PREV], memory[THETA_PREV] = memory[PHI_REF], memory[THETA_REF]
+    memory[U1], memory[PHI_REF], memory[THETA_REF], memory[OUTER_TIME] = u1, phi_ref, theta_ref, t
+
+
+@jit
+def mpc_state(state):
+    """[phi, phi_dot, theta, theta_dot, psi, psi_dot] (rad, rad/s) of ``state`` (eq 3)."""
+    rates = euler_rates(state)
+    x = np.empty(6)
+    x[0], x[1], x[2], x[3], x[4], x[5] = state[9], rates[0], state[10], rates[1], state[11], \
+        rates[2]
+    return x
+
+
+@jit
+def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
+    """[phi, theta, psi] references (N, 3) at ``horizon_times``: roll and pitch held from the
+    last outer step, or ramped on from the one before (SPEC section 5); the yaw given."""
+    refs = np.empty((horizon_times.shape[0], 3))
+    phi, theta = memory[PHI_REF], memory[THETA_REF]
+    for i in range(horizon_times.shape[0]):
+        frac = (horizon_times[i] - memory[OUTER_TIME]) / outer_period if ramp else 0.0
+        refs[i, 0] = phi + frac * (phi - memory[PHI_PREV])
+        refs[i, 1] = theta + frac * (theta - memory[THETA_PREV])
+        refs[i, 2] = horizon_yaws[i]
+    return refs
+
+
+@jit(inline=True)
+def cascade_sample(state, omega_net, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
+                   ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
+                   euler, horizon, minv_scaled, lower_sq_scaled, rows):
+    """One inner sample; ``memory`` (6,) is updated in place.
+
+    Parameters
+    ----------
+    state : ndarray (12,)
+        The measured state, its yaw on the reference's branch.
+    outer : bool
+        Whether the position loop runs at this sample (at ``t``, on ``reference`` =
+        [position, velocity, acceleration] (9,) and ``yaw_now``).
+    horizon_times, horizon_yaws : ndarray (N,)
+        The horizon instants (s) and the yaw references there (rad).
+    k1, k2, force, moment
+        The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
+        disturbance in the prediction (N m); zeros for the paper's cascade.
+    vehicle : ndarray (7,)
+        [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
+        closing speed (m/s, inf for the paper's cascade)].
+    c ... rows
+        :func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.mpc_step`'s arguments.
+
+    Returns
+    -------
+    (U1 (N), whether it was limited, moments (3,), plan, QP status)
+    """
+    if outer:
+        velocity = np.empty(3)
+        rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
+        u1, phi_ref, theta_ref = position_law(
+            state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now, k1,
+            k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT], vehicle[MAX_CLOSING])
+        record_outer_step(memory, u1, phi_ref, theta_ref, t)
+    u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
+    refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])
+    u, du, status, _ = mpc_step(c, mpc_state(state), u_prev, u_prev + moment, omega_net, u1,
+                                refs.reshape(-1), w_y, w_u, period, euler, horizon, minv_scaled,
+                                lower_sq_scaled, rows)
+    return u1, u1 != memory[U1], u, du, status

@@ -1,0 +1,309 @@
+"""Inner loop: LPV model-predictive attitude controller, eq 25-35 (SPEC section 5).
+
+Model state ``x = [phi, phi_dot, theta, theta_dot, psi, psi_dot]``, input
+``u = [U2, U3, U4]``, output ``y = [phi, theta, psi]``. At every inner step the
+LPV matrices are rebuilt from the current Euler rates and net rotor speed,
+discretized, condensed over the horizon in output space, and the Delta-u QP
+with the per-rotor speed limits at every horizon step is solved.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ._attitude_mpc_kernel import fallback_moments, mpc_step, qp_data, safe_moments_scaled
+from ...model.mixer import inverse_mixing_matrix
+from ...model.params import QuadrotorParams
+from ...validation import ConfigError, bounded, one_of, validate
+from ...model.dynamics import plant_constants
+from .qp import SOLVERS, make_solver
+
+N_MODEL_STATES, N_MOMENTS, N_OUTPUTS = 6, 3, 3
+
+OUTPUT_MATRIX = np.zeros((N_OUTPUTS, N_MODEL_STATES))
+OUTPUT_MATRIX[0, 0] = OUTPUT_MATRIX[1, 2] = OUTPUT_MATRIX[2, 4] = 1.0
+"""C of eq 26: picks phi, theta, psi."""
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Attitude MPC design (paper Table 2).
+
+    Attributes
+    ----------
+    horizon : int
+        N_p = N_c (steps).
+    period : float
+        Inner sample time Ts (s).
+    q, r, s : tuple of float
+        Diagonals of Q (output error, 1/rad^2), R (Delta-u, 1/(N m)^2) and the
+        terminal S.
+    discretization : str
+        ``"zoh"`` (exact, default) or ``"euler"`` (A_d = I + Ts A).
+    reference : str
+        ``"hold"``: roll/pitch references held over the horizon; ``"ramp"``:
+        extrapolated from the previous outer sample.
+    solver : str
+        QP back-end, one of :data:`quadmpc.controllers.lpv_mpc.qp.SOLVERS`: ``"compiled"`` (default:
+        the whole step, QP and fallback included, in one compiled call,
+        :func:`_mpc_kernel.mpc_step`), ``"daqp"`` (the reference, called from Python) or
+        ``"quadprog"``.
+    warm_start : bool
+        Start the QP from the previous active set (off: measured slower, docs/solvers.md).
+    """
+
+    horizon: int = bounded(4, ge=1, le=50)
+    period: float = bounded(0.1, ge=1e-3, le=1.0)
+    q: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), ge=0.0, le=1e9)
+    r: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), gt=0.0, le=1e9)
+    s: tuple[float, float, float] = bounded((20.0, 20.0, 20.0), ge=0.0, le=1e9)
+    discretization: str = "zoh"
+    reference: str = "hold"
+    solver: str = "compiled"
+    warm_start: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
+            raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
+        validate(self, "mpc")
+        for name, allowed in (("discretization", ("zoh", "euler")),
+                              ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
+            one_of(getattr(self, name), allowed, f"mpc.{name}")
+
+
+def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,
+                 omega_net: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous LPV model (A 6x6, B 6x3) of eq 25-26 at the scheduling point.
+
+    Parameters
+    ----------
+    phi_dot, theta_dot : float
+        Current roll and pitch rates (rad/s).
+    omega_net : float
+        Net rotor speed Omega of eq 12 (rad/s).
+    """
+    ixx, iyy, izz, jtp = p.ixx, p.iyy, p.izz, p.jtp
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
+    A[1, 5] = (iyy - izz) / ixx * theta_dot
+    A[3, 1] = jtp * omega_net / iyy
+    A[3, 5] = (izz - ixx) / iyy * phi_dot
+    A[5, 1] = (ixx - iyy) / izz * theta_dot / 2.0
+    A[5, 3] = (ixx - iyy) / izz * phi_dot / 2.0
+    B = np.zeros((6, 3))
+    B[1, 0], B[3, 1], B[5, 2] = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
+    return A, B
+
+
+def discretize(A: np.ndarray, B: np.ndarray, period: float,
+               method: str = "zoh") -> tuple[np.ndarray, np.ndarray]:
+    """(A_d, B_d) of eq 27: zero-order hold (matrix exponential) or forward Euler."""
+    n, m = B.shape
+    if method == "euler":
+        return np.eye(n) + period * A, period * B
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    phi = expm(block * period)
+    return phi[:n, :n], phi[:n, n:]
+
+
+def augmented_model(Ad: np.ndarray, Bd: np.ndarray,
+                    C: np.ndarray = OUTPUT_MATRIX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Delta-u model of eq 29-30: state [x_k; u_{k-1}], input Delta u_k."""
+    n, m = Bd.shape
+    At = np.block([[Ad, Bd], [np.zeros((m, n)), np.eye(m)]])
+    Bt = np.vstack([Bd, np.eye(m)])
+    Ct = np.hstack([C, np.zeros((C.shape[0], m))])
+    return At, Bt, Ct
+
+
+def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int,
+                        C: np.ndarray = OUTPUT_MATRIX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Condensed output prediction of eq 33 in output space.
+
+    With ``Y = [y_{k+1}; ...; y_{k+N}]``: ``Y = Px x_k + Pu u_{k-1} + G dU``.
+    Because C Ã^i B̃ = C sum_{j<=i} A_d^j B_d, the blocks are cumulative sums
+    of A_d^j B_d; no 9x9 powers are formed.
+
+    Returns
+    -------
+    Px : (3N, 6), Pu : (3N, 3), G : (3N, 3N) block lower-triangular.
+    """
+    ny, m = C.shape[0], Bd.shape[1]
+    Px = np.empty((ny * horizon, Ad.shape[0]))
+    Pu = np.empty((ny * horizon, m))
+    G = np.zeros((ny * horizon, m * horizon))
+    power = np.eye(Ad.shape[0])       # A_d^i
+    step_response = np.zeros_like(Bd)  # sum_{j<i} A_d^j B_d
+    blocks = []
+    for i in range(horizon):
+        step_response = step_response + power @ Bd
+        power = Ad @ power
+        Px[ny * i:ny * (i + 1)] = C @ power
+        blocks.append(C @ step_response)
+        Pu[ny * i:ny * (i + 1)] = blocks[i]
+    for i in range(horizon):
+        for j in range(i + 1):
+            G[ny * i:ny * (i + 1), m * j:m * (j + 1)] = blocks[i - j]
+    return Px, Pu, G
+
+
+def weight_matrices(settings: MpcSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked output weight diag(Q,...,Q,S) and input weight diag(R,...,R) of eq 32."""
+    n = settings.horizon
+    w_y = np.diag(np.concatenate([np.tile(settings.q, n - 1), settings.s]))
+    w_u = np.diag(np.tile(settings.r, n))
+    return w_y, w_u
+
+
+def condensed_cost(G: np.ndarray, free_response: np.ndarray, reference: np.ndarray,
+                   w_y: np.ndarray, w_u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """H and f of eq 34: J = 0.5 dU'H dU + f'dU, f = G'W(free - ref)."""
+    gw = G.T @ w_y
+    return gw @ G + w_u, gw @ (free_response - reference)
+
+
+def rotor_constraint_rows(p: QuadrotorParams, horizon: int) -> np.ndarray:
+    """Rows (4N x 3N) mapping dU to each rotor's Omega^2 / Omega_max^2 at every horizon step.
+
+    Omega^2_{k+j} = M^-1 [U1; u_{k-1} + sum_{i<=j} dU_{k+i}], so the rows for
+    step j are the moment columns of M^-1 repeated over the first j+1 blocks.
+    Scaling by Omega_max^2 keeps the rows O(1): raw entries are ~1e6 and
+    quadprog then reports feasible problems as inconsistent.
+    """
+    moment_cols = inverse_mixing_matrix(p)[:, 1:] / p.rotor_max**2
+    rows = np.zeros((4 * horizon, 3 * horizon))
+    for j in range(horizon):
+        for i in range(j + 1):
+            rows[4 * j:4 * (j + 1), 3 * i:3 * (i + 1)] = moment_cols
+    return rows
+
+
+def rotor_constraint_bounds(p: QuadrotorParams, u1: float, u_prev: np.ndarray,
+                            horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lower/upper bounds on :func:`rotor_constraint_rows` @ dU (scaled by Omega_max^2)."""
+    scale = p.rotor_max**2
+    base = inverse_mixing_matrix(p) @ np.concatenate([[u1], u_prev]) / scale
+    lower = np.tile(p.rotor_min**2 / scale - base, horizon)
+    upper = np.tile(1.0 - base, horizon)
+    return lower, upper
+
+
+def safe_moments(p: QuadrotorParams, u1: float, moments: np.ndarray) -> np.ndarray:
+    """Largest alpha*moments (0 <= alpha <= 1) that keeps every rotor in its limits.
+
+    With U1 already inside :func:`quadmpc.model.mixer.thrust_range`, zero moments are
+    feasible, and the feasible set is convex, so this is always safe.
+    """
+    return safe_moments_scaled(float(u1), np.asarray(moments, float),
+                               np.ascontiguousarray(inverse_mixing_matrix(p) / p.rotor_max**2),
+                               p.rotor_min**2 / p.rotor_max**2)
+
+
+@dataclass
+class MpcStep:
+    """What one inner step produced.
+
+    Attributes
+    ----------
+    moments : ndarray (3,)
+        U2..U4 to apply now (N m).
+    plan : ndarray (3N,)
+        The whole optimal Delta-u sequence (N m); zeros after a fallback.
+    fallback : bool
+        The QP failed and :func:`safe_moments` was used.
+    solve_us : float
+        Wall time of the whole step (us).
+    """
+
+    moments: np.ndarray
+    plan: np.ndarray
+    fallback: bool
+    solve_us: float
+
+
+class AttitudeMpc:
+    """The LPV-MPC of eq 25-35; keeps the previous input and the solver's warm start."""
+
+    def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings()):
+        self.params = params
+        self.settings = settings
+        self.constraint_rows = rotor_constraint_rows(params, settings.horizon)
+        self._constants = plant_constants(params)
+        w_y, w_u = weight_matrices(settings)
+        self._w_y_diag, self._w_u_diag = np.diag(w_y).copy(), np.diag(w_u).copy()
+        self._minv_scaled = np.ascontiguousarray(
+            inverse_mixing_matrix(params) / params.rotor_max**2)
+        self._lower_sq = params.rotor_min**2 / params.rotor_max**2
+        self.fused = settings.solver == "compiled"  # no Python back-end: one compiled call
+        self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
+                                  settings.warm_start)
+        self._static = (self._w_y_diag, self._w_u_diag, settings.period,
+                        settings.discretization == "euler", settings.horizon,
+                        self._minv_scaled, self._lower_sq, self.constraint_rows)
+        self.u_prev = np.zeros(N_MOMENTS)
+        self.fallbacks = 0
+
+    def reset(self, u_prev: np.ndarray | None = None) -> None:
+        """Forget the previous input (and warm start) before a new flight."""
+        self.u_prev = np.zeros(N_MOMENTS) if u_prev is None else np.array(u_prev, float)
+        self.solver = make_solver(self.settings.solver, self.constraint_rows.shape[0],
+                                  self.settings.warm_start)
+        self.fallbacks = 0
+
+    def kernel_arguments(self) -> tuple:
+        """(constants, u_prev, the static arguments) of :func:`_mpc_kernel.mpc_step` for
+        compiled callers (the cascade's one-call sample); :meth:`commit` takes the result."""
+        return (self._constants, self.u_prev, *self._static)
+
+    def commit(self, u: np.ndarray, fallbacks: int) -> None:
+        """Record what a compiled caller flew (one step or a whole flight): the moments ``u``
+        act now, after ``fallbacks`` QP fallbacks."""
+        self.u_prev = u
+        self.fallbacks += fallbacks
+
+    def step(self, x: np.ndarray, omega_net: float, u1: float,
+             references: np.ndarray, disturbance: np.ndarray | None = None) -> MpcStep:
+        """One receding-horizon step.
+
+        Parameters
+        ----------
+        x : ndarray (6,)
+            [phi, phi_dot, theta, theta_dot, psi, psi_dot] now (rad, rad/s).
+        omega_net : float
+            Net rotor speed (rad/s) for the LPV model.
+        u1 : float
+            Total thrust (N) the outer loop commands, already rotor-feasible.
+        references : ndarray (N, 3)
+            [phi, theta, psi] references (rad) at the N horizon instants.
+        disturbance : ndarray (3,), optional
+            Estimated moment disturbance (N m) acting with the inputs; the prediction
+            (free response) includes it, the rotor limits apply to the inputs alone
+            (offset-free MPC, Pannocchia & Rawlings 2003).
+        """
+        start = time.perf_counter()
+        u_free = self.u_prev if disturbance is None else self.u_prev + disturbance
+        # eq 25-34 and the rotor bounds in one compiled pass
+        # (quadmpc.controllers.lpv_mpc._attitude_mpc_kernel)
+        if self.fused:  # the whole step, QP and fallback included, in one compiled call
+            u, du, status, _ = mpc_step(self._constants, x, self.u_prev, u_free, omega_net, u1,
+                                        references.reshape(-1), *self._static)
+            self.fallbacks += status != 1
+            self.u_prev = u
+            return MpcStep(u.copy(), du, status != 1, (time.perf_counter() - start) * 1e6)
+        H, f, lower, upper = qp_data(self._constants, x, self.u_prev, u_free, omega_net, u1,
+                                     references.reshape(-1), *self._static[:-1])
+        du, ok = self.solver(H, f, self.constraint_rows, lower, upper)
+        if ok:
+            u = self.u_prev + du[:N_MOMENTS]                                   # eq 35
+        else:
+            self.fallbacks += 1
+            u = fallback_moments(H, f, self.u_prev, u1, self._minv_scaled, self._lower_sq)
+            du = np.zeros_like(f)
+        self.u_prev = u
+        return MpcStep(u.copy(), du, not ok, (time.perf_counter() - start) * 1e6)

@@ -1,0 +1,243 @@
+"""The paper's controller (Figure 2): FL position loop (0.4 s) over LPV-MPC attitude (0.1 s),
+and its offset-free variant.
+
+Every ``outer period / inner period`` inner samples the position controller
+refreshes U1 and the roll/pitch references; every inner sample the attitude
+MPC computes U2..U4 with the full horizon (it never shrinks inside an outer
+period). :class:`LpvMpcCascade` is the paper's design, unchanged.
+:class:`OffsetFreeCascade` keeps that architecture and fixes its two measured
+weaknesses (SPEC section 11): the outer gains are designed for the sampled
+loop, and a disturbance observer feeds its force estimate to the thrust vector
+and its moment estimate to the MPC's prediction (so the QP still holds the
+rotor limits with the compensation inside it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ._cascade_kernel import (MAX_CLOSING, PHI_REF, THETA_REF, U1, cascade_sample,
+                              horizon_references, mpc_state, record_outer_step,
+                              yaw_on_reference_branch)
+from .attitude_mpc import AttitudeMpc, MpcSettings
+from ..interface import ControlCommand
+from ...model.mixer import limit_thrust, net_rotor_speed, thrust_range
+from .disturbance_observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettings
+from ...model.params import QuadrotorParams
+from ...model.dynamics import earth_velocity
+from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
+from ...model.state import PHI, POSITION, THETA
+from ...trajectories import Trajectory
+from ...validation import ConfigError
+
+
+def outer_inner_ratio(position: PositionSettings, mpc: MpcSettings,
+                      field: str = "position.period") -> int:
+    """Inner samples per outer sample; a ConfigError naming ``field`` unless it is a whole
+    number >= 1."""
+    ratio = position.period / mpc.period
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(f"{field}: {position.period:g} s must be a whole multiple "
+                          f"of mpc.period {mpc.period:g} s")
+    return int(round(ratio))
+
+
+class LpvMpcCascade:
+    """Feedback-linearization position control + LPV-MPC attitude control (the paper).
+
+    With the default ``mpc.solver = "compiled"`` each inner sample after the trajectory
+    lookups is one compiled call
+    (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.cascade_sample`); with another solver the
+    same steps run block by block (:meth:`_step_blocks`). Both keep the cascade's state in one array
+    (``_memory``: U1, the roll/pitch references, the previous ones, the last outer instant).
+    """
+
+    name = "lpv-mpc"
+
+    def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
+                 mpc: MpcSettings = MpcSettings()):
+        self._ratio = outer_inner_ratio(position, mpc)
+        self.params, self.position, self.mpc_settings = params, position, mpc
+        self._ramp = mpc.reference == "ramp"  # horizon references ramped on, else held
+        self.sample_time = mpc.period
+        self.mpc = AttitudeMpc(params, mpc)
+        self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
+        self._tick = 0
+        self._memory = np.zeros(6)
+        self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
+                                  *thrust_range(params), position.period, math.inf])
+        self._no_reference = np.zeros(9)
+
+    def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        self.mpc.reset()
+        self._tick = 0
+        phi, theta = float(state[PHI]), float(state[THETA])
+        self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0)
+
+    def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate | None:
+        """The disturbance believed to act now; the paper's cascade estimates none."""
+        return None
+
+    def _outer_step(self, t: float, state: np.ndarray, trajectory: Trajectory,
+                    estimate: DisturbanceEstimate | None) -> None:
+        p = self.params
+        u1, phi_ref, theta_ref = position_control(
+            self.position, p.mass, p.gravity, state[POSITION], earth_velocity(state),
+            trajectory.sample(t), self._gains,
+            None if estimate is None else estimate.acceleration, self._vehicle[MAX_CLOSING])
+        record_outer_step(self._memory, u1, phi_ref, theta_ref, t)
+
+    def _horizon(self, t: float, trajectory: Trajectory) -> tuple[list, list]:
+        """The horizon instants t + i Ts, i = 1..N (exactly the simulator's sample instants)
+        and the yaw references there."""
+        k, ts = round(t / self.sample_time), self.sample_time
+        times = [(k + i + 1) * ts for i in range(self.mpc_settings.horizon)]
+        return times, [trajectory.yaw_at(ti) for ti in times]
+
+    def horizon_references(self, t: float, trajectory: Trajectory) -> np.ndarray:
+        """[phi, theta, psi] references (rad) at t + i Ts, i = 1..N (SPEC section 5)."""
+        times, yaws = self._horizon(t, trajectory)
+        return horizon_references(self._memory, np.array(times), np.array(yaws),
+                                  self._ramp, self.position.period)
+
+    def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
+             trajectory: Trajectory) -> ControlCommand:
+        yaw_now = trajectory.yaw_at(t)
+        state = yaw_on_reference_branch(np.asarray(state, float), yaw_now)
+        estimate = self._estimate(state, rotor_speeds)
+        outer = self._tick % self._ratio == 0
+        self._tick += 1
+        if self.mpc.fused:
+            u1, limited, moments, solve_us, fallback = self._step_compiled(
+                t, state, rotor_speeds, trajectory, yaw_now, estimate, outer)
+        else:
+            u1, limited, moments, solve_us, fallback = self._step_blocks(
+                t, state, rotor_speeds, trajectory, estimate, outer)
+        m = self._memory
+        return ControlCommand(
+            inputs=np.array([u1, *moments]),
+            attitude_ref=np.array([m[PHI_REF], m[THETA_REF], yaw_now]),
+            solve_us=solve_us, fallback=fallback, u1_limited=limited,
+            disturbance_estimate=None if estimate is None else np.concatenate(
+                [self.params.mass * estimate.acceleration, estimate.moment]))
+
+    def flight_kernel_arguments(self) -> tuple | None:
+        """``("cascade", horizon, arguments)``: the kernel, the reference samples it needs
+        past the flight's end and the arguments of
+        :func:`quadmpc.simulation._flight_kernel.fly_cascade` to fly this cascade as one compiled
+        call, or None when the MPC has no compiled twin (another solver). The arrays are advanced in
+        place; :meth:`after_compiled_flight` takes up the rest."""
+        if not self.mpc.fused or type(self) not in (LpvMpcCascade, OffsetFreeCascade):
+            return None  # a subclass may change any step: it flies sample by sample
+        observer = self._observer_arguments()
+        idle = observer is None  # the kernel's types stay fixed: an idle observer's arrays
+        if idle:
+            observer = DisturbanceObserver(self.params, OffsetFreeSettings(),
+                                           self.sample_time).kernel_arguments()
+        cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
+        return "cascade", self.mpc_settings.horizon, (self._ratio, self._ramp, cascade,
+                                                      not idle, observer)
+
+    def _observer_arguments(self) -> tuple | None:
+        return None  # the paper's cascade estimates no disturbance
+
+    def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
+        """A compiled flight took ``samples`` steps, ending on ``u_prev`` with ``fallbacks``
+        QP fallbacks: the controller carries on from there."""
+        self._tick += samples
+        self.mpc.commit(u_prev, fallbacks)
+
+    def _step_blocks(self, t, state, rotor_speeds, trajectory, estimate, outer):
+        """The inner sample block by block: position law, thrust limit, MPC step."""
+        if outer:
+            self._outer_step(t, state, trajectory, estimate)
+        u1, limited = limit_thrust(self.params, float(self._memory[U1]))
+        out = self.mpc.step(mpc_state(state), net_rotor_speed(rotor_speeds),
+                            u1, self.horizon_references(t, trajectory),
+                            None if estimate is None else estimate.moment)
+        return u1, limited, out.moments.tolist(), out.solve_us, out.fallback
+
+    def _step_compiled(self, t, state, rotor_speeds, trajectory, yaw_now, estimate, outer):
+        """The inner sample as one compiled call after the trajectory lookups."""
+        if outer:
+            ref = trajectory.sample(t)
+            reference = np.concatenate([ref.position, ref.velocity, ref.acceleration])
+        else:
+            reference = self._no_reference
+        times, yaws = self._horizon(t, trajectory)
+        force, moment = (_ZERO3, _ZERO3) if estimate is None else \
+            (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
+        started = time.perf_counter()
+        u1, limited, u, du, status = cascade_sample(
+            state, net_rotor_speed(rotor_speeds), outer, t, reference,
+            yaw_now, np.array(times), np.array(yaws), self._ramp,
+            self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
+        solve_us = (time.perf_counter() - started) * 1e6
+        self.mpc.commit(u, int(status != 1))
+        return u1, bool(limited), u.tolist(), solve_us, status != 1
+
+
+_ZERO3 = np.zeros(3)
+
+
+class OffsetFreeCascade(LpvMpcCascade):
+    """``lpv-mpc-of``: the paper's architecture, offset-free (docs/controllers.md).
+
+    The outer gains place the *sampled* loop's eigenvalues at exp(p T) for its
+    actual period; the observer's force estimate is subtracted from the virtual
+    acceleration (so the thrust vector cancels it) and its moment estimate is
+    added to the MPC's predicted inputs (so the QP cancels it within the rotor limits).
+    """
+
+    name = "lpv-mpc-of"
+
+    def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
+                 mpc: MpcSettings = MpcSettings(),
+                 settings: OffsetFreeSettings = OffsetFreeSettings()):
+        outer = replace(position, period=settings.outer_period or position.period)
+        super().__init__(params, outer, replace(mpc, q=settings.attitude_q, r=settings.attitude_r,
+                                                s=settings.attitude_s))
+        self.settings = settings
+        k_xy = discrete_error_gains(settings.poles_xy, outer.period)
+        k_z = discrete_error_gains(settings.poles_z, outer.period)
+        self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
+        self.observer = DisturbanceObserver(params, settings, mpc.period)
+        self._vehicle[MAX_CLOSING] = settings.max_closing_speed
+        self._source = None
+
+    def take_disturbances_from(self, estimator) -> None:
+        """Fly on ``estimator``'s disturbance estimates (a
+        :class:`~quadmpc.estimation.DisturbanceEstimator`) instead of the own observer's, as
+        ``offset_free.disturbance_source`` allows; None: the own observer."""
+        if estimator is None and self.settings.disturbance_source == "estimator":
+            raise ValueError("offset_free.disturbance_source = 'estimator' needs an estimator "
+                             "of disturbances (estimator.kind = 'ekf' with disturbances on)")
+        use = self.settings.disturbance_source != "observer" and estimator is not None
+        self._source = estimator if use and estimator.disturbance is not None else None
+
+    def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        super().reset(state, rotor_speeds)
+        self.observer.reset(None)
+
+    def flight_kernel_arguments(self) -> tuple | None:
+        if self._source is not None:  # it flies on an estimator's estimates: in Python
+            return None
+        return super().flight_kernel_arguments()
+
+    def _observer_arguments(self) -> tuple | None:
+        return self.observer.kernel_arguments()
+
+    def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
+        super().after_compiled_flight(samples, u_prev, fallbacks)
+        self.observer.absorb()
+
+    def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate:
+        if self._source is None:
+            return self.observer.update(state, rotor_speeds)
+        d, s = self._source.disturbance, self.settings
+        return DisturbanceEstimate(d.acceleration * s.estimate_force,
+                                   d.moment * s.estimate_moment)

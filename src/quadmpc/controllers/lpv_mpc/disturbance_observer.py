@@ -1,0 +1,226 @@
+"""Disturbance observer of the offset-free cascade (Pannocchia & Rawlings 2003, SPEC 11).
+
+The prediction model is augmented with integrating disturbances: a force
+(earth frame, expressed as an acceleration d_f, m/s^2) on the translational
+dynamics and a moment (body frame, d_m, N m) on the rotational dynamics, both
+constant between samples (``d+ = d``). Per axis, over one inner sample T::
+
+    y+ = y + b (a_known + d),   d+ = d,   measured: y
+
+with ``y`` the earth velocity (b = T, a_known from eq 11 with the nominal mass
+and the thrust the rotors actually gave) or a body rate (b = T / I_axis,
+a_known from eq 11's Euler equations with the applied moments, in N m / I). The
+known part is evaluated at both ends of the sample and averaged (trapezoid), so
+the tilt changing during the sample is not mistaken for a disturbance.
+
+The estimator is a Luenberger observer in current form,
+``x_hat = x_pred + L (y - C x_pred)``, whose error obeys ``e+ = (I - L C) A e``.
+For this 2-state model the gains that put its eigenvalues at z_y, z_d are
+``L1 = 1 - z_y z_d`` and ``L2 = (1 - z_y)(1 - z_d) / b`` (:func:`observer_gains`),
+with z = exp(-T / tau) from the time constants of :class:`OffsetFreeSettings`.
+Detectability of the augmented pair (:func:`augmented_detectable`) is what
+makes the constant disturbance observable; it holds for every axis here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...model.mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_speed
+from ...model.params import QuadrotorParams
+from ..._numba.jit import jit
+from ...model.dynamics import derivative_kernel, plant_constants, rotate_to_earth
+from ...validation import bounded, one_of, validate
+
+
+DISTURBANCE_SOURCES = ("auto", "observer", "estimator")
+
+
+@dataclass(frozen=True)
+class OffsetFreeSettings:
+    """The offset-free cascade ``lpv-mpc-of`` (TOML ``[offset_free]``).
+
+    Attributes
+    ----------
+    outer_period : float or None
+        Position-loop sample time (s), a whole multiple of ``mpc.period``; None:
+        ``position.period`` (the paper's 0.4 s). Default 0.1 s: a loop held for 0.4 s
+        cannot reject the paper's thrust noise, redrawn every 0.1 s (docs/controllers.md).
+    poles_xy, poles_z : tuple of float
+        Continuous-equivalent poles (1/s) of the position error; the gains place the
+        sampled loop's eigenvalues at exp(p T) for the actual outer period
+        (:func:`quadmpc.controllers.lpv_mpc.position.discrete_error_gains`). z acts through thrust
+        directly, x and y through the attitude loop, hence the stiffer z poles.
+    attitude_q, attitude_r, attitude_s : tuple of float
+        The attitude MPC's weights Q, R (on Delta u) and S for this cascade (the
+        paper's Table 2 values stay with ``lpv-mpc``); horizon, period, solver and
+        discretization come from ``[mpc]``.
+    force_time_constant, moment_time_constant : float
+        Time constants (s) of the disturbance estimates' error (observer eigenvalue
+        exp(-T / tau)).
+    state_time_constant : float
+        Time constant (s) of the velocity / rate estimates' error.
+    estimate_force, estimate_moment : bool
+        Switch either compensation off (for ablations).
+    disturbance_source : str
+        ``auto``: the estimator's disturbance estimates when it makes them (the EKF),
+        else this cascade's observer; ``observer``: always the observer; ``estimator``:
+        always the estimator's (a flight without one is refused).
+    max_closing_speed : float
+        Largest speed (m/s) at which the outer loop closes a position error
+        (:func:`quadmpc.controllers.lpv_mpc.position.closing_limited_error`); errors that ask for
+        less, as in tracking, see the linear law unchanged.
+    """
+
+    outer_period: float | None = bounded(0.1, ge=1e-3, le=10.0)
+    poles_xy: tuple[float, float] = bounded((-4.0, -6.0), ge=-100.0, lt=0.0)
+    poles_z: tuple[float, float] = bounded((-12.0, -18.0), ge=-100.0, lt=0.0)
+    attitude_q: tuple[float, float, float] = bounded((100.0, 100.0, 10.0), ge=0.0, le=1e9)
+    attitude_r: tuple[float, float, float] = bounded((1.0, 1.0, 1.0), gt=0.0, le=1e9)
+    attitude_s: tuple[float, float, float] = bounded((200.0, 200.0, 20.0), ge=0.0, le=1e9)
+    force_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
+    moment_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
+    state_time_constant: float = bounded(0.05, ge=1e-3, le=1e4)
+    estimate_force: bool = True
+    estimate_moment: bool = True
+    disturbance_source: str = "auto"
+    max_closing_speed: float = bounded(2.0, gt=0.0, le=100.0)
+
+    def __post_init__(self) -> None:
+        one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
+        validate(self, "offset_free")
+
+
+def observer_gains(z_state: float, z_disturbance: float, b: float) -> tuple[float, float]:
+    """(L1, L2) putting the error eigenvalues of the model above at ``z_state``, ``z_disturbance``.
+    """
+    return 1.0 - z_state * z_disturbance, (1.0 - z_state) * (1.0 - z_disturbance) / b
+
+
+def error_matrix(l1: float, l2: float, b: float) -> np.ndarray:
+    """(I - L C) A of one axis: the observer's error dynamics, for checking its eigenvalues."""
+    A = np.array([[1.0, b], [0.0, 1.0]])
+    L = np.array([[l1], [l2]])
+    C = np.array([[1.0, 0.0]])
+    return (np.eye(2) - L @ C) @ A
+
+
+def augmented_detectable(A: np.ndarray, Bd: np.ndarray, C: np.ndarray, Cd: np.ndarray) -> bool:
+    """Pannocchia & Rawlings' condition: ``rank [[I - A, -Bd], [C, Cd]] = n + n_d``.
+
+    With (A, C) detectable, this makes the augmented system with ``d+ = d`` detectable.
+    """
+    n, nd = A.shape[0], Bd.shape[1]
+    M = np.block([[np.eye(n) - A, -Bd], [C, Cd]])
+    return int(np.linalg.matrix_rank(M)) == n + nd
+
+
+_Z3 = np.zeros(3)
+_Z6 = np.zeros(6)
+
+
+@jit
+def measured_outputs(s, out):
+    """[earth velocity (m/s), body rates (rad/s)]: what the observer measures of ``s``."""
+    rotate_to_earth(s, s[0], s[1], s[2], out, 0)
+    out[3], out[4], out[5] = s[3], s[4], s[5]
+
+
+@jit
+def known_derivative(c, s, inputs, omega_net, out):
+    """[earth acceleration (m/s^2), body angular acceleration (rad/s^2)] of eq 11
+    without disturbance: d(RV)/dt = R (V' + w x V)."""
+    d = np.empty(12)
+    derivative_kernel(c, s, inputs, omega_net, _Z3, _Z6, _Z3, _Z3, d)
+    u, v, w, p, q, r = s[0], s[1], s[2], s[3], s[4], s[5]
+    rotate_to_earth(s, d[0] + q * w - r * v, d[1] + r * u - p * w, d[2] + p * v - q * u, out, 0)
+    out[3], out[4], out[5] = d[3], d[4], d[5]
+
+
+@jit(inline=True)
+def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat, l1, l2,
+                    scale):
+    """One observer step, in place: ``y_hat`` (6,) the output estimates, ``d_hat`` (6,)
+    the disturbances [acceleration (m/s^2), moment (N m)]; ``scale`` turns d into
+    the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz])."""
+    k0, k1, y = np.empty(6), np.empty(6), np.empty(6)
+    known_derivative(c, previous, inputs, omega_net, k0)
+    known_derivative(c, state, inputs, omega_net, k1)
+    measured_outputs(state, y)
+    for i in range(6):
+        predicted = y_hat[i] + period * (0.5 * (k0[i] + k1[i]) + scale[i] * d_hat[i])
+        err = y[i] - predicted
+        y_hat[i] = predicted + l1[i] * err
+        d_hat[i] += l2[i] * err
+
+
+@dataclass(frozen=True)
+class DisturbanceEstimate:
+    """What the observer believes acts on the vehicle now.
+
+    Attributes
+    ----------
+    acceleration : ndarray (3,)
+        Force disturbance as an acceleration (m/s^2, earth frame).
+    moment : ndarray (3,)
+        Moment disturbance (N m, body frame).
+    """
+
+    acceleration: np.ndarray
+    moment: np.ndarray
+
+
+class DisturbanceObserver:
+    """Estimates the force and moment disturbances from the measured state and applied inputs."""
+
+    def __init__(self, params: QuadrotorParams, settings: OffsetFreeSettings, period: float):
+        self.params, self.period = params, period
+        self._constants = plant_constants(params)
+        z_y = math.exp(-period / settings.state_time_constant)
+        inertia = np.array(params.inertia)
+        self._scale = np.concatenate([np.ones(3), 1.0 / inertia])
+        z_d = np.repeat([math.exp(-period / settings.force_time_constant),
+                         math.exp(-period / settings.moment_time_constant)], 3)
+        gains = [observer_gains(z_y, z, period * sc) for z, sc in zip(z_d, self._scale)]
+        self._l1 = np.array([g[0] for g in gains])
+        on = np.repeat([settings.estimate_force, settings.estimate_moment], 3)
+        self._l2 = np.where(on, [g[1] for g in gains], 0.0)
+        self.reset(None)
+
+    def reset(self, state: np.ndarray | None) -> None:
+        """Start a new flight: no disturbance believed, outputs taken from the first measurement."""
+        self._previous = None if state is None else np.array(state, float)
+        self._y_hat = np.zeros(6)
+        self._d_hat = np.zeros(6)
+        if state is not None:
+            measured_outputs(self._previous, self._y_hat)
+        self.estimate = DisturbanceEstimate(np.zeros(3), np.zeros(3))
+
+    def update(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate:
+        """Fold in the measurement ``state`` taken after a sample flown at ``rotor_speeds``."""
+        state = np.asarray(state, float)
+        if self._previous is None:
+            self.reset(state)
+            return self.estimate
+        observer_update(self._constants, self._previous, state,
+                        inputs_from_rotor_speeds(self.params, rotor_speeds),
+                        net_rotor_speed(rotor_speeds), self.period, self._y_hat, self._d_hat,
+                        self._l1, self._l2, self._scale)
+        self._previous = state.copy()
+        self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())
+        return self.estimate
+
+    def kernel_arguments(self) -> tuple:
+        """The observer's arrays for :func:`quadmpc.simulation._flight_kernel.observe`, which
+        updates them in place (:meth:`absorb` then refreshes the estimate)."""
+        if self._previous is None:
+            self._previous = np.zeros(12)
+        return (self._constants, self._previous, self._y_hat, self._d_hat, self._l1, self._l2,
+                self._scale, np.array(mixing_matrix(self.params)), self.period)
+
+    def absorb(self) -> None:
+        """Take up a compiled flight's updates of the arrays :meth:`kernel_arguments` gave."""
+        self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())

@@ -1,0 +1,1 @@
+"""What acts on the vehicle from outside: the paper's disturbance, wind, faults."""

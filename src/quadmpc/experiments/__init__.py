@@ -1,0 +1,1 @@
+"""Many flights: comparisons, campaigns, sweeps, the paper's reproduction."""

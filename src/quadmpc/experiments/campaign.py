@@ -1,0 +1,267 @@
+"""Monte Carlo campaigns: a grid of conditions times N seeds, and their summaries.
+
+A campaign file is TOML::
+
+    name = "gusty"
+    seeds = 10                      # seeds seed_start .. seed_start + seeds - 1
+    duration = 30.0                 # optional: overrides every scenario's duration
+    [grid]
+    controller = ["lpv-mpc", "lqr", "se3"]
+    scenario = ["circle", "helix"]  # built-in names or TOML files (relative to this file)
+    wind = ["none", "light", "gusty"]
+    fault = ["none", "heavy"]
+    [wind.gusty]                    # WindSettings keys; "enabled = true" is implied
+    mean_speed = 4.0
+    gust_amplitude = 3.0
+    [fault.heavy]                   # FaultSettings keys
+    mass_error_pct = 20.0
+
+Built-in wind levels: ``none``, ``light``, ``moderate``, ``severe`` (Dryden
+turbulence of that level on a mean wind of 2, 5 and 8 m/s); built-in fault:
+``none``. A grid without a ``wind`` (or ``fault``) axis flies each scenario with
+its own ``[wind]`` (``[faults]``) table, labelled ``scenario``. Every flight is
+one :class:`FlightJob`; its row of results is a pure function of the job, so it
+does not matter where it runs, and its id carries a hash of its full
+configuration, so a resumed sweep notices settings that changed.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import itertools
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import config
+from ..environment.faults import FaultSettings
+from ..simulation.metrics import flat_metrics
+from ..model.params import ConfigError
+from ..validation import one_of, repeated
+from ..controllers.registry import CONTROLLERS
+from ..scenarios import Scenario, builtin, load_scenario, scenario_to_table
+from ..environment.wind import WindSettings
+
+WIND_LEVELS = {
+    "none": WindSettings(),
+    "light": WindSettings(enabled=True, mean_speed=2.0, turbulence="light"),
+    "moderate": WindSettings(enabled=True, mean_speed=5.0, turbulence="moderate"),
+    "severe": WindSettings(enabled=True, mean_speed=8.0, turbulence="severe"),
+}
+FAULTS = {"none": FaultSettings()}
+AXES = ("scenario", "controller", "wind", "fault")
+FROM_SCENARIO = "scenario"
+"""Wind/fault label of flights whose grid has no such axis: the scenario's own table."""
+MAX_FLIGHTS = 200_000
+"""Most flights in one campaign (each job is held in memory before the sweep starts)."""
+
+
+@functools.lru_cache(maxsize=1024)
+def config_hash(scenario: Scenario) -> str:
+    """A short hash of ``scenario``'s full configuration (every setting that shapes a flight)."""
+    text = json.dumps(scenario_to_table(scenario), sort_keys=True, default=repr)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+@dataclass(frozen=True)
+class FlightJob:
+    """One flight of a campaign: its condition labels, seed and full scenario."""
+
+    scenario_label: str
+    controller: str
+    wind: str
+    fault: str
+    seed: int
+    scenario: Scenario
+
+    @property
+    def flight_id(self) -> str:
+        """Stable identifier of the flight (labels and seed)."""
+        return f"{self.scenario_label}|{self.controller}|{self.wind}|{self.fault}|{self.seed}"
+
+    @property
+    def id_stem(self) -> str:
+        """File-system safe name derived from :attr:`flight_id` alone."""
+        return hashlib.sha1(self.flight_id.encode()).hexdigest()[:20]
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of the flight's full configuration (:func:`config_hash`)."""
+        return config_hash(self.scenario)
+
+    @property
+    def file_stem(self) -> str:
+        """``<id stem>-<config hash>``: the same labels with other settings is another file."""
+        return f"{self.id_stem}-{self.config_hash}"
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A parsed campaign: its name and every flight."""
+
+    name: str
+    jobs: tuple[FlightJob, ...]
+    grid: dict
+
+
+def _list(table: dict, key: str, default: list) -> list:
+    value = table.get(key, default)
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"grid.{key}: expected a non-empty list of names, "
+                          f"got {config._short(value)}")
+    twice = repeated(value)
+    if twice:
+        raise ConfigError(f"grid.{key}: {', '.join(map(repr, twice))} listed more than once")
+    return value
+
+
+def _named(section, defaults: dict, cls, label: str, extra: dict) -> dict:
+    named = dict(defaults)
+    for name, table in config.as_dict(section, label).items():
+        own = config.as_dict(table, f"{label}.{name}")
+        named[name] = config.build(cls, {**extra, **own}, f"{label}.{name}")
+    return named
+
+
+def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
+    """A :class:`Campaign` from a parsed TOML table (see the module docstring)."""
+    table = dict(table)
+    known = {"name", "seeds", "seed_start", "duration", "grid", "wind", "fault"}
+    for key in table:
+        if key not in known:
+            raise ConfigError(f"{key}: unknown campaign setting; known: {', '.join(sorted(known))}")
+    name = config.convert(table.get("name", "campaign"), str, "name")
+    seeds = config.convert(table.get("seeds", 1), int, "seeds")
+    seed_start = config.convert(table.get("seed_start", 0), int, "seed_start")
+    if not 1 <= seeds <= MAX_FLIGHTS:
+        raise ConfigError(f"seeds: must be in 1..{MAX_FLIGHTS:,}, got {seeds}")
+    if not 0 <= seed_start <= 2**63 - 1 - seeds:
+        raise ConfigError(f"seed_start: seeds must lie in 0..2**63-1, got {seed_start}")
+    grid = config.as_dict(table.get("grid", {}), "grid")
+    for key in grid:
+        if key not in AXES:
+            raise ConfigError(f"grid.{key}: unknown axis; axes: {', '.join(AXES)}")
+    winds = _named(table.get("wind", {}), WIND_LEVELS, WindSettings, "wind", {"enabled": True})
+    faults = _named(table.get("fault", {}), FAULTS, FaultSettings, "fault", {})
+    axes = {"scenario": _list(grid, "scenario", ["circle"]),
+            "controller": _list(grid, "controller", ["lpv-mpc"]),
+            "wind": _list(grid, "wind", [FROM_SCENARIO]),
+            "fault": _list(grid, "fault", [FROM_SCENARIO])}
+    n_flights = math.prod(len(v) for v in axes.values()) * seeds
+    if n_flights > MAX_FLIGHTS:
+        raise ConfigError(f"seeds: the grid times {seeds} seeds is {n_flights:,} flights; "
+                          f"the limit is {MAX_FLIGHTS:,} per campaign (split it)")
+    for c in axes["controller"]:
+        one_of(c, CONTROLLERS, "grid.controller")
+    for axis, named in (("wind", winds), ("fault", faults)):
+        for label in axes[axis]:
+            if axis not in grid:
+                continue
+            if label not in named:
+                raise ConfigError(f"grid.{axis}: {label!r} is neither built in nor defined "
+                                  f"in a [{axis}.{label}] table")
+    scenarios = {}
+    for label in axes["scenario"]:
+        path = base_dir / label
+        scenarios[label] = load_scenario(path) if label.endswith(".toml") else builtin(label)
+    if "duration" in table:
+        duration = config.convert(table["duration"], float, "duration")
+        scenarios = {k: s.with_(duration=duration) for k, s in scenarios.items()}
+    jobs = []
+    for sc, ctrl, wind, fault in itertools.product(*(axes[a] for a in AXES)):
+        flight = scenarios[sc].with_(controller=ctrl)
+        if "wind" in grid:
+            flight = flight.with_(wind=winds[wind])
+        if "fault" in grid:
+            flight = flight.with_(faults=faults[fault])
+        for seed in range(seed_start, seed_start + seeds):
+            jobs.append(FlightJob(sc, ctrl, wind, fault, seed, flight))
+    return Campaign(name, tuple(jobs), axes)
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read a campaign TOML file; problems are :class:`ConfigError` naming the field."""
+    return campaign_from_table(config.read_toml(path), Path(path).parent)
+
+
+ROW_METRICS = ("status", "reason", "failed_at", "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",
+               "rmse_3d", "steady_3d", "max_position_error", "rotor_margin_rpm",
+               "saturation_time_s", "qp_fallbacks", "step_us_median")
+"""The :func:`quadmpc.simulation.metrics.flat_metrics` columns a campaign row keeps."""
+
+
+def run_job(job: FlightJob) -> dict:
+    """Fly ``job`` and return its result row (conditions, seed, metrics, status, wall time)."""
+    from .execution import warm_up
+    from ..scenarios import simulate
+
+    warm_up(job.scenario)
+    started = time.perf_counter()
+    result = simulate(job.scenario, seed=job.seed)
+    flat = flat_metrics(result.metrics(job.scenario.steady_start))
+    return {"flight_id": job.flight_id, "config_hash": job.config_hash,
+            "scenario": job.scenario_label,
+            "controller": job.controller, "wind": job.wind, "fault": job.fault, "seed": job.seed,
+            **{k: flat[k] for k in ROW_METRICS}, "wall_time_s": time.perf_counter() - started}
+
+
+def summarize(df):
+    """Per condition and controller: flights, failure rate, mean / p95 / max 3-D RMSE."""
+    import pandas as pd
+
+    rows = []
+    for key, group in df.groupby(list(AXES), sort=False):
+        ok = group[group["status"] == "ok"]["rmse_3d"].to_numpy()
+        rows.append({**dict(zip(AXES, key)), "flights": len(group),
+                     "failure_rate": float(np.mean(group["status"] != "ok")),
+                     "rmse_3d_mean": float(np.mean(ok)) if ok.size else math.nan,
+                     "rmse_3d_p95": float(np.percentile(ok, 95)) if ok.size else math.nan,
+                     "rmse_3d_max": float(np.max(ok)) if ok.size else math.nan})
+    return pd.DataFrame(rows)
+
+
+def summary_markdown(summary, name: str) -> str:
+    """The summary as a Markdown table."""
+    lines = [f"# Campaign {name}: RMSE (3-D position, m) over successful flights", "",
+             "| scenario | controller | wind | fault | flights | failure rate | mean | p95 | max |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in summary.itertuples(index=False):
+        lines.append(f"| {r.scenario} | {r.controller} | {r.wind} | {r.fault} | {r.flights} | "
+                     f"{r.failure_rate:.1%} | {r.rmse_3d_mean:.4f} | {r.rmse_3d_p95:.4f} | "
+                     f"{r.rmse_3d_max:.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_figures(df, grid: dict, out_dir: Path) -> list[Path]:
+    """RMSE distributions per controller, and RMSE against the wind level."""
+    from ..outputs import plots
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ok = df[df["status"] == "ok"]
+    controllers = grid["controller"]
+    fig, ax = plots.plt.subplots(figsize=(8, 4.5))
+    data = [ok[ok["controller"] == c]["rmse_3d"].to_numpy() for c in controllers]
+    ax.boxplot([d if d.size else [np.nan] for d in data], tick_labels=controllers, whis=(5, 95))
+    ax.set_ylabel("3-D position RMSE (m)")
+    ax.set_title("RMSE over all conditions (whiskers: p5-p95)")
+    paths = [plots.save_figure(fig, out_dir / "rmse_by_controller.png")]
+    fig, ax = plots.plt.subplots(figsize=(8, 4.5))
+    levels = grid["wind"]
+    for i, c in enumerate(controllers):
+        sel = ok[ok["controller"] == c]
+        means = [sel[sel["wind"] == w]["rmse_3d"].mean() for w in levels]
+        p95 = [sel[sel["wind"] == w]["rmse_3d"].quantile(0.95) for w in levels]
+        ax.plot(levels, means, marker="o", label=f"{c} mean", **plots._style(i))
+        ax.plot(levels, p95, marker="x", alpha=0.6, label=f"{c} p95",
+                color=plots._style(i)["color"])
+    ax.set_xlabel("wind")
+    ax.set_ylabel("3-D position RMSE (m)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    paths.append(plots.save_figure(fig, out_dir / "rmse_vs_wind.png"))
+    return paths

@@ -1,0 +1,1 @@
+"""What a run writes: folders, files, plots, the HTML report, animations."""

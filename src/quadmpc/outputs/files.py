@@ -1,0 +1,125 @@
+"""Writing a flight's or a reproduction's files: logs, configuration, summary, Table 3."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+from .. import __version__
+from .folders import safe_stem
+from ..scenarios import Scenario, scenario_to_table
+
+PAPER_TABLE3 = (
+    ("LQR (Martins et al., 2019) [quoted from paper]", 0.0865, 0.0714, 0.0556, 0.0095),
+    ("LPV-MPC + FL (paper) [quoted from paper]", 0.0648, 0.0629, 0.0224, 0.00016),
+)
+"""Table 3 of the paper, RMSE x, y, z (m) and yaw (deg), as printed (SPEC section 8)."""
+
+
+def scenario_key(scenario: Scenario) -> str:
+    """File-name stem of a flight: ``circle``, ``circle-disturbed``, ... plus the controller
+    (made safe by :func:`quadmpc.outputs.folders.safe_stem`: it never leaves the output folder)."""
+    stem = scenario.label
+    return safe_stem(stem if scenario.controller == "lpv-mpc" else f"{stem}-{scenario.controller}")
+
+
+def _clean(value):
+    """JSON-safe: NaN -> None, numpy scalars -> Python."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, data) -> Path:
+    """Write ``data`` as indented JSON."""
+    path.write_text(json.dumps(_clean(data), indent=2) + "\n")
+    return path
+
+
+def write_flight(out_dir: Path, scenario: Scenario, result, seed: int) -> dict:
+    """Write a flight's Parquet log and exact configuration; return its summary entry."""
+    flights = out_dir / "flights"
+    flights.mkdir(parents=True, exist_ok=True)
+    key = scenario_key(scenario)
+    result.to_dataframe().to_parquet(flights / f"{key}.parquet", index=False)
+    write_json(flights / f"{key}.config.json", {**scenario_to_table(scenario), "seed": seed})
+    return flight_entry(scenario, result)
+
+
+def write_flight_job(job: tuple) -> dict:
+    """:func:`write_flight` of one ``(out_dir, scenario, result, seed)`` (for a pool)."""
+    return write_flight(*job)
+
+
+def flight_entry(scenario: Scenario, result) -> dict:
+    """One scenario's summary: identity plus every metric."""
+    return {"name": scenario.name, "disturbed": scenario.disturbed,
+            "controller": result.controller, **result.metrics(scenario.steady_start)}
+
+
+def write_summary(out_dir: Path, entries: list[dict], seed: int) -> Path:
+    """``summary.json`` with the package version and seed."""
+    return write_json(out_dir / "summary.json",
+                      {"package": "quadmpc", "version": __version__, "seed": seed,
+                       "scenarios": entries})
+
+
+def _label(entry: dict) -> str:
+    return (f"{entry['controller']} on {entry['name']}"
+            f"{' (disturbed)' if entry['disturbed'] else ''} [measured]")
+
+
+def table3_rows(entries: list[dict]) -> list[tuple]:
+    """Quoted Table 3 rows, then one measured row per flight (whole and steady RMSE)."""
+    rows = [(label, x, y, z, yaw, None, None, None, None) for label, x, y, z, yaw in PAPER_TABLE3]
+    for e in entries:
+        r, s = e["rmse"], e["rmse_steady"]
+        rows.append((_label(e), r["x"], r["y"], r["z"], r["yaw_deg"],
+                     s["x"], s["y"], s["z"], s["yaw_deg"]))
+    return rows
+
+
+TABLE3_HEADER = ("technique", "x (m)", "y (m)", "z (m)", "yaw (deg)",
+                 "steady x (m)", "steady y (m)", "steady z (m)", "steady yaw (deg)")
+
+
+def _fmt(v) -> str:
+    return "" if v is None else f"{v:.4g}" if abs(v) < 1e-3 and v != 0 else f"{v:.4f}"
+
+
+def write_table3(out_dir: Path, entries: list[dict]) -> tuple[Path, Path]:
+    """``table3.md`` and ``table3.csv``: quoted rows labelled as quoted, ours as measured."""
+    rows = table3_rows(entries)
+    md = ["# Table 3: RMSE, paper (quoted) and quadmpc (measured)", "",
+          "Steady columns: t >= 20 s. The paper does not say which scenario its rows "
+          "were measured on; we report all four.", "",
+          "| " + " | ".join(TABLE3_HEADER) + " |",
+          "|" + "---|" * len(TABLE3_HEADER)]
+    md += ["| " + " | ".join([r[0]] + [_fmt(v) for v in r[1:]]) + " |" for r in rows]
+    md_path = out_dir / "table3.md"
+    md_path.write_text("\n".join(md) + "\n")
+    csv_path = out_dir / "table3.csv"
+    with csv_path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(TABLE3_HEADER)
+        writer.writerows([[r[0]] + ["" if v is None else repr(float(v)) for v in r[1:]]
+                          for r in rows])
+    return md_path, csv_path
+
+
+def console_table(entries: list[dict]) -> str:
+    """A short fixed-width table for the terminal."""
+    lines = [f"{'scenario':<28}{'x':>9}{'y':>9}{'z':>9}{'yaw deg':>10}{'fallbk':>8}{'status':>8}"]
+    for e in entries:
+        r = e["rmse"]
+        lines.append(f"{_label(e).replace(' [measured]', ''):<28}{r['x']:>9.4f}{r['y']:>9.4f}"
+                     f"{r['z']:>9.4f}{r['yaw_deg']:>10.4f}{e['qp_fallbacks']:>8}{e['status']:>8}")
+    return "\n".join(lines)

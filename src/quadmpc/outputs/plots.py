@@ -1,0 +1,231 @@
+"""The paper's figures (SPEC section 9), each overlaying flights as the paper does.
+
+Every function takes ``{label: FlightResult}`` and returns a matplotlib Figure;
+:func:`save_paper_figures` writes the full set for one trajectory as PNG.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..model.params import RPM_TO_RAD_S  # noqa: E402
+
+_STYLES = ("-", "--", ":", "-.")
+_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
+
+
+def _style(i: int) -> dict:
+    return {"color": _COLORS[i % len(_COLORS)], "linestyle": _STYLES[i % len(_STYLES)], "lw": 1.2}
+
+
+def _first(results: dict):
+    return next(iter(results.values()))
+
+
+def path_3d(results: dict, title: str = ""):
+    """3-D reference and flown paths (paper Fig 3, 9)."""
+    fig = plt.figure(figsize=(6.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    ref = _first(results).log.ref_position
+    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color="k", lw=2.0, alpha=0.5, label="reference")
+    for i, (label, res) in enumerate(results.items()):
+        pos = res.log.state[:, 6:9]
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=label, **_style(i))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def _lay_out(fig, title: str = "") -> None:
+    """The figure's title and fixed margins (inches, so any size keeps them): measuring
+    every tick label for ``tight_layout`` took a third of each figure's time."""
+    if title:
+        fig.suptitle(title)
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=0.9 / width, right=1.0 - 0.25 / width, bottom=0.6 / height,
+                        top=1.0 - (0.6 if title else 0.4) / height, hspace=0.15, wspace=0.3)
+
+
+def position_velocity(results: dict, title: str = ""):
+    """x, y, z position and velocity against the reference (paper Fig 4-6, 10-12)."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    first = _first(results).log
+    for row, axis in enumerate("xyz"):
+        ref_style = {"color": "k", "lw": 2, "alpha": 0.5, "label": "reference"}
+        axes[row, 0].plot(first.t, first.ref_position[:, row], **ref_style)
+        axes[row, 1].plot(first.t, first.ref_velocity[:, row], **ref_style)
+        for i, (label, res) in enumerate(results.items()):
+            axes[row, 0].plot(res.log.t, res.log.state[:, 6 + row], label=label, **_style(i))
+            axes[row, 1].plot(res.log.t, res.log.velocity[:, row], label=label, **_style(i))
+        axes[row, 0].set_ylabel(f"{axis} (m)")
+        axes[row, 1].set_ylabel(f"v{axis} (m/s)")
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    _lay_out(fig, title)
+    return fig
+
+
+def attitude(results: dict, title: str = ""):
+    """Roll, pitch, yaw against their references, one column per flight (Fig 7, 13)."""
+    fig, axes = plt.subplots(3, len(results), figsize=(5.5 * len(results), 7.5),
+                             sharex=True, squeeze=False)
+    for col, (label, res) in enumerate(results.items()):
+        log = res.log
+        for row, name in enumerate(("roll", "pitch", "yaw")):
+            ax = axes[row, col]
+            ax.plot(log.t, np.degrees(log.attitude_ref[:, row]), "k", lw=2, alpha=0.5,
+                    label="reference")
+            ax.plot(log.t, np.degrees(log.state[:, 9 + row]), label=label, **_style(col))
+            ax.set_ylabel(f"{name} (deg)")
+            ax.legend(fontsize=8)
+        axes[-1, col].set_xlabel("t (s)")
+    _lay_out(fig, title)
+    return fig
+
+
+def inputs(results: dict, title: str = ""):
+    """The four inputs U1..U4 (paper Fig 8, 14)."""
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    units = ("U1 (N)", "U2 (N m)", "U3 (N m)", "U4 (N m)")
+    for i, (label, res) in enumerate(results.items()):
+        for row in range(4):
+            axes[row].plot(res.log.t, res.log.inputs[:, row], label=label, **_style(i))
+    for row, unit in enumerate(units):
+        axes[row].set_ylabel(unit)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    _lay_out(fig, title)
+    return fig
+
+
+def rotor_speeds(results: dict, title: str = ""):
+    """Commanded rotor speeds with the rotor limits drawn (paper section 5.4.1)."""
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    params = _first(results).params
+    for i, (label, res) in enumerate(results.items()):
+        for row in range(4):
+            axes[row].plot(res.log.t, res.log.rotor_speeds[:, row] / RPM_TO_RAD_S,
+                           label=label, **_style(i))
+    for row in range(4):
+        for limit in (params.rotor_min_rpm, params.rotor_max_rpm):
+            axes[row].axhline(limit, color="k", lw=1, ls="--")
+        axes[row].set_ylabel(f"rotor {row + 1} (rpm)")
+    axes[0].legend(fontsize=8, title="dashed: limits")
+    axes[-1].set_xlabel("t (s)")
+    _lay_out(fig, title)
+    return fig
+
+
+def tracking_error(results: dict, title: str = ""):
+    """Position error norm against time, one line per flight."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for i, (label, res) in enumerate(results.items()):
+        err = np.linalg.norm(res.log.state[:, 6:9] - res.log.ref_position, axis=1)
+        ax.plot(res.log.t, np.maximum(err, 1e-9), label=label, **_style(i))  # log axis
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("|position error| (m)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    _lay_out(fig)
+    return fig
+
+
+def disturbance_estimate(results: dict, title: str = ""):
+    """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
+    constant parts, for the flights whose controller estimates one."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    first = _first(results).log
+    for row, axis in enumerate("xyz"):
+        axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
+                          label="applied (constant part)")
+        moment = first.wrench_body[:, 3 + row]
+        axes[row, 1].plot(first.t, moment, color="k", lw=1, alpha=0.4,
+                          label="applied (with noise)")
+        for i, (label, res) in enumerate(results.items()):
+            est = res.log.disturbance_estimate
+            if np.isnan(est).all():
+                continue
+            axes[row, 0].plot(res.log.t, est[:, row], label=f"{label} estimate", **_style(i))
+            axes[row, 1].plot(res.log.t, est[:, 3 + row], label=f"{label} estimate",
+                              **_style(i))
+        axes[row, 0].set_ylabel(f"F{axis} earth (N)")
+        axes[row, 1].set_ylabel(f"M{axis} body (N m)")
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    _lay_out(fig, title)
+    return fig
+
+
+def estimation(results: dict, title: str = ""):
+    """Estimate minus truth for position (mm) and attitude (deg), with the filter's
+    +-2 sigma where it reports one, for the flights flown on an estimate."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for i, (label, res) in enumerate(results.items()):
+        log = res.log
+        if np.isnan(log.estimate).all():
+            continue
+        err_p = (log.estimate[:, 6:9] - log.state[:, 6:9]) * 1e3
+        err_a = np.degrees((log.estimate[:, 9:12] - log.state[:, 9:12] + np.pi)
+                           % (2 * np.pi) - np.pi)
+        for row in range(3):
+            for col, err, scale in ((0, err_p, 1e3), (1, err_a, np.degrees(1.0))):
+                ax = axes[row, col]
+                ax.plot(log.t, err[:, row], label=label, **_style(i))
+                sigma = log.estimate_sigma[:, row + 3 * col] * scale
+                if not np.isnan(sigma).all():
+                    ax.fill_between(log.t, -2 * sigma, 2 * sigma, alpha=0.15,
+                                    color=_style(i)["color"])
+    for row, axis in enumerate("xyz"):
+        axes[row, 0].set_ylabel(f"{axis} error (mm)")
+        axes[row, 1].set_ylabel(f"{'roll pitch yaw'.split()[row]} error (deg)")
+    axes[0, 0].legend(fontsize=8, title="shaded: ±2σ")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    _lay_out(fig, title)
+    return fig
+
+
+PAPER_FIGURES = {"path3d": path_3d, "position": position_velocity, "attitude": attitude,
+                 "inputs": inputs, "rotors": rotor_speeds}
+FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate,
+           "estimation": estimation}
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` as PNG and close it."""
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def render(job: tuple) -> Path:
+    """Draw and save one figure: ``(name in FIGURES, {label: result}, title, path)``.
+
+    A plain function of picklable arguments, so figures can be drawn in worker processes.
+    """
+    name, results, title, path = job
+    return save_figure(FIGURES[name](results, title=title), Path(path))
+
+
+def paper_figure_jobs(results: dict, out_dir: Path, prefix: str) -> list[tuple]:
+    """The :func:`render` jobs for every figure of :data:`PAPER_FIGURES`."""
+    return [(name, results, prefix, out_dir / f"{prefix}_{name}.png") for name in PAPER_FIGURES]
+
+
+def save_paper_figures(results: dict, out_dir: Path, prefix: str) -> list[Path]:
+    """Write every figure of :data:`PAPER_FIGURES` as ``{prefix}_{figure}.png``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [render(job) for job in paper_figure_jobs(results, out_dir, prefix)]

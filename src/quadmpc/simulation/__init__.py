@@ -1,0 +1,1 @@
+"""The multi-rate closed loop, its results and metrics."""

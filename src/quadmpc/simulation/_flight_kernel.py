@@ -1,0 +1,277 @@
+"""A whole flight of built-in blocks on quadmpc's own plant as one compiled call.
+
+:func:`quadmpc.simulation.flight.fly` wires Figure 2's blocks sample by sample in Python, for any
+controller, plant, trajectory and estimator. When every block of a flight is a built-in
+one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
+compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors or estimator),
+the same loop runs here instead: the reference comes from a table
+computed before the flight (:meth:`quadmpc.trajectories.Trajectory.table`), and each
+sample calls the kernels the Python loop calls: the envelope check, the controller (the
+offset-free observer, :func:`quadmpc.controllers.lpv_mpc.disturbance_observer.observer_update`, and
+the cascade's inner sample, :func:`quadmpc.controllers.lpv_mpc._cascade_kernel.cascade_sample`; the
+geometric law, :func:`quadmpc.controllers.baselines.se3.geometric_control`; or
+:func:`quadmpc.controllers.baselines.lqr.lqr_law`) and the plant side
+(:func:`quadmpc.plants._rigid_body_kernel.plant_sample`), writing the log's arrays in place.
+``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..controllers.lpv_mpc._cascade_kernel import (MASS, PHI_REF, THETA_REF, cascade_sample,
+                                                   yaw_on_reference_branch)
+from .._numba.jit import clock_us, jit
+from ..model.mixer import SPIN, net_rotor_speed, rotor_inputs
+from ..controllers.lpv_mpc.disturbance_observer import measured_outputs, observer_update
+from ..controllers.baselines.lqr import lqr_law
+from ..controllers.baselines.se3 import euler_from_rotation, geometric_control
+from ..model.dynamics import rotate_to_earth, rotation_matrix
+from ..plants._rigid_body_kernel import plant_sample
+
+INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
+"""Verdicts of :func:`outside_envelope`."""
+
+STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
+    STEP_US, FALLBACK, LIMITED, ESTIMATE = range(14)
+"""Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
+COMMAND, ATTITUDE, SOLVE, FALLEN_BACK, THRUST_LIMITED, DISTURBANCE = 0, 4, 7, 8, 9, 10
+COMMAND_SIZE = 16
+"""Layout of a command record (16,): what a controller decided at one sample, as the delay
+line holds it and the log takes it: inputs (4), attitude reference (3), solve time (us),
+fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none)."""
+LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
+              "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
+              "u1_limited", "disturbance_estimate")
+"""The :class:`~quadmpc.simulation.results.FlightLog` fields the kernels write, in index order."""
+
+
+@jit
+def outside_envelope(state, reference_position, max_tilt_deg, max_position_error):
+    """Which bound of the divergence envelope ``state`` (12,) breaks, or INSIDE (0)."""
+    total = 0.0
+    for i in range(12):
+        total += state[i]
+    if not math.isfinite(total):
+        return NOT_FINITE
+    if math.degrees(max(abs(state[9]), abs(state[10]))) > max_tilt_deg:
+        return TOO_TILTED
+    error = 0.0
+    for i in range(3):
+        error += (state[6 + i] - reference_position[i]) ** 2
+    return TOO_FAR if math.sqrt(error) > max_position_error else INSIDE
+
+
+@jit(inline=True)
+def observe(observer, k, state, spinning, force, moment):
+    """The offset-free observer's step
+    (:meth:`quadmpc.controllers.lpv_mpc.disturbance_observer.DisturbanceObserver.update`) at sample
+    ``k``: its estimate into ``force`` (m/s^2) and ``moment`` (N m)."""
+    c, previous, y_hat, d_hat, l1, l2, scale, mix, period = observer
+    if k == 0:  # the first measurement starts the observer
+        measured_outputs(state, y_hat)
+        d_hat[:] = 0.0
+    else:
+        inputs = np.empty(4)
+        net = rotor_inputs(mix, SPIN, spinning, inputs)
+        observer_update(c, previous, state, inputs, net, period, y_hat, d_hat, l1, l2, scale)
+    previous[:] = state
+    force[:] = d_hat[:3]
+    moment[:] = d_hat[3:]
+
+
+@jit(inline=True)
+def sensed(k, state, plant):
+    """What the controller sees at sample ``k``: the state, plus the plant side's pre-drawn
+    measurement noise (``faults.state_noise``) when there is any."""
+    noise = plant[4]
+    return state + noise[k] if noise.shape[0] > 0 else state
+
+
+@jit(inline=True)
+def send(k, t, command, step_us, state, spinning, plant, log):
+    """Sample ``k``'s command record through the delay line (``faults.control_delay``: the
+    record of ``len(line)`` samples ago comes out), into the log, and flown."""
+    line = plant[5]
+    applied = command
+    if line.shape[0] > 0:
+        slot = k % line.shape[0]
+        applied = line[slot].copy()
+        line[slot] = command
+    log[INPUTS][k] = applied[COMMAND:COMMAND + 4]
+    log[ATTITUDE_REF][k] = applied[ATTITUDE:ATTITUDE + 3]
+    log[SOLVE_US][k], log[STEP_US][k] = applied[SOLVE], step_us
+    log[FALLBACK][k], log[LIMITED][k] = applied[FALLEN_BACK] != 0.0, applied[THRUST_LIMITED] != 0.0
+    log[ESTIMATE][k] = applied[DISTURBANCE:DISTURBANCE + 6]
+    fly_sample(k, t, applied[COMMAND:COMMAND + 4], state, spinning, plant, log)
+
+
+@jit(inline=True)
+def fly_sample(k, t, inputs, state, spinning, plant, log):
+    """Log sample ``k``'s state (at ``t``) and what the plant side does with ``inputs``,
+    then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
+    (minv, mix, rotor_limits, c), h, n_sub, env = plant[0], plant[1], plant[2], plant[3]
+    drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
+        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
+    log[STATE][k] = state
+    rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
+    plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
+                 wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
+                 snr_db, period, force_earth, moment_body, wrench, wind, path, out)
+    log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
+    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
+    spinning[:] = out[4:8]
+    state[:] = path[n_sub]
+
+
+def command_record(command) -> np.ndarray:
+    """A :class:`~quadmpc.controllers.interface.ControlCommand` as a command record (the delay
+    line's initial hover commands)."""
+    record = np.full(COMMAND_SIZE, np.nan)
+    record[COMMAND:COMMAND + 4] = command.inputs
+    record[ATTITUDE:ATTITUDE + 3] = command.attitude_ref
+    record[SOLVE], record[FALLEN_BACK] = command.solve_us, command.fallback
+    record[THRUST_LIMITED] = command.u1_limited
+    if command.disturbance_estimate is not None:
+        record[DISTURBANCE:DISTURBANCE + 6] = command.disturbance_estimate
+    return record
+
+
+@jit
+def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
+                progress):
+    """Fly ``n_steps`` samples of ``ts`` s of the cascade; the arrays passed are advanced in
+    place.
+
+    Parameters
+    ----------
+    reference : tuple of ndarray
+        Kinematics (n_steps + N + 1, 9), yaw and yaw rate (n_steps + N + 1,) at every
+        sample instant k ts, then N more (the last horizon):
+        :meth:`quadmpc.trajectories.Trajectory.table`.
+    envelope : ndarray (2,)
+        Largest tilt (deg) and position error (m).
+    state, spinning : ndarray (12,), (4,)
+        The plant's state and its rotors' speeds (rad/s).
+    controller : tuple
+        ``(ratio, ramp, cascade, use_observer, observer)``: inner samples per outer one,
+        whether references ramp, ``(memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period,
+        euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
+        whether the offset-free observer runs, and its arrays (see :func:`observe`).
+    plant : tuple
+        ``(static, h, n_sub, env, noise, delay line)``: :func:`plant_sample`'s arguments
+        around the state; the measurement noise (n_steps, 12) added to what the controller
+        sees, or (0, 12); the delay line of command records (d, 16), or (0, 16).
+    log : tuple of ndarray
+        The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
+    progress : ndarray (2,) int64
+        Receives the sample reached and its envelope verdict (the sample a numerical
+        error stopped at, if one is raised).
+
+    Returns
+    -------
+    (u_prev (3,), number of QP fallbacks)
+    """
+    kinematics, yaws, _ = reference
+    ratio, ramp, cascade, use_observer, observer = controller
+    memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
+        lower_sq, rows = cascade
+    clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
+    force, moment = np.zeros(3), np.zeros(3)
+    fallbacks = 0
+    for k in range(n_steps):
+        if not inside(k, state, kinematics, envelope, progress):
+            return u_prev, fallbacks
+        t = k * ts
+        started = clock_us(clock)
+        seen = yaw_on_reference_branch(sensed(k, state, plant), yaws[k])
+        if use_observer:
+            observe(observer, k, seen, spinning, force, moment)
+        horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
+        solve_start = clock_us(clock)
+        u1, limited, u, _, status = cascade_sample(
+            seen, net_rotor_speed(spinning), k % ratio == 0, t,
+            kinematics[k], yaws[k], horizon_times, yaws[k + 1:k + 1 + horizon], ramp, memory,
+            k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
+            minv_scaled, lower_sq, rows)
+        now = clock_us(clock)
+        u_prev = u
+        fallbacks += status != 1
+        command[COMMAND], command[COMMAND + 1:COMMAND + 4] = u1, u
+        command[ATTITUDE], command[ATTITUDE + 1], command[ATTITUDE + 2] = \
+            memory[PHI_REF], memory[THETA_REF], yaws[k]
+        command[SOLVE], command[FALLEN_BACK], command[THRUST_LIMITED] = \
+            now - solve_start, status != 1, limited
+        if use_observer:
+            command[DISTURBANCE:DISTURBANCE + 3] = vehicle[MASS] * force
+            command[DISTURBANCE + 3:DISTURBANCE + 6] = moment
+        send(k, t, command, now - started, state, spinning, plant, log)
+    progress[0], progress[1] = n_steps, INSIDE
+    return u_prev, fallbacks
+
+
+@jit
+def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
+            progress):
+    """:func:`fly_cascade` for the SE(3) tracker (:mod:`quadmpc.controllers.baselines.se3`):
+    ``controller`` is ``(constants, gains)`` of its geometric law. Returns (zeros, 0)."""
+    kinematics, yaws, yaw_rates = reference
+    c, gains = controller
+    clock, velocity, command = np.zeros(2, np.int64), np.empty(3), np.full(COMMAND_SIZE, np.nan)
+    command[SOLVE:DISTURBANCE] = 0.0
+    for k in range(n_steps):
+        if not inside(k, state, kinematics, envelope, progress):
+            return np.zeros(3), 0
+        started = clock_us(clock)
+        seen = sensed(k, state, plant)
+        rotation = rotation_matrix(seen[9], seen[10], seen[11])
+        rotate_to_earth(seen, seen[0], seen[1], seen[2], velocity, 0)
+        ref = kinematics[k]
+        inputs, desired = geometric_control(c, gains, rotation, seen[6:9].copy(), velocity,
+                                            seen[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],
+                                            yaws[k], yaw_rates[k])
+        command[COMMAND:COMMAND + 4] = inputs
+        command[ATTITUDE:ATTITUDE + 3] = euler_from_rotation(desired)
+        send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)
+    progress[0], progress[1] = n_steps, INSIDE
+    return np.zeros(3), 0
+
+
+@jit
+def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
+            progress):
+    """:func:`fly_se3` for the LQR tracker (:mod:`quadmpc.controllers.baselines.lqr`):
+    ``controller`` is
+    ``(gain, integral, mass, gravity, position limit, velocity limit, sample time)`` of
+    :func:`~quadmpc.controllers.baselines.lqr.lqr_law`; the integral is advanced in place."""
+    kinematics, yaws, yaw_rates = reference
+    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time = controller
+    clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
+    command[SOLVE:DISTURBANCE] = 0.0
+    for k in range(n_steps):
+        if not inside(k, state, kinematics, envelope, progress):
+            return np.zeros(3), 0
+        started = clock_us(clock)
+        inputs, attitude = lqr_law(gain, sensed(k, state, plant), kinematics[k], yaws[k],
+                                   yaw_rates[k], integral, mass, gravity, position_limit,
+                                   velocity_limit, sample_time)
+        command[COMMAND:COMMAND + 4] = inputs
+        command[ATTITUDE:ATTITUDE + 3] = attitude
+        send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)
+    progress[0], progress[1] = n_steps, INSIDE
+    return np.zeros(3), 0
+
+
+@jit(inline=True)
+def inside(k, state, kinematics, envelope, progress):
+    """Whether sample ``k`` may fly: ``state`` inside the envelope (else ``progress`` holds
+    k and the verdict)."""
+    progress[0] = k
+    progress[1] = outside_envelope(state, kinematics[k], envelope[0], envelope[1])
+    return progress[1] == INSIDE
+
+
+KERNELS = {"cascade": fly_cascade, "se3": fly_se3, "lqr": fly_lqr}
+"""The compiled flights by the name a controller's ``flight_kernel_arguments`` gives."""

@@ -1,0 +1,377 @@
+"""The multi-rate closed loop that wires Figure 2's blocks together.
+
+Per controller sample (0.1 s for the paper's cascade):
+reference -> controller (position 0.4 s -> attitude MPC 0.1 s) -> mixer ->
+disturbance and wind -> plant (motors saturate; RK4, ``plant_step``) -> log;
+with an estimator, the plant's states at the IMU instants -> sensors (IMU, pose)
+-> estimator -> the state the controller sees at the next sample.
+Faults sit on the plant side: the controllers see (possibly noisy) states and
+are built from the nominal parameters; the plant flies the perturbed ones.
+Everything the controller commanded and the plant received is logged at the
+controller's sample instants. When every block has a compiled twin (built-in trajectory,
+controller and plant, no sensors or estimator) the same loop runs as one compiled
+call (:mod:`quadmpc.simulation._flight_kernel`); any other block flies this module's Python loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import mixer
+from ..controllers.interface import ControlCommand, Controller
+from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
+from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
+                             TOO_TILTED, command_record, outside_envelope)
+from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
+from ..estimation import DisturbanceEstimator
+from ..environment.faults import FaultSettings, delay_steps, plant_params
+from ..model.params import QuadrotorParams
+from ..model.dynamics import earth_velocity, substeps
+from ..plants._rigid_body_kernel import fused_arrays, plant_sample
+from ..plants import Plant, PlantSettings, make_plant
+from ..plants.rigid_body import RigidBodyPlant
+from ..environment.wind import WindField, WindSettings
+from .results import FlightLog, FlightResult
+from ..estimation.sensors import SensorSettings, Sensors
+from ..model.state import PHI, THETA, X, Z
+from ..trajectories import TRAJECTORIES, Trajectory
+from ..validation import bounded, validate
+
+
+FUSE_PLANT_SIDE = _JIT_ENABLED
+"""Fly quadmpc's paper plant through the one-call plant-side kernel
+(:mod:`quadmpc.plants._rigid_body_kernel`) when compiled; False calls the blocks one by one (the
+equivalence tests and the benchmarks compare the two)."""
+
+COMPILE_FLIGHTS = _JIT_ENABLED and HAS_CLOCK
+"""Fly a flight made only of blocks with compiled twins as one compiled call
+(:mod:`quadmpc.simulation._flight_kernel`); False runs every flight sample by sample in Python."""
+
+NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
+"""Exceptions a flight turns into ``status = "failed"`` instead of raising."""
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Divergence guard: a flight outside it stops and is recorded as failed.
+
+    Attributes
+    ----------
+    max_tilt_deg : float
+        Largest |roll| or |pitch| (deg).
+    max_position_error : float
+        Largest distance from the reference (m).
+    """
+
+    max_tilt_deg: float = bounded(80.0, gt=0.0, le=180.0)
+    max_position_error: float = bounded(50.0, gt=0.0, le=1e6)
+
+    def __post_init__(self) -> None:
+        validate(self, "envelope")
+
+
+def envelope_violation(envelope: Envelope, state: np.ndarray,
+                       reference_position: np.ndarray) -> str | None:
+    """Why ``state`` is outside ``envelope``, or None when it is inside."""
+    verdict = outside_envelope(state, reference_position, envelope.max_tilt_deg,
+                               envelope.max_position_error)
+    if verdict == INSIDE:
+        return None
+    if verdict == NOT_FINITE:
+        return "state is not finite"
+    if verdict == TOO_TILTED:
+        tilt = math.degrees(max(abs(state[PHI]), abs(state[THETA])))
+        return f"tilt {tilt:.1f} deg exceeds {envelope.max_tilt_deg:g} deg"
+    error = float(np.linalg.norm(state[X:Z + 1] - reference_position))
+    return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
+
+
+class Sensing:
+    """Sensors and estimator in the loop: the IMU and poses of each sample feed the estimator,
+    whose estimate the controllers see at the next sample. An estimator of disturbances
+    also learns the rotor speeds flown (the flight computer knows what it commanded)."""
+
+    def __init__(self, sensors, estimator, state: np.ndarray, params: QuadrotorParams):
+        self.sensors, self.estimator, self.params = sensors, estimator, params
+        self.takes_inputs = isinstance(estimator, DisturbanceEstimator)
+        self.last_state = np.array(state, float)
+        estimator.reset(self.last_state, sensors)
+        self.estimate = self.last_state.copy()  # the vehicle starts where it was placed
+        self.last_pose = np.full(6, np.nan)
+
+    def feed(self, path: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        """The true states at the IMU instants of one sample, ``path`` (n + 1, 12), flown
+        at ``rotor_speeds`` (rad/s)."""
+        imu = self.sensors.imu(path)
+        poses = self.sensors.poses(path)
+        if poses:
+            self.last_pose = poses[-1][2]
+        if self.takes_inputs:
+            self.estimator.observe_inputs(self.params, rotor_speeds)
+        self.estimate = self.estimator.step(imu, poses)
+        self.last_state = path[-1].copy()
+
+
+class PlantSide:
+    """Everything downstream of the controller over one flight: actuators, plant, environment.
+
+    Holds what persists through a flight: the plant (any :class:`~quadmpc.plants.Plant`),
+    the wind field, the disturbance generator, the sensor-noise stream and the
+    command delay line. The flight computer mixes with the nominal parameters; the
+    plant, built from the perturbed ones, saturates and flies.
+    """
+
+    def __init__(self, params: QuadrotorParams, faults: FaultSettings, wind: WindSettings,
+                 disturbance: DisturbanceSettings, duration: float, seed: int,
+                 sample_time: float, plant_step: float, plant: Plant | None = None,
+                 plant_settings: PlantSettings = PlantSettings(), sensing=None):
+        self.model = params
+        self.sensing = sensing
+        if sensing is not None:  # RK4 steps that fall on the IMU's sample instants
+            imu_dt = sensing.sensors.imu_dt
+            self.steps_per_imu = int(math.ceil(imu_dt / plant_step - 1e-9))
+            plant_step = imu_dt / self.steps_per_imu
+        self.noise_sigma = faults.noise_sigma()
+        self.sensor_rng = np.random.default_rng([seed, 2])
+        self.sample_time = sample_time
+        n_sub = substeps(sample_time, plant_step)
+        self.n_sub, self._h = n_sub, sample_time / n_sub
+        self.wind_enabled, self.air = wind.enabled, WindField(wind, duration + sample_time, seed)
+        self.still_air = np.zeros((n_sub, 3))
+        self.disturbance = PaperDisturbance(disturbance, duration, seed)
+        self.plant = plant if plant is not None else make_plant(
+            plant_settings, plant_params(params, faults), plant_step, faults.efficiency,
+            wind.drag_gains)
+        self.records = sensing is not None and getattr(self.plant, "can_record", False)
+        if self.records:
+            self.plant.record = True
+        self.fused = (FUSE_PLANT_SIDE and plant is None
+                      and isinstance(self.plant, RigidBodyPlant) and not self.plant.extended)
+        if self.fused:  # the built-in paper plant: the whole sample in one compiled call
+            self._fused_setup(params, n_sub)
+        hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
+        self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
+
+    def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
+        plant, d = self.plant, self.disturbance
+        self._wind, self._path, self._out = fused_arrays(n_sub)
+        self._fused_static = (
+            np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant.rotor_mixing,
+            plant.rotor_limits, plant.constants)
+        self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
+                           self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
+                           d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
+                           d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
+                           self._out)
+
+    def _advance_fused(self, t: float, command: ControlCommand):
+        """:meth:`advance` for the paper plant through
+        :func:`quadmpc.plants._rigid_body_kernel.plant_sample`."""
+        plant, out, n = self.plant, self._out, self._path.shape[0] - 1
+        plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
+                     self._h, n, *self._fused_env)
+        plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
+        if self.sensing is not None:  # the RK4 steps fall on the IMU instants
+            self.sensing.feed(self._path[::self.steps_per_imu], plant.rotor_speeds)
+        # views into the work arrays: the log copies them before the next sample
+        dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
+        return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
+
+    def kernel_arguments(self, n_steps: int) -> tuple | None:
+        """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
+        arguments of :func:`quadmpc.plants._rigid_body_kernel.plant_sample`, the measurement noise
+        of every sample drawn now (the same stream :meth:`measure` draws from, so the same
+        numbers) and the delay line of command records; None when this plant side has
+        Python in it (another plant, sensors)."""
+        if not self.fused or self.sensing is not None:
+            return None
+        noise = np.zeros((0, 12)) if self.noise_sigma is None else \
+            self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
+        line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
+        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise, line
+
+    def measure(self, state: np.ndarray) -> np.ndarray:
+        """The state the controller sees: the estimate when sensors and an estimator are
+        in the loop, else the true state (with white noise if ``faults.state_noise``)."""
+        if self.sensing is not None:
+            return self.sensing.estimate
+        if self.noise_sigma is None:
+            return state
+        return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
+
+    def delayed(self, command: ControlCommand) -> ControlCommand:
+        """The command that reaches the rotors now (``faults.control_delay`` late)."""
+        if not self.in_flight:
+            return command
+        self.in_flight.append(command)
+        return self.in_flight.popleft()
+
+    def advance(self, t: float, command: ControlCommand):
+        """Mix, disturb and fly the plant over one controller sample.
+
+        Returns the new state, the rotor speeds now spinning, and what to log:
+        commanded rotor speeds, the inputs the rotors produced, the disturbance
+        sample and the wind.
+        """
+        if self.fused:
+            return self._advance_fused(t, command)
+        commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
+        dist = self.disturbance.sample(t, command.inputs)
+        wind_now = self.air.held(t, self._h, self.n_sub) if self.wind_enabled else self.still_air
+        step = self._fly(commanded, wind_now, dist)
+        return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
+
+    def _fly(self, commanded, wind_now, dist):
+        """One sample of the plant; with sensors, the IMU and pose samples feed the estimator."""
+        if self.sensing is None:
+            return self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
+                                      dist.wrench_body)
+        m = self.steps_per_imu
+        if self.records:
+            step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
+                                      dist.wrench_body)
+            path = step.trajectory[::m]
+        else:  # a plant that cannot record: fly it one IMU period at a time
+            states = []
+            n_imu = len(wind_now) // m
+            for j in range(n_imu):
+                step = self.plant.advance(commanded, self.sample_time / n_imu,
+                                          wind_now[j * m:(j + 1) * m], dist.force_earth,
+                                          dist.wrench_body)
+                states.append(step.state)
+            path = np.vstack([self.sensing.last_state, *states])
+        self.sensing.feed(path, step.rotor_speeds)
+        return step
+
+
+def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
+        initial_state: np.ndarray, duration: float, *, plant_step: float = 0.02,
+        disturbance: DisturbanceSettings = DisturbanceSettings(),
+        wind: WindSettings = WindSettings(), faults: FaultSettings = FaultSettings(),
+        seed: int = 0, envelope: Envelope = Envelope(), plant: Plant | None = None,
+        plant_settings: PlantSettings = PlantSettings(),
+        sensors: SensorSettings = SensorSettings(), estimator=None) -> FlightResult:
+    """Fly ``controller`` along ``trajectory`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    params : QuadrotorParams
+        The nominal parameters: what the controllers (and their mixer) assume.
+        The plant flies with them perturbed by ``faults``.
+    initial_state : ndarray (12,)
+        Plant state at t = 0.
+    plant_step : float
+        Largest RK4 step (s) of the plant integration.
+    disturbance, wind, faults
+        The paper's eq 15-16 disturbance; physical wind; faults (all off by default).
+    seed : int
+        Seeds every random draw of the flight (separate streams per source).
+    plant : Plant, optional
+        Fly this plant object instead of the one ``plant_settings`` describes.
+    sensors, estimator
+        With an estimator (any :class:`~quadmpc.estimation.Estimator`), the IMU and
+        pose source of ``sensors`` fly along and the controller sees the estimate.
+
+    Returns
+    -------
+    FlightResult
+        Logs and status; a numerical failure is recorded there, never raised.
+    """
+    ts = controller.sample_time
+    n_steps = int(round(duration / ts))
+    state = np.array(initial_state, float)
+    sensing = None if estimator is None else Sensing(
+        Sensors(sensors, params.gravity, seed), estimator, state, params)
+    connect = getattr(controller, "take_disturbances_from", None)
+    if connect is not None:  # one estimator, not two (lpv-mpc-of and the EKF)
+        connect(estimator if isinstance(estimator, DisturbanceEstimator) else None)
+    side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
+                     plant, plant_settings, sensing)
+    rotor_speeds = np.full(4, params.hover_rotor_speed)
+    side.plant.reset(state, rotor_speeds)
+    controller.reset(state, rotor_speeds)
+    log = FlightLog.allocate(n_steps)
+    kernel = _compiled_flight(controller, side, trajectory, n_steps)
+    if kernel is not None:
+        k, reason, state = _fly_compiled(kernel, controller, side, trajectory, envelope, state,
+                                         log)
+    else:
+        k, reason, state = _fly_samples(controller, side, trajectory, envelope, state,
+                                        rotor_speeds, log)
+    if k == n_steps and not reason:
+        reason = envelope_violation(envelope, state, trajectory.sample(duration).position) or ""
+    status, failed_at = ("failed", min(k * ts, duration)) if reason else ("ok", math.nan)
+    return FlightResult(log=log.truncated(k), params=params, status=status, reason=reason,
+                        failed_at=failed_at, controller=controller.name,
+                        unit_noise=side.disturbance.unit_noise)
+
+
+def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, log):
+    """:func:`fly`'s loop sample by sample, for any blocks: (samples flown, why it stopped
+    early or "", the last state)."""
+    ts, sensing = controller.sample_time, side.sensing
+    for k in range(log.t.shape[0]):
+        t = k * ts
+        ref = trajectory.sample(t)
+        reason = envelope_violation(envelope, state, ref.position)
+        if reason:
+            return k, reason, state
+        started = time.perf_counter()
+        try:
+            seen = side.measure(state)
+            if sensing is not None:  # the estimate at t, beside the truth at t
+                log.record_estimate(k, seen, sensing, state)
+            command = controller.step(t, seen, rotor_speeds, trajectory)
+            step_us = (time.perf_counter() - started) * 1e6
+            command = side.delayed(command)
+            new_state, rotor_speeds, commanded, applied, dist, wind_now = \
+                side.advance(t, command)
+        except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
+            return k, f"numerical failure: {type(exc).__name__}: {exc}", state
+        log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
+                   step_us, wind_now)
+        state = new_state
+    return log.t.shape[0], "", state
+
+
+def _compiled_flight(controller, side: PlantSide, trajectory, n_steps: int) -> tuple | None:
+    """The controller's and plant side's kernel arguments when every block of the flight
+    has a compiled twin (:mod:`quadmpc.simulation._flight_kernel`), else None (and no random draw
+    taken: the Python loop then draws the same numbers)."""
+    if not COMPILE_FLIGHTS or type(trajectory) not in TRAJECTORIES.values():
+        return None
+    ask = getattr(controller, "flight_kernel_arguments", None)
+    controller_side = None if ask is None else ask()
+    plant_side = None if controller_side is None else side.kernel_arguments(n_steps)
+    return None if plant_side is None else (*controller_side, plant_side)
+
+
+def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
+    """:func:`fly`'s loop as one compiled call: (samples flown, why it stopped early or "",
+    the last state)."""
+    name, lookahead, arguments, plant_side = kernel
+    n_steps, ts = log.t.shape[0], controller.sample_time
+    times = np.arange(n_steps + lookahead + 1) * ts  # the flight's instants, then a horizon
+    reference = trajectory.table(times)
+    plant, progress = side.plant, np.zeros(2, np.int64)
+    state, spinning = np.array(state, float), np.array(plant.rotor_speeds, float)
+    reason = ""
+    try:
+        ends = KERNELS[name](n_steps, ts, reference, np.array(
+            [envelope.max_tilt_deg, envelope.max_position_error]), state, spinning, arguments,
+            plant_side, tuple(getattr(log, f) for f in LOG_FIELDS), progress)
+        controller.after_compiled_flight(int(progress[0]), *ends)
+    except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
+        reason = f"numerical failure: {type(exc).__name__}: {exc}"
+    k = int(progress[0])
+    if progress[1] != INSIDE:
+        reason = envelope_violation(envelope, state, reference[0][k, :3])
+    plant.state, plant.rotor_speeds = state, spinning
+    log.t[:k], log.ref_yaw[:k] = times[:k], reference[1][:k]
+    log.ref_position[:k], log.ref_velocity[:k] = reference[0][:k, :3], reference[0][:k, 3:6]
+    return k, reason, state
