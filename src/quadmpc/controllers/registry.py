@@ -1,69 +1,154 @@
-"""Controllers by the name a scenario or the CLI uses."""
+"""Controllers by the name a scenario or the CLI uses: one entry per controller.
+
+Each entry holds the controller's factory, its sample time and its settings check, all
+read from a :class:`~quadmpc.scenarios.Scenario`; a controller's module is imported only
+when its entry is used, so naming one controller does not load the others. A user's law
+registers with its factory alone (``CONTROLLERS["my-law"] = factory``, docs/controllers.md)
+and samples at ``mpc.period``.
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import Callable
+from collections.abc import Callable, Iterator, MutableMapping
+from dataclasses import dataclass, replace
 
-from .baselines import LqrTracker, Se3Tracker
-from .lpv_mpc.cascade import LpvMpcCascade, OffsetFreeCascade, outer_inner_ratio
 from .interface import Controller
 
 
+def _mpc_period(scenario) -> float:
+    return scenario.mpc.period
+
+
+def _no_check(scenario) -> None:
+    return None
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One controller of :data:`CONTROLLERS`.
+
+    Attributes
+    ----------
+    factory : callable
+        ``factory(scenario)``: a fresh :class:`~quadmpc.controllers.interface.Controller`.
+    sample_time : callable
+        ``sample_time(scenario)``: its sample time (s), known before it is built.
+    check : callable
+        ``check(scenario)``: raises :class:`~quadmpc.validation.ConfigError` for settings it
+        cannot be built with (before anything flies).
+    """
+
+    factory: Callable[..., Controller]
+    sample_time: Callable[..., float] = _mpc_period
+    check: Callable[..., None] = _no_check
+
+
+class ControllerRegistry(MutableMapping):
+    """Names -> factories, as a dict reads; each name keeps its whole
+    :class:`ControllerEntry` (:meth:`entry`). Assigning a bare factory registers it with
+    the default sample time (``mpc.period``) and no check; assigning an entry, all three."""
+
+    def __init__(self, entries: dict[str, ControllerEntry]) -> None:
+        self._entries = dict(entries)
+
+    def entry(self, name: str) -> ControllerEntry:
+        """The whole entry of ``name`` (KeyError when unknown)."""
+        return self._entries[name]
+
+    def __getitem__(self, name: str) -> Callable[..., Controller]:
+        return self._entries[name].factory
+
+    def __setitem__(self, name: str, value) -> None:
+        self._entries[name] = value if isinstance(value, ControllerEntry) else (
+            ControllerEntry(value))
+
+    def __delitem__(self, name: str) -> None:
+        del self._entries[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"ControllerRegistry({list(self._entries)})"
+
+
 def _lpv_mpc(scenario) -> Controller:
+    from .lpv_mpc.cascade import LpvMpcCascade
+
     return LpvMpcCascade(scenario.model_params, scenario.position, scenario.mpc)
 
 
+def _check_lpv_mpc(scenario) -> None:
+    from .lpv_mpc.cascade import outer_inner_ratio
+
+    outer_inner_ratio(scenario.position, scenario.mpc)
+
+
 def _lpv_mpc_offset_free(scenario) -> Controller:
+    from .lpv_mpc.cascade import OffsetFreeCascade
+
     return OffsetFreeCascade(scenario.model_params, scenario.position, scenario.mpc,
                              scenario.offset_free)
 
 
+def _check_lpv_mpc_offset_free(scenario) -> None:
+    from .lpv_mpc.cascade import outer_inner_ratio
+
+    own = scenario.offset_free.outer_period
+    outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
+                      scenario.mpc, "offset_free.outer_period" if own else "position.period")
+
+
 def _lqr(scenario) -> Controller:
+    from .baselines.lqr import LqrTracker
+
     return LqrTracker(scenario.model_params, scenario.lqr)
 
 
 def _lqr_integral(scenario) -> Controller:
+    from .baselines.lqr import LqrTracker
+
     return LqrTracker(scenario.model_params, replace(scenario.lqr, integral=True))
 
 
+def _lqr_sample_time(scenario) -> float:
+    return scenario.lqr.sample_time
+
+
 def _se3(scenario) -> Controller:
+    from .baselines.se3 import Se3Tracker
+
     return Se3Tracker(scenario.model_params, scenario.se3)
 
 
-CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    "lpv-mpc": _lpv_mpc,
-    "lpv-mpc-of": _lpv_mpc_offset_free,
-    "lqr": _lqr,
-    "lqr-i": _lqr_integral,
-    "se3": _se3,
-}
-"""Factories taking a :class:`~quadmpc.scenarios.Scenario`; add yours here to fly it by name."""
+def _se3_sample_time(scenario) -> float:
+    return scenario.se3.sample_time
 
 
-SAMPLE_TIMES: dict[str, Callable[..., float]] = {
-    "lpv-mpc": lambda s: s.mpc.period,
-    "lpv-mpc-of": lambda s: s.mpc.period,
-    "lqr": lambda s: s.lqr.sample_time,
-    "lqr-i": lambda s: s.lqr.sample_time,
-    "se3": lambda s: s.se3.sample_time,
-}
-"""Each built-in controller's sample time (s) from its scenario, known before it is built."""
+CONTROLLERS = ControllerRegistry({
+    "lpv-mpc": ControllerEntry(_lpv_mpc, check=_check_lpv_mpc),
+    "lpv-mpc-of": ControllerEntry(_lpv_mpc_offset_free, check=_check_lpv_mpc_offset_free),
+    "lqr": ControllerEntry(_lqr, _lqr_sample_time),
+    "lqr-i": ControllerEntry(_lqr_integral, _lqr_sample_time),
+    "se3": ControllerEntry(_se3, _se3_sample_time),
+})
+"""Every controller by name; add yours here to fly it by name (a factory taking a
+:class:`~quadmpc.scenarios.Scenario`, or a whole :class:`ControllerEntry`)."""
 
 
 def check_controller_settings(scenario) -> None:
     """Refuse settings the named controller cannot be built with (before anything flies)."""
-    if scenario.controller == "lpv-mpc":
-        outer_inner_ratio(scenario.position, scenario.mpc)
-    elif scenario.controller == "lpv-mpc-of":
-        own = scenario.offset_free.outer_period
-        outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
-                          scenario.mpc, "offset_free.outer_period" if own else "position.period")
+    if scenario.controller in CONTROLLERS:
+        CONTROLLERS.entry(scenario.controller).check(scenario)
 
 
 def controller_sample_time(scenario) -> float:
     """The sample time (s) of ``scenario.controller``; a user's controller: ``mpc.period``."""
-    return SAMPLE_TIMES.get(scenario.controller, SAMPLE_TIMES["lpv-mpc"])(scenario)
+    name = scenario.controller
+    return (CONTROLLERS.entry(name).sample_time if name in CONTROLLERS else _mpc_period)(scenario)
 
 
 def make_controller(scenario) -> Controller:
