@@ -199,7 +199,7 @@ def test_a_disturbance_source_that_cannot_be_met_is_refused(table):
 
 
 def test_a_users_disturbance_estimator_is_what_lpv_mpc_of_compensates():
-    from quadmpc.controllers.lpv_mpc.disturbance_observer import DisturbanceEstimate
+    from quadmpc.model.disturbance_estimate import DisturbanceEstimate
 
     mass = builtin("hover").params.mass
 

@@ -10,8 +10,8 @@ import pytest
 
 from quadmpc._numba import jit as _jit
 from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K
-from quadmpc.controllers.lpv_mpc.attitude_mpc import (MpcSettings, condensed_cost, discretize,
-                                                      lpv_matrices,
+from quadmpc.model.linearization import discretize
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (MpcSettings, condensed_cost, lpv_matrices,
                                   prediction_matrices, rotor_constraint_bounds,
                                   rotor_constraint_rows, weight_matrices)
 from quadmpc.model.mixer import inverse_mixing_matrix

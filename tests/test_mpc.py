@@ -3,9 +3,10 @@ import pytest
 from scipy.linalg import expm
 
 from quadmpc.model import mixer
+from quadmpc.model.linearization import discretize
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, AttitudeMpc, MpcSettings,
                                                       augmented_model,
-                                  condensed_cost, discretize, lpv_matrices, prediction_matrices,
+                                  condensed_cost, lpv_matrices, prediction_matrices,
                                   rotor_constraint_bounds, rotor_constraint_rows, safe_moments,
                                   weight_matrices)
 from quadmpc.model.params import QuadrotorParams

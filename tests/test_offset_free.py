@@ -6,15 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, MpcSettings, discretize,
-                                                      lpv_matrices)
+from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX, MpcSettings, lpv_matrices
 from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
 from quadmpc.controllers.interface import ControlCommand
 from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.environment.faults import delay_steps
 from quadmpc.controllers.lpv_mpc.disturbance_observer import (OffsetFreeSettings,
-                                                              augmented_detectable, error_matrix,
-                              observer_gains)
+                                                              augmented_detectable, error_matrix)
+from quadmpc.model.disturbance_estimate import observer_gains
+from quadmpc.model.linearization import discretize
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.controllers.lpv_mpc.position import (closing_limited_error, discrete_error_gains,
                                                   error_gains,

@@ -3,9 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from quadmpc.controllers.lpv_mpc.position import (PositionSettings, attitude_references,
-                                                  error_gains,
-                              position_control, total_thrust)
+from quadmpc.controllers.lpv_mpc.position import PositionSettings, error_gains, position_control
+from quadmpc.model.thrust_vector import attitude_references, total_thrust
 from quadmpc.trajectories import ReferenceSample
 
 

@@ -91,8 +91,8 @@ class DisturbanceEstimator(Estimator, Protocol):
 
     @property
     def disturbance(self):
-        """:class:`~quadmpc.controllers.lpv_mpc.disturbance_observer.DisturbanceEstimate` now, or
-        None when not estimated."""
+        """:class:`~quadmpc.model.disturbance_estimate.DisturbanceEstimate` now, or None when
+        not estimated."""
 
     def observe_inputs(self, params, rotor_speeds: np.ndarray) -> None:
         """The nominal vehicle and the rotor speeds (rad/s) flown over the coming step's IMU."""

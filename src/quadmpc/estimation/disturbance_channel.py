@@ -24,7 +24,7 @@ and ``f_k = accel_k - b_a`` and the inputs U the flight computer commanded:
   ``known`` is eq 11's Euler equations (:func:`quadmpc.model.dynamics.euler_equations`) with the
   commanded moments and the gyroscopic term of the commanded rotor speeds; the gains place the error
   eigenvalues at exp(-h / tau_w), exp(-h / tau_m)
-  (:func:`quadmpc.controllers.lpv_mpc.disturbance_observer.observer_gains`).
+  (:func:`quadmpc.model.disturbance_estimate.observer_gains`).
 
 The channel reads the filter's state but never writes it, so the 15-state EKF and
 its consistency are as without it. Its cost: one pass over the sample's IMU readings.
@@ -38,7 +38,7 @@ import numpy as np
 
 from .._numba.jit import jit
 from ..model.mixer import SPIN, mixing_matrix, rotor_inputs
-from ..controllers.lpv_mpc.disturbance_observer import DisturbanceEstimate, observer_gains
+from ..model.disturbance_estimate import DisturbanceEstimate, observer_gains
 from ..model.params import QuadrotorParams
 from ..model.dynamics import euler_equations, plant_constants
 from ..model.rotations import quat_exp, quat_matrix, quat_multiply

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 from .params import QuadrotorParams
 from .state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, X, Y, Z
@@ -51,3 +52,16 @@ def numeric_jacobians(p: QuadrotorParams, state: np.ndarray, inputs: np.ndarray,
     B = np.column_stack([(f(state, inputs + step * sc * e) - f(state, inputs - step * sc * e))
                          / (2 * step * sc) for sc, e in zip(scales, np.eye(4))])
     return A, B
+
+
+def discretize(A: np.ndarray, B: np.ndarray, period: float,
+               method: str = "zoh") -> tuple[np.ndarray, np.ndarray]:
+    """(A_d, B_d) of ``x' = A x + B u`` with ``u`` held over ``period`` (s), eq 27:
+    zero-order hold (matrix exponential) or forward Euler."""
+    n, m = B.shape
+    if method == "euler":
+        return np.eye(n) + period * A, period * B
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    phi = expm(block * period)
+    return phi[:n, :n], phi[:n, n:]

@@ -17,16 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ..lpv_mpc.attitude_mpc import discretize
 from ..interface import ControlCommand
 from ...validation import bounded, validate
 from ...model.params import QuadrotorParams
 from ..._numba.jit import jit
 from ...model.dynamics import rotate_to_earth
-from ..lpv_mpc.position import attitude_references, total_thrust
+from ...model.thrust_vector import attitude_references, total_thrust
 from ...model.state import X
 from ...trajectories import Trajectory
-from ...model.linearization import hover_jacobians
+from ...model.linearization import discretize, hover_jacobians
 
 
 @dataclass(frozen=True)

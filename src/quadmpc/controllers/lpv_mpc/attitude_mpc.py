@@ -13,7 +13,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from ._attitude_mpc_kernel import fallback_moments, mpc_step, qp_data, safe_moments_scaled
 from ...model.mixer import inverse_mixing_matrix
@@ -98,18 +97,6 @@ def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,
     B = np.zeros((6, 3))
     B[1, 0], B[3, 1], B[5, 2] = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
     return A, B
-
-
-def discretize(A: np.ndarray, B: np.ndarray, period: float,
-               method: str = "zoh") -> tuple[np.ndarray, np.ndarray]:
-    """(A_d, B_d) of eq 27: zero-order hold (matrix exponential) or forward Euler."""
-    n, m = B.shape
-    if method == "euler":
-        return np.eye(n) + period * A, period * B
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    phi = expm(block * period)
-    return phi[:n, :n], phi[:n, n:]
 
 
 def augmented_model(Ad: np.ndarray, Bd: np.ndarray,

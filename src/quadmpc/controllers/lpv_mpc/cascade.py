@@ -26,7 +26,8 @@ from ._cascade_kernel import (MAX_CLOSING, PHI_REF, THETA_REF, U1, cascade_sampl
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from ..interface import ControlCommand
 from ...model.mixer import limit_thrust, net_rotor_speed, thrust_range
-from .disturbance_observer import DisturbanceEstimate, DisturbanceObserver, OffsetFreeSettings
+from ...model.disturbance_estimate import DisturbanceEstimate
+from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings
 from ...model.params import QuadrotorParams
 from ...model.dynamics import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control

@@ -33,6 +33,7 @@ from ...model.mixer import inputs_from_rotor_speeds, mixing_matrix, net_rotor_sp
 from ...model.params import QuadrotorParams
 from ..._numba.jit import jit
 from ...model.dynamics import derivative_kernel, plant_constants, rotate_to_earth
+from ...model.disturbance_estimate import DisturbanceEstimate, observer_gains
 from ...validation import bounded, one_of, validate
 
 
@@ -94,12 +95,6 @@ class OffsetFreeSettings:
         validate(self, "offset_free")
 
 
-def observer_gains(z_state: float, z_disturbance: float, b: float) -> tuple[float, float]:
-    """(L1, L2) putting the error eigenvalues of the model above at ``z_state``, ``z_disturbance``.
-    """
-    return 1.0 - z_state * z_disturbance, (1.0 - z_state) * (1.0 - z_disturbance) / b
-
-
 def error_matrix(l1: float, l2: float, b: float) -> np.ndarray:
     """(I - L C) A of one axis: the observer's error dynamics, for checking its eigenvalues."""
     A = np.array([[1.0, b], [0.0, 1.0]])
@@ -155,22 +150,6 @@ def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat,
         err = y[i] - predicted
         y_hat[i] = predicted + l1[i] * err
         d_hat[i] += l2[i] * err
-
-
-@dataclass(frozen=True)
-class DisturbanceEstimate:
-    """What the observer believes acts on the vehicle now.
-
-    Attributes
-    ----------
-    acceleration : ndarray (3,)
-        Force disturbance as an acceleration (m/s^2, earth frame).
-    moment : ndarray (3,)
-        Moment disturbance (N m, body frame).
-    """
-
-    acceleration: np.ndarray
-    moment: np.ndarray
 
 
 class DisturbanceObserver:
