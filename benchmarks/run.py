@@ -84,7 +84,7 @@ def time_parts(steps, repeats: int) -> dict[str, np.ndarray]:
             t0 = clock()
             A, B = K.lpv_model(c, x, omega)
             t1 = clock()
-            Ad, Bd = K.discretize(A, B, s.period, False)
+            Ad, Bd = K.discretize_attitude(A, B, s.period, False)
             t2 = clock()
             H, f = K.condense(Ad, Bd, x, u_prev, refs.reshape(-1), *args, s.horizon)
             t3 = clock()

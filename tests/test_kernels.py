@@ -60,7 +60,7 @@ def test_kernel_equals_the_readable_functions(params, rng, euler):
 def test_zoh_series_matches_expm_for_fast_rates(params):
     A, B = lpv_matrices(params, 8.0, -6.0, 900.0)  # far beyond any flight
     Ad_ref, Bd_ref = discretize(A, B, 0.1, "zoh")
-    Ad, Bd = K.discretize(A, B, 0.1, False)
+    Ad, Bd = K.discretize_attitude(A, B, 0.1, False)
     assert np.allclose(Ad, Ad_ref, rtol=1e-13, atol=1e-14)
     assert np.allclose(Bd, Bd_ref, rtol=1e-13, atol=1e-13)
 

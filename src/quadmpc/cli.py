@@ -103,7 +103,7 @@ def cmd_run(args) -> int:
     warm_up(scenario)
     result = simulate(scenario, seed=seed)
     entry = report.write_flight(out, scenario, result, seed)
-    report.write_summary(out, [entry], seed)
+    report.write_summary_json(out, [entry], seed)
     from .outputs.plots import save_paper_figures
 
     save_paper_figures({report.scenario_key(scenario): result}, out / "figures",

@@ -195,7 +195,7 @@ ROW_METRICS = ("status", "reason", "failed_at", "rmse_x", "rmse_y", "rmse_z", "r
 """The :func:`quadmpc.simulation.metrics.flat_metrics` columns a campaign row keeps."""
 
 
-def run_job(job: FlightJob) -> dict:
+def fly_campaign_job(job: FlightJob) -> dict:
     """Fly ``job`` and return its result row (conditions, seed, metrics, status, wall time)."""
     from .execution import warm_up
     from ..scenarios import simulate

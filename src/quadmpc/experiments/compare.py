@@ -17,7 +17,7 @@ import numpy as np
 
 from ..outputs import plots, files as report
 from ..simulation.metrics import flat_metrics
-from .execution import SERIAL, fly_all, run_job
+from .execution import SERIAL, fly_all, run_task
 from ..outputs.folders import safe_stem
 from ..scenarios import Scenario
 
@@ -118,7 +118,7 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     """Write compare.json / .csv / .md, per-scenario overlay figures and the first seed's
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) into ``out``."""
     tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
-    list((pool or SERIAL).map(run_job, jobs))
+    list((pool or SERIAL).map(run_task, jobs))
     return tables + [argument[3] for function, argument in jobs if function is plots.render]
 
 
@@ -126,7 +126,7 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
                     scenarios=()) -> tuple[list[Path], list[tuple]]:
     """Write the comparison's tables into ``out`` now; return their paths and the jobs that
     write its flight logs and figures (``(function, argument)`` pairs for
-    :func:`quadmpc.experiments.execution.run_job`, to spread over worker processes)."""
+    :func:`quadmpc.experiments.execution.run_task`, to spread over worker processes)."""
     scenarios_by_label = {s.label: s for s in scenarios}
     out.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)

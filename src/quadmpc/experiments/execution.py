@@ -78,7 +78,7 @@ def fly_job(job: tuple[Scenario, int]):
     return simulate(scenario, seed=seed)
 
 
-def run_job(job: tuple):
+def run_task(job: tuple):
     """``function(argument)`` of a ``(function, argument)`` job: one map over a pool can
     then mix kinds of work (figures, log files), keeping every worker busy to the end."""
     function, argument = job

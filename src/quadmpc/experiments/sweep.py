@@ -23,7 +23,8 @@ from contextlib import contextmanager
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from .campaign import Campaign, FlightJob, run_job, summarize, summary_figures, summary_markdown
+from .campaign import (Campaign, FlightJob, fly_campaign_job, summarize, summary_figures,
+                       summary_markdown)
 from .execution import worker_init
 from ..validation import ConfigError
 
@@ -86,7 +87,7 @@ def _serial(jobs, stop):
     for job in jobs:
         if stop[0]:
             return
-        yield job, run_job(job)
+        yield job, fly_campaign_job(job)
 
 
 def _process_pool(jobs, workers: int, stop, max_restarts: int = 3):
@@ -101,7 +102,7 @@ def _process_pool(jobs, workers: int, stop, max_restarts: int = 3):
             return
         pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_init)
         try:
-            futures = {pool.submit(run_job, job): job for job in pending.values()}
+            futures = {pool.submit(fly_campaign_job, job): job for job in pending.values()}
             while futures:
                 if stop[0]:
                     for future in [f for f in futures if f.cancel()]:
@@ -155,8 +156,8 @@ def _dask(jobs, scheduler: str, stop):
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError(f"--scheduler: cannot reach {scheduler}: {exc}") from None
     try:
-        futures = {client.submit(run_job, job, key=f"quadmpc-{job.file_stem}", retries=2): job
-                   for job in jobs}
+        futures = {client.submit(fly_campaign_job, job, key=f"quadmpc-{job.file_stem}",
+                                 retries=2): job for job in jobs}
         lost = 0
         for future in as_completed(futures, loop=client.loop):
             if stop[0]:
@@ -234,7 +235,7 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
         df = df[df["flight_id"].isin({j.flight_id for j in campaign.jobs})
                 & df["config_hash"].isin({j.config_hash for j in campaign.jobs})]
         df = df.reset_index(drop=True)
-    write_summary(campaign, df, Path(out))
+    write_campaign_summary(campaign, df, Path(out))
     if interrupted[0]:
         print(f"quadmpc: interrupted; {len(df)} of {len(campaign.jobs)} flights stored, "
               f"rerun to resume", file=sys.stderr)
@@ -242,7 +243,7 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
     return df
 
 
-def write_summary(campaign: Campaign, df, out: Path) -> None:
+def write_campaign_summary(campaign: Campaign, df, out: Path) -> None:
     """summary.md, summary.csv and the campaign figures."""
     if df.empty:
         return

@@ -65,7 +65,7 @@ def flight_entry(scenario: Scenario, result) -> dict:
             "controller": result.controller, **result.metrics(scenario.steady_start)}
 
 
-def write_summary(out_dir: Path, entries: list[dict], seed: int) -> Path:
+def write_summary_json(out_dir: Path, entries: list[dict], seed: int) -> Path:
     """``summary.json`` with the package version and seed."""
     return write_json(out_dir / "summary.json",
                       {"package": "quadmpc", "version": __version__, "seed": seed,

@@ -6,7 +6,7 @@ disturbance is drawn, the wind looked up, the motors saturate, the rotors give t
 inputs (eq 13-14 with the plant's parameters and rotor efficiency) and RK4 flies the
 sub-steps. :class:`quadmpc.simulation.flight.PlantSide` runs those blocks one by one for any
 plant; for the paper's plant (no motor or rotor-aerodynamics option) it calls
-:func:`plant_sample` instead: the same formulas and the same disturbance and RK4
+:func:`advance_plant_side` instead: the same formulas and the same disturbance and RK4
 kernels, without the Python between them. With sensors, the RK4 steps fall on the IMU
 instants and the path feeds them (``tests/test_plant_sample.py`` checks that both paths
 fly the same numbers).
@@ -37,7 +37,7 @@ def commanded_speeds(minv, inputs, out):
 
 
 @jit(inline=True)
-def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_velocity,
+def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_velocity,
                  wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
                  snr_db, period, force_earth, moment_body, wrench, wind, path, out):
     """One controller sample of the plant side, in place.
@@ -80,5 +80,5 @@ def plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_
 
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The work arrays of :func:`plant_sample` for ``n`` RK4 steps: wind, path, out."""
+    """The work arrays of :func:`advance_plant_side` for ``n`` RK4 steps: wind, path, out."""
     return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(15)

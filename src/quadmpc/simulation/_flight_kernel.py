@@ -11,7 +11,7 @@ offset-free observer, :func:`quadmpc.controllers.lpv_mpc.disturbance_observer.ob
 the cascade's inner sample, :func:`quadmpc.controllers.lpv_mpc._cascade_kernel.cascade_sample`; the
 geometric law, :func:`quadmpc.controllers.baselines.se3.geometric_control`; or
 :func:`quadmpc.controllers.baselines.lqr.lqr_law`) and the plant side
-(:func:`quadmpc.plants._rigid_body_kernel.plant_sample`), writing the log's arrays in place.
+(:func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`), writing the log's arrays in place.
 ``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
 """
 
@@ -29,7 +29,7 @@ from ..controllers.lpv_mpc.disturbance_observer import measured_outputs, observe
 from ..controllers.baselines.lqr import lqr_law
 from ..controllers.baselines.se3 import euler_from_rotation, geometric_control
 from ..model.dynamics import rotate_to_earth, rotation_matrix
-from ..plants._rigid_body_kernel import plant_sample
+from ..plants._rigid_body_kernel import advance_plant_side
 
 INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
 """Verdicts of :func:`outside_envelope`."""
@@ -117,7 +117,7 @@ def fly_sample(k, t, inputs, state, spinning, plant, log):
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
     log[STATE][k] = state
     rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    plant_sample(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
+    advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
                  wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
                  snr_db, period, force_earth, moment_body, wrench, wind, path, out)
     log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
@@ -161,7 +161,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
         whether the offset-free observer runs, and its arrays (see :func:`observe`).
     plant : tuple
-        ``(static, h, n_sub, env, noise, delay line)``: :func:`plant_sample`'s arguments
+        ``(static, h, n_sub, env, noise, delay line)``: :func:`advance_plant_side`'s arguments
         around the state; the measurement noise (n_steps, 12) added to what the controller
         sees, or (0, 12); the delay line of command records (d, 16), or (0, 16).
     log : tuple of ndarray

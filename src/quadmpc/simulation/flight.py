@@ -32,7 +32,7 @@ from ..estimation import DisturbanceEstimator
 from ..environment.faults import FaultSettings, delay_steps, plant_params
 from ..model.params import QuadrotorParams
 from ..model.dynamics import earth_velocity, substeps
-from ..plants._rigid_body_kernel import fused_arrays, plant_sample
+from ..plants._rigid_body_kernel import fused_arrays, advance_plant_side
 from ..plants import Plant, PlantSettings, make_plant
 from ..plants.rigid_body import RigidBodyPlant
 from ..environment.wind import WindField, WindSettings
@@ -171,9 +171,9 @@ class PlantSide:
 
     def _advance_fused(self, t: float, command: ControlCommand):
         """:meth:`advance` for the paper plant through
-        :func:`quadmpc.plants._rigid_body_kernel.plant_sample`."""
+        :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`."""
         plant, out, n = self.plant, self._out, self._path.shape[0] - 1
-        plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
+        advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
                      self._h, n, *self._fused_env)
         plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
         if self.sensing is not None:  # the RK4 steps fall on the IMU instants
@@ -184,10 +184,10 @@ class PlantSide:
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
         """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
-        arguments of :func:`quadmpc.plants._rigid_body_kernel.plant_sample`, the measurement noise
-        of every sample drawn now (the same stream :meth:`measure` draws from, so the same
-        numbers) and the delay line of command records; None when this plant side has
-        Python in it (another plant, sensors)."""
+        arguments of :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the
+        measurement noise of every sample drawn now (the same stream :meth:`measure` draws
+        from, so the same numbers) and the delay line of command records; None when this
+        plant side has Python in it (another plant, sensors)."""
         if not self.fused or self.sensing is not None:
             return None
         noise = np.zeros((0, 12)) if self.noise_sigma is None else \

@@ -1,7 +1,7 @@
 """Compiled inner step of the attitude MPC: eq 25-34 and the rotor bounds in one pass.
 
 The same mathematics as the readable functions of :mod:`quadmpc.controllers.lpv_mpc.attitude_mpc`
-(``lpv_matrices`` -> ``discretize`` -> ``prediction_matrices`` ->
+(``lpv_matrices`` -> ``model.linearization.discretize`` -> ``prediction_matrices`` ->
 ``condensed_cost`` -> ``rotor_constraint_bounds``), written as loops over the
 small fixed-size arrays so numba can compile it; ``tests/test_kernels.py``
 checks it against those functions (ZOH against ``scipy.linalg.expm``).
@@ -25,7 +25,7 @@ _MAX_TERMS = 40
 
 
 @jit
-def discretize(A, B, period, euler):
+def discretize_attitude(A, B, period, euler):
     """(A_d, B_d) by zero-order hold (the series of the module docstring) or forward Euler.
 
     ZOH uses the structure eq 25-26 give A and B: each angle integrates its rate
@@ -202,7 +202,7 @@ def qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, 
     H (3N, 3N), f (3N,), lower (4N,), upper (4N,)
     """
     A, B = lpv_model(c, x, omega_net)
-    Ad, Bd = discretize(A, B, period, euler)
+    Ad, Bd = discretize_attitude(A, B, period, euler)
     H, f = condense(Ad, Bd, x, u_free, refs, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
     return H, f, lower, upper
