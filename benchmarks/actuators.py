@@ -24,10 +24,10 @@ from dataclasses import replace
 
 import numpy as np
 
-import quadmpc.simulator as simulator
-from quadmpc.params import preset
+import quadmpc.simulation.flight as simulator
+from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
-from quadmpc.registry import make_controller
+from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, simulate
 
 

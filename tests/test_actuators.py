@@ -13,11 +13,12 @@ import pytest
 from scipy.linalg import expm
 
 from quadmpc import builtin, simulate
-from quadmpc._actuator_mpc_kernel import lag_model, lag_qp_data, zoh_block
-from quadmpc.attitude_mpc import discretize, lag_model_matrices
-from quadmpc.mixer import inverse_mixing_matrix
-from quadmpc.params import RPM_TO_RAD_S, preset
-from quadmpc.plant import plant_constants
+from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_model, lag_qp_data, zoh_block
+from quadmpc.controllers.lpv_mpc.actuator_mpc import lag_model_matrices
+from quadmpc.model.linearization import discretize
+from quadmpc.model.mixer import inverse_mixing_matrix
+from quadmpc.model.params import RPM_TO_RAD_S, preset
+from quadmpc.model.dynamics import plant_constants
 from quadmpc.plants import PlantSettings
 
 RNG = np.random.default_rng(7)

@@ -8,12 +8,14 @@ import sys
 import numpy as np
 import pytest
 
-from quadmpc import _jit, _mpc_kernel as K
-from quadmpc.attitude_mpc import (MpcSettings, condensed_cost, discretize, lpv_matrices,
+from quadmpc._numba import jit as _jit
+from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K
+from quadmpc.model.linearization import discretize
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (MpcSettings, condensed_cost, lpv_matrices,
                                   prediction_matrices, rotor_constraint_bounds,
                                   rotor_constraint_rows, weight_matrices)
-from quadmpc.mixer import inverse_mixing_matrix
-from quadmpc.plant import _rk4, plant_constants
+from quadmpc.model.mixer import inverse_mixing_matrix
+from quadmpc.model.dynamics import _rk4, plant_constants
 from quadmpc.scenarios import builtin, simulate
 
 N = 4
@@ -58,7 +60,7 @@ def test_kernel_equals_the_readable_functions(params, rng, euler):
 def test_zoh_series_matches_expm_for_fast_rates(params):
     A, B = lpv_matrices(params, 8.0, -6.0, 900.0)  # far beyond any flight
     Ad_ref, Bd_ref = discretize(A, B, 0.1, "zoh")
-    Ad, Bd = K.discretize(A, B, 0.1, False)
+    Ad, Bd = K.discretize_attitude(A, B, 0.1, False)
     assert np.allclose(Ad, Ad_ref, rtol=1e-13, atol=1e-14)
     assert np.allclose(Bd, Bd_ref, rtol=1e-13, atol=1e-13)
 
