@@ -150,3 +150,28 @@ def test_predicted_rotor_speeds_are_the_spinning_ones_when_the_model_is_right():
     weak = simulate(replace(blind, faults=replace(blind.faults,
                                                   rotor_efficiency=(0.8, 1.0, 1.0, 1.0))))
     assert weak.status == "ok" and max(weak.rmse(5.0)[a] for a in "xyz") < 0.01
+
+
+@pytest.mark.parametrize("inner,outer", [(0.002, 0.01), (0.01, 0.01), (0.1, 0.1)])
+@pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
+def test_lpv_mpc_of_flies_every_rate_from_2_ms_to_0_1_s(vehicle, inner, outer):
+    """The same tuning at 500, 100 and 10 Hz: the prediction step stays 20 ms (at 0.1 s it is
+    the inner period), so the horizon stays 0.2 s and the weights mean the same."""
+    s = real_vehicle("circle", vehicle, "lpv-mpc-of", duration=6.0)
+    s = replace(s, offset_free=replace(s.offset_free, inner_period=inner, outer_period=outer),
+                plant_step=min(s.plant_step, inner))
+    result = simulate(s)
+    assert result.status == "ok"
+    assert max(result.rmse(3.0)[axis] for axis in "xyz") < 0.01
+
+
+def test_the_prediction_step_is_whole_samples_and_sets_the_horizon():
+    from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
+    from quadmpc.validation import ConfigError
+
+    mpc = MpcSettings(period=0.002, prediction_period=0.02, horizon_time=0.2)
+    assert (mpc.stride, mpc.horizon, mpc.model_period) == (10, 10, 0.02)
+    with pytest.raises(ConfigError, match="mpc.prediction_period"):
+        MpcSettings(period=0.02, prediction_period=0.03)
+    with pytest.raises(ConfigError, match="mpc.horizon_time"):
+        MpcSettings(period=0.002, horizon_time=0.2)  # 100 steps

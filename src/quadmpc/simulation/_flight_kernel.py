@@ -156,9 +156,10 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
     controller : tuple
-        ``(ratio, ramp, cascade, use_observer, observer)``: inner samples per outer one,
-        whether references ramp, ``(memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period,
-        euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau)`` of
+        ``(ratio, stride, ramp, cascade, use_observer, observer)``: inner samples per outer
+        one, inner samples per prediction step, whether references ramp, ``(memory, k1, k2,
+        vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled,
+        rows, mixing, tau)`` of
         :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
         :func:`observe`).
     plant : tuple
@@ -176,7 +177,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     (u_prev (3,), number of QP fallbacks)
     """
     kinematics, yaws, _ = reference
-    ratio, ramp, cascade, use_observer, observer = controller
+    ratio, stride, ramp, cascade, use_observer, observer = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
         lower_sq, rows, mixing, tau = cascade
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
@@ -190,11 +191,11 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         seen = yaw_on_reference_branch(sensed(k, state, plant), yaws[k])
         if use_observer:
             observe(observer, k, seen, spinning, force, moment)
-        horizon_times = np.arange(k + 1, k + 1 + horizon) * ts
+        horizon_times = np.arange(k + stride, k + stride * horizon + 1, stride) * ts
         solve_start = clock_us(clock)
         u1, limited, u, _, status, _ = cascade_sample(
-            seen, spinning, k % ratio == 0, t,
-            kinematics[k], yaws[k], horizon_times, yaws[k + 1:k + 1 + horizon], ramp, memory,
+            seen, spinning, k % ratio == 0, t, kinematics[k], yaws[k], horizon_times,
+            yaws[k + stride:k + stride * horizon + 1:stride], ramp, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq, rows, mixing, tau)
         now = clock_us(clock)

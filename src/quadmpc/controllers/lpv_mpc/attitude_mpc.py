@@ -42,8 +42,13 @@ class MpcSettings:
     horizon : int
         N_p = N_c (steps).
     horizon_time : float or None
-        The horizon in seconds instead (rounded to whole samples of ``period``); None:
+        The horizon in seconds instead (rounded to whole prediction steps); None:
         ``horizon`` steps.
+    prediction_period : float or None
+        The step of the prediction model (s), a whole multiple of ``period``: the MPC
+        re-plans every ``period`` over a horizon of steps this long (each first move held
+        for one step in the plan, applied for one sample); None: ``period`` (the paper).
+        A long step keeps a fast loop's horizon long in seconds and its QP small.
     period : float
         Inner sample time Ts (s).
     q, r, s : tuple of float
@@ -66,6 +71,7 @@ class MpcSettings:
     horizon: int = bounded(4, ge=1, le=50)
     horizon_time: float | None = bounded(None, gt=0.0, le=10.0)
     period: float = bounded(0.1, ge=1e-3, le=1.0)
+    prediction_period: float | None = bounded(None, ge=1e-3, le=1.0)
     q: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), ge=0.0, le=1e9)
     r: tuple[float, float, float] = bounded((10.0, 10.0, 10.0), gt=0.0, le=1e9)
     s: tuple[float, float, float] = bounded((20.0, 20.0, 20.0), ge=0.0, le=1e9)
@@ -78,15 +84,29 @@ class MpcSettings:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
             raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
         validate(self, "mpc")
+        stride = self.prediction_period / self.period if self.prediction_period else 1.0
+        if abs(stride - round(stride)) > 1e-9 or round(stride) < 1:
+            raise ConfigError(f"mpc.prediction_period: {self.prediction_period:g} s must be a "
+                              f"whole multiple of mpc.period {self.period:g} s")
         if self.horizon_time is not None:
-            steps = round(self.horizon_time / self.period)
+            steps = round(self.horizon_time / self.model_period)
             if not 1 <= steps <= 50:
-                raise ConfigError(f"mpc.horizon_time: {self.horizon_time:g} s is {steps} samples "
-                                  f"of mpc.period {self.period:g} s; 1 to 50 are allowed")
+                raise ConfigError(f"mpc.horizon_time: {self.horizon_time:g} s is {steps} steps "
+                                  f"of {self.model_period:g} s; 1 to 50 are allowed")
             object.__setattr__(self, "horizon", steps)
         for name, allowed in (("discretization", ("zoh", "euler")),
                               ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
             one_of(getattr(self, name), allowed, f"mpc.{name}")
+
+    @property
+    def model_period(self) -> float:
+        """The prediction model's step (s): ``prediction_period`` or ``period``."""
+        return self.prediction_period or self.period
+
+    @property
+    def stride(self) -> int:
+        """Controller samples per prediction step."""
+        return round(self.model_period / self.period)
 
 
 def lpv_matrices(p: QuadrotorParams, phi_dot: float, theta_dot: float,
@@ -158,13 +178,14 @@ def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int,
 def weight_matrices(settings: MpcSettings) -> tuple[np.ndarray, np.ndarray]:
     """Stacked output weight diag(Q,...,Q,S) and input weight diag(R,...,R) of eq 32.
 
-    Q and R are per sample of :data:`WEIGHT_PERIOD`: the stage cost sum approximates
-    ``int e'Q e dt / 0.1 + int u''R u' dt * 0.1``, so at period T, Q scales by T / 0.1 and R
+    Q and R are per step of :data:`WEIGHT_PERIOD`: the stage cost sum approximates
+    ``int e'Q e dt / 0.1 + int u''R u' dt * 0.1``, so at a prediction step T
+    (``settings.model_period``), Q scales by T / 0.1 and R
     (on Delta u = u' T) by 0.1 / T; S, a terminal cost, stays. At 0.1 s both factors are 1.0
     exactly: the paper's weights are unchanged.
     """
     n = settings.horizon
-    ratio = settings.period / WEIGHT_PERIOD
+    ratio = settings.model_period / WEIGHT_PERIOD
     w_y = np.diag(np.concatenate([np.tile(np.asarray(settings.q) * ratio, n - 1), settings.s]))
     w_u = np.diag(np.tile(np.asarray(settings.r) / ratio, n))
     return w_y, w_u
@@ -256,7 +277,7 @@ class AttitudeMpc:
         self.fused = settings.solver == "compiled"  # no Python back-end: one compiled call
         self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
                                   settings.warm_start)
-        self._static = (self._w_y_diag, self._w_u_diag, settings.period,
+        self._static = (self._w_y_diag, self._w_u_diag, settings.model_period,
                         settings.discretization == "euler", settings.horizon,
                         self._minv_scaled, self._lower_sq, self.constraint_rows, self._mixing,
                         self.motor_lag)

@@ -97,7 +97,8 @@ class LpvMpcCascade:
         """The horizon instants t + i Ts, i = 1..N (exactly the simulator's sample instants)
         and the yaw references there."""
         k, ts = round(t / self.sample_time), self.sample_time
-        times = [(k + i + 1) * ts for i in range(self.mpc_settings.horizon)]
+        stride = self.mpc_settings.stride
+        times = [(k + (i + 1) * stride) * ts for i in range(self.mpc_settings.horizon)]
         return times, [trajectory.yaw_at(ti) for ti in times]
 
     def horizon_references(self, t: float, trajectory: Trajectory) -> np.ndarray:
@@ -141,8 +142,9 @@ class LpvMpcCascade:
             observer = DisturbanceObserver(self.params, OffsetFreeSettings(),
                                            self.sample_time).kernel_arguments()
         cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
-        return "cascade", self.mpc_settings.horizon, (self._ratio, self._ramp, cascade,
-                                                      not idle, observer)
+        stride = self.mpc_settings.stride
+        return "cascade", self.mpc_settings.horizon * stride, (
+            self._ratio, stride, self._ramp, cascade, not idle, observer)
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance
@@ -195,8 +197,10 @@ def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
     inertia = np.array([params.ixx, params.iyy, params.izz])
     r = tuple(float(v) for v in np.asarray(settings.attitude_r) / inertia**2)
     horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
-    return replace(mpc, period=period, horizon_time=horizon, q=settings.attitude_q, r=r,
-                   s=settings.attitude_s)
+    step = settings.prediction_period
+    step = None if step is None else period * max(1, round(step / period))  # whole samples
+    return replace(mpc, period=period, prediction_period=step, horizon_time=horizon,
+                   q=settings.attitude_q, r=r, s=settings.attitude_s)
 
 
 class OffsetFreeCascade(LpvMpcCascade):

@@ -49,7 +49,11 @@ class OffsetFreeSettings:
     inner_period : float or None
         Attitude MPC sample time (s), 2 ms to 0.1 s; None: ``mpc.period``.
     horizon_time : float or None
-        The MPC's horizon (s), rounded to whole inner samples; None: ``[mpc]``'s horizon.
+        The MPC's horizon (s), rounded to whole prediction steps; None: ``[mpc]``'s horizon.
+    prediction_period : float or None
+        The MPC's prediction step (s), rounded to whole inner samples: at 500 Hz the MPC
+        re-plans every 2 ms over ten 20 ms steps (``mpc.prediction_period``); None: the
+        inner period.
     motor_model : bool
         Model the motor lag ``params.motor_time_constant`` in the attitude MPC's prediction
         (:mod:`quadmpc._actuator_mpc_kernel`); off: the paper's model.
@@ -92,6 +96,7 @@ class OffsetFreeSettings:
 
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
     horizon_time: float | None = bounded(0.2, gt=0.0, le=2.0)
+    prediction_period: float | None = bounded(0.02, ge=1e-3, le=1.0)
     motor_model: bool = True
     rotor_speeds: str = "measured"
     outer_period: float | None = bounded(0.02, ge=1e-3, le=10.0)
