@@ -115,14 +115,14 @@ def test_condensed_cost_predicts_what_the_model_flies():
 
 
 def test_rotor_limits_hold_where_narrowed_limits_bind():
-    """A Hummingbird whose rotors may spin only within 20 % of hover, its motors lagging 50 ms,
+    """A Hummingbird whose rotors may spin only within 10 % of hover, its motors lagging 50 ms,
     on the disturbed circle: the commands reach the narrowed limits (they bind) and neither
     commands nor the lagging rotors leave them."""
     s = real_vehicle("circle-disturbed", "hummingbird", "lpv-mpc-of", duration=10.0)
     s = replace(s, params=replace(s.params, motor_time_constant=0.05))
     hover = s.params.hover_rotor_speed
     hover_rpm = hover / RPM_TO_RAD_S
-    narrow = replace(s.params, rotor_min_rpm=0.8 * hover_rpm, rotor_max_rpm=1.2 * hover_rpm)
+    narrow = replace(s.params, rotor_min_rpm=0.9 * hover_rpm, rotor_max_rpm=1.1 * hover_rpm)
     result = simulate(replace(s, params=narrow))
     df = result.to_dataframe()
     commanded = df[[f"rotor{i}_rpm" for i in range(1, 5)]].to_numpy() * RPM_TO_RAD_S
