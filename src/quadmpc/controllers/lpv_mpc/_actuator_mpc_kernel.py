@@ -26,9 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..._numba.jit import jit
-from ._attitude_mpc_kernel import cost_from_step_responses, fallback_moments, mpc_step, \
-    rotor_bounds
-from ._qp_kernel import solve_qp
+from ._attitude_mpc_kernel import cost_from_step_responses, mpc_step, rotor_bounds, \
+    solve_and_move
 
 N_LAG_STATES = 9
 """Attitude states and the three moments the rotors give now."""
@@ -218,11 +217,4 @@ def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, w_y, w_u,
     H, f, lower, upper = lag_qp_data(c, x, spinning_moments_of(mixing, spinning), u_prev,
                                      moment, omega_net, u1, refs, w_y, w_u, period, tau,
                                      horizon, minv_scaled, lower_sq_scaled)
-    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
-    u = np.empty(3)
-    if status == 1:
-        for k in range(3):
-            u[k] = u_prev[k] + du[k]                                        # eq 35
-        return u, du, status, iterations
-    return fallback_moments(H, f, u_prev, u1, minv_scaled, lower_sq_scaled), np.zeros_like(f), \
-        status, iterations
+    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled)

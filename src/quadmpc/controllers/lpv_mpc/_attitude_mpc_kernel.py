@@ -244,6 +244,13 @@ def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler,
     """
     H, f, lower, upper = qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period,
                                  euler, horizon, minv_scaled, lower_sq_scaled)
+    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled)
+
+
+@jit(inline=True)
+def solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled):
+    """The QP on the rotor ``rows``, then eq 35's first move, or the fallback when the QP
+    fails: (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations)."""
     du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
     u = np.empty(3)
     if status == 1:
