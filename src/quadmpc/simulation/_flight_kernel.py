@@ -246,11 +246,11 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
             progress):
     """:func:`fly_se3` for the LQR tracker (:mod:`quadmpc.controllers.baselines.lqr`):
     ``controller`` is ``(gain, integral, mass, gravity, position limit, velocity limit, sample
-    time, mixing, lagged)`` of :func:`~quadmpc.controllers.baselines.lqr.lqr_law`; the
-    integral is advanced in place."""
+    time, applied, decay, lagged)`` of :func:`~quadmpc.controllers.baselines.lqr.lqr_law`;
+    the integral and the lagged inputs are advanced in place."""
     kinematics, yaws, yaw_rates = reference
-    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time, mixing, \
-        lagged = controller
+    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time, applied, \
+        decay, lagged = controller
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     command[SOLVE:DISTURBANCE] = 0.0
     for k in range(n_steps):
@@ -259,7 +259,7 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
         started = clock_us(clock)
         inputs, attitude = lqr_law(gain, sensed(k, state, plant), kinematics[k], yaws[k],
                                    yaw_rates[k], integral, mass, gravity, position_limit,
-                                   velocity_limit, sample_time, spinning, mixing, lagged)
+                                   velocity_limit, sample_time, applied, decay, lagged)
         command[COMMAND:COMMAND + 4] = inputs
         command[ATTITUDE:ATTITUDE + 3] = attitude
         send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)

@@ -18,7 +18,6 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from ..interface import ControlCommand
-from ...model.mixer import mixing_matrix
 from ...validation import bounded, validate
 from ...model.params import QuadrotorParams
 from ..._numba.jit import jit
@@ -42,7 +41,8 @@ class LqrSettings:
     motor_model : bool
         Model the motor lag ``params.motor_time_constant``: the four inputs the rotors give
         now join the state, ``u_a' = (u - u_a) / tau`` (the same model option as
-        ``lpv-mpc-of``'s, docs/controllers.md), and the gain feeds them back.
+        ``lpv-mpc-of``'s, docs/controllers.md), and the gain feeds them back, as the model
+        predicts them from the commands.
     max_position_error, max_velocity_error : float
         m, m/s.
     max_tilt_error, max_yaw_error : float
@@ -151,15 +151,17 @@ def _heading_frame_into(yaw, v, out, at):
 
 @jit
 def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, position_limit,
-            velocity_limit, sample_time, spinning, mixing, lagged):
+            velocity_limit, sample_time, applied, decay, lagged):
     """The tracker's step: inputs [U1 (N), U2..U4 (N m)] and the attitude reference (rad).
 
     ``reference`` is [position, velocity, acceleration] (9,) at yaw ``yaw`` (rad) turning
     at ``yaw_rate`` (rad/s). The error state is expressed in the heading frame, the
     feed-forward from eq 21-24; with integral action (3 more columns of ``gain``) the
     integral of the clipped position error (3,) is read, then advanced in place; with the
-    motor model (``lagged``, 4 last columns) the inputs the rotors ``spinning`` (rad/s) give
-    through ``mixing`` (eq 13-14), less the feed-forward, close the loop too.
+    motor model (``lagged``, 4 last columns) the inputs the model's rotors give now,
+    ``applied`` (4,), less the feed-forward, close the loop too, and ``applied`` moves on by
+    the lag: ``applied <- decay applied + (1 - decay) inputs``, ``decay = exp(-T / tau)``
+    (predicted, so the law needs no rotor-speed measurement).
     """
     phi_ff, theta_ff = attitude_references(reference[6:9], yaw, gravity)
     errors = np.empty(6)
@@ -187,16 +189,16 @@ def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, posi
     if lagged:
         at = e.shape[0] - 4
         for row in range(4):
-            acc = 0.0
-            for i in range(4):
-                acc += mixing[row, i] * spinning[i] * spinning[i]
-            e[at + row] = acc
+            e[at + row] = applied[row]
         e[at] -= thrust_ff
     inputs = np.zeros(4)
     for i in range(4):
         for j in range(e.shape[0]):
             inputs[i] -= gain[i, j] * e[j]
     inputs[0] += thrust_ff
+    if lagged:
+        for row in range(4):
+            applied[row] = decay * applied[row] + (1.0 - decay) * inputs[row]
     return inputs, np.array([phi_ff, theta_ff, yaw])
 
 
@@ -213,11 +215,12 @@ class LqrTracker:
         self.gain, self.model_a, self.model_b = design_lqr(
             params, scaled_to_airframe(settings, params))
         self._integral = np.zeros(3)
-        self._mixing = np.ascontiguousarray(mixing_matrix(params))
-        self._spinning = np.full(4, params.hover_rotor_speed)
+        self._applied = np.array([params.weight, 0.0, 0.0, 0.0])
+        self._decay = math.exp(-settings.sample_time / params.motor_time_constant)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self._integral = np.zeros(3)
+        self._applied[:] = (self.params.weight, 0.0, 0.0, 0.0)  # the flight starts at hover
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
@@ -225,23 +228,23 @@ class LqrTracker:
         inputs, attitude_ref = lqr_law(
             self.gain, np.asarray(state, float), np.concatenate(
                 [ref.position, ref.velocity, ref.acceleration]), ref.yaw,
-            trajectory.yaw_rate_at(t), *self._law_arguments(),
-            np.asarray(rotor_speeds, float), self._mixing, self.settings.motor_model)
+            trajectory.yaw_rate_at(t), *self._law_arguments())
         return ControlCommand(inputs=inputs, attitude_ref=attitude_ref)
 
     def _law_arguments(self) -> tuple:
         s, p = self.settings, self.params
         return (self._integral, p.mass, p.gravity, s.position_error_limit,
-                s.velocity_error_limit, self.sample_time)
+                s.velocity_error_limit, self.sample_time, self._applied, self._decay,
+                s.motor_model)
 
     def flight_kernel_arguments(self) -> tuple | None:
         """``("lqr", 0, arguments)`` of :func:`quadmpc.simulation._flight_kernel.fly_lqr` (as
         :meth:`quadmpc.controllers.lpv_mpc.cascade.LpvMpcCascade.flight_kernel_arguments`); the
-        integral is advanced in place. None for a subclass (it may change the step)."""
+        integral and the lagged inputs are advanced in place. None for a subclass (it may
+        change the step)."""
         if type(self) is not LqrTracker:
             return None
-        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments(),
-                          self._mixing, self.settings.motor_model)
+        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments())
 
     def after_compiled_flight(self, samples: int, *_) -> None:
         """The integral was advanced in place: nothing to take up."""
