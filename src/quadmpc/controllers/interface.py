@@ -6,6 +6,10 @@ known ahead, so a predictive controller may look along it). The controller
 returns the inputs U1..U4; the simulator mixes them into rotor speeds,
 saturates those at the motor limits and flies the plant. See
 ``docs/controllers.md`` for a complete user-defined controller.
+
+A controller that also offers :class:`CompiledController`'s two hooks can be flown, with
+the built-in plant, as one compiled call (:mod:`quadmpc.simulation._flight_kernel`)
+instead of sample by sample; the built-in controllers do.
 """
 
 from __future__ import annotations
@@ -60,3 +64,22 @@ class Controller(Protocol):
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
         """Inputs to hold over [t, t + sample_time)."""
+
+
+@runtime_checkable
+class CompiledController(Controller, Protocol):
+    """A :class:`Controller` with a compiled twin of its whole step: what the simulator
+    asks before flying a flight as one compiled call (it flies the Python loop when the
+    answer is None, or when a controller lacks these hooks)."""
+
+    def flight_kernel_arguments(self) -> tuple | None:
+        """``(kernel, lookahead, arguments)``: the name of the compiled flight in
+        :data:`quadmpc.simulation._flight_kernel.KERNELS` (``"cascade"``, ``"se3"``,
+        ``"lqr"``), how many reference samples it reads past the flight's end (the MPC's
+        horizon), and the controller's arrays in that kernel's order (advanced in place);
+        None when this instance has no compiled twin (another solver, a subclass)."""
+
+    def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
+        """Take up the state the compiled flight left after ``samples`` samples: the last
+        inner input ``u_prev`` and the number of QP fallbacks (as :meth:`step` would
+        have left them)."""

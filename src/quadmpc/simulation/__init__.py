@@ -1,1 +1,23 @@
-"""The multi-rate closed loop, its results and metrics."""
+"""The multi-rate closed loop, its results and metrics.
+
+:func:`quadmpc.simulation.flight.fly` flies any controller on any plant sample by sample;
+when both sides offer a compiled twin (:class:`~quadmpc.controllers.interface.CompiledController`
+and :class:`CompiledPlantSide`) the whole flight is one compiled call
+(:mod:`quadmpc.simulation._flight_kernel`), with the same numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+
+@runtime_checkable
+class CompiledPlantSide(Protocol):
+    """What the compiled flight needs of the plant side (actuators, plant, environment):
+    :class:`~quadmpc.simulation.flight.PlantSide` offers it for the built-in rigid body
+    without the motor and rotor-aerodynamics effects and without sensors."""
+
+    def kernel_arguments(self, n_steps: int) -> tuple | None:
+        """The plant side's arrays for ``n_steps`` samples, indexed by the ``PLANT_*``
+        constants of :mod:`quadmpc.simulation._flight_kernel`; None when some block of it
+        only runs in Python."""

@@ -82,11 +82,20 @@ def observe(observer, k, state, spinning, force, moment):
     moment[:] = d_hat[3:]
 
 
+PLANT_STATIC, PLANT_STEP, PLANT_SUBSTEPS, PLANT_ENVIRONMENT, PLANT_NOISE, PLANT_DELAY_LINE = (
+    range(6))
+"""Indices of the plant-side tuple (:meth:`quadmpc.simulation.flight.PlantSide.kernel_arguments`):
+:func:`advance_plant_side`'s static arrays (mixer inverse, rotor mixing, rotor limits,
+constants), its RK4 step (s), sub-steps per sample and environment arrays; the measurement
+noise (n_steps, 12) added to what the controller sees, or (0, 12); the delay line of command
+records (d, 16), or (0, 16)."""
+
+
 @jit(inline=True)
 def sensed(k, state, plant):
     """What the controller sees at sample ``k``: the state, plus the plant side's pre-drawn
     measurement noise (``faults.state_noise``) when there is any."""
-    noise = plant[4]
+    noise = plant[PLANT_NOISE]
     return state + noise[k] if noise.shape[0] > 0 else state
 
 
@@ -94,7 +103,7 @@ def sensed(k, state, plant):
 def send(k, t, command, step_us, state, spinning, plant, log):
     """Sample ``k``'s command record through the delay line (``faults.control_delay``: the
     record of ``len(line)`` samples ago comes out), into the log, and flown."""
-    line = plant[5]
+    line = plant[PLANT_DELAY_LINE]
     applied = command
     if line.shape[0] > 0:
         slot = k % line.shape[0]
@@ -112,7 +121,8 @@ def send(k, t, command, step_us, state, spinning, plant, log):
 def fly_sample(k, t, inputs, state, spinning, plant, log):
     """Log sample ``k``'s state (at ``t``) and what the plant side does with ``inputs``,
     then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
-    (minv, mix, rotor_limits, c), h, n_sub, env = plant[0], plant[1], plant[2], plant[3]
+    minv, mix, rotor_limits, c = plant[PLANT_STATIC]
+    h, n_sub, env = plant[PLANT_STEP], plant[PLANT_SUBSTEPS], plant[PLANT_ENVIRONMENT]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
     log[STATE][k] = state
@@ -161,9 +171,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
         whether the offset-free observer runs, and its arrays (see :func:`observe`).
     plant : tuple
-        ``(static, h, n_sub, env, noise, delay line)``: :func:`advance_plant_side`'s arguments
-        around the state; the measurement noise (n_steps, 12) added to what the controller
-        sees, or (0, 12); the delay line of command records (d, 16), or (0, 16).
+        The plant side's arrays, indexed by the ``PLANT_*`` constants.
     log : tuple of ndarray
         The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
     progress : ndarray (2,) int64

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import mixer
-from ..controllers.interface import ControlCommand, Controller
+from ..controllers.interface import CompiledController, ControlCommand, Controller
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
 from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
                              TOO_TILTED, command_record, outside_envelope)
@@ -193,6 +193,7 @@ class PlantSide:
         noise = np.zeros((0, 12)) if self.noise_sigma is None else \
             self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
         line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
+        # in the order of _flight_kernel's PLANT_* indices
         return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise, line
 
     def measure(self, state: np.ndarray) -> np.ndarray:
@@ -345,8 +346,9 @@ def _compiled_flight(controller, side: PlantSide, trajectory, n_steps: int) -> t
     taken: the Python loop then draws the same numbers)."""
     if not COMPILE_FLIGHTS or type(trajectory) not in TRAJECTORIES.values():
         return None
-    ask = getattr(controller, "flight_kernel_arguments", None)
-    controller_side = None if ask is None else ask()
+    if not isinstance(controller, CompiledController):
+        return None
+    controller_side = controller.flight_kernel_arguments()
     plant_side = None if controller_side is None else side.kernel_arguments(n_steps)
     return None if plant_side is None else (*controller_side, plant_side)
 
