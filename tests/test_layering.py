@@ -1,0 +1,125 @@
+"""The package's layers: data flows one way through the loop's blocks, so no module imports
+from a layer above its own (read from the import graph of the sources, module-level and
+function-level imports alike); and the registry names controllers without importing them."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "quadmpc"
+
+LAYERS = (
+    ("quadmpc.validation", "quadmpc._numba"),
+    ("quadmpc.model",),
+    ("quadmpc.trajectories",),
+    ("quadmpc.environment",),
+    ("quadmpc.plants",),
+    ("quadmpc.estimation",),
+    ("quadmpc.controllers",),  # a controller may fly on an estimate, never the reverse
+    ("quadmpc.simulation",),
+    ("quadmpc.config", "quadmpc.scenarios"),
+    ("quadmpc.outputs",),
+    ("quadmpc.experiments",),
+    # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
+    ("quadmpc.cli", "quadmpc._numba.precompile"),
+)
+"""Bottom first. A module belongs to the layer of the longest prefix naming it. Modules of
+one layer may import each other; the package root (``quadmpc``: its version and lazy public
+names) may be imported from anywhere."""
+
+
+def layer_of(module: str) -> int:
+    best, found = -1, None
+    for index, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best:
+                best, found = len(prefix), index
+    assert found is not None, f"{module} is in no layer of LAYERS: place it there"
+    return found
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(path: Path) -> set[str]:
+    """Every quadmpc module ``path`` imports, anywhere in it (a ``from package import
+    name`` counts as the submodule when ``name`` is one)."""
+    module = module_name(path)
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                is_module = (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists() or (
+                    PACKAGE.parent / sub.replace(".", "/") / "__init__.py").exists()
+                found.add(sub if is_module else target)
+    return {name for name in found if name == "quadmpc" or name.startswith("quadmpc.")}
+
+
+def upward_imports(root: Path = PACKAGE) -> list[str]:
+    wrong = []
+    for path in sorted(root.rglob("*.py")):
+        module = module_name(path)
+        if module == "quadmpc":
+            continue
+        for target in sorted(imports(path)):
+            if target != "quadmpc" and layer_of(target) > layer_of(module):
+                wrong.append(f"{module} imports {target}")
+    return wrong
+
+
+def test_no_module_imports_from_a_layer_above_it():
+    assert upward_imports() == []
+
+
+def test_an_upward_import_is_caught(tmp_path, monkeypatch):
+    # the check itself can fail: the model importing the simulator is reported
+    dynamics = PACKAGE / "model" / "dynamics.py"
+    text = dynamics.read_text()
+    assert "quadmpc.model.dynamics imports quadmpc.simulation.flight" not in upward_imports()
+    monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: (
+        text + "\n\ndef _late():\n    from ..simulation.flight import fly\n"
+        if self == dynamics else Path.read_bytes(self).decode()))
+    assert upward_imports() == ["quadmpc.model.dynamics imports quadmpc.simulation.flight"]
+
+
+@pytest.mark.parametrize("module", ["quadmpc.controllers.registry"])
+def test_the_registry_imports_no_controller(module):
+    probe = (f"import sys, {module}; "
+             "print(sorted(m for m in sys.modules if m.startswith('quadmpc.controllers.')))")
+    loaded = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True,
+                            text=True, cwd=PACKAGE.parents[1],
+                            env={"PYTHONPATH": str(PACKAGE.parent), "PATH": ""}).stdout
+    assert eval(loaded) == ["quadmpc.controllers.interface", "quadmpc.controllers.registry"]
+
+
+def test_a_factory_registered_by_name_flies_at_the_mpc_period():
+    from quadmpc.controllers.registry import (CONTROLLERS, ControllerEntry,
+                                              controller_sample_time, make_controller)
+    from quadmpc.scenarios import builtin
+
+    def factory(scenario):
+        return ("built", scenario.name)
+
+    CONTROLLERS["my-law"] = factory
+    try:
+        scenario = builtin("hover").with_(controller="my-law")
+        assert make_controller(scenario) == ("built", "hover")
+        assert controller_sample_time(scenario) == scenario.mpc.period
+        assert CONTROLLERS.entry("my-law") == ControllerEntry(factory)
+    finally:
+        del CONTROLLERS["my-law"]
+    assert "my-law" not in CONTROLLERS
