@@ -49,7 +49,7 @@ class MpcSettings:
     solver : str
         QP back-end, one of :data:`quadmpc.controllers.lpv_mpc.qp.SOLVERS`: ``"compiled"`` (default:
         the whole step, QP and fallback included, in one compiled call,
-        :func:`_mpc_kernel.mpc_step`), ``"daqp"`` (the reference, called from Python) or
+        :func:`_attitude_mpc_kernel.mpc_step`), ``"daqp"`` (the reference, called from Python) or
         ``"quadprog"``.
     warm_start : bool
         Start the QP from the previous active set (off: measured slower, docs/solvers.md).
@@ -244,7 +244,7 @@ class AttitudeMpc:
         self.fallbacks = 0
 
     def kernel_arguments(self) -> tuple:
-        """(constants, u_prev, the static arguments) of :func:`_mpc_kernel.mpc_step` for
+        """(constants, u_prev, the static arguments) of :func:`_attitude_mpc_kernel.mpc_step` for
         compiled callers (the cascade's one-call sample); :meth:`commit` takes the result."""
         return (self._constants, self.u_prev, *self._static)
 
