@@ -50,7 +50,7 @@ from scipy.optimize import LinearConstraint, minimize  # noqa: E402
 from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K  # noqa: E402
 from quadmpc.model.linearization import discretize  # noqa: E402
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (AttitudeMpc, augmented_model,  # noqa: E402
-                                  lpv_matrices, rotor_constraint_rows)
+                                                      lpv_matrices, rotor_constraint_rows)
 from quadmpc.controllers.lpv_mpc.paper_condensing import paper_condensed_matrices, paper_linear_term  # noqa: E402
 from quadmpc.scenarios import builtin, simulate  # noqa: E402
 

@@ -12,8 +12,8 @@ from quadmpc._numba import jit as _jit
 from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K
 from quadmpc.model.linearization import discretize
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (MpcSettings, condensed_cost, lpv_matrices,
-                                  prediction_matrices, rotor_constraint_bounds,
-                                  rotor_constraint_rows, weight_matrices)
+                                                      prediction_matrices, rotor_constraint_bounds,
+                                                      rotor_constraint_rows, weight_matrices)
 from quadmpc.model.mixer import inverse_mixing_matrix
 from quadmpc.model.dynamics import _rk4, plant_constants
 from quadmpc.scenarios import builtin, simulate

@@ -5,10 +5,10 @@ from scipy.linalg import expm
 from quadmpc.model import mixer
 from quadmpc.model.linearization import discretize
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, AttitudeMpc, MpcSettings,
-                                                      augmented_model,
-                                  condensed_cost, lpv_matrices, prediction_matrices,
-                                  rotor_constraint_bounds, rotor_constraint_rows, safe_moments,
-                                  weight_matrices)
+                                                      augmented_model, condensed_cost, lpv_matrices,
+                                                      prediction_matrices, rotor_constraint_bounds,
+                                                      rotor_constraint_rows, safe_moments,
+                                                      weight_matrices)
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.controllers.lpv_mpc.paper_condensing import paper_condensed_matrices, paper_linear_term
 

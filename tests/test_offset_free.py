@@ -17,8 +17,7 @@ from quadmpc.model.disturbance_estimate import observer_gains
 from quadmpc.model.linearization import discretize
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.controllers.lpv_mpc.position import (closing_limited_error, discrete_error_gains,
-                                                  error_gains,
-                              sampled_eigenvalues)
+                                                  error_gains, sampled_eigenvalues)
 from quadmpc.controllers.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.model.state import PSI

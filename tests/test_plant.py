@@ -6,7 +6,7 @@ import pytest
 from quadmpc.model import mixer
 from quadmpc.controllers.lpv_mpc.attitude_mpc import lpv_matrices
 from quadmpc.model.dynamics import (earth_velocity, euler_rates, integrate, rotation_matrix,
-                           state_derivative)
+                                    state_derivative)
 from quadmpc.model.state import P, PHI, PSI, Q, R, THETA, W, Z, state_at_rest
 
 NO_FORCE, NO_WRENCH = np.zeros(3), np.zeros(6)

@@ -10,8 +10,8 @@ from quadmpc.model.params import ConfigError
 from quadmpc.model.dynamics import state_derivative
 from quadmpc.model.state import state_at_rest
 from quadmpc.environment.wind import (FT, W20_PRESETS, DrydenScales, WindField, WindSettings,
-                          dryden_autocorrelation, dryden_low_altitude, dryden_series,
-                          gust_velocity)
+                                      dryden_autocorrelation, dryden_low_altitude, dryden_series,
+                                      gust_velocity)
 
 SCALES = DrydenScales(sigma=(1.5, 1.5, 0.8), length=(40.0, 40.0, 6.0))
 SPEED, DT, N = 5.0, 0.05, 1_000_000  # 50 000 s: ~6000 correlation times of u
