@@ -1,4 +1,4 @@
-"""Command line: ``quadmpc reproduce | run | compare | sweep | scenarios``.
+"""Command line: ``quadmpc reproduce | run | compare | sweep | scenarios | export | sil``.
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
 and exit with status 2; they never show a traceback. Every option is checked
@@ -250,6 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_flight_commands(sub)
     _add_campaign_and_output_commands(sub)
+    from .export.commands import add_export_commands
+
+    add_export_commands(sub, _whole_number)
     return parser
 
 

@@ -1,0 +1,89 @@
+"""``quadmpc export`` and ``quadmpc sil``: the command-line side of :mod:`quadmpc.export`."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
+from quadmpc.export.codegen import write_folder
+from quadmpc.export.data import controller_data
+from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
+from quadmpc.export.readme import readme_text
+from quadmpc.outputs import prepare_out
+from quadmpc.qp_kernel import MAX_ITERATIONS
+from quadmpc.validation import ConfigError
+
+PRECISIONS = ("float64", "float32")
+
+
+def export(scenario, out: Path, precision: str = "float64",
+           max_iterations: int = MAX_ITERATIONS) -> dict:
+    """Write ``scenario``'s lpv-mpc-of step as C into ``out``; the sizes and figures reported."""
+    if precision not in PRECISIONS:
+        raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
+    data = controller_data(scenario, precision, max_iterations)
+    out = prepare_out(out)
+    write_folder(data, out, precision)
+    memory = cortex_m4f_sizes(out)
+    figures = {"sizes": data.sizes, "memory": memory,
+               "worst_flops": worst_case_flops(data.sizes), "budget_cap": budget_cap(data.sizes)}
+    (out / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
+    return figures
+
+
+def cmd_export(args) -> int:
+    from quadmpc.cli import _scenario
+
+    scenario = _scenario(args.scenario).with_(controller=args.controller)
+    figures = export(scenario, Path(args.out), args.precision, args.max_iterations)
+    s = figures["sizes"]
+    print(f"wrote {args.out}/qmpc.h, qmpc.c, qmpc_params.c, README.md ({args.precision}; "
+          f"N = {s['N']}, {s['NX']} states, {s['NU'] * s['N']} QP variables, "
+          f"{s['NR'] * s['N']} rows, QP cap {s['MAX_ITERATIONS']})")
+    memory = figures["memory"]
+    if memory is None:
+        print(f"{ARM_GCC} not found: no Cortex-M4F sizes")
+    else:
+        print(f"Cortex-M4F ({ARM_GCC} -O2): text {memory['text']} B, data {memory['data']} B, "
+              f"bss {memory['bss']} B")
+    print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
+          f"{s['MAX_ITERATIONS']}); a 500 Hz loop at 168 MHz keeps half its cycles with a QP cap "
+          f"of at most {figures['budget_cap']} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
+    return 0
+
+
+def cmd_sil(args) -> int:
+    from quadmpc.cli import _scenario
+    from quadmpc.export.sil import run_sil
+
+    folder = Path(args.exported)
+    if not folder.is_dir():
+        raise ConfigError(f"--exported: {folder} is not a folder")
+    if shutil.which("cc") is None:
+        raise ConfigError("--exported: the SIL needs the system C compiler 'cc'")
+    scenario = _scenario(args.scenario).with_(controller="lpv-mpc-of")
+    if args.duration is not None:
+        scenario = scenario.with_(duration=args.duration, steady_from=None)
+    report = run_sil(scenario, folder)
+    print("\n".join(report.lines()))
+    return 0
+
+
+def add_export_commands(sub, whole_number) -> None:
+    """The ``export`` and ``sil`` sub-commands."""
+    p = sub.add_parser("export", help="write a scenario's lpv-mpc-of step as C99 for an MCU")
+    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
+    p.add_argument("--controller", default="lpv-mpc-of",
+                   help="the controller to export (only lpv-mpc-of)")
+    p.add_argument("--out", required=True, help="folder for the C sources")
+    p.add_argument("--precision", default="float64", help="float64 (default) or float32")
+    p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=MAX_ITERATIONS,
+                   help=f"QP iteration cap (default {MAX_ITERATIONS}, the package's)")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("sil", help="fly a scenario with exported C in the loop and compare")
+    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
+    p.add_argument("--exported", required=True, help="a folder written by 'quadmpc export'")
+    p.add_argument("--duration", type=float, default=None, help="fly this long (s)")
+    p.set_defaults(func=cmd_sil)

@@ -1,0 +1,58 @@
+"""The README.md written into an exported folder: how firmware calls the step, and its sizes."""
+
+from __future__ import annotations
+
+from quadmpc import __version__
+from quadmpc.export.build import CORTEX_M4F, STRICT_FLAGS
+from quadmpc.export.data import ExportData
+from quadmpc.export.flops import CYCLES_PER_FLOP
+
+
+def readme_text(data: ExportData, precision: str, figures: dict) -> str:
+    s, memory = data.sizes, figures["memory"]
+    nv, nc = s["NU"] * s["N"], s["NR"] * s["N"]
+    sizes = ("not measured (arm-none-eabi-gcc was not installed at export)" if memory is None
+             else f"text {memory['text']} B, data {memory['data']} B, bss {memory['bss']} B "
+                  f"(`arm-none-eabi-gcc {' '.join(STRICT_FLAGS + CORTEX_M4F)}`, "
+                  f"`arm-none-eabi-size`; the parameters are `const`, in text)")
+    period = data.arrays["period"]
+    return f"""# Exported lpv-mpc-of step: {data.scenario} ({precision})
+
+Written by `quadmpc export` (quadmpc {__version__}). Do not edit: export again.
+
+- `qmpc.h`: sizes (horizon N = {s['N']}, {s['NX']} model states, {nv} QP variables, {nc}
+  rotor-limit rows, QP iteration cap {s['MAX_ITERATIONS']}), types and the API.
+- `qmpc.c`: the engine (the same file for every export).
+- `qmpc_params.c`: every number (`qmpc_exported_params`), generated from the package.
+
+C99, static memory only (no malloc), no library but libm. Cortex-M4F: {sizes}.
+Worst-case floating-point operations per step: {figures['worst_flops']:,} (QP cap
+{s['MAX_ITERATIONS']}); a 500 Hz loop on a 168 MHz Cortex-M4F keeps half its cycles with a cap
+of at most {figures['budget_cap']} iterations (an estimate at {CYCLES_PER_FLOP:g} cycles per
+operation; `quadmpc export --max-iterations`).
+
+## Calling it
+
+```c
+#include "qmpc.h"
+
+qmpc_init(NULL, state);          /* every flight: the exported parameters, the first state */
+/* then every {period:g} s, at t = k * {period:g} s: */
+qmpc_output out;
+int status = qmpc_step(t, state, rotor_speeds, reference, yaw_now, horizon_yaws, &out);
+/* out.rotor_speeds (rad/s) to the motors; status QMPC_OK, QMPC_FALLBACK (the QP failed and
+   the unconstrained move scaled into the rotor limits flew) or QMPC_NUMERICAL_ERROR */
+```
+
+- `state`: [u v w p q r x y z phi theta psi]: body velocity (m/s), body rates (rad/s),
+  earth position (m, z up), ZYX Euler angles (rad): the estimator's output.
+- `rotor_speeds`: the four rotor speeds now spinning (rad/s), rotor order of the package.
+- `reference`: position, velocity, acceleration (m, m/s, m/s^2, earth) at t; `yaw_now` the yaw
+  reference at t; `horizon_yaws[i]` the yaw reference at t + (i + 1) {period:g} s.
+- The position loop runs inside every {data.arrays['ratio']}th call (the first call is one).
+- One instance (its state in .bss); not reentrant. Pass another `qmpc_params` (same sizes)
+  to `qmpc_init` to change weights or limits without exporting again.
+
+Build: add both `.c` files; `-std=c99 -O2` and `-lm` (with the FPU flags of your MCU). The
+package checks this code in the loop: `quadmpc sil SCENARIO --exported THIS_FOLDER`.
+"""
