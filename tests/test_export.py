@@ -1,0 +1,158 @@
+"""The exported C step (quadmpc.export) flown in the loop against the package's own step.
+
+Every flight is short (10 s) to keep the suite fast; the host's ``cc`` compiles the SIL
+library, gcc and clang the strict builds, arm-none-eabi-gcc the Cortex-M4F one (each test
+that needs a missing compiler is skipped, and says so).
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmpc.cli import main
+from quadmpc.export.build import cortex_m4f_sizes, strict_compile
+from quadmpc.export.codegen import write_folder
+from quadmpc.export.data import controller_data
+from quadmpc.export.flops import fallback_flops, fixed_flops, iteration_flops
+from quadmpc.export.sil import fly_exported, run_sil
+from quadmpc.scenarios import builtin, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
+SECONDS = 10.0
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C compiler 'cc'")
+
+
+def scenario(name: str):
+    base = load_scenario(CRAZYFLIE) if name == "crazyflie" else builtin(name)
+    return base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+
+
+def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    write_folder(controller_data(s, precision, **options), folder, precision)
+    return folder
+
+
+FLOWN = ("circle", "circle-disturbed", "helix", "helix-disturbed", "crazyflie", "helix-takeoff")
+"""The paper's four, the Crazyflie preset, and a take-off whose QP iterates (rotor limits
+bind: up to 25 active-set iterations a step)."""
+
+
+@needs_cc
+@pytest.mark.parametrize("name", FLOWN)
+def test_float64_export_flies_the_packages_numbers(name, tmp_path):
+    report = run_sil(scenario(name), exported(scenario(name), tmp_path))
+    assert report.status == report.package_status == "ok"
+    assert report.samples == round(SECONDS / scenario(name).mpc.period)
+    assert report.step_relative < 1e-9          # same measurements, every sample
+    peak = 1e-9 * scenario(name).params.rotor_max
+    assert report.rotor_difference < peak        # closed loop against the package's flight
+    assert report.position_difference < 1e-9
+    if name == "helix-takeoff":
+        assert report.max_iterations > 0          # the rotor rows were active
+
+
+@needs_cc
+@pytest.mark.parametrize("name", FLOWN)
+def test_float32_export_flies_close_to_the_package(name, tmp_path):
+    """Single precision: the flight succeeds, its positions within 1e-4 m RMS of the
+    package's (measured: below 1e-5 m), its commands within 1e-3 relative (measured ~3e-5)."""
+    report = run_sil(scenario(name), exported(scenario(name), tmp_path, "float32"))
+    assert report.status == "ok"
+    assert report.position_rmse < 1e-4
+    assert report.step_relative < 1e-3
+    assert report.step_relative > 1e-9          # it is single precision
+
+
+CHANGES = {
+    "horizon": lambda s: s.with_(mpc=replace(s.mpc, horizon=7)),
+    "weights": lambda s: s.with_(offset_free=replace(s.offset_free,
+                                                     attitude_q=(30.0, 30.0, 3.0))),
+    "vehicle": lambda s: s.with_(params=replace(s.params, mass=0.8, ixx=0.005)),
+}
+
+
+@needs_cc
+@pytest.mark.parametrize("change", CHANGES)
+def test_a_changed_setting_changes_the_exported_code(change, tmp_path):
+    base = scenario("helix-takeoff")
+    changed = CHANGES[change](base)
+    before, _ = fly_exported(base, exported(base, tmp_path / "base"))
+    report = run_sil(changed, exported(changed, tmp_path / "changed"))
+    after, _ = fly_exported(changed, tmp_path / "changed")
+    assert report.status == "ok" and report.step_relative < 1e-9
+    if change == "horizon":
+        assert "#define QMPC_N 7 " in (tmp_path / "changed" / "qmpc.h").read_text()
+    assert np.max(np.abs(after.log.rotor_speeds - before.log.rotor_speeds)) > 1.0   # rad/s
+
+
+@needs_cc
+def test_counted_flops_stay_below_the_bound(tmp_path):
+    """A counting build's operations per step never exceed the analytic bound at the
+    iterations the QP took (the worst case of docs/export.md is that bound at the cap)."""
+    s = scenario("helix-takeoff")
+    folder = exported(s, tmp_path)
+    _, controller = fly_exported(s, folder, count_flops=True)
+    sizes = controller_data(s).sizes
+    counted = np.array(controller.record.flops)
+    bound = (fixed_flops(sizes) + fallback_flops(sizes)
+             + np.array(controller.record.iterations) * iteration_flops(sizes))
+    assert counted.min() > 0
+    assert np.all(counted <= bound)
+
+
+@needs_cc
+def test_a_small_iteration_cap_falls_back_and_still_flies(tmp_path):
+    s = scenario("helix-takeoff")
+    result, controller = fly_exported(s, exported(s, tmp_path, max_iterations=2))
+    assert result.status == "ok"
+    assert result.log.fallback.sum() > 0                 # the cap bound and the fallback flew
+    assert max(controller.record.iterations) == 2
+
+
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_strict_warnings_compile(compiler, precision, tmp_path):
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} not installed (apt-get install {compiler})")
+    strict_compile(exported(scenario("crazyflie"), tmp_path, precision), compiler)
+
+
+def test_cortex_m4f_build_meets_the_crazyflie_targets(tmp_path):
+    sizes = cortex_m4f_sizes(exported(scenario("crazyflie"), tmp_path, "float32"))
+    if sizes is None:
+        pytest.skip("arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)")
+    assert sizes["data"] + sizes["bss"] <= 32 * 1024
+    assert sizes["text"] <= 64 * 1024
+
+
+def test_only_lpv_mpc_of_is_exported(tmp_path, capsys):
+    assert main(["export", "circle", "--controller", "lqr", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == \
+        "quadmpc: error: --controller: only lpv-mpc-of can be exported, got lqr"
+    assert not any(tmp_path.iterdir())
+
+
+def test_sil_refuses_a_folder_without_an_export(tmp_path, capsys):
+    assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("quadmpc: error: --exported:") and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
+def test_export_command_writes_the_folder_and_reports_sizes(tmp_path, capsys):
+    assert main(["export", str(CRAZYFLIE), "--out", str(tmp_path), "--precision",
+                 "float32"]) == 0
+    out = capsys.readouterr().out
+    assert "Cortex-M4F" in out and "bss" in out
+    assert {p.name for p in tmp_path.iterdir()} == {"qmpc.h", "qmpc.c", "qmpc_params.c",
+                                                    "README.md"}
+    assert "typedef float qmpc_real;" in (tmp_path / "qmpc.h").read_text()
+    assert "text " in (tmp_path / "README.md").read_text()
