@@ -30,6 +30,8 @@ random scheduling point (a model that is not affine in the scheduling variables 
 SINGLE_QP_TOLERANCE = 1e-6
 """The QP's violation and dependence tolerances in float32 builds (the package's 1e-10
 is below single precision's resolution of the O(1) scaled rotor rows)."""
+MODEL_STATES = 6
+"""[phi, phi_dot, theta, theta_dot, psi, psi_dot]: what ``qmpc_step`` builds from the state."""
 SERIES_TOLERANCE = 1e-18
 """Zero-order-hold series tolerance (quadmpc._mpc_kernel)."""
 
@@ -120,6 +122,9 @@ def controller_data(scenario, precision: str = "float64",
     obs = cascade.observer.kernel_arguments()
     _, _, _, _, l1, l2, scale, mix, obs_period = obs
     nx = OUTPUT_MATRIX.shape[1]
+    if nx != MODEL_STATES:  # the engine is generic; its glue maps the 6-state model only
+        raise ConfigError(f"export: the attitude model has {nx} states; the export maps the "
+                          f"measured state into a {MODEL_STATES}-state model only")
     A0, B0, sched, Ap, Bp = _affine_basis(c, nx)
     nu = B0.shape[1]
     constraints = _constraint_data(cascade, horizon)
