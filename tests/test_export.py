@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from quadmpc.cli import main
+from quadmpc.export import qemu
 from quadmpc.export.build import cortex_m4f_sizes, strict_compile
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
@@ -131,6 +132,17 @@ def test_cortex_m4f_build_meets_the_crazyflie_targets(tmp_path):
         pytest.skip("arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)")
     assert sizes["data"] + sizes["bss"] <= 32 * 1024
     assert sizes["text"] <= 64 * 1024
+
+
+@needs_cc
+@pytest.mark.skipif(not qemu.available(), reason="no arm-none-eabi-gcc or qemu-system-arm")
+def test_the_step_replayed_on_an_emulated_stm32f405_gives_the_hosts_commands(tmp_path):
+    """The Cortex-M4F float64 build (soft double) on qemu's netduinoplus2, on the inputs of a
+    take-off whose QP iterates: the host's rotor commands to 1e-9 relative."""
+    s = scenario("crazyflie").with_(start="takeoff", duration=3.0)
+    replay = qemu.replay_on_qemu(s, exported(s, tmp_path))
+    assert replay["steps"] == 30 and replay["iterations"] > 0
+    assert replay["difference"] < 1e-9
 
 
 def test_only_lpv_mpc_of_is_exported(tmp_path, capsys):

@@ -67,6 +67,16 @@ def cmd_sil(args) -> int:
         scenario = scenario.with_(duration=args.duration, steady_from=None)
     report = run_sil(scenario, folder)
     print("\n".join(report.lines()))
+    if args.qemu:
+        from quadmpc.export.qemu import QEMU, available, replay_on_qemu
+
+        if not available():
+            raise ConfigError(f"--qemu: needs {ARM_GCC} and {QEMU} (apt-get install "
+                              f"gcc-arm-none-eabi qemu-system-arm)")
+        replay = replay_on_qemu(scenario, folder)
+        print(f"  {QEMU} -M netduinoplus2 (STM32F405), the recorded inputs replayed: "
+              f"{replay['steps']} steps, rotor commands within {replay['difference']:.3g} "
+              f"relative of the host build")
     return 0
 
 
@@ -86,4 +96,6 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
     p.add_argument("--exported", required=True, help="a folder written by 'quadmpc export'")
     p.add_argument("--duration", type=float, default=None, help="fly this long (s)")
+    p.add_argument("--qemu", action="store_true", help="also replay the flight's inputs on an "
+                   "emulated STM32F405 (qemu-system-arm -M netduinoplus2) and compare")
     p.set_defaults(func=cmd_sil)

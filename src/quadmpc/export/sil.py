@@ -42,6 +42,7 @@ class ExportedStep:
         self._lib.qmpc_sil_step.restype = ctypes.c_int
         self._in = np.zeros(27 + self.horizon)
         self.out = np.zeros(OUT_SIZE)
+        self.recorded = None  # a list: every call's (inputs, outputs) appended (the replay)
 
     def init(self, state: np.ndarray) -> None:
         self._lib.qmpc_sil_init(np.ascontiguousarray(state, float))
@@ -51,7 +52,10 @@ class ExportedStep:
         v = self._in
         v[0], v[1:13], v[13:17], v[17:26], v[26] = t, state, rotor_speeds, reference, yaw_now
         v[27:] = horizon_yaws
-        return self._lib.qmpc_sil_step(v, self.out)
+        status = self._lib.qmpc_sil_step(v, self.out)
+        if self.recorded is not None:
+            self.recorded.append((v.copy(), self.out.copy()))
+        return status
 
 
 @dataclass
@@ -167,13 +171,17 @@ def _percentiles(values) -> tuple:
     return (float(np.median(v)), float(np.percentile(v, 99))) if v.size else (np.nan, np.nan)
 
 
-def fly_exported(scenario, folder: Path, count_flops: bool = False, work: Path | None = None):
+def fly_exported(scenario, folder: Path, count_flops: bool = False, record: bool = False):
     """(SIL flight result, its :class:`ExportedController`): ``scenario`` flown with the C of
-    ``folder`` (compiled by the host's ``cc``)."""
+    ``folder`` (compiled by the host's ``cc``); ``record``: every call's inputs and outputs
+    kept in ``controller.recorded``."""
     with tempfile.TemporaryDirectory() as tmp:
-        library = shared_library(Path(folder), Path(work or tmp), count_flops=count_flops)
-        controller = ExportedController(scenario, ExportedStep(library))
+        library = shared_library(Path(folder), Path(tmp), count_flops=count_flops)
+        step = ExportedStep(library)
+        step.recorded = [] if record else None
+        controller = ExportedController(scenario, step)
         result = simulate(scenario, controller=controller)
+    controller.recorded = step.recorded
     return result, controller
 
 
