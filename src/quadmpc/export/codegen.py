@@ -22,7 +22,7 @@ TEMPLATES = resources.files("quadmpc.export") / "templates"
 SOURCES = ("qmpc.c", "qmpc_params.c")
 """The exported C sources (with the one header, ``qmpc.h``)."""
 
-INT_FIELDS = ("sched", "euler", "ratio", "ramp")
+INT_FIELDS = ("sched", "a_row", "a_col", "euler", "ratio", "ramp")
 
 
 def template(name: str) -> str:

@@ -72,6 +72,14 @@ def _affine_basis(c: np.ndarray, nx: int) -> tuple[np.ndarray, ...]:
     return A0, B0, np.array(sched, dtype=int), np.array(Ap), np.array(Bp)
 
 
+def _pattern(A0: np.ndarray, Ap: np.ndarray) -> np.ndarray:
+    """(row, column) of every entry of A(rho) that can be nonzero, column by column, rows
+    ascending (the discretization's products skip the others)."""
+    nonzero = (A0 != 0.0) | np.any(np.reshape(Ap, (-1, *A0.shape)) != 0.0, axis=0)
+    return np.array([(r, c) for c in range(A0.shape[1]) for r in range(A0.shape[0])
+                     if nonzero[r, c]], dtype=int).reshape(-1, 2)
+
+
 def _constraint_data(cascade: OffsetFreeCascade, horizon: int) -> dict:
     """Per-row data of the rotor-limit constraints: Eu (the rows' moment columns), e1, lo, hi
     with ``lo - e1 u1 - Eu u_prev <= rows dU <= hi - ...``, read off the package's rows and
@@ -127,6 +135,7 @@ def controller_data(scenario, precision: str = "float64",
                           f"measured state into a {MODEL_STATES}-state model only")
     A0, B0, sched, Ap, Bp = _affine_basis(c, nx)
     nu = B0.shape[1]
+    pattern = _pattern(A0, Ap)
     constraints = _constraint_data(cascade, horizon)
     nr = constraints["Eu"].shape[0]
     k1, k2 = cascade._gains
@@ -139,6 +148,7 @@ def controller_data(scenario, precision: str = "float64",
         "A0": A0, "Ap": Ap if len(sched) else np.zeros((1, nx, nx)),
         "B0": B0, "Bp": Bp if len(sched) else np.zeros((1, nx, nu)),
         "sched": sched if len(sched) else np.zeros(1, int),
+        "a_row": pattern[:, 0], "a_col": pattern[:, 1],
         "Cq": OUTPUT_MATRIX, "period": period, "euler": int(euler),
         "series_tolerance": SERIES_TOLERANCE, "w_y": w_y, "w_u": w_u,
         **constraints,
@@ -150,7 +160,8 @@ def controller_data(scenario, precision: str = "float64",
         "mix": mix, "minv": np.asarray(inverse_mixing_matrix(scenario.model_params)),
         "spin": SPIN, "obs_l1": l1, "obs_l2": l2, "obs_scale": scale,
     }
-    sizes = {"NX": nx, "NU": nu, "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched), "N": horizon,
-             "NR": nr, "NQ": OUTPUT_MATRIX.shape[0], "STATE_CONSTRAINTS": 0,
+    sizes = {"NX": nx, "NU": nu, "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched),
+             "NNZ": len(pattern), "N": horizon, "NR": nr, "NQ": OUTPUT_MATRIX.shape[0],
+             "STATE_CONSTRAINTS": 0,
              "MAX_ITERATIONS": max_iterations, "SINGLE": int(single)}
     return ExportData(sizes=sizes, arrays=arrays, scenario=scenario.label)

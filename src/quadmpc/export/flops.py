@@ -33,7 +33,7 @@ def fixed_flops(s: dict) -> int:
     observer = 52 + 2 * known + rotate + 66
     outer = rotate + 16 + 6 + 18 + 80 + 24
     model = np_ * 2 * nx * (nx + nu)
-    zoh = (SERIES_TERMS - 1) * nx * nx * (2 * nx + 5) + nx * nu * (2 * nx + 1)
+    zoh = (SERIES_TERMS - 1) * (2 * nx * s["NNZ"] + 6 * nx * nx) + nx * nu * (2 * nx + 1)
     condense = n * nq * (2 * nu * nx + 2 * nx * nx + 2 * nx + 2 * nu + 1)
     hessian = sum(ny * nu * (3 + 2 * nu * (a + 1)) for a in range(n) for _ in range(a, n)) + nv
     constraints = nr * (1 + 2 * nu) + nr * n * (2 + s["STATE_CONSTRAINTS"])
@@ -44,15 +44,16 @@ def fixed_flops(s: dict) -> int:
 
 
 def iteration_flops(s: dict) -> int:
-    """The most one QP iteration costs: the violation scan, a new row's H^-1 a, and two
-    passes through the small systems at the largest active set."""
+    """The most one QP iteration costs: the violation scan, a new row's H^-1 a, the active
+    set's products with it, and two passes through the small systems (one drop, one add)
+    at the largest active set."""
     nv, nc = s["NU"] * s["N"], s["NR"] * s["N"]
     q = min(nv, nc)
     scan = nc * (2 * nv + 2)
-    new_row = 2 * nv * nv + 2 * nv
-    directions = q * (2 * nv + 2 * nv * q + 1 + 2 * q) + _lu(q) + 3 * q * nv
-    step = q + 4 * nv + 2 + 2 * nv + 2 * q + 1
-    return scan + new_row + 2 * (directions + step)
+    new_row = 2 * nv * nv + 2 * nv + q * (2 * nv + 1) + 2 * nv
+    one_pass = _lu(q) + 3 * q * nv + q + 2 * nv + 1 + 2 * nv + 2 + 2 * nv + 2 * q + 1
+    join = (q + 1) * (4 * nv + 4)
+    return scan + new_row + 2 * one_pass + join
 
 
 def fallback_flops(s: dict) -> int:

@@ -63,7 +63,8 @@ static struct {
     qmpc_real lower[QMPC_NC], upper[QMPC_NC];
     qmpc_real L[QMPC_NV][QMPC_NV], x[QMPC_NV], y[QMPC_NV];
     qmpc_real hinv_rows[QMPC_NC][QMPC_NV];
-    qmpc_real S[QMPC_NV][QMPC_NV], rhs[QMPC_NV], r[QMPC_NV], z[QMPC_NV];
+    qmpc_real S[QMPC_NV][QMPC_NV], G[QMPC_NV][QMPC_NV], col[QMPC_NV];
+    qmpc_real r[QMPC_NV], z[QMPC_NV];
     qmpc_real n_p[QMPC_NV], hinv_np[QMPC_NV], lam[QMPC_NV], signs[QMPC_NV];
     int active[QMPC_NC], rows[QMPC_NV];
     unsigned char known[QMPC_NC];
@@ -193,19 +194,19 @@ static int most_violated(qmpc_real *sp)
     return p;
 }
 
-/* r (into W.r) and z (into W.z) for the q active constraints; 0 when S is singular */
+/* The small systems of an active-set step, r = (N' H^-1 N)^-1 N' H^-1 n_p (into W.r) and
+ * z = H^-1 n_p - H^-1 N r (into W.z), for the q active constraints; 0 when singular.
+ * The package forms N' H^-1 N and N' H^-1 n_p afresh at every pass; their entries only
+ * change when a constraint joins or leaves, so they are kept (W.G, W.col: the same dot
+ * products, so the same numbers) and only copied here. */
 static int directions(int q)
 {
     int a, b, k, j;
     for (a = 0; a < q; ++a) {
-        int ra = W.rows[a];
-        W.rhs[a] = W.signs[a] * dot(W.Ac[ra], W.hinv_np, QMPC_NV);
+        W.r[a] = W.col[a];
         for (b = 0; b < q; ++b)
-            W.S[a][b] = W.signs[a] * W.signs[b] * dot(W.Ac[ra], W.hinv_rows[W.rows[b]], QMPC_NV);
-        FLOPS(1 + 2 * q);
+            W.S[a][b] = W.G[a][b];
     }
-    for (a = 0; a < q; ++a)
-        W.r[a] = W.rhs[a];
     if (q > 0 && !lu_solve(W.S, W.r, q))
         return 0;
     for (k = 0; k < QMPC_NV; ++k) {
@@ -222,7 +223,7 @@ static int directions(int q)
  * -3: H not positive definite or a singular system (the package raises there) */
 static int solve_qp(int *iterations)
 {
-    int k, j, q = 0, iteration;
+    int k, j, a, q = 0, iteration;
     if (!cholesky(W.H, W.L))
         return -3;
     chol_solve(W.L, W.f, W.x);
@@ -235,7 +236,7 @@ static int solve_qp(int *iterations)
     for (k = 0; k < QMPC_NV; ++k)
         W.lam[k] = R(0.0);
     for (iteration = 0; iteration < QMPC_MAX_ITERATIONS; ++iteration) {
-        qmpc_real sp, b_p, lam_p = R(0.0);
+        qmpc_real sp, b_p, lam_p = R(0.0), np_hinv_np;
         int p = most_violated(&sp);
         *iterations = iteration;
         if (p < 0)
@@ -249,6 +250,10 @@ static int solve_qp(int *iterations)
             W.hinv_np[k] = sp * W.hinv_rows[p][k];
         }
         FLOPS(2 * QMPC_NV);
+        for (a = 0; a < q; ++a)   /* N' H^-1 n_p: fixed while p is tried */
+            W.col[a] = W.signs[a] * dot(W.Ac[W.rows[a]], W.hinv_np, QMPC_NV);
+        FLOPS(q);
+        np_hinv_np = dot(W.hinv_np, W.n_p, QMPC_NV);
         b_p = sp > R(0.0) ? W.lower[p] : -W.upper[p];
         for (;;) {
             qmpc_real t1 = R(HUGE_VAL), t2 = R(HUGE_VAL), t, zn;
@@ -264,7 +269,8 @@ static int solve_qp(int *iterations)
             }
             /* n_p'z relative to n_p' H^-1 n_p: the part of n_p outside span(N) */
             zn = dot(W.z, W.n_p, QMPC_NV);
-            step_primal = q < QMPC_NV && zn > W.p->qp_dependence * dot(W.hinv_np, W.n_p, QMPC_NV);
+            step_primal = q < QMPC_NV && zn > W.p->qp_dependence * np_hinv_np;
+            FLOPS(1);
             if (step_primal) {
                 t2 = (b_p - dot(W.n_p, W.x, QMPC_NV)) / zn;
                 FLOPS(2);
@@ -286,6 +292,11 @@ static int solve_qp(int *iterations)
                 W.signs[q] = sp;
                 W.lam[q] = lam_p;
                 W.active[p] = sp > R(0.0) ? 1 : -1;
+                for (a = 0; a <= q; ++a) {   /* its row and column of N' H^-1 N */
+                    W.G[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
+                    W.G[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
+                }
+                FLOPS(4 * (q + 1));
                 ++q;
                 break;
             }
@@ -295,7 +306,14 @@ static int solve_qp(int *iterations)
                 W.rows[j] = W.rows[j + 1];
                 W.signs[j] = W.signs[j + 1];
                 W.lam[j] = W.lam[j + 1];
+                W.col[j] = W.col[j + 1];
             }
+            for (j = k_drop; j < q - 1; ++j)   /* its row and column leave N' H^-1 N */
+                for (a = 0; a < q; ++a)
+                    W.G[j][a] = W.G[j + 1][a];
+            for (a = 0; a < q - 1; ++a)
+                for (j = k_drop; j < q - 1; ++j)
+                    W.G[a][j] = W.G[a][j + 1];
             --q;
         }
     }
@@ -333,7 +351,7 @@ static void lpv_model(const qmpc_real *x, qmpc_real omega_net)
 static void discretize(void)
 {
     const qmpc_real T = W.p->period;
-    int i, j, c, k;
+    int i, j, c, k, e;
     if (W.p->euler) {
         for (i = 0; i < QMPC_NX; ++i) {
             for (j = 0; j < QMPC_NX; ++j)
@@ -352,22 +370,29 @@ static void discretize(void)
         }
     for (k = 1; k < QMPC_SERIES_TERMS; ++k) {
         qmpc_real largest = R(0.0);
-        for (i = 0; i < QMPC_NX; ++i)
+        for (i = 0; i < QMPC_NX; ++i) {
+            /* term A over the entries of A that can be nonzero (a_row, a_col: the model's
+               pattern, column by column, rows ascending: the full loop's order) */
+            for (j = 0; j < QMPC_NX; ++j)
+                W.nxt[i][j] = R(0.0);
+            for (e = 0; e < QMPC_NNZ; ++e) {
+                c = W.p->a_row[e];
+                j = W.p->a_col[e];
+                W.nxt[i][j] += W.term[i][c] * W.A[c][j];
+            }
             for (j = 0; j < QMPC_NX; ++j) {
-                qmpc_real acc = R(0.0);
-                for (c = 0; c < QMPC_NX; ++c)
-                    acc += W.term[i][c] * W.A[c][j];
-                W.nxt[i][j] = acc * T / R(k);
+                W.nxt[i][j] = W.nxt[i][j] * T / R(k);
                 if (FABS(W.nxt[i][j]) > largest)
                     largest = FABS(W.nxt[i][j]);
             }
+        }
         for (i = 0; i < QMPC_NX; ++i)
             for (j = 0; j < QMPC_NX; ++j) {
                 W.term[i][j] = W.nxt[i][j];
                 W.Ad[i][j] += W.term[i][j];
                 W.s1[i][j] += W.term[i][j] / R(k + 1);
             }
-        FLOPS(QMPC_NX * QMPC_NX * (2 * QMPC_NX + 2 + 3));
+        FLOPS(2 * QMPC_NX * QMPC_NNZ + 6 * QMPC_NX * QMPC_NX);
         if (largest < W.p->series_tolerance)
             break;
     }
