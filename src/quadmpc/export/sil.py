@@ -68,6 +68,7 @@ class StepRecord:
     package_us: list
     iterations: list
     flops: list
+    tinympc_us: list
 
 
 class ExportedController:
@@ -80,7 +81,13 @@ class ExportedController:
         self.scenario, self._c = scenario, step
         self.sample_time = scenario.mpc.period
         self._shadow = make_controller(scenario) if shadow else None
-        self.record = StepRecord([], [], [], [], [], [])
+        self.record = StepRecord([], [], [], [], [], [], [])
+        self._peer = None
+        if shadow:
+            from quadmpc.export.peer import make_peer
+            from quadmpc.plant import plant_constants
+
+            self._peer = make_peer(scenario, plant_constants(scenario.model_params))
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self._c.init(state)
@@ -110,6 +117,8 @@ class ExportedController:
             rec.package_rotors.append(
                 rotor_speeds_from_inputs(self.scenario.model_params, mine.inputs))
             rec.package_us.append(mine.solve_us)
+        if self._peer is not None:
+            rec.tinympc_us.append(self._peer.time_step(state, out[ATTITUDE]))
         return ControlCommand(inputs=out[INPUTS], attitude_ref=out[ATTITUDE],
                               solve_us=out[NS] * 1e-3, fallback=bool(out[FALLBACK]),
                               u1_limited=bool(out[LIMITED]),
@@ -132,6 +141,8 @@ class SilReport:
         RMS of the position difference (m) over the flight.
     c_us, package_us : tuple of float
         (median, p99) time per call (us) of the C step and of the package's compiled step.
+    tinympc_us : tuple of float or None
+        The same for TinyMPC's step (:mod:`quadmpc.export.peer`); None without tinympc.
     samples, status, package_status : int, str, str
     max_iterations : int
         Most QP iterations the C step took.
@@ -150,6 +161,7 @@ class SilReport:
     package_us: tuple
     max_iterations: int
     fallbacks: int
+    tinympc_us: tuple | None = None
 
     def lines(self) -> list[str]:
         return [
@@ -163,7 +175,10 @@ class SilReport:
             f" package compiled step median {self.package_us[0]:.2f} us, "
             f"p99 {self.package_us[1]:.2f} us",
             f"  QP: at most {self.max_iterations} iterations, {self.fallbacks} fallbacks",
-        ]
+        ] + ([] if self.tinympc_us is None else [
+            f"  TinyMPC (hover-linearized attitude model, same N and weights, box limits on the"
+            f" moments; from Python): median {self.tinympc_us[0]:.2f} us, "
+            f"p99 {self.tinympc_us[1]:.2f} us"])
 
 
 def _percentiles(values) -> tuple:
@@ -201,4 +216,5 @@ def run_sil(scenario, folder: Path) -> SilReport:
         step_relative=step_relative, rotor_difference=float(rotor.max()),
         position_difference=float(gap.max()), position_rmse=float(np.sqrt(np.mean(gap**2))),
         c_us=_percentiles(rec.c_us), package_us=_percentiles(rec.package_us),
-        max_iterations=max(rec.iterations), fallbacks=int(result.log.fallback.sum()))
+        max_iterations=max(rec.iterations), fallbacks=int(result.log.fallback.sum()),
+        tinympc_us=_percentiles(rec.tinympc_us) if rec.tinympc_us else None)
