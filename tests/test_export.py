@@ -14,13 +14,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadmpc._cascade_kernel import mpc_state
+from quadmpc._mpc_kernel import lpv_model, qp_data
+from quadmpc.attitude_mpc import (OUTPUT_MATRIX, discretize, prediction_matrices,
+                                  rotor_constraint_bounds)
 from quadmpc.cli import main
 from quadmpc.export import qemu
-from quadmpc.export.build import cortex_m4f_sizes, strict_compile
+from quadmpc.export.build import cortex_m4f_sizes, shared_library, strict_compile
 from quadmpc.export.codegen import write_folder
-from quadmpc.export.data import controller_data
+from quadmpc.export.data import ExportData, controller_data
 from quadmpc.export.flops import fallback_flops, fixed_flops, iteration_flops
-from quadmpc.export.sil import fly_exported, run_sil
+from quadmpc.export.sil import ExportedStep, fly_exported, run_sil
+from quadmpc.mixer import net_rotor_speed
+from quadmpc.plant import plant_constants
+from quadmpc.registry import make_controller
 from quadmpc.scenarios import builtin, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -168,3 +175,50 @@ def test_export_command_writes_the_folder_and_reports_sizes(tmp_path, capsys):
                                                     "README.md"}
     assert "typedef float qmpc_real;" in (tmp_path / "qmpc.h").read_text()
     assert "text " in (tmp_path / "README.md").read_text()
+
+
+@needs_cc
+def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_path):
+    """The engine's rows that see the predicted state (``QMPC_STATE_CONSTRAINTS``, for the
+    actuator-aware model's rotor-speed rows): with state rows Ex, its constraint matrix and
+    bounds are the package's rotor rows plus ``prediction_matrices(Ad, Bd, N, C=Ex)`` (ZOH by
+    scipy's expm), and H, f stay the package's own ``qp_data``."""
+    s = scenario("helix")
+    data = controller_data(s)
+    sz, n, nu = data.sizes, s.mpc.horizon, data.sizes["NU"]
+    ex = np.zeros((sz["NR"], sz["NX"]))
+    ex[0, 1], ex[1, 3], ex[2, 5], ex[3, 0] = 0.3, -0.2, 0.1, 0.5
+    arrays = dict(data.arrays, Cq=np.vstack([OUTPUT_MATRIX, ex]))
+    sizes = dict(sz, NQ=sz["NY"] + sz["NR"], STATE_CONSTRAINTS=1)
+    write_folder(ExportData(sizes, arrays, data.scenario), tmp_path, "float64")
+    strict_compile(tmp_path, "cc")
+    step = ExportedStep(shared_library(tmp_path, tmp_path))
+    state = s.initial_state()
+    state[3:6], state[9], state[10] = (0.3, -0.2, 0.1), 0.05, -0.03
+    rotors = np.full(4, s.params.hover_rotor_speed) + np.array([10.0, -20.0, 5.0, 0.0])
+    step.init(state)
+    ref = s.trajectory.sample(0.0)
+    yaws = [s.trajectory.yaw_at((i + 1) * s.mpc.period) for i in range(n)]
+    step.step(0.0, state, rotors, np.concatenate([ref.position, ref.velocity,
+                                                  ref.acceleration]), ref.yaw, yaws)
+    u1 = step.out[4]
+    H, f, Ac, lower, upper = step.qp_data(nu * n, sz["NR"] * n)
+
+    cascade = make_controller(s)
+    cascade.reset(state, rotors)
+    x, omega = mpc_state(state), net_rotor_speed(rotors)
+    A, B = lpv_model(plant_constants(s.params), x, omega)
+    Ad, Bd = discretize(np.array(A), np.array(B), s.mpc.period)
+    px, pu, g = prediction_matrices(Ad, Bd, n, C=ex)
+    rows = cascade.mpc.constraint_rows
+    lo_pkg, hi_pkg = rotor_constraint_bounds(s.params, u1, np.zeros(nu), n)
+    free = px @ x                                   # u_prev = u_free = 0 at the first step
+    np.testing.assert_allclose(Ac, rows + g, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lower, lo_pkg - free, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(upper, hi_pkg - free, rtol=1e-9, atol=1e-12)
+    arguments = cascade.mpc.kernel_arguments()
+    H_pkg, _, _, _ = qp_data(arguments[0], x, np.zeros(nu), np.zeros(nu), omega, u1,
+                             np.zeros(3 * n), *arguments[2:-1])
+    assert np.max(np.abs(g)) > 1e-3                 # the state rows do enter the rows
+    np.testing.assert_allclose(H, H_pkg, rtol=1e-9, atol=1e-12 * np.abs(H_pkg).max())
+    assert np.all(np.isfinite(f))

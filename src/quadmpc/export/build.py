@@ -47,7 +47,7 @@ def shared_library(folder: Path, work: Path, compiler: str = "cc",
     harness.write_text(template("sil_harness.c"), encoding="utf-8")
     name = "libqmpc_flops.so" if count_flops else "libqmpc.so"
     out = work / name
-    flags = ["-DQMPC_COUNT_FLOPS"] if count_flops else []
+    flags = ["-DQMPC_SIL"] + (["-DQMPC_COUNT_FLOPS"] if count_flops else [])
     _run([compiler, *STRICT_FLAGS, "-fPIC", "-shared", *flags, f"-I{folder}",
           *map(str, sources(folder)), str(harness), "-o", str(out), "-lm"])
     return out

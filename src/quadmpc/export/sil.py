@@ -44,6 +44,15 @@ class ExportedStep:
         self.out = np.zeros(OUT_SIZE)
         self.recorded = None  # a list: every call's (inputs, outputs) appended (the replay)
 
+    def qp_data(self, nv: int, nc: int) -> tuple[np.ndarray, ...]:
+        """The last step's H (nv, nv), f, constraint rows (nc, nv), lower, upper."""
+        H, f, Ac = np.zeros((nv, nv)), np.zeros(nv), np.zeros((nc, nv))
+        lower, upper = np.zeros(nc), np.zeros(nc)
+        pointer = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        self._lib.qmpc_sil_qp_data.argtypes = [pointer] * 5
+        self._lib.qmpc_sil_qp_data(H, f, Ac, lower, upper)
+        return H, f, Ac, lower, upper
+
     def init(self, state: np.ndarray) -> None:
         self._lib.qmpc_sil_init(np.ascontiguousarray(state, float))
 

@@ -706,6 +706,26 @@ static void position_law(const qmpc_real *position, const qmpc_real *velocity,
     FLOPS(4 + 20);
 }
 
+#ifdef QMPC_SIL
+/* the last step's QP data, for the SIL's checks (defined in SIL builds only) */
+void qmpc_sil_qp_data(double *H, double *f, double *Ac, double *lower, double *upper);
+void qmpc_sil_qp_data(double *H, double *f, double *Ac, double *lower, double *upper)
+{
+    int a, b;
+    for (a = 0; a < QMPC_NV; ++a) {
+        f[a] = W.f[a];
+        for (b = 0; b < QMPC_NV; ++b)
+            H[a * QMPC_NV + b] = W.H[a][b];
+    }
+    for (a = 0; a < QMPC_NC; ++a) {
+        lower[a] = W.lower[a];
+        upper[a] = W.upper[a];
+        for (b = 0; b < QMPC_NV; ++b)
+            Ac[a * QMPC_NV + b] = W.Ac[a][b];
+    }
+}
+#endif
+
 void qmpc_init(const qmpc_params *params, const qmpc_real state[12])
 {
     int i;
