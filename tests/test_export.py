@@ -165,6 +165,12 @@ def test_sil_refuses_a_folder_without_an_export(tmp_path, capsys):
     assert err.startswith("quadmpc: error: --exported:") and len(err.strip().splitlines()) == 1
 
 
+def test_sil_refuses_a_folder_exported_from_other_settings(tmp_path, capsys):
+    exported(scenario("circle").with_(mpc=replace(scenario("circle").mpc, horizon=5)), tmp_path)
+    assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
+    assert "was not exported from this scenario" in capsys.readouterr().err
+
+
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
 def test_export_command_writes_the_folder_and_reports_sizes(tmp_path, capsys):
     assert main(["export", str(CRAZYFLIE), "--out", str(tmp_path), "--precision",

@@ -122,8 +122,10 @@ def controller_data(scenario, precision: str = "float64",
     if scenario.mpc.solver != "compiled":
         raise ConfigError(f"mpc.solver: the export flies the compiled QP; got "
                           f"{scenario.mpc.solver!r}")
-    if scenario.offset_free.disturbance_source == "estimator":
-        raise ConfigError("offset_free.disturbance_source: the export has only its own observer")
+    source, est = scenario.offset_free.disturbance_source, scenario.estimator
+    if source == "estimator" or (source == "auto" and est.kind == "ekf" and est.disturbances):
+        raise ConfigError("offset_free.disturbance_source: the export has only its own "
+                          "observer; set it to 'observer'")
     cascade = make_controller(scenario)
     assert isinstance(cascade, OffsetFreeCascade)
     c, _, w_y, w_u, period, euler, horizon, _, _, _ = cascade.mpc.kernel_arguments()

@@ -10,6 +10,7 @@ so every sample's commands are compared and both steps are timed in the same run
 from __future__ import annotations
 
 import ctypes
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,10 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from quadmpc.controller import ControlCommand
-from quadmpc.export.build import shared_library
+from quadmpc.export.build import shared_library, sources
+from quadmpc.export.codegen import header_text, params_text
+from quadmpc.export.data import controller_data
 from quadmpc.mixer import rotor_speeds_from_inputs
 from quadmpc.registry import make_controller
 from quadmpc.scenarios import simulate
+from quadmpc.validation import ConfigError
 
 OUT_SIZE = 23
 """Doubles ``qmpc_sil_step`` writes (templates/sil_harness.c)."""
@@ -195,10 +199,26 @@ def _percentiles(values) -> tuple:
     return (float(np.median(v)), float(np.percentile(v, 99))) if v.size else (np.nan, np.nan)
 
 
+def check_exported_from(scenario, folder: Path) -> None:
+    """Refuse (ConfigError) a folder whose sizes or numbers are not ``scenario``'s export
+    (at the folder's own precision and QP cap)."""
+    header = (Path(folder) / "qmpc.h").read_text(encoding="utf-8")
+    found = dict(re.findall(r"#define QMPC_(SINGLE|MAX_ITERATIONS) (\d+)", header))
+    precision = "float32" if found.get("SINGLE") == "1" else "float64"
+    data = controller_data(scenario, precision, int(found.get("MAX_ITERATIONS", 0)))
+    same = (header == header_text(data, precision) and params_text(data)
+            == (Path(folder) / "qmpc_params.c").read_text(encoding="utf-8"))
+    if not same:
+        raise ConfigError(f"--exported: {folder} was not exported from this scenario "
+                          f"(export it again: quadmpc export SCENARIO --out {folder})")
+
+
 def fly_exported(scenario, folder: Path, count_flops: bool = False, record: bool = False):
     """(SIL flight result, its :class:`ExportedController`): ``scenario`` flown with the C of
     ``folder`` (compiled by the host's ``cc``); ``record``: every call's inputs and outputs
     kept in ``controller.recorded``."""
+    sources(Path(folder))
+    check_exported_from(scenario, folder)
     with tempfile.TemporaryDirectory() as tmp:
         library = shared_library(Path(folder), Path(tmp), count_flops=count_flops)
         step = ExportedStep(library)
