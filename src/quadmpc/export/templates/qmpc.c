@@ -219,6 +219,40 @@ static int directions(int q)
     return 1;
 }
 
+/* constraint p (side sp, multiplier lam_p) joins the q active ones: its row and column of
+ * N' H^-1 N */
+static void join_active(int q, int p, qmpc_real sp, qmpc_real lam_p)
+{
+    int a;
+    W.rows[q] = p;
+    W.signs[q] = sp;
+    W.lam[q] = lam_p;
+    W.active[p] = sp > R(0.0) ? 1 : -1;
+    for (a = 0; a <= q; ++a) {
+        W.G[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
+        W.G[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
+    }
+    FLOPS(4 * (q + 1));
+}
+
+/* active constraint k_drop of the q leaves: its entries leave every kept array */
+static void drop_active(int q, int k_drop)
+{
+    int a, j;
+    W.active[W.rows[k_drop]] = 0;
+    for (j = k_drop; j < q - 1; ++j) {
+        W.rows[j] = W.rows[j + 1];
+        W.signs[j] = W.signs[j + 1];
+        W.lam[j] = W.lam[j + 1];
+        W.col[j] = W.col[j + 1];
+        for (a = 0; a < q; ++a)
+            W.G[j][a] = W.G[j + 1][a];
+    }
+    for (a = 0; a < q - 1; ++a)
+        for (j = k_drop; j < q - 1; ++j)
+            W.G[a][j] = W.G[a][j + 1];
+}
+
 /* x (W.x) of min 0.5 x'Hx + f'x, lower <= Ac x <= upper: 1 optimal, -1 infeasible, -2 cap;
  * -3: H not positive definite or a singular system (the package raises there) */
 static int solve_qp(int *iterations)
@@ -288,33 +322,10 @@ static int solve_qp(int *iterations)
             lam_p += t;
             FLOPS((step_primal ? 2 * QMPC_NV : 0) + 2 * q + 1);
             if (step_primal && !inf2 && (inf1 || t2 <= t1)) {   /* p joins the active set */
-                W.rows[q] = p;
-                W.signs[q] = sp;
-                W.lam[q] = lam_p;
-                W.active[p] = sp > R(0.0) ? 1 : -1;
-                for (a = 0; a <= q; ++a) {   /* its row and column of N' H^-1 N */
-                    W.G[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
-                    W.G[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
-                }
-                FLOPS(4 * (q + 1));
-                ++q;
+                join_active(q++, p, sp, lam_p);
                 break;
             }
-            /* constraint k_drop leaves; try p again with the smaller set */
-            W.active[W.rows[k_drop]] = 0;
-            for (j = k_drop; j < q - 1; ++j) {
-                W.rows[j] = W.rows[j + 1];
-                W.signs[j] = W.signs[j + 1];
-                W.lam[j] = W.lam[j + 1];
-                W.col[j] = W.col[j + 1];
-            }
-            for (j = k_drop; j < q - 1; ++j)   /* its row and column leave N' H^-1 N */
-                for (a = 0; a < q; ++a)
-                    W.G[j][a] = W.G[j + 1][a];
-            for (a = 0; a < q - 1; ++a)
-                for (j = k_drop; j < q - 1; ++j)
-                    W.G[a][j] = W.G[a][j + 1];
-            --q;
+            drop_active(q--, k_drop);   /* k_drop leaves; try p again with the smaller set */
         }
     }
     *iterations = QMPC_MAX_ITERATIONS;
@@ -748,47 +759,27 @@ void qmpc_init(const qmpc_params *params, const qmpc_real state[12])
     }
 }
 
-int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_speeds[4],
-              const qmpc_real reference[9], qmpc_real yaw_now,
-              const qmpc_real horizon_yaws[QMPC_N], qmpc_output *out)
+/* the position loop's sample: U1 and the roll/pitch references (record_outer_step) */
+static void outer_step(qmpc_real t, const qmpc_real *state, const qmpc_real *reference,
+                       qmpc_real yaw_now)
+{
+    qmpc_real velocity[3], u1, phi_ref, theta_ref;
+    rotate_to_earth(state, state[0], state[1], state[2], velocity);
+    position_law(&state[6], velocity, reference, yaw_now, W.d_hat, &u1, &phi_ref, &theta_ref);
+    W.memory[PHI_PREV] = W.memory[PHI_REF];
+    W.memory[THETA_PREV] = W.memory[THETA_REF];
+    W.memory[U1] = u1;
+    W.memory[PHI_REF] = phi_ref;
+    W.memory[THETA_REF] = theta_ref;
+    W.memory[OUTER_TIME] = t;
+}
+
+/* [phi, theta, psi] references over the horizon, held or ramped (horizon_references) */
+static void horizon_references(qmpc_real t, const qmpc_real *horizon_yaws)
 {
     const qmpc_params *p = W.p;
-    qmpc_real state[12], x[QMPC_NX], u[QMPC_NU], u1, omega_net = R(0.0), gap;
-    qmpc_real lateral, cf, sf;
-    int i, k, status, iterations = 0, ret = QMPC_OK;
-    long tick_index;
-    for (i = 0; i < 12; ++i)
-        state[i] = state_in[i];
-    /* yaw on the reference's branch (yaw_on_reference_branch) */
-    gap = state[11] - yaw_now;
-    if (!(FABS(gap) <= PI)) {
-        state[11] -= R(2.0) * PI * NEARBYINT(gap / (R(2.0) * PI));
-        FLOPS(4);
-    }
-    observe(state, rotor_speeds);
-    for (i = 0; i < 4; ++i)
-        omega_net += p->spin[i] * rotor_speeds[i];
-    FLOPS(8);
-    if (W.tick % p->ratio == 0) {   /* the position loop runs at this sample */
-        qmpc_real velocity[3], phi_ref, theta_ref, force[3];
-        rotate_to_earth(state, state[0], state[1], state[2], velocity);
-        for (i = 0; i < 3; ++i)
-            force[i] = W.d_hat[i];
-        position_law(&state[6], velocity, reference, yaw_now, force, &u1, &phi_ref, &theta_ref);
-        W.memory[PHI_PREV] = W.memory[PHI_REF];
-        W.memory[THETA_PREV] = W.memory[THETA_REF];
-        W.memory[U1] = u1;
-        W.memory[PHI_REF] = phi_ref;
-        W.memory[THETA_REF] = theta_ref;
-        W.memory[OUTER_TIME] = t;
-    }
-    u1 = W.memory[U1];
-    if (u1 < p->thrust_min)
-        u1 = p->thrust_min;
-    if (u1 > p->thrust_max)
-        u1 = p->thrust_max;
-    /* horizon references, held or ramped (horizon_references) */
-    tick_index = (long)NEARBYINT(t / p->period);
+    long tick_index = (long)NEARBYINT(t / p->period);
+    int i;
     for (i = 0; i < QMPC_N; ++i) {
         qmpc_real frac = R(0.0);
         if (p->ramp)
@@ -799,10 +790,15 @@ int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_s
         W.refs[i][2] = horizon_yaws[i];
         FLOPS(9);
     }
-    /* model state [phi, phi_dot, theta, theta_dot, psi, psi_dot] (mpc_state, eq 3) */
-    cf = COS(state[9]);
-    sf = SIN(state[9]);
-    lateral = sf * state[4] + cf * state[5];
+}
+
+/* [phi, phi_dot, theta, theta_dot, psi, psi_dot] of the state (mpc_state, eq 3); the
+ * model's further states, if any, zero */
+static void model_state(const qmpc_real *state, qmpc_real *x)
+{
+    qmpc_real cf = COS(state[9]), sf = SIN(state[9]);
+    qmpc_real lateral = sf * state[4] + cf * state[5];
+    int i;
     for (i = 0; i < QMPC_NX; ++i)
         x[i] = R(0.0);
     x[0] = state[9];
@@ -812,20 +808,18 @@ int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_s
     x[4] = state[11];
     x[5] = lateral / COS(state[10]);
     FLOPS(10 + 4 * 10);
-    status = mpc_step(x, &W.d_hat[3], omega_net, u1, u, &iterations);
-    if (status == -3) {   /* a numerical failure (the package's flight stops there) */
-        for (k = 0; k < QMPC_NU; ++k)
-            u[k] = R(0.0);
-        ret = QMPC_NUMERICAL_ERROR;
-    } else if (status != 1) {
-        ret = QMPC_FALLBACK;
-    }
-    for (k = 0; k < QMPC_NU; ++k)
-        W.u_prev[k] = u[k];
+}
+
+/* the step's outputs: inputs, rotor-speed commands (plant_sample.commanded_speeds), ... */
+static void write_output(qmpc_real u1, const qmpc_real *u, qmpc_real yaw_now, int status,
+                         int iterations, qmpc_output *out)
+{
+    const qmpc_params *p = W.p;
+    int i, k;
     out->inputs[0] = u1;
     for (k = 0; k < 3; ++k)
         out->inputs[1 + k] = k < QMPC_NU ? u[k] : R(0.0);
-    for (i = 0; i < 4; ++i) {   /* rotor-speed commands (plant_sample.commanded_speeds) */
+    for (i = 0; i < 4; ++i) {
         qmpc_real w = R(0.0);
         for (k = 0; k < 4; ++k)
             w += p->minv[i][k] * out->inputs[k];
@@ -844,6 +838,46 @@ int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_s
     out->qp_iterations = iterations;
     out->fallback = status != 1;
     out->u1_limited = u1 != W.memory[U1];
+}
+
+int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_speeds[4],
+              const qmpc_real reference[9], qmpc_real yaw_now,
+              const qmpc_real horizon_yaws[QMPC_N], qmpc_output *out)
+{
+    const qmpc_params *p = W.p;
+    qmpc_real state[12], x[QMPC_NX], u[QMPC_NU], u1, omega_net = R(0.0), gap;
+    int i, k, status, iterations = 0, ret = QMPC_OK;
+    for (i = 0; i < 12; ++i)
+        state[i] = state_in[i];
+    gap = state[11] - yaw_now;   /* yaw on the reference's branch (yaw_on_reference_branch) */
+    if (!(FABS(gap) <= PI)) {
+        state[11] -= R(2.0) * PI * NEARBYINT(gap / (R(2.0) * PI));
+        FLOPS(4);
+    }
+    observe(state, rotor_speeds);
+    for (i = 0; i < 4; ++i)
+        omega_net += p->spin[i] * rotor_speeds[i];
+    FLOPS(8);
+    if (W.tick % p->ratio == 0)   /* the position loop runs at this sample */
+        outer_step(t, state, reference, yaw_now);
+    u1 = W.memory[U1];
+    if (u1 < p->thrust_min)
+        u1 = p->thrust_min;
+    if (u1 > p->thrust_max)
+        u1 = p->thrust_max;
+    horizon_references(t, horizon_yaws);
+    model_state(state, x);
+    status = mpc_step(x, &W.d_hat[3], omega_net, u1, u, &iterations);
+    if (status == -3) {   /* a numerical failure (the package's flight stops there) */
+        for (k = 0; k < QMPC_NU; ++k)
+            u[k] = R(0.0);
+        ret = QMPC_NUMERICAL_ERROR;
+    } else if (status != 1) {
+        ret = QMPC_FALLBACK;
+    }
+    for (k = 0; k < QMPC_NU; ++k)
+        W.u_prev[k] = u[k];
+    write_output(u1, u, yaw_now, status, iterations, out);
     W.tick += 1;
     return ret;
 }
