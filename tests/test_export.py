@@ -155,7 +155,7 @@ def test_the_step_replayed_on_an_emulated_stm32f405_gives_the_hosts_commands(tmp
 def test_only_lpv_mpc_of_is_exported(tmp_path, capsys):
     assert main(["export", "circle", "--controller", "lqr", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.strip() == \
-        "quadmpc: error: --controller: only lpv-mpc-of can be exported, got lqr"
+        "quadmpc: error: --controller: only lpv-mpc-of and lpv-mpc can be exported, got lqr"
     assert not any(tmp_path.iterdir())
 
 
@@ -228,3 +228,14 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     assert np.max(np.abs(g)) > 1e-3                 # the state rows do enter the rows
     np.testing.assert_allclose(H, H_pkg, rtol=1e-9, atol=1e-12 * np.abs(H_pkg).max())
     assert np.all(np.isfinite(f))
+
+
+@needs_cc
+def test_the_papers_lpv_mpc_exports_too(tmp_path):
+    """``--controller lpv-mpc``: the same sample at the paper's rates and weights, no estimate."""
+    s = scenario("circle-disturbed").with_(controller="lpv-mpc")
+    folder = exported(s, tmp_path)
+    assert '#define QMPC_CONTROLLER "lpv-mpc"' in (folder / "qmpc.h").read_text()
+    report = run_sil(s, folder)
+    assert report.status == report.package_status == "ok"
+    assert report.step_relative < 1e-9 and report.position_difference < 1e-9

@@ -60,6 +60,7 @@ def _initializer(value, single: bool, integer: bool, indent: str = "    ") -> st
 def header_text(data: ExportData, precision: str) -> str:
     text = template("qmpc.h.in")
     fills = {"VERSION": __version__, "SCENARIO": data.scenario, "PRECISION": precision,
+             "CONTROLLER": data.controller,
              **{k: str(v) for k, v in data.sizes.items()}}
     for key, value in fills.items():
         text = text.replace(f"@{key}@", value)

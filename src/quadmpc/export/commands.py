@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -62,7 +63,11 @@ def cmd_sil(args) -> int:
         raise ConfigError(f"--exported: {folder} is not a folder")
     if shutil.which("cc") is None:
         raise ConfigError("--exported: the SIL needs the system C compiler 'cc'")
-    scenario = _scenario(args.scenario).with_(controller="lpv-mpc-of")
+    header = folder / "qmpc.h"
+    found = re.search(r'#define QMPC_CONTROLLER "([^"]+)"', header.read_text()) \
+        if header.is_file() else None
+    controller = found[1] if found else "lpv-mpc-of"
+    scenario = _scenario(args.scenario).with_(controller=controller)
     if args.duration is not None:
         scenario = scenario.with_(duration=args.duration, steady_from=None)
     report = run_sil(scenario, folder)
@@ -82,10 +87,11 @@ def cmd_sil(args) -> int:
 
 def add_export_commands(sub, whole_number) -> None:
     """The ``export`` and ``sil`` sub-commands."""
-    p = sub.add_parser("export", help="write a scenario's lpv-mpc-of step as C99 for an MCU")
+    p = sub.add_parser("export", help="write a scenario's lpv-mpc-of (or lpv-mpc) step as "
+                       "C99 for an MCU")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
     p.add_argument("--controller", default="lpv-mpc-of",
-                   help="the controller to export (only lpv-mpc-of)")
+                   help="the controller to export: lpv-mpc-of (default) or lpv-mpc")
     p.add_argument("--out", required=True, help="folder for the C sources")
     p.add_argument("--precision", default="float64", help="float64 (default) or float32")
     p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=MAX_ITERATIONS,

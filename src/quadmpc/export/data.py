@@ -20,10 +20,13 @@ from quadmpc._mpc_kernel import lpv_model, rotor_bounds
 from quadmpc.attitude_mpc import OUTPUT_MATRIX
 from quadmpc.cascade import OffsetFreeCascade
 from quadmpc.mixer import SPIN, inverse_mixing_matrix
+from quadmpc.observer import DisturbanceObserver, OffsetFreeSettings
 from quadmpc.qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
 from quadmpc.registry import make_controller
 from quadmpc.validation import ConfigError
 
+EXPORTABLE = ("lpv-mpc-of", "lpv-mpc")
+"""The controllers ``quadmpc export`` writes as C (the cascade's two variants)."""
 AFFINE_CHECK = 1e-12
 """Largest relative mismatch allowed between the package's model and its affine basis at a
 random scheduling point (a model that is not affine in the scheduling variables is refused)."""
@@ -43,6 +46,7 @@ class ExportData:
     sizes: dict
     arrays: dict
     scenario: str
+    controller: str = "lpv-mpc-of"
 
 
 def _affine_basis(c: np.ndarray, nx: int) -> tuple[np.ndarray, ...]:
@@ -108,7 +112,9 @@ def _constraint_data(cascade: OffsetFreeCascade, horizon: int) -> dict:
 
 def controller_data(scenario, precision: str = "float64",
                     max_iterations: int = MAX_ITERATIONS) -> ExportData:
-    """The sizes and arrays of ``scenario``'s lpv-mpc-of step, from the package's own objects.
+    """The sizes and arrays of ``scenario``'s lpv-mpc-of (or lpv-mpc) step, from the
+    package's own objects. The paper's ``lpv-mpc`` is the same sample without disturbance
+    estimates: its observer runs with zero disturbance gains (its estimates stay zero).
 
     Raises
     ------
@@ -116,8 +122,8 @@ def controller_data(scenario, precision: str = "float64",
         ``--controller`` is not lpv-mpc-of, or the controller is not one the C can express
         (another QP solver than the compiled one, the EKF's disturbances as its source).
     """
-    if scenario.controller != "lpv-mpc-of":
-        raise ConfigError(f"--controller: only lpv-mpc-of can be exported, "
+    if scenario.controller not in EXPORTABLE:
+        raise ConfigError(f"--controller: only {' and '.join(EXPORTABLE)} can be exported, "
                           f"got {scenario.controller}")
     if scenario.mpc.solver != "compiled":
         raise ConfigError(f"mpc.solver: the export flies the compiled QP; got "
@@ -127,10 +133,13 @@ def controller_data(scenario, precision: str = "float64",
         raise ConfigError("offset_free.disturbance_source: the export has only its own "
                           "observer; set it to 'observer'")
     cascade = make_controller(scenario)
-    assert isinstance(cascade, OffsetFreeCascade)
     c, _, w_y, w_u, period, euler, horizon, _, _, _ = cascade.mpc.kernel_arguments()
-    obs = cascade.observer.kernel_arguments()
-    _, _, _, _, l1, l2, scale, mix, obs_period = obs
+    if isinstance(cascade, OffsetFreeCascade):
+        observer = cascade.observer
+    else:  # lpv-mpc: no estimate; the observer's arrays with zero disturbance gains
+        observer = DisturbanceObserver(scenario.model_params, OffsetFreeSettings(
+            estimate_force=False, estimate_moment=False), period)
+    _, _, _, _, l1, l2, scale, mix, obs_period = observer.kernel_arguments()
     nx = OUTPUT_MATRIX.shape[1]
     if nx != MODEL_STATES:  # the engine is generic; its glue maps the 6-state model only
         raise ConfigError(f"export: the attitude model has {nx} states; the export maps the "
@@ -166,4 +175,5 @@ def controller_data(scenario, precision: str = "float64",
              "NNZ": len(pattern), "N": horizon, "NR": nr, "NQ": OUTPUT_MATRIX.shape[0],
              "STATE_CONSTRAINTS": 0,
              "MAX_ITERATIONS": max_iterations, "SINGLE": int(single)}
-    return ExportData(sizes=sizes, arrays=arrays, scenario=scenario.label)
+    return ExportData(sizes=sizes, arrays=arrays, scenario=scenario.label,
+                      controller=scenario.controller)
