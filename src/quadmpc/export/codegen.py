@@ -1,10 +1,10 @@
 """Writing the exported folder: the header filled with the sizes, the engine copied, the
 parameters generated as one ``static const`` initializer, and a README for firmware.
 
-The engine (``templates/qmpc.c``) is the same file for every export; only ``qmpc.h`` (sizes,
-precision) and ``qmpc_params.c`` (every number, from :func:`quadmpc.export.data.controller_data`)
-differ. Floats are written with Python's shortest round-trip ``repr``: a float64 build holds
-the package's doubles bit for bit.
+The engine (``templates/qmpc_*.c``, joined into ``qmpc.c``) is the same for every export;
+only ``qmpc.h`` (sizes, precision) and ``qmpc_params.c`` (every number, from
+:func:`quadmpc.export.data.controller_data`) differ. Floats are written with Python's
+shortest round-trip ``repr``: a float64 build holds the package's doubles bit for bit.
 """
 
 from __future__ import annotations
@@ -21,12 +21,16 @@ TEMPLATES = resources.files("quadmpc.export") / "templates"
 """The C templates shipped as package data."""
 SOURCES = ("qmpc.c", "qmpc_params.c")
 """The exported C sources (with the one header, ``qmpc.h``)."""
+ENGINE_PARTS = ("qmpc_head.c", "qmpc_qp.c", "qmpc_mpc.c", "qmpc_cascade.c")
+"""The engine's template parts, joined in this order into the exported ``qmpc.c``."""
 
 INT_FIELDS = ("sched", "a_row", "a_col", "euler", "ratio", "ramp")
 
 
 def template(name: str) -> str:
-    """The text of the shipped template ``name``."""
+    """The text of the shipped template ``name``; ``qmpc.c``: the engine's parts joined."""
+    if name == "qmpc.c":
+        return "\n".join(template(part) for part in ENGINE_PARTS)
     return (TEMPLATES / name).read_text(encoding="utf-8")
 
 

@@ -1,6 +1,6 @@
 """Floating-point operations of one exported step: the worst case, from the loop bounds.
 
-Each term is the count the engine's ``FLOPS(...)`` marks add up (templates/qmpc.c, a
+Each term is the count the engine's ``FLOPS(...)`` marks add up (templates/qmpc_*.c, a
 ``-DQMPC_COUNT_FLOPS`` build counts them as it runs): an addition, multiplication, division
 or comparison of reals is one operation, a trigonometric call or square root ten. The QP's
 worst case takes every one of its iterations (the cap), each with the largest active set
