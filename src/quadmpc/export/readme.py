@@ -16,7 +16,7 @@ def readme_text(data: ExportData, precision: str, figures: dict) -> str:
                   f"(`arm-none-eabi-gcc {' '.join(STRICT_FLAGS + CORTEX_M4F)}`, "
                   f"`arm-none-eabi-size`; the parameters are `const`, in text)")
     period = data.arrays["period"]
-    return f"""# Exported lpv-mpc-of step: {data.scenario} ({precision})
+    return f"""# Exported {data.controller} step: {data.scenario} ({precision})
 
 Written by `quadmpc export` (quadmpc {__version__}). Do not edit: export again.
 
