@@ -1,0 +1,241 @@
+"""The exported C step (quadmpc.export) flown in the loop against the package's own step.
+
+Every flight is short (10 s) to keep the suite fast; the host's ``cc`` compiles the SIL
+library, gcc and clang the strict builds, arm-none-eabi-gcc the Cortex-M4F one (each test
+that needs a missing compiler is skipped, and says so).
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmpc._cascade_kernel import mpc_state
+from quadmpc._mpc_kernel import lpv_model, qp_data
+from quadmpc.attitude_mpc import (OUTPUT_MATRIX, discretize, prediction_matrices,
+                                  rotor_constraint_bounds)
+from quadmpc.cli import main
+from quadmpc.export import qemu
+from quadmpc.export.build import cortex_m4f_sizes, shared_library, strict_compile
+from quadmpc.export.codegen import write_folder
+from quadmpc.export.data import ExportData, controller_data
+from quadmpc.export.flops import fallback_flops, fixed_flops, iteration_flops
+from quadmpc.export.sil import ExportedStep, fly_exported, run_sil
+from quadmpc.mixer import net_rotor_speed
+from quadmpc.plant import plant_constants
+from quadmpc.registry import make_controller
+from quadmpc.scenarios import builtin, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
+SECONDS = 10.0
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C compiler 'cc'")
+
+
+def scenario(name: str):
+    base = load_scenario(CRAZYFLIE) if name == "crazyflie" else builtin(name)
+    return base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+
+
+def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    write_folder(controller_data(s, precision, **options), folder, precision)
+    return folder
+
+
+FLOWN = ("circle", "circle-disturbed", "helix", "helix-disturbed", "crazyflie", "helix-takeoff")
+"""The paper's four, the Crazyflie preset, and a take-off whose QP iterates (rotor limits
+bind: up to 25 active-set iterations a step)."""
+
+
+@needs_cc
+@pytest.mark.parametrize("name", FLOWN)
+def test_float64_export_flies_the_packages_numbers(name, tmp_path):
+    report = run_sil(scenario(name), exported(scenario(name), tmp_path))
+    assert report.status == report.package_status == "ok"
+    assert report.samples == round(SECONDS / scenario(name).mpc.period)
+    assert report.step_relative < 1e-9          # same measurements, every sample
+    peak = 1e-9 * scenario(name).params.rotor_max
+    assert report.rotor_difference < peak        # closed loop against the package's flight
+    assert report.position_difference < 1e-9
+    if name == "helix-takeoff":
+        assert report.max_iterations > 0          # the rotor rows were active
+
+
+@needs_cc
+@pytest.mark.parametrize("name", FLOWN)
+def test_float32_export_flies_close_to_the_package(name, tmp_path):
+    """Single precision: the flight succeeds, its positions within 1e-4 m RMS of the
+    package's (measured: below 1e-5 m), its commands within 1e-3 relative (measured ~3e-5)."""
+    report = run_sil(scenario(name), exported(scenario(name), tmp_path, "float32"))
+    assert report.status == "ok"
+    assert report.position_rmse < 1e-4
+    assert report.step_relative < 1e-3
+    assert report.step_relative > 1e-9          # it is single precision
+
+
+CHANGES = {
+    "horizon": lambda s: s.with_(mpc=replace(s.mpc, horizon=7)),
+    "weights": lambda s: s.with_(offset_free=replace(s.offset_free,
+                                                     attitude_q=(30.0, 30.0, 3.0))),
+    "vehicle": lambda s: s.with_(params=replace(s.params, mass=0.8, ixx=0.005)),
+}
+
+
+@needs_cc
+@pytest.mark.parametrize("change", CHANGES)
+def test_a_changed_setting_changes_the_exported_code(change, tmp_path):
+    base = scenario("helix-takeoff")
+    changed = CHANGES[change](base)
+    before, _ = fly_exported(base, exported(base, tmp_path / "base"))
+    report = run_sil(changed, exported(changed, tmp_path / "changed"))
+    after, _ = fly_exported(changed, tmp_path / "changed")
+    assert report.status == "ok" and report.step_relative < 1e-9
+    if change == "horizon":
+        assert "#define QMPC_N 7 " in (tmp_path / "changed" / "qmpc.h").read_text()
+    assert np.max(np.abs(after.log.rotor_speeds - before.log.rotor_speeds)) > 1.0   # rad/s
+
+
+@needs_cc
+def test_counted_flops_stay_below_the_bound(tmp_path):
+    """A counting build's operations per step never exceed the analytic bound at the
+    iterations the QP took (the worst case of docs/export.md is that bound at the cap)."""
+    s = scenario("helix-takeoff")
+    folder = exported(s, tmp_path)
+    _, controller = fly_exported(s, folder, count_flops=True)
+    sizes = controller_data(s).sizes
+    counted = np.array(controller.record.flops)
+    bound = (fixed_flops(sizes) + fallback_flops(sizes)
+             + np.array(controller.record.iterations) * iteration_flops(sizes))
+    assert counted.min() > 0
+    assert np.all(counted <= bound)
+
+
+@needs_cc
+def test_a_small_iteration_cap_falls_back_and_still_flies(tmp_path):
+    s = scenario("helix-takeoff")
+    result, controller = fly_exported(s, exported(s, tmp_path, max_iterations=2))
+    assert result.status == "ok"
+    assert result.log.fallback.sum() > 0                 # the cap bound and the fallback flew
+    assert max(controller.record.iterations) == 2
+
+
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_strict_warnings_compile(compiler, precision, tmp_path):
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} not installed (apt-get install {compiler})")
+    strict_compile(exported(scenario("crazyflie"), tmp_path, precision), compiler)
+
+
+def test_cortex_m4f_build_meets_the_crazyflie_targets(tmp_path):
+    sizes = cortex_m4f_sizes(exported(scenario("crazyflie"), tmp_path, "float32"))
+    if sizes is None:
+        pytest.skip("arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)")
+    assert sizes["data"] + sizes["bss"] <= 32 * 1024
+    assert sizes["text"] <= 64 * 1024
+
+
+@needs_cc
+@pytest.mark.skipif(not qemu.available(), reason="no arm-none-eabi-gcc or qemu-system-arm")
+def test_the_step_replayed_on_an_emulated_stm32f405_gives_the_hosts_commands(tmp_path):
+    """The Cortex-M4F float64 build (soft double) on qemu's netduinoplus2, on the inputs of a
+    take-off whose QP iterates: the host's rotor commands to 1e-9 relative."""
+    s = scenario("crazyflie").with_(start="takeoff", duration=3.0)
+    replay = qemu.replay_on_qemu(s, exported(s, tmp_path))
+    assert replay["steps"] == 30 and replay["iterations"] > 0
+    assert replay["difference"] < 1e-9
+
+
+def test_only_lpv_mpc_of_is_exported(tmp_path, capsys):
+    assert main(["export", "circle", "--controller", "lqr", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == \
+        "quadmpc: error: --controller: only lpv-mpc-of and lpv-mpc can be exported, got lqr"
+    assert not any(tmp_path.iterdir())
+
+
+def test_sil_refuses_a_folder_without_an_export(tmp_path, capsys):
+    assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("quadmpc: error: --exported:") and len(err.strip().splitlines()) == 1
+
+
+def test_sil_refuses_a_folder_exported_from_other_settings(tmp_path, capsys):
+    exported(scenario("circle").with_(mpc=replace(scenario("circle").mpc, horizon=5)), tmp_path)
+    assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
+    assert "was not exported from this scenario" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
+def test_export_command_writes_the_folder_and_reports_sizes(tmp_path, capsys):
+    assert main(["export", str(CRAZYFLIE), "--out", str(tmp_path), "--precision",
+                 "float32"]) == 0
+    out = capsys.readouterr().out
+    assert "Cortex-M4F" in out and "bss" in out
+    assert {p.name for p in tmp_path.iterdir()} == {"qmpc.h", "qmpc.c", "qmpc_params.c",
+                                                    "README.md"}
+    assert "typedef float qmpc_real;" in (tmp_path / "qmpc.h").read_text()
+    assert "text " in (tmp_path / "README.md").read_text()
+
+
+@needs_cc
+def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_path):
+    """The engine's rows that see the predicted state (``QMPC_STATE_CONSTRAINTS``, for the
+    actuator-aware model's rotor-speed rows): with state rows Ex, its constraint matrix and
+    bounds are the package's rotor rows plus ``prediction_matrices(Ad, Bd, N, C=Ex)`` (ZOH by
+    scipy's expm), and H, f stay the package's own ``qp_data``."""
+    s = scenario("helix")
+    data = controller_data(s)
+    sz, n, nu = data.sizes, s.mpc.horizon, data.sizes["NU"]
+    ex = np.zeros((sz["NR"], sz["NX"]))
+    ex[0, 1], ex[1, 3], ex[2, 5], ex[3, 0] = 0.3, -0.2, 0.1, 0.5
+    arrays = dict(data.arrays, Cq=np.vstack([OUTPUT_MATRIX, ex]))
+    sizes = dict(sz, NQ=sz["NY"] + sz["NR"], STATE_CONSTRAINTS=1)
+    write_folder(ExportData(sizes, arrays, data.scenario), tmp_path, "float64")
+    strict_compile(tmp_path, "cc")
+    step = ExportedStep(shared_library(tmp_path, tmp_path))
+    state = s.initial_state()
+    state[3:6], state[9], state[10] = (0.3, -0.2, 0.1), 0.05, -0.03
+    rotors = np.full(4, s.params.hover_rotor_speed) + np.array([10.0, -20.0, 5.0, 0.0])
+    step.init(state)
+    ref = s.trajectory.sample(0.0)
+    yaws = [s.trajectory.yaw_at((i + 1) * s.mpc.period) for i in range(n)]
+    step.step(0.0, state, rotors, np.concatenate([ref.position, ref.velocity,
+                                                  ref.acceleration]), ref.yaw, yaws)
+    u1 = step.out[4]
+    H, f, Ac, lower, upper = step.qp_data(nu * n, sz["NR"] * n)
+
+    cascade = make_controller(s)
+    cascade.reset(state, rotors)
+    x, omega = mpc_state(state), net_rotor_speed(rotors)
+    A, B = lpv_model(plant_constants(s.params), x, omega)
+    Ad, Bd = discretize(np.array(A), np.array(B), s.mpc.period)
+    px, pu, g = prediction_matrices(Ad, Bd, n, C=ex)
+    rows = cascade.mpc.constraint_rows
+    lo_pkg, hi_pkg = rotor_constraint_bounds(s.params, u1, np.zeros(nu), n)
+    free = px @ x                                   # u_prev = u_free = 0 at the first step
+    np.testing.assert_allclose(Ac, rows + g, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lower, lo_pkg - free, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(upper, hi_pkg - free, rtol=1e-9, atol=1e-12)
+    arguments = cascade.mpc.kernel_arguments()
+    H_pkg, _, _, _ = qp_data(arguments[0], x, np.zeros(nu), np.zeros(nu), omega, u1,
+                             np.zeros(3 * n), *arguments[2:-1])
+    assert np.max(np.abs(g)) > 1e-3                 # the state rows do enter the rows
+    np.testing.assert_allclose(H, H_pkg, rtol=1e-9, atol=1e-12 * np.abs(H_pkg).max())
+    assert np.all(np.isfinite(f))
+
+
+@needs_cc
+def test_the_papers_lpv_mpc_exports_too(tmp_path):
+    """``--controller lpv-mpc``: the same sample at the paper's rates and weights, no estimate."""
+    s = scenario("circle-disturbed").with_(controller="lpv-mpc")
+    folder = exported(s, tmp_path)
+    assert '#define QMPC_CONTROLLER "lpv-mpc"' in (folder / "qmpc.h").read_text()
+    report = run_sil(s, folder)
+    assert report.status == report.package_status == "ok"
+    assert report.step_relative < 1e-9 and report.position_difference < 1e-9
