@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadmpc._cascade_kernel import mpc_state
-from quadmpc._mpc_kernel import lpv_model, qp_data
-from quadmpc.attitude_mpc import (OUTPUT_MATRIX, discretize, prediction_matrices,
+from quadmpc.controllers.lpv_mpc._cascade_kernel import mpc_state
+from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import lpv_model, qp_data
+from quadmpc.model.linearization import discretize
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (OUTPUT_MATRIX, prediction_matrices,
                                   rotor_constraint_bounds)
 from quadmpc.cli import main
 from quadmpc.export import qemu
@@ -25,9 +26,9 @@ from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import ExportData, controller_data
 from quadmpc.export.flops import fallback_flops, fixed_flops, iteration_flops
 from quadmpc.export.sil import ExportedStep, fly_exported, run_sil
-from quadmpc.mixer import net_rotor_speed
-from quadmpc.plant import plant_constants
-from quadmpc.registry import make_controller
+from quadmpc.model.mixer import net_rotor_speed
+from quadmpc.model.dynamics import plant_constants
+from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

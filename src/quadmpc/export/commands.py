@@ -11,8 +11,8 @@ from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
 from quadmpc.export.readme import readme_text
-from quadmpc.outputs import prepare_out
-from quadmpc.qp_kernel import MAX_ITERATIONS
+from quadmpc.outputs.folders import prepare_out
+from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
 from quadmpc.validation import ConfigError
 
 PRECISIONS = ("float64", "float32")

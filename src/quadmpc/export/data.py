@@ -1,10 +1,10 @@
 """What the exported C step is built from: every number taken from the package at export.
 
 Nothing here is typed by hand: the LPV model's affine basis is the package's own model
-function (:func:`quadmpc._mpc_kernel.lpv_model`) evaluated at the origin and at unit
+function (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.lpv_model`) evaluated at the origin and at unit
 scheduling points (exact, since A and B are affine in the state and the rotor speed, and
 checked at a random point), the rotor-limit rows and bounds are the package's
-(:attr:`AttitudeMpc.constraint_rows`, :func:`quadmpc._mpc_kernel.rotor_bounds`, their affine
+(:attr:`AttitudeMpc.constraint_rows`, :func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.rotor_bounds`, their affine
 coefficients read the same way), and weights, gains, limits, mixer and observer gains are
 the arrays the compiled flight passes its kernels (``kernel_arguments``).
 """
@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmpc._mpc_kernel import lpv_model, rotor_bounds
-from quadmpc.attitude_mpc import OUTPUT_MATRIX
-from quadmpc.cascade import OffsetFreeCascade
-from quadmpc.mixer import SPIN, inverse_mixing_matrix
-from quadmpc.observer import DisturbanceObserver, OffsetFreeSettings
-from quadmpc.qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
-from quadmpc.registry import make_controller
+from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import lpv_model, rotor_bounds
+from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX
+from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
+from quadmpc.model.mixer import SPIN, inverse_mixing_matrix
+from quadmpc.controllers.lpv_mpc.disturbance_observer import DisturbanceObserver, OffsetFreeSettings
+from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
+from quadmpc.controllers.registry import make_controller
 from quadmpc.validation import ConfigError
 
 EXPORTABLE = ("lpv-mpc-of", "lpv-mpc")
@@ -36,7 +36,7 @@ is below single precision's resolution of the O(1) scaled rotor rows)."""
 MODEL_STATES = 6
 """[phi, phi_dot, theta, theta_dot, psi, psi_dot]: what ``qmpc_step`` builds from the state."""
 SERIES_TOLERANCE = 1e-18
-"""Zero-order-hold series tolerance (quadmpc._mpc_kernel)."""
+"""Zero-order-hold series tolerance (quadmpc.controllers.lpv_mpc._attitude_mpc_kernel)."""
 
 
 @dataclass(frozen=True)

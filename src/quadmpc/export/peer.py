@@ -14,10 +14,11 @@ import time
 
 import numpy as np
 
-from quadmpc._cascade_kernel import mpc_state
-from quadmpc._mpc_kernel import lpv_model
-from quadmpc.attitude_mpc import OUTPUT_MATRIX, discretize
-from quadmpc.mixer import mixing_matrix
+from quadmpc.controllers.lpv_mpc._cascade_kernel import mpc_state
+from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import lpv_model
+from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX
+from quadmpc.model.linearization import discretize
+from quadmpc.model.mixer import mixing_matrix
 
 
 class TinyMpcPeer:

@@ -1,8 +1,8 @@
 """Software in the loop: the exported C step flown through the package's simulator.
 
 :class:`ExportedStep` loads a folder's C (compiled by :func:`quadmpc.export.build.shared_library`)
-through ctypes; :class:`ExportedController` is a :class:`~quadmpc.controller.Controller` that
-flies it sample by sample in :func:`quadmpc.simulator.fly`'s Python loop, and steps the
+through ctypes; :class:`ExportedController` is a :class:`~quadmpc.controllers.interface.Controller` that
+flies it sample by sample in :func:`quadmpc.simulation.flight.fly`'s Python loop, and steps the
 package's own ``lpv-mpc-of`` (its compiled one-call sample) on the same inputs beside it,
 so every sample's commands are compared and both steps are timed in the same run.
 """
@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from quadmpc.controller import ControlCommand
+from quadmpc.controllers.interface import ControlCommand
 from quadmpc.export.build import shared_library, sources
 from quadmpc.export.codegen import header_text, params_text
 from quadmpc.export.data import controller_data
-from quadmpc.mixer import rotor_speeds_from_inputs
-from quadmpc.registry import make_controller
+from quadmpc.model.mixer import rotor_speeds_from_inputs
+from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import simulate
 from quadmpc.validation import ConfigError
 
@@ -98,7 +98,7 @@ class ExportedController:
         self._peer = None
         if shadow:
             from quadmpc.export.peer import make_peer
-            from quadmpc.plant import plant_constants
+            from quadmpc.model.dynamics import plant_constants
 
             self._peer = make_peer(scenario, plant_constants(scenario.model_params))
 
