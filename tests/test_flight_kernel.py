@@ -57,6 +57,13 @@ CASES = {
         controller="se3", faults=FaultSettings(control_delay=0.03)),
     "delay and noise, lpv-mpc, tilts over": builtin("circle-disturbed").with_(
         faults=FaultSettings(control_delay=0.1, state_noise=NOISE)),
+    "delay of 15 ms (samples split), se3, wind": builtin("circle-disturbed").with_(
+        controller="se3", faults=FaultSettings(control_delay=0.015),
+        wind=WindSettings(enabled=True, mean_speed=3.0, turbulence="light")),
+    "delay of 1.35 samples, lqr-i": builtin("helix-disturbed").with_(
+        controller="lqr-i", plant_step=0.01, faults=FaultSettings(control_delay=0.135)),
+    "delay of 0.3 samples, offset-free": builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.03)),
     "leaves the envelope (position)": builtin("circle-disturbed").with_(
         envelope=Envelope(max_position_error=0.03)),
 }

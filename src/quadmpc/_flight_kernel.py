@@ -90,19 +90,33 @@ def sensed(k, state, plant):
 @jit(inline=True)
 def send(k, t, command, step_us, state, spinning, plant, log):
     """Sample ``k``'s command record through the delay line (``faults.control_delay``: the
-    record of ``len(line)`` samples ago comes out), into the log, and flown."""
-    line = plant[5]
+    record of ``len(line)`` samples ago comes out), into the log, and flown; when the
+    delay is not whole samples, the next record in the line takes over at the switch
+    instant (:func:`quadmpc.faults.delay_split`, :func:`fly_split`)."""
+    line, split = plant[5], plant[6]
     applied = command
     if line.shape[0] > 0:
         slot = k % line.shape[0]
         applied = line[slot].copy()
         line[slot] = command
+        if split[3] > 0:
+            then = line[(k + 1) % line.shape[0]]
+            log_command(k, applied, step_us, log)
+            fly_split(k, t, applied[COMMAND:COMMAND + 4], then[COMMAND:COMMAND + 4], state,
+                      spinning, plant, log)
+            return
+    log_command(k, applied, step_us, log)
+    fly_sample(k, t, applied[COMMAND:COMMAND + 4], state, spinning, plant, log)
+
+
+@jit(inline=True)
+def log_command(k, applied, step_us, log):
+    """Sample ``k``'s command record (the one flying from the sample's start) into the log."""
     log[INPUTS][k] = applied[COMMAND:COMMAND + 4]
     log[ATTITUDE_REF][k] = applied[ATTITUDE:ATTITUDE + 3]
     log[SOLVE_US][k], log[STEP_US][k] = applied[SOLVE], step_us
     log[FALLBACK][k], log[LIMITED][k] = applied[FALLEN_BACK] != 0.0, applied[THRUST_LIMITED] != 0.0
     log[ESTIMATE][k] = applied[DISTURBANCE:DISTURBANCE + 6]
-    fly_sample(k, t, applied[COMMAND:COMMAND + 4], state, spinning, plant, log)
 
 
 @jit(inline=True)
@@ -121,6 +135,32 @@ def fly_sample(k, t, inputs, state, spinning, plant, log):
     log[FORCE][k], log[WRENCH][k] = force_earth, wrench
     spinning[:] = out[4:8]
     state[:] = path[n_sub]
+
+
+@jit(inline=True)
+def fly_split(k, t, first, then, state, spinning, plant, log):
+    """:func:`fly_sample` for a sample split by the delay: ``first`` inputs until the
+    switch (``split[0]`` s in), ``then`` after it, each part on its own RK4 steps; one
+    disturbance draw; the log takes the first part's commanded speeds and wind (as
+    :meth:`quadmpc.simulator.PlantSide.advance` does)."""
+    (minv, mix, rotor_limits, c), env = plant[0], plant[3]
+    drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
+        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, _, _, out = env
+    a, rest, n1, n2, wind1, path1, wind2, path2 = plant[6]
+    log[STATE][k] = state
+    rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
+    plant_sample(t, first, minv, mix, rotor_limits, c, state, a / n1, n1, drag, wind_velocity,
+                 wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
+                 snr_db, period, force_earth, moment_body, wrench, wind1, path1, out)
+    log[COMMANDED][k], log[WIND][k] = out[0:4], out[12:15]
+    plant_sample(t + a, then, minv, mix, rotor_limits, c, path1[n1], rest / n2, n2, drag,
+                 wind_velocity, wind_dt, wind_on, False, unit_noise, clock, sum_squares,
+                 sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind2, path2,
+                 out)
+    log[APPLIED][k] = out[8:12]
+    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
+    spinning[:] = out[4:8]
+    state[:] = path2[n2]
 
 
 def command_record(command) -> np.ndarray:
@@ -158,9 +198,11 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         euler, horizon, minv_scaled, lower_sq_scaled, rows)`` of :func:`cascade_sample`,
         whether the offset-free observer runs, and its arrays (see :func:`observe`).
     plant : tuple
-        ``(static, h, n_sub, env, noise, delay line)``: :func:`plant_sample`'s arguments
-        around the state; the measurement noise (n_steps, 12) added to what the controller
-        sees, or (0, 12); the delay line of command records (d, 16), or (0, 16).
+        ``(static, h, n_sub, env, noise, delay line, split)``: :func:`plant_sample`'s
+        arguments around the state; the measurement noise (n_steps, 12) added to what the
+        controller sees, or (0, 12); the delay line of command records (d, 16), or (0, 16);
+        ``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of a delay that is not
+        whole samples (:func:`fly_split`; n2 = 0 when it is).
     log : tuple of ndarray
         The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
     progress : ndarray (2,) int64

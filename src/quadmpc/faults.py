@@ -3,9 +3,11 @@
 The controllers are always built from the scenario's nominal parameters; the
 plant flies with them perturbed by :class:`FaultSettings`, its rotors may lose
 efficiency, the controllers may see a noisy state, and their commands may
-arrive late. The delay is a physical time (s), the same for every controller:
-it is rounded up to a whole number of each controller's own samples
-(:func:`delay_steps`), so a 0.1 s controller and a 0.01 s one face the same lag.
+arrive late. The delay is a physical time (s), the same for every controller and
+not rounded: the command computed at t reaches the rotors at t + delay. The delay
+line holds :func:`delay_steps` commands (the delay rounded up to whole controller
+samples), and when the delay is not a whole number of samples each sample is flown in
+two parts, split at the instant the next command arrives (:func:`delay_split`).
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ class FaultSettings:
         Standard deviations of white noise on the state the controllers receive:
         position (m), body velocity (m/s), Euler angles (rad), body rates (rad/s).
     control_delay : float
-        Commands reach the rotors this late (s), rounded up to whole samples of
-        the controller flying (:func:`delay_steps`).
+        Commands reach the rotors this late (s): the command computed at t acts
+        from t + control_delay, at the plant's resolution (:func:`delay_split`).
     """
 
     mass_error_pct: float = bounded(0.0, gt=-100.0, le=1000.0)
@@ -67,6 +69,26 @@ class FaultSettings:
 def delay_steps(delay: float, sample_time: float) -> int:
     """Whole controller samples (of ``sample_time`` s) covering ``delay`` s, rounded up."""
     return int(math.ceil(delay / sample_time - 1e-9)) if delay > 0 else 0
+
+
+def delay_split(delay: float, sample_time: float) -> float | None:
+    """When, within each controller sample, the next delayed command reaches the rotors.
+
+    With ``L = delay_steps(delay, sample_time)`` commands in the delay line, sample k
+    (from k Ts) is flown with the command of sample k - L until
+    ``k Ts + delay - (L - 1) Ts``, and with the command of sample k - L + 1 after it.
+
+    Returns
+    -------
+    float or None
+        That instant from the sample's start (s, in (0, Ts)); None when the delay is a
+        whole number of samples (zero included): the sample flies one command throughout.
+    """
+    lines = delay_steps(delay, sample_time)
+    first = delay - (lines - 1) * sample_time
+    if lines == 0 or abs(first - sample_time) <= 1e-9 * sample_time:
+        return None
+    return first
 
 
 def plant_params(nominal: QuadrotorParams, faults: FaultSettings) -> QuadrotorParams:

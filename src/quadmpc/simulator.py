@@ -29,7 +29,7 @@ from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINI
                              TOO_TILTED, command_record, outside_envelope)
 from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
-from .faults import FaultSettings, delay_steps, plant_params
+from .faults import FaultSettings, delay_split, delay_steps, plant_params
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
 from .plant_sample import fused_arrays, plant_sample
@@ -40,7 +40,7 @@ from .results import FlightLog, FlightResult
 from .sensors import SensorSettings, Sensors
 from .state import PHI, THETA, X, Z
 from .trajectories import TRAJECTORIES, Trajectory
-from .validation import bounded, validate
+from .validation import ConfigError, bounded, validate
 
 
 FUSE_PLANT_SIDE = _JIT_ENABLED
@@ -156,6 +156,23 @@ class PlantSide:
             self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
+        self.split_at = delay_split(faults.control_delay, sample_time)
+        if self.split_at is not None:
+            self._split_setup(faults.control_delay, plant_step)
+
+    def _split_setup(self, delay: float, plant_step: float) -> None:
+        """The two parts of every sample when the delay is not a whole number of samples:
+        RK4 steps of at most ``plant_step`` on each side of the switch instant, so the
+        command changes at its exact time (not at the nearest plant step)."""
+        if self.sensing is not None:  # the IMU instants must stay on the RK4 grid
+            raise ConfigError(f"faults.control_delay: with sensors and an estimator in the "
+                              f"loop the delay must be a whole number of controller samples "
+                              f"({self.sample_time:g} s), got {delay:g} s")
+        a, ts = self.split_at, self.sample_time
+        self.split_steps = (substeps(a, plant_step), substeps(ts - a, plant_step))
+        if self.fused:
+            self._split_work = (*fused_arrays(self.split_steps[0])[:2],
+                                *fused_arrays(self.split_steps[1])[:2])
 
     def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
         plant, d = self.plant, self.disturbance
@@ -169,17 +186,36 @@ class PlantSide:
                            d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
                            self._out)
 
-    def _advance_fused(self, t: float, command: ControlCommand):
+    def _advance_fused(self, t: float, command: ControlCommand, then: ControlCommand | None):
         """:meth:`advance` for the paper plant through :func:`quadmpc.plant_sample.plant_sample`."""
         plant, out, n = self.plant, self._out, self._path.shape[0] - 1
-        plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
-                     self._h, n, *self._fused_env)
-        plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
+        if then is None:
+            plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
+                         self._h, n, *self._fused_env)
+            plant.state = self._path[n].copy()
+        else:
+            self._fused_split(t, command, then)
+        plant.rotor_speeds = out[4:8].copy()
         if self.sensing is not None:  # the RK4 steps fall on the IMU instants
             self.sensing.feed(self._path[::self.steps_per_imu], plant.rotor_speeds)
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
+
+    def _fused_split(self, t: float, command: ControlCommand, then: ControlCommand) -> None:
+        """The fused sample in its two parts (:meth:`_split_setup`): ``command`` until the
+        switch, ``then`` after it; the disturbance is drawn once, the log keeps the first
+        part's commanded speeds and wind."""
+        plant, out, env = self.plant, self._out, self._fused_env
+        (n1, n2), (wind1, path1, wind2, path2) = self.split_steps, self._split_work
+        a, ts = self.split_at, self.sample_time
+        plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
+                     a / n1, n1, *env[:-3], wind1, path1, out)
+        first = out[0:4].copy(), out[12:15].copy()
+        plant_sample(t + a, np.asarray(then.inputs, float), *self._fused_static, path1[n1],
+                     (ts - a) / n2, n2, *env[:4], False, *env[5:-3], wind2, path2, out)
+        out[0:4], out[12:15] = first
+        plant.state = path2[n2].copy()
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
         """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
@@ -192,7 +228,13 @@ class PlantSide:
         noise = np.zeros((0, 12)) if self.noise_sigma is None else \
             self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
         line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
-        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise, line
+        if self.split_at is None:  # no second part: empty work arrays keep the types
+            split = (0.0, 0.0, 0, 0, *fused_arrays(0)[:2], *fused_arrays(0)[:2])
+        else:
+            split = (self.split_at, self.sample_time - self.split_at, *self.split_steps,
+                     *self._split_work)
+        return (self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise,
+                line, split)
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -203,33 +245,51 @@ class PlantSide:
             return state
         return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
 
-    def delayed(self, command: ControlCommand) -> ControlCommand:
-        """The command that reaches the rotors now (``faults.control_delay`` late)."""
+    def delayed(self, command: ControlCommand) -> tuple[ControlCommand, ControlCommand | None]:
+        """The commands that reach the rotors over this sample (``faults.control_delay``
+        late): the one flying from its start, and the one arriving at ``split_at`` (None
+        when the delay is a whole number of samples)."""
         if not self.in_flight:
-            return command
+            return command, None
         self.in_flight.append(command)
-        return self.in_flight.popleft()
+        return self.in_flight.popleft(), (None if self.split_at is None else self.in_flight[0])
 
-    def advance(self, t: float, command: ControlCommand):
-        """Mix, disturb and fly the plant over one controller sample.
+    def advance(self, t: float, command: ControlCommand, then: ControlCommand | None = None):
+        """Mix, disturb and fly the plant over one controller sample: ``command`` from its
+        start, ``then`` (if given) from ``split_at`` s into it.
 
         Returns the new state, the rotor speeds now spinning, and what to log:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
-        sample and the wind.
+        sample and the wind (those three at the sample's start).
         """
         if self.fused:
-            return self._advance_fused(t, command)
+            return self._advance_fused(t, command, then)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
-        wind_now = self.air.held(t, self._h, self.n_sub) if self.wind_enabled else self.still_air
-        step = self._fly(commanded, wind_now, dist)
+        if then is None:
+            wind_now = self._held(t, self.n_sub, self.sample_time)
+            step = self._fly(commanded, wind_now, dist)
+        else:  # the two parts of a sample split by the delay (:meth:`_split_setup`)
+            (n1, n2), a = self.split_steps, self.split_at
+            wind_now = self._held(t, n1, a)
+            self._fly(commanded, wind_now, dist, a)
+            step = self._fly(mixer.rotor_speeds_from_inputs(self.model, then.inputs),
+                             self._held(t + a, n2, self.sample_time - a), dist,
+                             self.sample_time - a)
         return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
 
-    def _fly(self, commanded, wind_now, dist):
-        """One sample of the plant; with sensors, the IMU and pose samples feed the estimator."""
+    def _held(self, t: float, n: int, duration: float) -> np.ndarray:
+        """The wind (n, 3) over ``n`` equal RK4 steps covering ``duration`` s from ``t``."""
+        if not self.wind_enabled:
+            return self.still_air if n == self.n_sub else np.zeros((n, 3))
+        return self.air.held(t, duration / n, n)
+
+    def _fly(self, commanded, wind_now, dist, duration=None):
+        """One sample (or ``duration`` s of it) of the plant; with sensors, the IMU and pose
+        samples feed the estimator."""
         if self.sensing is None:
-            return self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
-                                      dist.wrench_body)
+            return self.plant.advance(commanded, duration or self.sample_time, wind_now,
+                                      dist.force_earth, dist.wrench_body)
         m = self.steps_per_imu
         if self.records:
             step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
@@ -327,9 +387,9 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
                 log.record_estimate(k, seen, sensing, state)
             command = controller.step(t, seen, rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
-            command = side.delayed(command)
+            command, then = side.delayed(command)
             new_state, rotor_speeds, commanded, applied, dist, wind_now = \
-                side.advance(t, command)
+                side.advance(t, command, then)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
             return k, f"numerical failure: {type(exc).__name__}: {exc}", state
         log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
