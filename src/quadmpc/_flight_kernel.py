@@ -201,8 +201,8 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         ``(static, h, n_sub, env, noise, delay line, split)``: :func:`plant_sample`'s
         arguments around the state; the measurement noise (n_steps, 12) added to what the
         controller sees, or (0, 12); the delay line of command records (d, 16), or (0, 16);
-        ``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of a delay that is not
-        whole samples (:func:`fly_split`; n2 = 0 when it is).
+        ``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of a
+        delay that is not whole samples (:func:`fly_split`; n2 = 0 when it is).
     log : tuple of ndarray
         The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
     progress : ndarray (2,) int64
