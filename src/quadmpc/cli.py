@@ -1,4 +1,4 @@
-"""Command line: ``quadmpc reproduce | run | compare | sweep | scenarios``.
+"""Command line: ``quadmpc reproduce | run | compare | margins | sweep | scenarios``.
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
 and exit with status 2; they never show a traceback. Every option is checked
@@ -112,6 +112,31 @@ def cmd_run(args) -> int:
     if result.status != "ok":
         print(f"flight {result.status} at t = {result.failed_at:.1f} s: {result.reason}")
     print(f"wrote {out}/summary.json, flights/, figures/")
+    return 0
+
+
+def cmd_margins(args) -> int:
+    import json
+
+    from .margins import TrimFailed, as_json, margins, margins_table
+
+    scenario = _scenario(args.scenario)
+    if args.controller:
+        scenario = scenario.with_(controller=args.controller)
+    try:
+        result, ident = margins(scenario)
+    except TrimFailed as exc:
+        print(f"quadmpc: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(as_json(result), indent=2))
+        return 0
+    multirate = (f", pulses at the outer loop's {ident.outer_period:g} s instants"
+                 if ident.outer_period > ident.sample_time * 1.0001 else "")
+    print(f"{scenario.controller} at hover trim of {scenario.label} (loop broken at the plant "
+          f"input, sampled at {ident.sample_time:g} s{multirate}; response tail "
+          f"{ident.tail:.1e} of its peak)")
+    print(margins_table(result))
     return 0
 
 
@@ -269,6 +294,13 @@ def _add_flight_commands(sub) -> None:
     p.add_argument("--seed", type=SEED, default=None, help="overrides the scenario's seed")
     p.add_argument("--controller", default=None, help="overrides the scenario's controller")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("margins", help="stability margins at the scenario's hover trim, "
+                       "loop broken at the plant input")
+    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
+    p.add_argument("--controller", default=None, help="overrides the scenario's controller")
+    p.add_argument("--json", action="store_true", help="one JSON object, a key per loop")
+    p.set_defaults(func=cmd_margins)
 
     from .compare import DEFAULT_CONTROLLERS
 

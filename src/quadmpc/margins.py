@@ -54,6 +54,10 @@ PULSE = 1e-3
 """Pulse size relative to each channel's scale (:func:`pulse_sizes`)."""
 
 
+class TrimFailed(RuntimeError):
+    """The controller does not hold the trim (its hover flight failed): no margins there."""
+
+
 @dataclass(frozen=True)
 class LoopMargins:
     """Margins of one loop (or of all at once).
@@ -169,8 +173,8 @@ def identify(scenario: Scenario, settle: float = 2.0, record: float = 15.0,
             wrapped = Pulsed(controller_factory(trim), k0, pulse, samples)
             result = simulate(trim, controller=wrapped)
             if result.status != "ok":
-                raise RuntimeError(f"margins: the trim flight of {scenario.controller} "
-                                   f"failed ({result.reason}); no margins at this trim")
+                raise TrimFailed(f"margins: the trim flight of {scenario.controller} failed "
+                                 f"({result.reason}); no margins at this trim")
             runs.append(wrapped.outputs[k0:])
         h[:, :, j] = (runs[0] - runs[1]) / (2.0 * eps[j])
     size = np.abs(h).max()

@@ -1,0 +1,136 @@
+"""Issue 19: ``quadmpc margins`` -- the loop identified at hover trim by pulse experiments on the
+nonlinear flight -- predicts what the flight does: a physical control delay of 0.7 x the
+predicted delay margin flies, 1.5 x diverges; the identification and the margin formulas
+agree with a linear loop known in closed form and with python-control."""
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+
+from quadmpc.cli import main
+from quadmpc.faults import FaultSettings
+from quadmpc.margins import (ALL, LOOPS, Identification, closed_loop_response,
+                             disk_gain_phase, identify, loop_from_closed, margins, margins_of,
+                             mu_upper_bound)
+from quadmpc.params import preset
+from quadmpc.plants import PlantSettings
+from quadmpc.scenarios import builtin, simulate
+
+PREDICTION_CASES = [  # (preset, controller, motor dynamics at the preset's lag)
+    ("hummingbird", "se3", True),
+    ("hummingbird", "lqr", True),
+    ("crazyflie", "se3", True),   # 72 ms motors: se3 is the built-in that flies them
+    ("crazyflie", "lqr", False),  # lqr does not survive the Crazyflie's motor lag
+]
+
+
+def scenario_for(preset_name, controller, motors):
+    return builtin("circle").with_(controller=controller, params=preset(preset_name),
+                                   plant=PlantSettings(motor_dynamics=motors))
+
+
+def diverges(result) -> bool:
+    """Failed, or an oscillation growing: the last 5 s err 3x more than the 5 s before."""
+    if result.status != "ok":
+        return True
+    error = np.linalg.norm(result.log.state[:, 6:9] - result.log.ref_position, axis=1)
+    n = int(round(5.0 / (result.log.t[1] - result.log.t[0])))
+    return error[-n:].max() > 3.0 * error[-2 * n:-n].max()
+
+
+@pytest.mark.parametrize("preset_name, controller, motors", PREDICTION_CASES)
+def test_the_predicted_delay_margin_separates_flying_from_diverging(preset_name, controller,
+                                                                    motors):
+    scenario = scenario_for(preset_name, controller, motors)
+    result, ident = margins(scenario)
+    assert ident.tail < 1e-3  # the responses decayed inside the record
+    tau = result[ALL].delay_margin_s
+    assert 0.0 < tau < 1.0
+    fly = lambda factor: simulate(scenario.with_(  # noqa: E731
+        duration=20.0, faults=FaultSettings(control_delay=factor * tau)))
+    inside, outside = fly(0.7), fly(1.5)
+    error = np.linalg.norm(inside.log.state[:, 6:9] - inside.log.ref_position, axis=1)
+    assert inside.status == "ok" and error.max() < 0.3 and not diverges(inside)
+    assert diverges(outside)
+
+
+def analytic_lqr_identification(scenario, samples):
+    """The LQR loop in closed form: the controller's own discrete model is the exact ZOH
+    linearisation of the paper's plant at hover, so from an input pulse d the controller
+    answers h_k = -K (Ad - Bd K)^(k-1) Bd."""
+    from quadmpc.registry import make_controller
+
+    lqr = make_controller(scenario)
+    k, ad, bd = lqr.gain, lqr.model_a, lqr.model_b
+    closed, h = ad - bd @ k, np.zeros((samples, 4, 4))
+    power = np.eye(ad.shape[0])
+    for i in range(1, samples):
+        h[i] = -k @ power @ bd
+        power = closed @ power
+    return Identification(h, lqr.sample_time, 0, lqr.sample_time, 0.0), (k, ad, bd)
+
+
+def test_the_identified_lqr_loop_is_the_closed_form_one():
+    scenario = builtin("hover").with_(controller="lqr")
+    ident = identify(scenario)
+    exact, _ = analytic_lqr_identification(scenario, ident.h.shape[0])
+    scale = np.abs(exact.h).max(axis=0)  # per channel pair
+    scale[scale == 0.0] = 1.0
+    assert np.abs(ident.h - exact.h).max() <= 2e-3 * np.abs(exact.h).max()
+    assert (np.abs(ident.h - exact.h) <= 2e-3 * scale + 1e-9 * np.abs(exact.h).max()).all()
+
+
+def test_the_margins_match_python_control_on_the_lqr_loop():
+    scenario = builtin("hover").with_(controller="lqr")
+    exact, (k, ad, bd) = analytic_lqr_identification(scenario, 400)
+    ours = margins_of(exact, points=6000)
+    ts = exact.sample_time
+    closed = control.ss(ad - bd @ k, bd, -k, np.zeros((4, 4)), ts)
+    omega = np.logspace(math.log10(math.pi / ts) - 4, math.log10(math.pi / ts), 6000)
+    for name, i in LOOPS.items():
+        t_ii = closed[i, i]
+        loop = control.feedback(-t_ii, -1)  # L_i = -T_ii / (1 + T_ii)
+        dm, dgm, dpm = control.disk_margins(loop, omega)
+        assert ours[name].disk_margin == pytest.approx(dm, rel=1e-6), name
+        assert ours[name].gain_margin_db == pytest.approx(dgm, rel=1e-6), name
+        assert ours[name].phase_margin_deg == pytest.approx(dpm, rel=1e-6), name
+        _, pm, _, _, wgc, _ = control.stability_margins(loop)
+        assert ours[name].delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-3)
+    # all loops at once: the broken-open loop is K (zI - Ad)^-1 Bd, and no simultaneous
+    # margin exceeds the weakest single loop's
+    loop = control.ss(ad, bd, k, np.zeros((4, 4)), ts)
+    response = control.frequency_response(loop, omega).frdata.transpose(2, 0, 1)
+    ours_l = loop_from_closed(closed_loop_response(exact.h, ts, omega))
+    eye = np.eye(4)  # compared through S = (I + L)^-1: L itself reaches 1e6 at low frequency
+    assert np.allclose(np.linalg.inv(eye + ours_l), np.linalg.inv(eye + response), atol=1e-6)
+    assert ours[ALL].disk_margin <= min(ours[n].disk_margin for n in LOOPS) + 1e-9
+
+
+def test_the_disk_formulas_and_the_scaled_mu_bound():
+    assert disk_gain_phase(0.5) == pytest.approx((20 * math.log10(1.25 / 0.75),
+                                                  math.degrees(math.acos(2 / (0.75 / 1.25
+                                                                              + 1.25 / 0.75)))))
+    assert disk_gain_phase(2.5) == (math.inf, 90.0)
+    # coupled one way only (triangular): det(I - M Delta) is the product of the diagonal's
+    # factors, so mu = max |m_ii| however large the coupling makes the plain norm
+    m = np.diag([0.3, 0.9 + 0.2j, 0.5, 0.1])
+    m[0, 1], m[2, 3], m[0, 3] = 5.0, -3.0, 2.0j
+    assert np.linalg.norm(m, 2) > 5.0
+    assert mu_upper_bound(m) == pytest.approx(abs(0.9 + 0.2j), rel=1e-2)
+    full = np.array([[0.2, 0.4j], [0.4, 0.1]])  # mu = rho for a 2x2 with equal |coupling|
+    assert mu_upper_bound(full) >= max(abs(np.linalg.eigvals(full))) - 1e-9
+
+
+def test_the_command_prints_json_with_a_key_per_loop(capsys):
+    assert main(["margins", "hover", "--controller", "lqr", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"roll", "pitch", "yaw", "thrust", "all"}
+    for values in out.values():
+        assert set(values) == {"disk_margin", "gain_margin_db", "phase_margin_deg",
+                               "delay_margin_s"}
+        assert values["disk_margin"] > 0.0
+    assert main(["margins", "hover", "--controller", "nope"]) == 2
+    assert "controller" in capsys.readouterr().err
