@@ -18,6 +18,7 @@ import numpy as np
 from . import plots, report
 from .metrics import flat_metrics
 from .execution import SERIAL, fly_all, run_job
+from .margins import margins_job
 from .outputs import safe_stem
 from .scenarios import Scenario
 
@@ -115,8 +116,9 @@ def comparison_markdown(summary: list[dict], seeds) -> str:
 
 def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=None,
                      scenarios=()) -> list[Path]:
-    """Write compare.json / .csv / .md, per-scenario overlay figures and the first seed's
-    flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) into ``out``."""
+    """Write compare.json / .csv / .md, per-scenario overlay figures, the first seed's
+    flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and every
+    controller's stability margins on the first scenario (``margins/``) into ``out``."""
     tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
     list((pool or SERIAL).map(run_job, jobs))
     return tables + [argument[3] for function, argument in jobs if function is plots.render]
@@ -154,6 +156,9 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
         jobs += [(plots.render, (name, flights, scenario,
                                  fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
                  for name in names]
+    if scenarios:  # the report's margins table: every controller on the first scenario
+        jobs += [(margins_job, (out, scenarios[0].with_(controller=c)))
+                 for c in dict.fromkeys(r["controller"] for r in rows)]
     for (label, controller, seed), result in results.items():  # logs for animate / report
         if seed == first_seed and label in scenarios_by_label:
             jobs.append((report.write_flight_job,

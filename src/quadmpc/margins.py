@@ -29,9 +29,12 @@ the prediction flies the delay itself, tests/test_margins.py).
 
 from __future__ import annotations
 
+import json
 import math
+import time
 from dataclasses import asdict, dataclass
 from itertools import permutations
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize
@@ -40,6 +43,7 @@ from quadmpc.controller import ControlCommand
 from quadmpc.disturbances import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.faults import FaultSettings
+from quadmpc.outputs import safe_stem
 from quadmpc.registry import controller_sample_time, make_controller
 from quadmpc.scenarios import Scenario, simulate
 from quadmpc.sensors import SensorSettings
@@ -304,3 +308,25 @@ def margins_table(result: dict[str, LoopMargins]) -> str:
         lines.append(f"| {name} | {m.disk_margin:.3f} | {m.gain_margin_db:.2f} | "
                      f"{m.phase_margin_deg:.1f} | {1e3 * m.delay_margin_s:.1f} |")
     return "\n".join(lines)
+
+
+def margins_job(job: tuple) -> Path:
+    """Write the margins of one ``(out, scenario)`` (its controller) as
+    ``out/margins/<scenario>-<controller>.json`` for the report; a pool job of
+    :func:`quadmpc.compare.comparison_jobs`. A controller that cannot hold the trim gets
+    its reason instead of margins."""
+    out, scenario = job
+    folder = Path(out) / "margins"
+    folder.mkdir(parents=True, exist_ok=True)
+    entry = {"scenario": scenario.label, "controller": scenario.controller}
+    started = time.perf_counter()
+    try:
+        result, ident = margins(scenario)
+        entry.update(margins=as_json(result), sample_time=ident.sample_time,
+                     outer_period=ident.outer_period)
+    except TrimFailed as exc:
+        entry["error"] = str(exc)
+    entry["seconds"] = time.perf_counter() - started
+    path = folder / f"{safe_stem(scenario.label)}-{safe_stem(scenario.controller)}.json"
+    path.write_text(json.dumps(entry, indent=2))
+    return path

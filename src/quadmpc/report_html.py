@@ -121,6 +121,35 @@ def interactive_paths_job(job: tuple) -> str:
     return interactive_paths(*job)
 
 
+MARGIN_KEYS = ("disk_margin", "gain_margin_db", "phase_margin_deg", "delay_margin_s")
+
+
+def _margins(out: Path) -> str | None:
+    """A table per controller of ``out/margins/*.json`` (:func:`quadmpc.margins.margins_job`),
+    or None when the folder has none."""
+    files = sorted((out / "margins").glob("*.json")) if (out / "margins").is_dir() else []
+    if not files:
+        return None
+    parts = ["<p>Loop broken at the plant input, identified at the hover trim of the "
+             "scenario's start (pulse experiments on the nonlinear flight; "
+             "<code>quadmpc margins SCENARIO --controller NAME</code>, docs/controllers.md). "
+             "Delay margin in ms; n/a: the loop gain never reaches 1.</p>"]
+    for path in files:
+        entry = json.loads(path.read_text())
+        title = f"{entry['controller']} on {entry['scenario']}"
+        if "error" in entry:
+            parts.append(f"<h3>{html.escape(title)}</h3><p>{html.escape(entry['error'])}</p>")
+            continue
+        scale = {"delay_margin_s": 1e3}  # s -> ms
+        rows = [[loop, *(math.nan if values[k] is None else values[k] * scale.get(k, 1.0)
+                         for k in MARGIN_KEYS)] for loop, values in entry["margins"].items()]
+        parts.append(f"<h3>{html.escape(title)} (sampled at {entry['sample_time']:g} s, "
+                     f"{entry['seconds']:.1f} s to measure)</h3>" + _table(
+                         ["loop", "disk margin", "gain margin (dB)", "phase margin (deg)",
+                          "delay margin (ms)"], rows))
+    return "\n".join(parts)
+
+
 def _figures(out: Path) -> str:
     parts = []
     for png in sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []:
@@ -174,6 +203,9 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
         sections.append(("Verdict", _table(["flight", "status", "x (m)", "y (m)", "z (m)",
                                             "yaw (deg)", "QP fallbacks", "beyond limits (s)"],
                                            rows, "verdict")))
+    margins = _margins(out)
+    if margins is not None:
+        sections.append(("Stability margins", margins))
     if (out / "table3.md").is_file():
         sections.append(("Table 3: the paper (quoted) and quadmpc (measured)",
                          f"<pre>{html.escape((out / 'table3.md').read_text())}</pre>"))
