@@ -21,7 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..validation import bounded, one_of, validate
+from ..validation import ConfigError, bounded, one_of, validate
 
 PLANT_KINDS = ("quadmpc", "rotorpy")
 
@@ -36,9 +36,14 @@ class PlantSettings:
         ``"quadmpc"`` or ``"rotorpy"``.
     motor_dynamics : bool
         First-order motors, ``Omega' = (Omega_cmd - Omega) / tau_m`` with
-        ``params.motor_time_constant``; off: the rotors spin at the command at once.
+        ``params.motor_time_constant`` (or the spin-up and spin-down constants below);
+        off: the rotors spin at the command at once.
     motor_rate_limit : float or None
         Largest |Omega'| (rad/s^2) when motor dynamics are on; None: unlimited.
+    motor_time_constant_up, motor_time_constant_down : float or None
+        The plant's motor lag (s) while a rotor speeds up (command above its speed) and
+        while it slows down, RotorS-style; None: ``params.motor_time_constant`` (the
+        symmetric motor). The controllers' model keeps ``params``.
     rotor_aero : bool
         Rotor drag, induced inflow, translational lift and parasitic body drag
         (RotorPy's lumped model, coefficients in ``params``). With it on, the
@@ -49,14 +54,26 @@ class PlantSettings:
     motor_dynamics: bool = False
     motor_rate_limit: float | None = bounded(None, gt=0.0, le=1e9)
     rotor_aero: bool = False
+    motor_time_constant_up: float | None = bounded(None, gt=0.0, le=10.0)
+    motor_time_constant_down: float | None = bounded(None, gt=0.0, le=10.0)
 
     def __post_init__(self) -> None:
         one_of(self.kind, PLANT_KINDS, "plant.kind")
         validate(self, "plant")
+        for name in ("motor_time_constant_up", "motor_time_constant_down"):
+            if getattr(self, name) is not None and not self.motor_dynamics:
+                raise ConfigError(f"plant.{name}: acts only with plant.motor_dynamics = true")
         if self.kind == "rotorpy":
             from .rotorpy_backend import require_rotorpy
 
             require_rotorpy()
+
+
+    def motor_time_constants(self, params) -> tuple[float, float]:
+        """The motors' (spin-up, spin-down) time constants (s) for the vehicle ``params``."""
+        tau = params.motor_time_constant
+        return (tau if self.motor_time_constant_up is None else self.motor_time_constant_up,
+                tau if self.motor_time_constant_down is None else self.motor_time_constant_down)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ saturated command at once and :func:`fly_held` flies eq 1-16 with the inputs hel
 RK4 (:func:`_rk4_extended`) integrates, per step,
 
 - first-order motors ``Omega_i' = (Omega_cmd,i - Omega_i) / tau_m``, optionally
-  rate-limited, solved exactly (:func:`motor_speeds`) at each stage's time;
+  rate-limited and with spin-up and spin-down constants of their own, solved exactly
+  (:func:`motor_speeds`) at each stage's time;
 - the thrust and drag torque of the rotors actually spinning (eq 13-14 through
   the layout's mixer), and the gyroscopic term of those speeds;
 - rotor aerodynamics as in RotorPy (Folk et al. 2023, ``multirotor.py``): with
@@ -32,19 +33,24 @@ from . import PlantSettings, PlantStep
 
 
 @jit(inline=True)
-def motor_speeds(omega0, cmd, tau, rate_limit, t, out):
+def motor_speeds(omega0, cmd, tau_up, tau_down, rate_limit, t, out):
     """Rotor speeds (rad/s) ``t`` s after the command ``cmd`` was given to motors at ``omega0``.
 
     The exact solution of ``Omega' = clip((cmd - Omega) / tau, -L, L)`` with the
     command held: a ramp at the rate limit L while the gap exceeds L tau, then the
-    exponential approach. Solving it exactly keeps the fast motor (tau = 5 ms) out of
-    the RK4 step, so the plant keeps its step and its cost.
+    exponential approach. ``tau`` is ``tau_up`` for a rotor speeding up (cmd above
+    Omega) and ``tau_down`` for one slowing down (RotorS's motors): with the command held
+    the gap never changes sign, so each rotor keeps one constant over the sample. Solving
+    it exactly keeps the fast motor (tau = 5 ms) out of the RK4 step, so the plant keeps
+    its step and its cost.
     """
-    decay = math.exp(-t / tau)  # shared by every rotor off its ramp (the usual case)
+    decay_up = math.exp(-t / tau_up)  # shared by every rotor off its ramp (the usual case)
+    decay_down = decay_up if tau_down == tau_up else math.exp(-t / tau_down)
     for i in range(4):
         gap = cmd[i] - omega0[i]
         size = abs(gap)
         sign = 1.0 if gap >= 0.0 else -1.0
+        tau, decay = (tau_up, decay_up) if gap >= 0.0 else (tau_down, decay_down)
         ramp = (size - rate_limit * tau) / rate_limit if size > rate_limit * tau else 0.0
         if ramp == 0.0:
             out[i] = cmd[i] - gap * decay
@@ -103,11 +109,12 @@ def _stage(c, s, omega, inputs, net, geom, aero, fe, wb, air, drag, wrench, out)
 
 
 @jit
-def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom, aero,
-                  fe, wb, h, n, wind, drag):
+def _rk4_extended(c, s0, omega0, cmd, tau, tau_down, rate_limit, motor_on, mix, spin, geom,
+                  aero, fe, wb, h, n, wind, drag):
     """``n`` RK4 steps of ``h`` s; the rotors follow :func:`motor_speeds` (or the command)
-    at each stage's own time, ``wind[k]`` is held over step k; ``aero`` all zero turns the
-    rotor aerodynamics off. Returns (state, rotor speeds)."""
+    at each stage's own time (spin-up lag ``tau``, spin-down lag ``tau_down``), ``wind[k]``
+    is held over step k; ``aero`` all zero turns the rotor aerodynamics off. Returns
+    (state, rotor speeds)."""
     # one allocation for all the scratch vectors (views cost nothing; allocations do)
     work = np.empty(6 * 12 + 6 * 4 + 6)
     s, k1, k2, k3 = work[0:12], work[12:24], work[24:36], work[36:48]
@@ -121,7 +128,7 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
     net0 = net1 = netm = rotor_inputs(mix, spin, cmd, u1)
     um[:] = u1
     if motor_on:
-        motor_speeds(omega0, cmd, tau, rate_limit, 0.0, w1)
+        motor_speeds(omega0, cmd, tau, tau_down, rate_limit, 0.0, w1)
         net1 = rotor_inputs(mix, spin, w1, u1)
     for step in range(n):
         air = wind[step]
@@ -129,9 +136,9 @@ def _rk4_extended(c, s0, omega0, cmd, tau, rate_limit, motor_on, mix, spin, geom
             for i in range(4):
                 w0[i], u0[i] = w1[i], u1[i]
             net0 = net1
-            motor_speeds(omega0, cmd, tau, rate_limit, (step + 0.5) * h, wm)
+            motor_speeds(omega0, cmd, tau, tau_down, rate_limit, (step + 0.5) * h, wm)
             netm = rotor_inputs(mix, spin, wm, um)
-            motor_speeds(omega0, cmd, tau, rate_limit, (step + 1.0) * h, w1)
+            motor_speeds(omega0, cmd, tau, tau_down, rate_limit, (step + 1.0) * h, w1)
             net1 = rotor_inputs(mix, spin, w1, u1)
         else:
             for i in range(4):
@@ -183,6 +190,7 @@ class RigidBodyPlant:
         self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
                                *params.parasitic_drag]) * float(settings.rotor_aero)
         self._rate_limit = settings.motor_rate_limit or math.inf
+        self._tau_up, self._tau_down = settings.motor_time_constants(params)
         self.rotor_limits = np.array([params.rotor_min, params.rotor_max])
         self.state = np.zeros(12)
         self.rotor_speeds = np.zeros(4)
@@ -215,7 +223,7 @@ class RigidBodyPlant:
         self.state, end_speeds = _rk4_extended(
             self.constants, self.state, self.rotor_speeds,
             saturate_rotor_speeds(self.params, commanded_speeds),
-            self.params.motor_time_constant, self._rate_limit, self.settings.motor_dynamics,
+            self._tau_up, self._tau_down, self._rate_limit, self.settings.motor_dynamics,
             self._mix, SPIN, self._geometry, self._aero, np.asarray(force_earth, float),
             np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float), self.drag)
         self.rotor_speeds = end_speeds

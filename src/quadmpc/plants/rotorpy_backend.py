@@ -13,13 +13,15 @@ quadmpc's wind drag on the body. With motor dynamics off, the rotor speeds are
 set to the saturated command before every step, so RotorPy's motor lag does not act.
 
 Refused clearly: per-rotor efficiency faults (RotorPy has one thrust factor for
-all rotors) and ``motor_rate_limit`` (RotorPy's motors have none).
+all rotors), ``motor_rate_limit`` (RotorPy's motors have none) and spin-up and
+spin-down time constants that differ (RotorPy's motors have one).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -77,6 +79,12 @@ class RotorPyPlant:
                               "factor for all rotors; per-rotor efficiency is quadmpc-only")
         if settings.motor_rate_limit is not None:
             raise ConfigError("plant.motor_rate_limit: RotorPy's motors have no rate limit")
+        up, down = settings.motor_time_constants(params)
+        if up != down:
+            raise ConfigError(f"plant.motor_time_constant_up: RotorPy's motors have one time "
+                              f"constant; spin-up {up:g} s and spin-down {down:g} s differ "
+                              f"(asymmetric motors are quadmpc-only)")
+        params = replace(params, motor_time_constant=up)
         from scipy.spatial.transform import Rotation
 
         self._rotation = Rotation
