@@ -118,7 +118,7 @@ def cmd_run(args) -> int:
 def cmd_margins(args) -> int:
     import json
 
-    from .margins import TrimFailed, as_json, margins, margins_table
+    from .margins import UNDECAYED, TrimFailed, as_json, margins, margins_table
 
     scenario = _scenario(args.scenario)
     if args.controller:
@@ -128,6 +128,10 @@ def cmd_margins(args) -> int:
     except TrimFailed as exc:
         print(f"quadmpc: {exc}", file=sys.stderr)
         return 1
+    if ident.tail > UNDECAYED:
+        print(f"quadmpc: warning: the loop's response still reaches {ident.tail:.0%} of its "
+              f"peak at the end of the record: (nearly) unstable or slow; these margins are "
+              f"only an estimate", file=sys.stderr)
     if args.json:
         print(json.dumps(as_json(result), indent=2))
         return 0

@@ -56,6 +56,9 @@ LOOPS = {"roll": U2, "pitch": U3, "yaw": U4, "thrust": U1}
 ALL = "all"
 PULSE = 1e-3
 """Pulse size relative to each channel's scale (:func:`pulse_sizes`)."""
+UNDECAYED = 1e-2
+"""A response whose last tenth still reaches this fraction of its peak has not decayed:
+the loop is (nearly) unstable or slower than the record, its margins only an estimate."""
 
 
 class TrimFailed(RuntimeError):
@@ -296,7 +299,7 @@ def margins(scenario: Scenario, **identify_options) -> tuple[dict[str, LoopMargi
 
 def as_json(result: dict[str, LoopMargins]) -> dict:
     """One object, a key per loop, each with the four margins (inf as None)."""
-    clean = lambda v: None if not math.isfinite(v) else v  # noqa: E731
+    clean = lambda v: None if not math.isfinite(v) else float(v)  # noqa: E731
     return {name: {k: clean(v) for k, v in asdict(m).items()} for name, m in result.items()}
 
 
@@ -323,7 +326,7 @@ def margins_job(job: tuple) -> Path:
     try:
         result, ident = margins(scenario)
         entry.update(margins=as_json(result), sample_time=ident.sample_time,
-                     outer_period=ident.outer_period)
+                     outer_period=ident.outer_period, tail=ident.tail)
     except TrimFailed as exc:
         entry["error"] = str(exc)
     entry["seconds"] = time.perf_counter() - started

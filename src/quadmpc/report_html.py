@@ -143,8 +143,11 @@ def _margins(out: Path) -> str | None:
         scale = {"delay_margin_s": 1e3}  # s -> ms
         rows = [[loop, *(math.nan if values[k] is None else values[k] * scale.get(k, 1.0)
                          for k in MARGIN_KEYS)] for loop, values in entry["margins"].items()]
+        undecayed = (f"; its response had not decayed ({entry['tail']:.0%} of its peak at "
+                     f"the end): nearly unstable, margins only an estimate"
+                     if entry["tail"] > 1e-2 else "")
         parts.append(f"<h3>{html.escape(title)} (sampled at {entry['sample_time']:g} s, "
-                     f"{entry['seconds']:.1f} s to measure)</h3>" + _table(
+                     f"{entry['seconds']:.1f} s to measure{undecayed})</h3>" + _table(
                          ["loop", "disk margin", "gain margin (dB)", "phase margin (deg)",
                           "delay margin (ms)"], rows))
     return "\n".join(parts)
