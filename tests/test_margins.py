@@ -77,10 +77,8 @@ def test_the_identified_lqr_loop_is_the_closed_form_one():
     scenario = builtin("hover").with_(controller="lqr")
     ident = identify(scenario)
     exact, _ = analytic_lqr_identification(scenario, ident.h.shape[0])
-    scale = np.abs(exact.h).max(axis=0)  # per channel pair
-    scale[scale == 0.0] = 1.0
-    assert np.abs(ident.h - exact.h).max() <= 2e-3 * np.abs(exact.h).max()
-    assert (np.abs(ident.h - exact.h) <= 2e-3 * scale + 1e-9 * np.abs(exact.h).max()).all()
+    peak = np.abs(exact.h).max(axis=(0, 2))  # per output channel (their units differ)
+    assert (np.abs(ident.h - exact.h).max(axis=(0, 2)) <= 1e-5 * peak).all()
 
 
 def test_the_margins_match_python_control_on_the_lqr_loop():
