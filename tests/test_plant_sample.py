@@ -53,9 +53,9 @@ def test_the_fused_path_is_the_one_flown(monkeypatch):
     seen = []
     original = simulator.PlantSide._advance_fused
 
-    def spy(self, t, command):
+    def spy(self, t, command, then=None):
         seen.append(t)
-        return original(self, t, command)
+        return original(self, t, command, then)
 
     simulator.PlantSide._advance_fused = spy
     try:

@@ -186,7 +186,8 @@ class PlantSide:
                            d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
                            self._out)
 
-    def _advance_fused(self, t: float, command: ControlCommand, then: ControlCommand | None):
+    def _advance_fused(self, t: float, command: ControlCommand,
+                       then: ControlCommand | None = None):
         """:meth:`advance` for the paper plant through :func:`quadmpc.plant_sample.plant_sample`."""
         plant, out, n = self.plant, self._out, self._path.shape[0] - 1
         if then is None:
