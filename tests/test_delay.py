@@ -104,3 +104,14 @@ def test_a_delay_longer_than_a_sample_is_felt_at_its_length():
             for d in (0.007, 0.015, 0.1)]
     states = [r.log.state[-1] for r in runs]
     assert not np.allclose(states[0], states[1]) and not np.allclose(states[1], states[2])
+
+
+def test_a_delay_between_samples_with_an_estimator_is_refused():
+    from quadmpc.estimation import EstimatorSettings
+    from quadmpc.validation import ConfigError
+
+    scenario = builtin("hover").with_(duration=1.0, estimator=EstimatorSettings(kind="ekf"),
+                                      faults=FaultSettings(control_delay=0.015))
+    with pytest.raises(ConfigError, match="faults.control_delay: with sensors"):
+        simulate(scenario)
+    simulate(scenario.with_(faults=FaultSettings(control_delay=0.1)))  # whole samples fly

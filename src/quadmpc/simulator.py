@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,11 +24,12 @@ import numpy as np
 from . import mixer
 from .controller import ControlCommand, Controller
 from ._jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
-                             TOO_TILTED, command_record, outside_envelope)
+from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
+                             TOO_TILTED, outside_envelope)
 from .disturbances import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from .estimation import DisturbanceEstimator
-from .faults import FaultSettings, delay_split, delay_steps, plant_params
+from .delay_line import DelayLine
+from .faults import FaultSettings, plant_params
 from .params import QuadrotorParams
 from .plant import earth_velocity, substeps
 from .plant_sample import fused_arrays, plant_sample
@@ -155,24 +155,11 @@ class PlantSide:
         if self.fused:  # the built-in paper plant: the whole sample in one compiled call
             self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
-        self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
-        self.split_at = delay_split(faults.control_delay, sample_time)
-        if self.split_at is not None:
-            self._split_setup(faults.control_delay, plant_step)
-
-    def _split_setup(self, delay: float, plant_step: float) -> None:
-        """The two parts of every sample when the delay is not a whole number of samples:
-        RK4 steps of at most ``plant_step`` on each side of the switch instant, so the
-        command changes at its exact time (not at the nearest plant step)."""
-        if self.sensing is not None:  # the IMU instants must stay on the RK4 grid
+        self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
+        if self.line.split_at is not None and sensing is not None:  # IMU instants on the grid
             raise ConfigError(f"faults.control_delay: with sensors and an estimator in the "
                               f"loop the delay must be a whole number of controller samples "
-                              f"({self.sample_time:g} s), got {delay:g} s")
-        a, ts = self.split_at, self.sample_time
-        self.split_steps = (substeps(a, plant_step), substeps(ts - a, plant_step))
-        if self.fused:
-            self._split_work = (*fused_arrays(self.split_steps[0])[:2],
-                                *fused_arrays(self.split_steps[1])[:2])
+                              f"({sample_time:g} s), got {faults.control_delay:g} s")
 
     def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
         plant, d = self.plant, self.disturbance
@@ -204,17 +191,16 @@ class PlantSide:
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
 
     def _fused_split(self, t: float, command: ControlCommand, then: ControlCommand) -> None:
-        """The fused sample in its two parts (:meth:`_split_setup`): ``command`` until the
-        switch, ``then`` after it; the disturbance is drawn once, the log keeps the first
-        part's commanded speeds and wind."""
+        """The fused sample in its two parts (:class:`~quadmpc.delay_line.DelayLine`):
+        ``command`` until the switch, ``then`` after it; the disturbance is drawn once, the
+        log keeps the first part's commanded speeds and wind."""
         plant, out, env = self.plant, self._out, self._fused_env
-        (n1, n2), (wind1, path1, wind2, path2) = self.split_steps, self._split_work
-        a, ts = self.split_at, self.sample_time
+        a, rest, n1, n2, wind1, path1, wind2, path2 = self.line.kernel_split()
         plant_sample(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
                      a / n1, n1, *env[:-3], wind1, path1, out)
         first = out[0:4].copy(), out[12:15].copy()
         plant_sample(t + a, np.asarray(then.inputs, float), *self._fused_static, path1[n1],
-                     (ts - a) / n2, n2, *env[:4], False, *env[5:-3], wind2, path2, out)
+                     rest / n2, n2, *env[:4], False, *env[5:-3], wind2, path2, out)
         out[0:4], out[12:15] = first
         plant.state = path2[n2].copy()
 
@@ -228,14 +214,8 @@ class PlantSide:
             return None
         noise = np.zeros((0, 12)) if self.noise_sigma is None else \
             self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
-        line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
-        if self.split_at is None:  # no second part: empty work arrays keep the types
-            split = (0.0, 0.0, 0, 0, *fused_arrays(0)[:2], *fused_arrays(0)[:2])
-        else:
-            split = (self.split_at, self.sample_time - self.split_at, *self.split_steps,
-                     *self._split_work)
         return (self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise,
-                line, split)
+                self.line.records(), self.line.kernel_split())
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -247,17 +227,12 @@ class PlantSide:
         return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
 
     def delayed(self, command: ControlCommand) -> tuple[ControlCommand, ControlCommand | None]:
-        """The commands that reach the rotors over this sample (``faults.control_delay``
-        late): the one flying from its start, and the one arriving at ``split_at`` (None
-        when the delay is a whole number of samples)."""
-        if not self.in_flight:
-            return command, None
-        self.in_flight.append(command)
-        return self.in_flight.popleft(), (None if self.split_at is None else self.in_flight[0])
+        """The commands reaching the rotors over this sample (:meth:`DelayLine.push`)."""
+        return self.line.push(command)
 
     def advance(self, t: float, command: ControlCommand, then: ControlCommand | None = None):
         """Mix, disturb and fly the plant over one controller sample: ``command`` from its
-        start, ``then`` (if given) from ``split_at`` s into it.
+        start, ``then`` (if given) from the delay line's ``split_at`` s into it.
 
         Returns the new state, the rotor speeds now spinning, and what to log:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
@@ -270,8 +245,8 @@ class PlantSide:
         if then is None:
             wind_now = self._held(t, self.n_sub, self.sample_time)
             step = self._fly(commanded, wind_now, dist)
-        else:  # the two parts of a sample split by the delay (:meth:`_split_setup`)
-            (n1, n2), a = self.split_steps, self.split_at
+        else:  # the two parts of a sample split by the delay (:class:`DelayLine`)
+            (n1, n2), a = self.line.steps, self.line.split_at
             wind_now = self._held(t, n1, a)
             self._fly(commanded, wind_now, dist, a)
             step = self._fly(mixer.rotor_speeds_from_inputs(self.model, then.inputs),

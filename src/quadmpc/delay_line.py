@@ -1,0 +1,64 @@
+"""The commands in flight between the controller and the rotors (``faults.control_delay``).
+
+The command computed at t acts on the rotors from t + delay, at the plant's resolution:
+the line holds the delay rounded up to whole controller samples, and when the delay is not
+whole samples each sample is flown in two parts split at the instant the next command
+arrives (:func:`quadmpc.faults.delay_split`), each part on its own RK4 steps of at most the
+plant step. :class:`quadmpc.simulator.PlantSide` flies the parts; the compiled flight
+(:func:`quadmpc._flight_kernel.fly_split`) takes the same parts from :meth:`DelayLine.kernel_split`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from quadmpc._flight_kernel import COMMAND_SIZE, command_record
+from quadmpc.controller import ControlCommand
+from quadmpc.faults import delay_split, delay_steps
+from quadmpc.plant import substeps
+from quadmpc.plant_sample import fused_arrays
+
+
+class DelayLine:
+    """A flight's delay line.
+
+    Attributes
+    ----------
+    split_at : float or None
+        When the next command arrives within each sample (s from its start); None when
+        the delay is whole samples (one command flies each sample).
+    steps : tuple of int or None
+        RK4 steps (n1, n2) of the two parts of a split sample.
+    """
+
+    def __init__(self, delay: float, sample_time: float, plant_step: float,
+                 hover: ControlCommand):
+        self.sample_time = sample_time
+        self.queue = deque([hover] * delay_steps(delay, sample_time))
+        self.split_at = delay_split(delay, sample_time)
+        self.steps = None if self.split_at is None else (
+            substeps(self.split_at, plant_step), substeps(sample_time - self.split_at,
+                                                          plant_step))
+        self.work = None if self.steps is None else (*fused_arrays(self.steps[0])[:2],
+                                                     *fused_arrays(self.steps[1])[:2])
+
+    def push(self, command: ControlCommand) -> tuple[ControlCommand, ControlCommand | None]:
+        """``command`` in; out: the command flying from this sample's start, and the one
+        arriving at :attr:`split_at` (None when the sample is not split)."""
+        if not self.queue:
+            return command, None
+        self.queue.append(command)
+        return self.queue.popleft(), (None if self.split_at is None else self.queue[0])
+
+    def records(self) -> np.ndarray:
+        """The commands in the line as command records (d, 16), the oldest first."""
+        return np.array([command_record(c) for c in self.queue]).reshape(-1, COMMAND_SIZE)
+
+    def kernel_split(self) -> tuple:
+        """``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of
+        the compiled flight; zeros and empty work arrays (the same types) when not split."""
+        if self.split_at is None:
+            return (0.0, 0.0, 0, 0, *fused_arrays(0)[:2], *fused_arrays(0)[:2])
+        return (self.split_at, self.sample_time - self.split_at, *self.steps, *self.work)
