@@ -132,3 +132,16 @@ def test_the_command_prints_json_with_a_key_per_loop(capsys):
         assert values["disk_margin"] > 0.0
     assert main(["margins", "hover", "--controller", "nope"]) == 2
     assert "controller" in capsys.readouterr().err
+
+
+def test_the_report_shows_each_controllers_margins(tmp_path):
+    from quadmpc.margins import margins_job
+    from quadmpc.report_html import write_report
+
+    path = margins_job((tmp_path, builtin("hover").with_(controller="lqr")))
+    entry = json.loads(path.read_text())
+    assert set(entry["margins"]) == {"roll", "pitch", "yaw", "thrust", "all"}
+    page = write_report(tmp_path).read_text()
+    assert "Stability margins" in page and "lqr on hover" in page
+    delay_ms = 1e3 * entry["margins"]["all"]["delay_margin_s"]
+    assert f"{delay_ms:.4f}" in page
