@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,11 +24,12 @@ import numpy as np
 from ..model import mixer
 from ..controllers.interface import CompiledController, ControlCommand, Controller
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import (COMMAND_SIZE, INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
-                             TOO_TILTED, command_record, outside_envelope)
+from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
+                             TOO_TILTED, outside_envelope)
 from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from ..estimation import DisturbanceEstimator
-from ..environment.faults import FaultSettings, delay_steps, plant_params
+from .delay_line import DelayLine
+from ..environment.faults import FaultSettings, plant_params
 from ..model.params import QuadrotorParams
 from ..model.dynamics import earth_velocity, substeps
 from ..plants._rigid_body_kernel import fused_arrays, advance_plant_side
@@ -40,7 +40,7 @@ from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
 from ..model.state import PHI, THETA, X, Z
 from ..trajectories import TRAJECTORIES, Trajectory
-from ..validation import bounded, validate
+from ..validation import ConfigError, bounded, validate
 
 
 FUSE_PLANT_SIDE = _JIT_ENABLED
@@ -155,7 +155,11 @@ class PlantSide:
         if self.fused:  # the built-in paper plant: the whole sample in one compiled call
             self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
-        self.in_flight = deque([hover] * delay_steps(faults.control_delay, sample_time))
+        self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
+        if self.line.split_at is not None and sensing is not None:  # IMU instants on the grid
+            raise ConfigError(f"faults.control_delay: with sensors and an estimator in the "
+                              f"loop the delay must be a whole number of controller samples "
+                              f"({sample_time:g} s), got {faults.control_delay:g} s")
 
     def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
         plant, d = self.plant, self.disturbance
@@ -169,18 +173,38 @@ class PlantSide:
                            d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
                            self._out)
 
-    def _advance_fused(self, t: float, command: ControlCommand):
+    def _advance_fused(self, t: float, command: ControlCommand,
+                       then: ControlCommand | None = None):
         """:meth:`advance` for the paper plant through
         :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`."""
         plant, out, n = self.plant, self._out, self._path.shape[0] - 1
-        advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static, plant.state,
-                     self._h, n, *self._fused_env)
-        plant.state, plant.rotor_speeds = self._path[n].copy(), out[4:8].copy()
+        if then is None:
+            advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
+                               plant.state, self._h, n, *self._fused_env)
+            plant.state = self._path[n].copy()
+        else:
+            self._fused_split(t, command, then)
+        plant.rotor_speeds = out[4:8].copy()
         if self.sensing is not None:  # the RK4 steps fall on the IMU instants
             self.sensing.feed(self._path[::self.steps_per_imu], plant.rotor_speeds)
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15]
+
+    def _fused_split(self, t: float, command: ControlCommand, then: ControlCommand) -> None:
+        """The fused sample in its two parts (:class:`~quadmpc.simulation.delay_line.DelayLine`):
+        ``command`` until the switch, ``then`` after it; the disturbance is drawn once, the
+        log keeps the first part's commanded speeds and wind."""
+        plant, out, env = self.plant, self._out, self._fused_env
+        a, rest, n1, n2, wind1, path1, wind2, path2 = self.line.kernel_split()
+        advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
+                           plant.state, a / n1, n1, *env[:-3], wind1, path1, out)
+        first = out[0:4].copy(), out[12:15].copy()
+        advance_plant_side(t + a, np.asarray(then.inputs, float), *self._fused_static,
+                           path1[n1], rest / n2, n2, *env[:4], False, *env[5:-3], wind2, path2,
+                           out)
+        out[0:4], out[12:15] = first
+        plant.state = path2[n2].copy()
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
         """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
@@ -192,9 +216,9 @@ class PlantSide:
             return None
         noise = np.zeros((0, 12)) if self.noise_sigma is None else \
             self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
-        line = np.array([command_record(c) for c in self.in_flight]).reshape(-1, COMMAND_SIZE)
         # in the order of _flight_kernel's PLANT_* indices
-        return self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise, line
+        return (self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise,
+                self.line.records(), self.line.kernel_split())
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -205,33 +229,46 @@ class PlantSide:
             return state
         return state + self.noise_sigma * self.sensor_rng.standard_normal(12)
 
-    def delayed(self, command: ControlCommand) -> ControlCommand:
-        """The command that reaches the rotors now (``faults.control_delay`` late)."""
-        if not self.in_flight:
-            return command
-        self.in_flight.append(command)
-        return self.in_flight.popleft()
+    def delayed(self, command: ControlCommand) -> tuple[ControlCommand, ControlCommand | None]:
+        """The commands reaching the rotors over this sample (:meth:`DelayLine.push`)."""
+        return self.line.push(command)
 
-    def advance(self, t: float, command: ControlCommand):
-        """Mix, disturb and fly the plant over one controller sample.
+    def advance(self, t: float, command: ControlCommand, then: ControlCommand | None = None):
+        """Mix, disturb and fly the plant over one controller sample: ``command`` from its
+        start, ``then`` (if given) from the delay line's ``split_at`` s into it.
 
         Returns the new state, the rotor speeds now spinning, and what to log:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
-        sample and the wind.
+        sample and the wind (those three at the sample's start).
         """
         if self.fused:
-            return self._advance_fused(t, command)
+            return self._advance_fused(t, command, then)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
-        wind_now = self.air.held(t, self._h, self.n_sub) if self.wind_enabled else self.still_air
-        step = self._fly(commanded, wind_now, dist)
+        if then is None:
+            wind_now = self._held(t, self.n_sub, self.sample_time)
+            step = self._fly(commanded, wind_now, dist)
+        else:  # the two parts of a sample split by the delay (:class:`DelayLine`)
+            (n1, n2), a = self.line.steps, self.line.split_at
+            wind_now = self._held(t, n1, a)
+            self._fly(commanded, wind_now, dist, a)
+            step = self._fly(mixer.rotor_speeds_from_inputs(self.model, then.inputs),
+                             self._held(t + a, n2, self.sample_time - a), dist,
+                             self.sample_time - a)
         return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
 
-    def _fly(self, commanded, wind_now, dist):
-        """One sample of the plant; with sensors, the IMU and pose samples feed the estimator."""
+    def _held(self, t: float, n: int, duration: float) -> np.ndarray:
+        """The wind (n, 3) over ``n`` equal RK4 steps covering ``duration`` s from ``t``."""
+        if not self.wind_enabled:
+            return self.still_air if n == self.n_sub else np.zeros((n, 3))
+        return self.air.held(t, duration / n, n)
+
+    def _fly(self, commanded, wind_now, dist, duration=None):
+        """One sample (or ``duration`` s of it) of the plant; with sensors, the IMU and pose
+        samples feed the estimator."""
         if self.sensing is None:
-            return self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
-                                      dist.wrench_body)
+            return self.plant.advance(commanded, duration or self.sample_time, wind_now,
+                                      dist.force_earth, dist.wrench_body)
         m = self.steps_per_imu
         if self.records:
             step = self.plant.advance(commanded, self.sample_time, wind_now, dist.force_earth,
@@ -329,9 +366,9 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
                 log.record_estimate(k, seen, sensing, state)
             command = controller.step(t, seen, rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
-            command = side.delayed(command)
+            command, then = side.delayed(command)
             new_state, rotor_speeds, commanded, applied, dist, wind_now = \
-                side.advance(t, command)
+                side.advance(t, command, then)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
             return k, f"numerical failure: {type(exc).__name__}: {exc}", state
         log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
