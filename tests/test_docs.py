@@ -56,6 +56,16 @@ def test_model_md_plant_example_flies(capsys):
     assert result.status == "ok"
     assert (result.log.state == result.log.state[0]).all()  # the frozen plant never moved
     assert capsys.readouterr().out.startswith("ok")
+    # on hover the built-in plant is still too: fly the example's plant on the circle, where
+    # the built-in plant moves and the frozen one must not
+    from quadmpc import builtin, simulate
+
+    circle = builtin("circle").with_(duration=3.0)
+    frozen = simulate(circle, plant=namespace["Frozen"]())
+    built_in = simulate(circle)
+    assert frozen.status == built_in.status == "ok"
+    assert (frozen.log.state == frozen.log.state[0]).all()
+    assert np.abs(built_in.log.state[:, 6:9] - frozen.log.state[0, 6:9]).max() > 0.1
 
 
 def test_estimation_md_example_flies(capsys):

@@ -23,16 +23,83 @@ def _attitude_error(log):
     return (e + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def test_nees_is_consistent_over_50_seeds():
-    """At t = 25 s the sum of the 50 flights' NEES is chi-square with 50 x 15 degrees of
-    freedom if the filter is consistent: its mean must lie in the two-sided 95 % bounds."""
+class Tuned(Ekf):
+    """The EKF with every noise it assumes (IMU densities, pose variances) times ``scale``
+    (1: the sensors' own), keeping the innovations' NIS sums: ``scale`` != 1 is a mistuned
+    filter, the negative control. ``ignore_latency`` fuses each late pose as if current."""
+
+    def __init__(self, scale: float = 1.0, ignore_latency: bool = False):
+        super().__init__(EKF)
+        self.scale, self.ignore_latency = scale, ignore_latency
+        self.nis_sum, self.poses = 0.0, 0
+
+    def reset(self, state, sensors):
+        super().reset(state, sensors)
+        self.noise, self.variances = self.noise * self.scale, self.variances * self.scale
+
+    def step(self, imu, poses):
+        out = super().step(imu, poses)
+        if poses:  # last_nis is the mean over this sample's poses (6 dof each)
+            self.nis_sum += self.last_nis * len(poses)
+            self.poses += len(poses)
+        return out
+
+    def _fuse(self, age, z):
+        super()._fuse(0 if self.ignore_latency else age, z)
+
+
+SEEDS = range(10)
+
+
+@pytest.fixture(scope="module")
+def consistency():
+    """Per noise scale, per seed: (time-averaged NEES over the whole flight, NIS sum, poses
+    fused) on the disturbed circle with lqr-i on the EKF (25 s)."""
     scenario = builtin("circle-disturbed").with_(controller="lqr-i", estimator=EKF,
-                                                 duration=25.5)
-    k = 250
-    nees = [simulate(scenario, seed=seed).log.nees[k] for seed in range(50)]
-    dof = 15 * 50
-    low, high = chi2.ppf(0.025, dof) / 50, chi2.ppf(0.975, dof) / 50
-    assert low <= np.mean(nees) <= high, (low, np.mean(nees), high)
+                                                 duration=25.0)
+    out = {}
+    for scale in (1.0, 0.1, 10.0):
+        rows = []
+        for seed in SEEDS:
+            ekf = Tuned(scale)
+            result = simulate(scenario, seed=seed, estimator=ekf)
+            assert result.status == "ok"
+            rows.append((np.nanmean(result.log.nees), ekf.nis_sum, ekf.poses))
+        out[scale] = np.array(rows)
+    return out
+
+
+def _nees_bounds(seeds: int) -> tuple[float, float]:
+    """Two-sided 95 % bounds on the mean over ``seeds`` flights of the time-averaged
+    15-state NEES. Each flight's time average has mean 15 if the filter is consistent; its
+    samples are correlated in time (the biases' errors last the whole flight), so its
+    spread lies between that of N independent chi-square(15) samples and that of one: the
+    bounds of chi-square(15 x seeds) / seeds are those of perfectly correlated samples,
+    the widest (N x 15 degrees of freedom would hold only for white errors)."""
+    return chi2.ppf(0.025, 15 * seeds) / seeds, chi2.ppf(0.975, 15 * seeds) / seeds
+
+
+def test_time_averaged_nees_is_consistent_and_a_mistuned_filter_is_not(consistency):
+    low, high = _nees_bounds(len(SEEDS))
+    mean = {scale: rows[:, 0].mean() for scale, rows in consistency.items()}
+    assert low <= mean[1.0] <= high, (low, mean[1.0], high)
+    assert mean[0.1] > high  # assumes 10x less noise: overconfident
+    assert mean[10.0] < low  # assumes 10x more: too cautious
+
+
+def _nis_test(nis_sum: float, poses: int) -> tuple[float, float, float]:
+    """(low, mean NIS per pose, high): the innovations of a consistent filter are white, so
+    the sum of the NIS of all poses of all flights is chi-square(6 x poses): two-sided 95 %."""
+    dof = 6 * poses
+    return chi2.ppf(0.025, dof) / poses, nis_sum / poses, chi2.ppf(0.975, dof) / poses
+
+
+def test_nis_over_every_pose_is_consistent_and_a_mistuned_filter_is_not(consistency):
+    verdicts = {}
+    for scale, rows in consistency.items():
+        low, mean, high = _nis_test(rows[:, 1].sum(), int(rows[:, 2].sum()))
+        verdicts[scale] = "low" if mean < low else "high" if mean > high else "ok"
+    assert verdicts == {1.0: "ok", 0.1: "high", 10.0: "low"}, verdicts
 
 
 def test_accuracy_on_the_disturbed_circle_and_feedback_quality():
@@ -76,11 +143,26 @@ def test_a_constant_gyro_bias_is_found_within_10_percent_in_20_s():
 
 
 def test_latency_is_fused_at_the_time_of_measurement():
+    """Poses 30 ms late: fused at the instant they were taken, the NIS of every pose of four
+    flights lies in its chi-square bounds and the time-averaged NEES in its own; fused as if
+    current (the negative control), both are rejected."""
     late = SensorSettings(pose_latency=0.03)
-    result = simulate(builtin("circle-disturbed").with_(controller="lqr-i", sensors=late,
-                                                        estimator=EKF, duration=30.0))
-    assert result.status == "ok"
-    assert 10.0 < np.nanmean(result.log.nees) < 20.0  # 15 if consistent: roughly so
+    scenario = builtin("circle-disturbed").with_(controller="lqr-i", sensors=late,
+                                                 estimator=EKF, duration=25.0)
+    seeds = range(4)
+    verdicts = {}
+    for ignore in (False, True):
+        nees, nis_sum, poses = [], 0.0, 0
+        for seed in seeds:
+            ekf = Tuned(ignore_latency=ignore)
+            result = simulate(scenario, seed=seed, estimator=ekf)
+            assert result.status == "ok"
+            nees.append(np.nanmean(result.log.nees))
+            nis_sum, poses = nis_sum + ekf.nis_sum, poses + ekf.poses
+        low, mean, high = _nis_test(nis_sum, poses)
+        nees_low, nees_high = _nees_bounds(len(seeds))
+        verdicts[ignore] = (low <= mean <= high, nees_low <= np.mean(nees) <= nees_high)
+    assert verdicts == {False: (True, True), True: (False, False)}, verdicts
 
 
 def test_every_controller_flies_on_the_estimate():
@@ -95,7 +177,7 @@ def test_every_controller_flies_on_the_estimate():
 
 class HoldFirst:
     """A user's estimator: reports the first state forever (the example of docs/estimation.md
-    does better; this one checks only that any object with the interface flies)."""
+    does better; this one checks that the controller flies on what the object returns)."""
 
     name = "hold"
 
@@ -106,9 +188,40 @@ class HoldFirst:
         return self.state
 
 
+class Relay:
+    """A user's estimator that relays the built-in EKF: must fly exactly the EKF's flight."""
+
+    name = "relay"
+
+    def __init__(self):
+        self.inner, self.calls = Ekf(EKF), 0
+
+    def reset(self, state, sensors):
+        self.inner.reset(state, sensors)
+
+    def step(self, imu, poses):
+        self.calls += 1
+        return self.inner.step(imu, poses)
+
+
 def test_a_users_estimator_flies_from_python():
-    result = simulate(builtin("hover").with_(duration=2.0), estimator=HoldFirst())
-    assert np.all(result.log.estimate == result.log.estimate[0])
+    """On the circle: relaying the EKF from a user's object flies the EKF's flight exactly;
+    holding the first state, the controller flies blind and loses the vehicle."""
+    scenario = builtin("circle").with_(controller="lqr-i", duration=4.0)
+    truth = simulate(scenario, seed=1)
+    ekf = simulate(scenario.with_(estimator=EKF), seed=1)
+    relay = Relay()
+    relayed = simulate(scenario, estimator=relay, seed=1)
+    assert truth.status == ekf.status == relayed.status == "ok"
+    assert relay.calls == len(relayed.log.t)
+    assert np.array_equal(relayed.log.state, ekf.log.state)
+    assert np.array_equal(relayed.log.estimate, ekf.log.estimate)
+    held = simulate(scenario, estimator=HoldFirst(), seed=1)
+    assert np.all(held.log.estimate == held.log.estimate[0])
+    # fed a constant state the controller flies blind: it loses the vehicle (truth-fed, the
+    # same flight is fine), so the estimator's output is what the controller acts on
+    assert held.status == "failed" and "tilt" in held.reason
+    assert held.failed_at < scenario.duration
 
 
 @pytest.mark.parametrize("table,field", [
@@ -198,27 +311,43 @@ def test_a_disturbance_source_that_cannot_be_met_is_refused(table):
         scenario_from_table(table)
 
 
-def test_a_users_disturbance_estimator_is_what_lpv_mpc_of_compensates():
+def _oracle(scale: float):
+    """The EKF's state estimate with ``scale`` times the true constant disturbance."""
     from quadmpc.observer import DisturbanceEstimate
 
-    mass = builtin("hover").params.mass
+    mass = builtin("circle").params.mass
 
     class Oracle(Ekf):
-        """The EKF's state estimate, the true constant disturbance."""
-
         calls = 0
 
         def observe_inputs(self, params, rotor_speeds):
-            Oracle.calls += 1
+            self.calls += 1
 
         @property
         def disturbance(self):
-            return DisturbanceEstimate(np.array(CONSTANT.force_earth) / mass,
-                                       np.array(CONSTANT.moment_body))
+            return DisturbanceEstimate(scale * np.array(CONSTANT.force_earth) / mass,
+                                       scale * np.array(CONSTANT.moment_body))
 
-    scenario = builtin("hover").with_(controller="lpv-mpc-of", disturbance=CONSTANT,
-                                      duration=5.0, estimator=EKF)
-    log = simulate(scenario, estimator=Oracle(EKF)).log
-    assert Oracle.calls == len(log.t)
-    assert np.allclose(log.disturbance_estimate[:, :3], CONSTANT.force_earth, rtol=1e-12)
-    assert np.allclose(log.disturbance_estimate[:, 3:], CONSTANT.moment_body, rtol=1e-12)
+    return Oracle(EKF)
+
+
+def test_a_users_disturbance_estimator_is_what_lpv_mpc_of_compensates():
+    """On the circle under a constant disturbance, lpv-mpc-of fed an oracle's estimate: the
+    true constant leaves no late offset (< 2 mm), none (zero) or twice it leave offsets five
+    times larger and of opposite signs: the controller acts on the estimate it is given."""
+    scenario = builtin("circle").with_(controller="lpv-mpc-of", disturbance=CONSTANT,
+                                      duration=30.0, estimator=EKF)
+    offsets = {}
+    for scale in (1.0, 0.0, 2.0):
+        oracle = _oracle(scale)
+        result = simulate(scenario, estimator=oracle, seed=0)
+        log = result.log
+        assert result.status == "ok" and oracle.calls == len(log.t)
+        force = scale * np.array(CONSTANT.force_earth)
+        assert np.allclose(log.disturbance_estimate[:, :3], force, rtol=1e-12, atol=0.0)
+        late = log.t >= 20.0
+        offsets[scale] = np.mean(log.state[late, 6:9] - log.ref_position[late], axis=0)
+    assert np.linalg.norm(offsets[1.0]) < 2e-3
+    assert np.linalg.norm(offsets[0.0]) > 5 * np.linalg.norm(offsets[1.0])
+    assert np.linalg.norm(offsets[2.0]) > 5 * np.linalg.norm(offsets[1.0])
+    assert offsets[0.0] @ offsets[2.0] < 0.0  # too little and too much err opposite ways

@@ -12,15 +12,17 @@ import dataclasses
 import json
 import math
 import re
+from pathlib import Path
 
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 
-from quadmpc.campaign import MAX_FLIGHTS, campaign_from_table  # noqa: E402
+from quadmpc.campaign import MAX_FLIGHTS, campaign_from_table, load_campaign  # noqa: E402
 from quadmpc.cli import main  # noqa: E402
-from quadmpc.scenarios import _SECTIONS, Scenario, scenario_from_table, simulate  # noqa: E402
+from quadmpc.scenarios import (_SECTIONS, BUILTINS, Scenario, scenario_from_table,  # noqa: E402
+                               scenario_to_table, simulate)
 from quadmpc.trajectories import TRAJECTORIES  # noqa: E402
 from quadmpc.validation import ConfigError  # noqa: E402
 
@@ -30,6 +32,7 @@ SECTION_FIELDS = {name: [f.name for f in dataclasses.fields(cls)] for name, cls 
                   _SECTIONS.items()}
 SECTION_FIELDS["trajectory"] = sorted({f.name for cls in TRAJECTORIES.values()
                                        for f in dataclasses.fields(cls)} | {"kind"})
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 KNOWN = set(TOP) | set(SECTION_FIELDS) | {f"{s}.{k}" for s, ks in SECTION_FIELDS.items()
                                            for k in ks}
 
@@ -119,9 +122,10 @@ def _paths(doc: dict, prefix: str = "") -> set[str]:
 
 
 def _names_a_field(message: str, doc: dict) -> bool:
-    """The message starts with a known field's path, or the path of a key the document has."""
+    """The message starts with a known field's path, or the path of a key the document has
+    (a whole path: a section's name alone, such as ``base.``, names no field under it)."""
     path = re.sub(r"\[\d+\]", "", message.split(": ", 1)[0])
-    return path in KNOWN or path in _paths(doc) or path.split(".")[0] in KNOWN
+    return path in KNOWN or path in _paths(doc)
 
 
 def _check_flight(scenario) -> None:
@@ -212,3 +216,98 @@ def test_campaign_documents_are_refused_cleanly_or_fly(doc):
     assert 1 <= len(campaign.jobs) <= MAX_FLIGHTS
     assert len({job.file_stem for job in campaign.jobs}) == len(campaign.jobs)
     _check_flight(campaign.jobs[0].scenario)
+
+
+def _numeric_fields(base) -> list:
+    """(section or None, field, default) of every number or tuple-of-numbers field of ``base``
+    that a document can set, except the rates and periods that must divide one another
+    (drawn together by :func:`valid_documents`)."""
+    out = []
+    for section in [None, *_SECTIONS]:
+        holder = base if section is None else getattr(base, section)
+        for f in dataclasses.fields(holder):
+            value = getattr(holder, f.name)
+            if (section is None and (f.name in _SECTIONS or f.name == "trajectory")) \
+                    or (section, f.name) in _DIVIDING:
+                continue
+            numbers = value if isinstance(value, tuple) else (value,)
+            if numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                               for v in numbers):
+                out.append((section, f.name, value))
+    return out
+
+
+_DIVIDING = {("position", "period"), ("mpc", "period"), ("sensors", "imu_rate"),
+             ("sensors", "pose_rate")}
+
+
+@st.composite
+def valid_documents(draw):
+    """A document a user could write: a built-in base, one to five of its numeric fields
+    scaled by 0.8 .. 1.25 (ints rounded), and sometimes the periods and rates that must
+    divide one another, drawn so that they do. Returns (document, expected values)."""
+    name = draw(st.sampled_from(sorted(BUILTINS)))
+    base = BUILTINS[name]
+    doc, expected = {"base": name}, {}
+    fields = _numeric_fields(base)
+    for i in sorted(set(draw(st.lists(st.integers(0, len(fields) - 1), min_size=1,
+                                      max_size=5)))):
+        section, key, default = fields[i]
+        factor = draw(st.floats(0.8, 1.25))
+        if isinstance(default, tuple):
+            value = [v * factor for v in default]
+        elif isinstance(default, int):
+            value = max(1, int(round(default * factor)))
+        else:
+            value = default * factor
+        (doc if section is None else doc.setdefault(section, {}))[key] = value
+        expected[(section, key)] = value
+    if draw(st.booleans()):
+        inner = draw(st.sampled_from([0.05, 0.1]))  # >= plant_step (<= 0.025 s here)
+        doc.setdefault("mpc", {})["period"] = inner
+        doc.setdefault("position", {})["period"] = inner * draw(st.integers(1, 6))
+        expected[("mpc", "period")] = inner
+    if draw(st.booleans()):
+        pose = draw(st.sampled_from([20.0, 25.0, 50.0, 100.0]))
+        doc.setdefault("sensors", {}).update(pose_rate=pose,
+                                             imu_rate=pose * draw(st.integers(1, 10)))
+        expected[("sensors", "pose_rate")] = pose
+    return doc, expected
+
+
+@settings(max_examples=400, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(case=valid_documents())
+def test_plausible_documents_are_accepted_with_their_values(case):
+    """The other half of the oracle: a validator that refused every document (or dropped
+    the values it was given) would pass the fuzzing above, not this."""
+    doc, expected = case
+    scenario = scenario_from_table(doc)
+    for (section, key), value in expected.items():
+        holder = scenario if section is None else getattr(scenario, section)
+        got = getattr(holder, key)
+        assert got == (tuple(value) if isinstance(value, list) else value), (section, key)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_every_builtin_scenario_round_trips_through_its_table(name):
+    """Written out (scenario_to_table, through JSON) and read back, every built-in is itself;
+    so is ``base = name`` alone."""
+    scenario = BUILTINS[name]
+    table = _written(scenario)
+    assert _written(scenario_from_table(table)) == table  # trajectories compare by identity
+    assert _written(scenario_from_table({"base": name})) == table
+
+
+def _written(scenario) -> dict:
+    """``scenario``'s exact configuration as a file holds it (through JSON)."""
+    return json.loads(json.dumps(scenario_to_table(scenario)))
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
+def test_every_example_campaign_loads_and_its_scenarios_round_trip(example):
+    campaign = load_campaign(example)
+    assert len(campaign.jobs) > 1
+    for job in campaign.jobs[:: max(1, len(campaign.jobs) // 20)]:
+        table = _written(job.scenario)
+        assert _written(scenario_from_table(table)) == table

@@ -8,9 +8,7 @@ import pytest
 from quadmpc.mixer import mixing_matrix, rotor_geometry
 from quadmpc.params import PRESETS, QuadrotorParams, preset
 from quadmpc.plants import Plant, PlantSettings, PlantStep
-from quadmpc.plants.rigid_body import RigidBodyPlant, _stage
-from quadmpc.mixer import SPIN
-from quadmpc.plant import plant_constants
+from quadmpc.plants.rigid_body import RigidBodyPlant
 from quadmpc.registry import CONTROLLERS
 from quadmpc.scenarios import builtin, scenario_from_table, simulate
 from quadmpc.state import state_at_rest
@@ -49,6 +47,11 @@ def test_presets_are_chosen_in_toml_and_refused_when_unknown():
 
 
 def test_the_simulator_flies_any_object_with_the_plant_interface():
+    """On a moving reference (the circle): a plant object that wraps quadmpc's own plant
+    flies exactly the built-in flight and is called once per sample; a frozen plant
+    stays put (while the built-in plant moves), and a heavier wrapped plant flies a
+    different path: the simulator flies what ``plant=`` gives it."""
+
     class Frozen:
         """A plant that never moves: the simple complete example of docs/model.md."""
 
@@ -60,10 +63,38 @@ def test_the_simulator_flies_any_object_with_the_plant_interface():
         def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body):
             return PlantStep(self.state, self.rotor_speeds, np.zeros(4))
 
-    plant = Frozen()
-    assert isinstance(plant, Plant)
-    result = simulate(builtin("hover").with_(duration=2.0), plant=plant)
-    assert result.status == "ok" and np.all(result.log.state == result.log.state[0])
+    class Wrapped:
+        """quadmpc's own plant behind the interface, counting its calls."""
+
+        name = "wrapped"
+
+        def __init__(self, params):
+            self.inner, self.calls = RigidBodyPlant(params), 0
+
+        def reset(self, state, rotor_speeds):
+            self.inner.reset(state, rotor_speeds)
+
+        def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body):
+            self.calls += 1
+            return self.inner.advance(commanded_speeds, duration, wind, force_earth,
+                                      wrench_body)
+
+    scenario = builtin("circle").with_(duration=5.0)
+    builtin_flight = simulate(scenario)
+    frozen, same = Frozen(), Wrapped(scenario.params)
+    heavy = Wrapped(QuadrotorParams(mass=1.1 * scenario.params.mass))
+    assert isinstance(frozen, Plant) and isinstance(same, Plant)
+    still = simulate(scenario, plant=frozen)
+    wrapped = simulate(scenario, plant=same)
+    heavier = simulate(scenario, plant=heavy)
+    assert still.status == wrapped.status == heavier.status == builtin_flight.status == "ok"
+    assert np.all(still.log.state == still.log.state[0])
+    moved = np.abs(builtin_flight.log.state[:, 6:9] - still.log.state[0, 6:9]).max()
+    assert moved > 0.1  # the built-in plant flew off along the circle
+    assert same.calls == len(wrapped.log.t) == len(builtin_flight.log.t)
+    assert np.abs(wrapped.log.state - builtin_flight.log.state).max() <= 1e-12
+    assert np.abs(wrapped.log.inputs - builtin_flight.log.inputs).max() <= 1e-12
+    assert np.abs(heavier.log.state[:, 6:9] - builtin_flight.log.state[:, 6:9]).max() > 1e-3
 
 
 def test_motor_step_reaches_63_percent_at_one_time_constant(params):
@@ -87,38 +118,107 @@ def test_motor_rate_limit_binds(params):
     assert step.rotor_speeds == pytest.approx(np.full(4, start + 100.0), rel=1e-9)  # 1000 x 0.1
 
 
-def _aero_force(params, air_velocity, aero: bool) -> np.ndarray:
-    """Earth-frame force (N) on a level vehicle at hover speed moving at ``air_velocity``."""
-    s = np.zeros(12)
-    s[0:3] = air_velocity  # level and yaw 0: body = earth; still air
-    omega = np.full(4, params.hover_rotor_speed)
-    out = np.empty(12)
-    aero_k = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
-                       *params.parasitic_drag]) * float(aero)
-    inputs = mixing_matrix(params) @ omega**2
-    _stage(plant_constants(params), s, omega, inputs, float(SPIN @ omega),
-           rotor_geometry(params), aero_k, np.zeros(3), np.zeros(6), np.zeros(3),
-           np.zeros(3), np.empty(6), out)
-    return params.mass * out[0:3]
+def _euler_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body-to-earth rotation of ZYX Euler angles (rad), independently of the package."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
 
 
-@pytest.mark.parametrize("speed", [1.0, 2.0, 3.5, 5.0])
+@pytest.mark.parametrize("speed", [1.0, 3.5])
 @pytest.mark.parametrize("direction", [(1, 0, 0), (0.6, 0.8, 0), (0.5, 0.5, -0.7)])
 def test_rotor_drag_matches_rotorpy(speed, direction):
+    """The aerodynamic wrench (rotor drag, inflow, translational lift, parasitic drag, and
+    their moments) against RotorPy's ``compute_body_wrench`` at a tilted attitude, non-zero
+    body rates, wind and unequal rotor speeds: forces and moments within 1e-12 relative
+    (the two evaluate the same sums in another order: they agree to rounding)."""
     pytest.importorskip("rotorpy", reason="RotorPy is not installed (pip install quadmpc[rotorpy])")
     from rotorpy.vehicles.multirotor import Multirotor
 
+    from quadmpc.plants.rigid_body import _aero_wrench
     from quadmpc.plants.rotorpy_backend import rotorpy_params
 
     params = QuadrotorParams()
-    v = speed * np.array(direction) / np.linalg.norm(direction)
-    ours = _aero_force(params, v, True) - _aero_force(params, v, False)
-    vehicle = Multirotor(rotorpy_params(params), aero=True)
-    omega = np.full(4, params.hover_rotor_speed)
-    force, _ = vehicle.compute_body_wrench(np.zeros(3), omega, v)
-    theirs = force - np.array([0, 0, 4 * params.thrust_factor * omega[0] ** 2])
-    assert np.linalg.norm(ours - theirs) <= 0.1 * np.linalg.norm(theirs)
-    assert np.linalg.norm(theirs) > 0.05 * speed  # a real force, not two zeros agreeing
+    phi, theta, psi = 0.3, -0.25, 1.1
+    s = np.zeros(12)
+    s[0:3] = speed * np.array(direction) / np.linalg.norm(direction)  # body velocity
+    s[3:6] = (0.8, -0.6, 1.2)                                         # body rates
+    s[9:12] = (phi, theta, psi)
+    wind = np.array([1.5, -2.0, 0.4])
+    omega = params.hover_rotor_speed * np.array([0.9, 1.05, 1.1, 0.95])
+    aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
+                     *params.parasitic_drag])
+    ours = np.empty(6)
+    _aero_wrench(s, math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                 math.cos(psi), math.sin(psi), omega, np.ascontiguousarray(rotor_geometry(params)),
+                 aero, wind, np.zeros(6), ours)
+    airspeed = s[0:3] - _euler_matrix(phi, theta, psi).T @ wind
+    with_aero = Multirotor(rotorpy_params(params), aero=True)
+    without = Multirotor(rotorpy_params(params), aero=False)
+    f1, m1 = with_aero.compute_body_wrench(s[3:6], omega, airspeed)
+    f0, m0 = without.compute_body_wrench(s[3:6], omega, airspeed)
+    force, moment = f1 - f0, m1 - m0  # the aerodynamic part: thrust and drag torque cancel
+    assert np.linalg.norm(ours[:3] - force) <= 1e-12 * np.linalg.norm(force)
+    assert np.linalg.norm(ours[3:] - moment) <= 1e-12 * np.linalg.norm(moment)
+    assert np.linalg.norm(force) > 0.05 * speed and np.linalg.norm(moment) > 1e-4  # real ones
+
+
+def _motor_reference(omega0, cmd, tau, limit, times):
+    """``Omega' = clip((cmd - Omega) / tau, -L, L)`` integrated by scipy's solve_ivp."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(_, w):
+        return np.clip((cmd - w) / tau, -limit, limit)
+
+    solution = solve_ivp(rhs, (0.0, times[-1]), omega0, method="DOP853", t_eval=times,
+                         rtol=1e-12, atol=1e-9, max_step=tau / 20)
+    assert solution.success
+    return solution.y.T
+
+
+@pytest.mark.parametrize("limit", [math.inf, 2e4, 1000.0])
+def test_motor_model_matches_solve_ivp_on_both_branches(params, limit):
+    """The exact motor solution (:func:`motor_speeds`) against an ODE solver over 8 time
+    constants past the end of the slowest ramp: rotors spinning up and down by gaps far
+    beyond ``L tau`` (a ramp at the rate limit, then the exponential) and within it (the
+    exponential alone), to 1e-6 rad/s."""
+    from quadmpc.plants.rigid_body import motor_speeds
+
+    tau = params.motor_time_constant
+    hover = params.hover_rotor_speed
+    omega0 = np.full(4, hover)
+    cmd = hover + np.array([300.0, -250.0, 2.0, -1.0])
+    ramp = (300.0 - limit * tau) / limit if math.isfinite(limit) else 0.0
+    times = np.linspace(0.0, ramp + 8 * tau, 401)[1:]
+    ours = np.empty((len(times), 4))
+    for k, t in enumerate(times):
+        motor_speeds(omega0, cmd, tau, limit, t, ours[k])
+    theirs = _motor_reference(omega0, cmd, tau, limit, times)
+    assert np.abs(ours - theirs).max() <= 1e-6
+    if math.isfinite(limit) and limit < 1e4:  # the ramp binds: both branches were taken
+        rate = np.diff(ours[:, 0]) / np.diff(times)
+        assert np.isclose(rate[:50], limit, rtol=1e-9).all() and rate[-1] < 0.01 * limit
+
+
+def test_the_plant_ramps_then_approaches_the_command_exponentially(params):
+    """The plant's rotors through a rate-limited ramp into the exponential approach, flown in
+    1 ms samples (each restarting the exact solution from where the last ended), against
+    solve_ivp: the samples join up, and the branch switch falls where the gap is ``L tau``."""
+    tau, limit = params.motor_time_constant, 1000.0
+    plant = RigidBodyPlant(params, PlantSettings(motor_dynamics=True, motor_rate_limit=limit),
+                           plant_step=0.001)
+    start = np.full(4, params.hover_rotor_speed)
+    cmd = start + np.array([120.4, -120.4, 3.0, 0.0])
+    plant.reset(state_at_rest([0, 0, 5]), start)
+    times = np.arange(1, 151) * 0.001  # the ramp ends at 0.1154 s, inside a sample
+    speeds = []
+    for _ in times:
+        speeds.append(plant.advance(cmd, 0.001, np.zeros((1, 3)), np.zeros(3),
+                                    np.zeros(6)).rotor_speeds)
+    theirs = _motor_reference(start, cmd, tau, limit, times)
+    assert np.abs(np.array(speeds) - theirs).max() <= 1e-6
+    gap = np.abs(cmd[0] - np.array(speeds)[:, 0])
+    assert gap[times < 0.114].min() > limit * tau and gap[-1] < 0.01 * limit * tau
 
 
 def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
