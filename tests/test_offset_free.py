@@ -10,15 +10,17 @@ from quadmpc.attitude_mpc import OUTPUT_MATRIX, MpcSettings, discretize, lpv_mat
 from quadmpc.cascade import OffsetFreeCascade
 from quadmpc.controller import ControlCommand
 from quadmpc.disturbances import DisturbanceSettings
-from quadmpc.faults import delay_steps
+from quadmpc.faults import FaultSettings, delay_steps
 from quadmpc.observer import (OffsetFreeSettings, augmented_detectable, error_matrix,
                               observer_gains)
 from quadmpc.params import QuadrotorParams
+from quadmpc.plants.rigid_body import RigidBodyPlant
 from quadmpc.position import (closing_limited_error, discrete_error_gains, error_gains,
                               sampled_eigenvalues)
 from quadmpc.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.state import PSI
+from quadmpc.wind import WindSettings
 
 
 @pytest.mark.parametrize("poles,expected", [((-1.0, -2.0), [0.697, -0.057]),
@@ -203,3 +205,64 @@ def test_the_closing_limit_lets_it_take_off_and_leaves_tracking_alone():
     tracking = builtin("helix-disturbed").with_(controller="lpv-mpc-of", duration=30.0)
     limited, free = simulate(tracking), simulate(tracking.with_(offset_free=unlimited))
     assert np.array_equal(limited.log.state, free.log.state)
+
+
+MISMATCH = dict(faults=FaultSettings(mass_error_pct=10.0, rotor_efficiency=(0.8, 1.0, 1.0, 1.0)),
+                wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="none"),
+                duration=60.0)
+
+
+@pytest.mark.parametrize("name", ["hover", "circle"])
+def test_offset_free_rejects_model_error_and_steady_wind(name):
+    """The plant 10 % heavier than the model, rotor 1 at 80 % of its thrust and drag torque,
+    in a steady 4 m/s wind: lpv-mpc-of leaves no offset over the last 20 s (the mean
+    position error < 1 mm; on hover also the largest), the paper's lpv-mpc one > 0.1 m."""
+    offsets = {}
+    for controller in ("lpv-mpc-of", "lpv-mpc"):
+        result = simulate(builtin(name).with_(controller=controller, **MISMATCH))
+        assert result.status == "ok", (controller, result.reason)
+        log = result.log
+        late = log.t >= log.t[-1] - 20.0
+        error = log.state[late, 6:9] - log.ref_position[late]
+        offsets[controller] = np.linalg.norm(error.mean(axis=0))
+        if name == "hover" and controller == "lpv-mpc-of":
+            assert np.linalg.norm(error, axis=1).max() < 1e-3
+    assert offsets["lpv-mpc-of"] < 1e-3 and offsets["lpv-mpc"] > 0.1, offsets
+
+
+class _ForceStep:
+    """quadmpc's plant with an earth-frame force (N) switched on at ``start`` s."""
+
+    name = "force-step"
+
+    def __init__(self, params, force, start: float):
+        self.inner, self.force, self.start, self.t = RigidBodyPlant(params), force, start, 0.0
+
+    def reset(self, state, rotor_speeds):
+        self.inner.reset(state, rotor_speeds)
+        self.t = 0.0
+
+    def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body):
+        extra = self.force if self.t >= self.start - 1e-9 else np.zeros(3)
+        self.t += duration
+        return self.inner.advance(commanded_speeds, duration, wind, force_earth + extra,
+                                  wrench_body)
+
+
+def test_offset_free_rejects_a_force_step_mid_flight():
+    """A 0.3 N side force (4 % of the weight) switched on at 20 s of a hover: the error it
+    makes (> 1 cm) is gone within 10 s (< 1 mm from 30 s on) with lpv-mpc-of, not with
+    lpv-mpc (> 5 cm to the end)."""
+    scenario = builtin("hover").with_(duration=40.0)
+    force = np.array([0.3, -0.1, 0.0])
+    errors = {}
+    for controller in ("lpv-mpc-of", "lpv-mpc"):
+        plant = _ForceStep(scenario.params, force, 20.0)
+        log = simulate(scenario.with_(controller=controller), plant=plant).log
+        errors[controller] = (log.t, np.linalg.norm(log.state[:, 6:9] - log.ref_position,
+                                                    axis=1))
+    t, e = errors["lpv-mpc-of"]
+    assert e[t < 20.0].max() < 1e-6 and e[(t >= 20.0) & (t < 30.0)].max() > 0.01
+    assert e[t >= 30.0].max() < 1e-3
+    t, e = errors["lpv-mpc"]
+    assert e[t >= 30.0].min() > 0.05
