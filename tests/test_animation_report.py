@@ -58,6 +58,27 @@ def test_animate_command_writes_a_video(tmp_path, capsys):
     assert main(["animate", "hover", "--out", str(tmp_path / "v.avi")]) == 2
 
 
+def test_animate_writes_an_mp4_by_default(tmp_path, monkeypatch, capsys):
+    """MP4 is the default: a real ISO media file (``ftyp`` box, H.264), as many frames as
+    asked, of the size drawn, with the body in them."""
+    import imageio_ffmpeg
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["animate", "circle", "--end", "2", "--fps", "5", "--quiet"]) == 0
+    out = tmp_path / "quadmpc-out" / "animation.mp4"
+    assert "11 frames" in capsys.readouterr().out
+    head = out.read_bytes()[:12]
+    assert head[4:8] == b"ftyp" and out.stat().st_size > 10_000
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert frames == 11
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    first = np.frombuffer(next(reader), np.uint8).reshape(meta["size"][1], meta["size"][0], 3)
+    reader.close()
+    magenta = np.array([int(BODY_COLOR[i:i + 2], 16) for i in (1, 3, 5)])
+    assert np.all(np.abs(first.astype(int) - magenta) < 40, axis=2).sum() > 5  # the body
+
+
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("cmp")

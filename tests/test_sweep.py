@@ -1,5 +1,6 @@
 """Campaigns: parsing, local / pool / Dask equality, worker death, resume, failures."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -152,12 +153,22 @@ def test_an_interrupted_sweep_resumes(tmp_path, workers):
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "rerun to resume" in err
-    partial = len(list(flights.glob("part-*.parquet")))
-    assert 3 <= partial < 200
+    before = ResultStore(out).done()
+    assert 3 <= len(before) < 200
     assert not list(flights.glob(".*.tmp"))
     assert main(["sweep", str(campaign_file), "--out", str(out), "--workers", "2"]) == 0
     df = ResultStore(out).read()
     assert len(df) == 200 and df["flight_id"].is_unique
+    # the values, not only the count: flights stored before the interrupt and flown after
+    # it equal the same flights of an uninterrupted sweep (every column but the timings)
+    campaign = load_campaign(campaign_file)
+    old = [j for j in campaign.jobs if j.file_stem in before][:3]
+    new = [j for j in campaign.jobs if j.file_stem not in before][-3:]
+    reference = sweep(dataclasses.replace(campaign, jobs=tuple(old + new)),
+                      tmp_path / "uninterrupted", workers=1, progress=False)
+    resumed = df[df["flight_id"].isin(reference["flight_id"])]
+    assert len(resumed) == 6
+    pd.testing.assert_frame_equal(_rows(resumed), _rows(reference))
 
 
 def test_a_diverging_flight_is_recorded_and_the_campaign_goes_on(tmp_path):
