@@ -89,9 +89,47 @@ def test_compiled_qp_equals_daqp_on_100k_qps():
     constraints by up to 3e-7 there; ours meet them to our 1e-10, checked), and the same
     active set except where DAQP stopped within that tolerance of a row we hold active
     (1 of the 40,000 here)."""
-    flights = _compare(_flight_qps(60_000), 1e-9, 1e-10)
+    flight_qps = _flight_qps(60_000)
+    flights = _compare(flight_qps, 1e-9, 1e-10)
+    beyond = _compare([_beyond_reach(qp) for qp in flight_qps[::300]], 1e-9, 1e-10)
     draws = _compare(_random_qps(40_000, np.random.default_rng(3)), 1e-6, 1e-11)
     assert flights[0] > 100 and draws[0] > 1000 and draws[1] > 100
+    assert beyond == (0, 200)  # every one infeasible, for both solvers
+
+
+def _beyond_reach(qp) -> tuple:
+    """The flight QP ``qp`` at a thrust U1 10 % beyond what the four rotors can give at
+    full speed, where it has no solution: U1 moves every rotor row's bounds alike (by
+    ``M^-1[i, 0] dU1 / Omega_max^2``, the same for each rotor), and the rows' moment parts
+    cancel over the four rotors of a horizon step, so once the four upper bounds of a step
+    average below zero no move meets them. The bounds are shifted so that the mean squared
+    rotor speed the thrust needs is 1.1 Omega_max^2."""
+    H, f, A, lower, upper = qp
+    shift = 0.1 + upper[:4].mean()  # the mean of 1 - base over the rotors is 1 - U1 part
+    return H, f, A, lower - shift, upper - shift
+
+
+def test_an_infeasible_step_falls_back_alike_with_the_compiled_solver_and_daqp(params):
+    """A step whose QP has no solution (U1 beyond the rotors' reach): DAQP reports it
+    infeasible; the compiled solver does too, and the compiled step and the DAQP step both
+    fall back to the same scaled unconstrained move, then return to the QP."""
+    from quadmpc.attitude_mpc import AttitudeMpc
+    from quadmpc.mixer import thrust_range
+
+    compiled = AttitudeMpc(params, MpcSettings())
+    reference = AttitudeMpc(params, MpcSettings(solver="daqp"))
+    x = np.array([0.05, 0.2, -0.04, -0.1, 0.3, 0.05])
+    refs = np.zeros((compiled.settings.horizon, 3))
+    omega_net = 0.0
+    too_much = 1.1 * thrust_range(params)[1]
+    a = compiled.step(x, omega_net, too_much, refs)
+    b = reference.step(x, omega_net, too_much, refs)
+    assert a.fallback and b.fallback and compiled.fallbacks == reference.fallbacks == 1
+    assert np.abs(a.moments - b.moments).max() <= 1e-12 * np.abs(b.moments).max()
+    assert not a.plan.any() and not b.plan.any()
+    a, b = (m.step(x, omega_net, params.weight, refs) for m in (compiled, reference))
+    assert not a.fallback and not b.fallback
+    assert np.abs(a.moments - b.moments).max() <= 1e-9 * np.abs(b.moments).max()
 
 
 @pytest.mark.parametrize("name", ["circle-disturbed", "helix-disturbed"])
