@@ -1,6 +1,7 @@
 """Issue 11: the animation's frames, and report.html in a real headless browser."""
 
 import io
+import os
 import re
 import shutil
 from pathlib import Path
@@ -99,9 +100,12 @@ def _browser():
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     driver = shutil.which("chromedriver")
     if not (chromium and driver):
-        pytest.skip("headless Chromium not installed (.ci/run installs Debian's chromium and "
-                    "chromium-driver)")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium not installed")
+        missing = ("headless Chromium not installed (.ci/run installs Debian's chromium and "
+                   "chromium-driver)")
+        if os.environ.get("CI"):  # CI must open the report, never be green without it
+            pytest.fail(missing + "; CI is set, so this fails instead of skipping")
+        pytest.skip(missing)
+    from selenium import webdriver  # a [test] extra
     from selenium.webdriver.chrome.service import Service
 
     options = webdriver.ChromeOptions()

@@ -159,7 +159,13 @@ def test_step_timings_exclude_compilation(tmp_path):
     subprocess.run([sys.executable, "-m", "quadmpc.cli", "run", "circle", "--out", str(out)],
                    check=True, capture_output=True)
     entry = json.loads((out / "summary.json").read_text())["scenarios"][0]
-    assert entry["mpc_solve_us"]["max"] < 20_000  # loading the compile cache takes > 100 ms
+    (log,) = [pd.read_parquet(p) for p in (out / "flights").glob("*.parquet")]
+    solve = log["solve_us"].to_numpy()
+    assert entry["mpc_solve_us"]["max"] == pytest.approx(solve.max())
+    # a ratio in the same flight, not a wall-clock bound (a loaded machine makes those
+    # flaky): the first steps, where a compile or cache load (> 100 ms) would fall, are
+    # steps like the others (the median is ~4 us, a preempted step ~8 ms, a load 30,000x)
+    assert solve[:3].max() < 2000.0 * float(pd.Series(solve).median())
 
 
 def test_reproduce_draws_the_report_the_folder_gives(reproduced):

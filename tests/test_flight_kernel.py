@@ -166,11 +166,21 @@ def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypat
 
 
 def test_compiled_flight_timings_describe_the_controller():
-    """Timed inside the compiled loop: every step timed, the whole step at least its solve."""
-    log = simulate(builtin("circle-disturbed").with_(duration=20.0)).log
+    """Timed inside the compiled loop: every step timed, the whole step at least its solve,
+    in microseconds: against the flight's wall time measured around it in this process
+    (a ratio, not a wall-clock bound) the steps add up to less than the flight, and to
+    more than a thousandth of it (the controller is most of a flight's work)."""
+    import time
+
+    scenario = builtin("circle-disturbed").with_(duration=20.0)
+    simulate(scenario.with_(duration=1.0))  # compiled or loaded before the timed flight
+    started = time.perf_counter()
+    log = simulate(scenario).log
+    wall_us = (time.perf_counter() - started) * 1e6
     assert np.all(np.isfinite(log.solve_us)) and np.all(log.solve_us > 0.0)
     assert np.all(log.step_us >= log.solve_us)
-    assert np.median(log.solve_us) < 1000.0  # a compiled step, not a compile
+    assert log.step_us.sum() < wall_us  # microseconds (in ns, or s, this fails)
+    assert log.step_us.sum() > 1e-3 * wall_us
 
 
 def test_a_numerical_failure_in_a_compiled_flight_is_recorded_not_raised(monkeypatch):

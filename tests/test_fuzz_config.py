@@ -14,17 +14,16 @@ import math
 import re
 from pathlib import Path
 
+import hypothesis
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
-
-from quadmpc.campaign import MAX_FLIGHTS, campaign_from_table, load_campaign  # noqa: E402
-from quadmpc.cli import main  # noqa: E402
-from quadmpc.scenarios import (_SECTIONS, BUILTINS, Scenario, scenario_from_table,  # noqa: E402
+from quadmpc.campaign import MAX_FLIGHTS, campaign_from_table, load_campaign
+from quadmpc.cli import main
+from quadmpc.scenarios import (_SECTIONS, BUILTINS, Scenario, scenario_from_table,
                                scenario_to_table, simulate)
-from quadmpc.trajectories import TRAJECTORIES  # noqa: E402
-from quadmpc.validation import ConfigError  # noqa: E402
+from quadmpc.trajectories import TRAJECTORIES
+from quadmpc.validation import ConfigError
 
 TOP = [f.name for f in dataclasses.fields(Scenario) if f.name not in _SECTIONS
        and f.name != "trajectory"] + ["base"]

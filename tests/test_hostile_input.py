@@ -121,6 +121,34 @@ def test_6_non_utf8_files_are_refused(tmp_path, capsys, command):
 
 
 # 7. sizes that cannot fit are refused at once, with the limit
+def _refused_before_any_work(monkeypatch, tmp_path, capsys, command):
+    """Refusing must come before the work: no flight log is allocated (a flight would start
+    there) and the refusal allocates < 5 MB (it takes 0.06 MB; built jobs, logs or grids
+    would take more).
+    Not a wall-clock bound: a loaded machine makes those flaky; these cannot be. A plainly
+    bad document is refused first, so that the modules a refusal imports are imported."""
+    import tracemalloc
+
+    from quadmpc.results import FlightLog
+
+    def no_flight(*args, **kwargs):
+        raise AssertionError("a flight started before the document was refused")
+
+    monkeypatch.setattr(FlightLog, "allocate", no_flight)
+    _refused(capsys, [command, _toml(tmp_path, "seeds = -1\n" if command == "sweep" else
+                                     "duration = -1.0\n", "warm.toml"),
+                      "--out", str(tmp_path / "o")], "seeds" if command == "sweep" else
+             "duration")
+    tracemalloc.start()
+    return tracemalloc
+
+
+def _peak_mb(tracemalloc) -> float:
+    peak = tracemalloc.get_traced_memory()[1] / 1e6
+    tracemalloc.stop()
+    return peak
+
+
 @pytest.mark.parametrize("text,field", [
     ("duration = 1e12\n", "duration"),
     ("controller = \"se3\"\nduration = 100000.0\n[se3]\nsample_time = 1e-3\n", "duration"),
@@ -130,21 +158,21 @@ def test_6_non_utf8_files_are_refused(tmp_path, capsys, command):
     ("plant_step = 1e-9\n", "plant_step"),
     ("duration = 5000.0\nplant_step = 1e-5\n", "plant_step"),
 ])
-def test_7_oversized_scenarios_are_refused_quickly(tmp_path, capsys, text, field):
-    started = time.perf_counter()
+def test_7_oversized_scenarios_are_refused_quickly(tmp_path, capsys, monkeypatch, text, field):
+    traced = _refused_before_any_work(monkeypatch, tmp_path, capsys, "run")
     _refused(capsys, ["run", _toml(tmp_path, text), "--out", str(tmp_path / "o")], field)
-    assert time.perf_counter() - started < 5.0
+    assert _peak_mb(traced) < 5.0
     assert not (tmp_path / "o").exists()
 
 
-def test_7_oversized_campaigns_are_refused_quickly(tmp_path, capsys):
-    started = time.perf_counter()
+def test_7_oversized_campaigns_are_refused_quickly(tmp_path, capsys, monkeypatch):
+    traced = _refused_before_any_work(monkeypatch, tmp_path, capsys, "sweep")
     _refused(capsys, ["sweep", _toml(tmp_path, "seeds = 1000000000\n", "c.toml"),
                       "--out", str(tmp_path / "o")], "seeds")
     _refused(capsys, ["sweep", _toml(tmp_path, 'seeds = 150000\n[grid]\n'
                                      'controller = ["lqr", "se3"]\n', "c.toml"),
                       "--out", str(tmp_path / "o")], "200,000")
-    assert time.perf_counter() - started < 5.0
+    assert _peak_mb(traced) < 5.0
 
 
 # 8. other tracebacks
@@ -157,11 +185,17 @@ def test_8_wrong_shapes_and_deep_nesting(tmp_path, capsys):
     _refused(capsys, ["sweep", _toml(tmp_path, "[wind]\ngusty = 3\n", "c.toml")], "wind.gusty")
 
 
-def test_8_a_bad_scheduler_address_is_refused_at_once(tmp_path, capsys):
-    started = time.perf_counter()
+def test_8_a_bad_scheduler_address_is_refused_at_once(tmp_path, capsys, monkeypatch):
+    """Refused as written, before any connection is tried (a connection attempt waits
+    for its timeout): Dask's Client must not even be built."""
+    import distributed
+
+    def no_client(*args, **kwargs):
+        raise AssertionError("tried to connect to a malformed address")
+
+    monkeypatch.setattr(distributed, "Client", no_client)
     _refused(capsys, ["sweep", _toml(tmp_path, "seeds = 1\n", "c.toml"),
                       "--scheduler", "not a url"], "--scheduler")
-    assert time.perf_counter() - started < 2.0
 
 
 # 9. nonsense that used to be accepted

@@ -132,7 +132,6 @@ def test_rotor_drag_matches_rotorpy(speed, direction):
     their moments) against RotorPy's ``compute_body_wrench`` at a tilted attitude, non-zero
     body rates, wind and unequal rotor speeds: forces and moments within 1e-12 relative
     (the two evaluate the same sums in another order: they agree to rounding)."""
-    pytest.importorskip("rotorpy", reason="RotorPy is not installed (pip install quadmpc[rotorpy])")
     from rotorpy.vehicles.multirotor import Multirotor
 
     from quadmpc.plants.rigid_body import _aero_wrench
@@ -222,7 +221,6 @@ def test_the_plant_ramps_then_approaches_the_command_exponentially(params):
 
 
 def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
-    pytest.importorskip("rotorpy", reason="RotorPy is not installed (pip install quadmpc[rotorpy])")
     scenario = builtin("circle-disturbed").with_(controller="lqr-i")
     ours = simulate(scenario)
     theirs = simulate(scenario.with_(plant=PlantSettings(kind="rotorpy")))
@@ -231,7 +229,6 @@ def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
 
 
 def test_motors_and_aero_on_both_backends_agree():
-    pytest.importorskip("rotorpy", reason="RotorPy is not installed (pip install quadmpc[rotorpy])")
     full = PlantSettings(motor_dynamics=True, rotor_aero=True)
     scenario = builtin("circle").with_(controller="lpv-mpc-of", duration=20.0, plant=full)
     ours = simulate(scenario)

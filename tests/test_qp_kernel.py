@@ -1,5 +1,6 @@
 """Issue 13 (first part): the compiled dual active-set QP against DAQP on >= 100,000 QPs."""
 
+import daqp
 import numpy as np
 import pytest
 
@@ -7,8 +8,6 @@ from quadmpc.attitude_mpc import MpcSettings
 from quadmpc.params import QuadrotorParams
 from quadmpc.qp_kernel import TOLERANCE, solve_qp
 from quadmpc.scenarios import builtin, simulate
-
-daqp = pytest.importorskip("daqp")
 
 
 def _flight_qps(count: int) -> list:

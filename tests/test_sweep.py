@@ -78,7 +78,7 @@ def test_process_pool_gives_the_same_rows(local_rows, tmp_path):
 
 @pytest.fixture(scope="module")
 def cluster():
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a [test] extra
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as c:
         yield c
@@ -196,7 +196,7 @@ def test_example_campaign_parses():
 def test_unreachable_scheduler_is_a_config_error(tmp_path, capsys):
     f = tmp_path / "c.toml"
     f.write_text('seeds = 1\nduration = 1.0\n')
-    pytest.importorskip("distributed")
+    import distributed  # noqa: F401  (a [test] extra: fails, not skips, without it)
     assert main(["sweep", str(f), "--out", str(tmp_path / "o"),
                  "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
