@@ -151,12 +151,17 @@ def test_compare_keeps_a_scenario_files_own_feedback_unless_told(tmp_path):
 
 
 def test_step_timings_exclude_compilation(tmp_path):
-    """In a fresh process the first flight's slowest MPC step is a step, not a cache load."""
+    """In a fresh process the first flight's first MPC steps are steps, not a cache load.
+    Flown on the EKF, so sample by sample from Python: each MPC step is a compiled call
+    that would load its machine code (> 100 ms) when first called, inside the timing,
+    unless the flight was warmed up (a compiled flight loads it before its timed loop)."""
     import subprocess
     import sys
 
     out = tmp_path / "o"
-    subprocess.run([sys.executable, "-m", "quadmpc.cli", "run", "circle", "--out", str(out)],
+    toml = tmp_path / "ekf.toml"
+    toml.write_text('base = "circle"\nduration = 10.0\n[estimator]\nkind = "ekf"\n')
+    subprocess.run([sys.executable, "-m", "quadmpc.cli", "run", str(toml), "--out", str(out)],
                    check=True, capture_output=True)
     entry = json.loads((out / "summary.json").read_text())["scenarios"][0]
     (log,) = [pd.read_parquet(p) for p in (out / "flights").glob("*.parquet")]
