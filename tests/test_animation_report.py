@@ -29,6 +29,7 @@ def test_frame_times_follow_fps_speed_and_window():
         AnimationSettings(start=5.0, end=4.0)
 
 
+@pytest.mark.slow
 def test_the_drawn_body_moves_along_the_logged_path(tmp_path):
     """Seen from above (x right, y up), the body's pixel centroid in each frame is an affine
     image of the logged x, y at that frame's time."""
@@ -51,6 +52,7 @@ def test_the_drawn_body_moves_along_the_logged_path(tmp_path):
     assert np.corrcoef(centroids[:, 1], logged[:, 1])[0, 1] < -0.99  # y up (rows go down)
 
 
+@pytest.mark.slow
 def test_animate_command_writes_a_video(tmp_path, capsys):
     out = tmp_path / "v.gif"
     assert main(["animate", "hover", "--out", str(out), "--end", "2", "--fps", "5",
@@ -88,6 +90,7 @@ def compared(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_animate_a_comparison_side_by_side(compared, tmp_path):
     out = tmp_path / "c.gif"
     assert main(["animate", "circle-disturbed", "--compare", str(compared), "--out", str(out),
@@ -119,6 +122,7 @@ def _browser():
     return webdriver.Chrome(service=Service(driver), options=options)
 
 
+@pytest.mark.slow
 def test_the_report_opens_in_a_headless_browser(compared, tmp_path):
     from PIL import Image
 

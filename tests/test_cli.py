@@ -13,6 +13,7 @@ def reproduced(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_reproduce_writes_every_promised_file(reproduced):
     out = reproduced
     summary = json.loads((out / "summary.json").read_text())
@@ -43,6 +44,7 @@ def test_reproduce_writes_every_promised_file(reproduced):
     assert len(csv) == 6
 
 
+@pytest.mark.slow
 def test_reproduce_rmse_matches_the_flight_logs(reproduced):
     summary = json.loads((reproduced / "summary.json").read_text())
     df = pd.read_parquet(reproduced / "flights" / "helix-disturbed.parquet")
@@ -50,6 +52,7 @@ def test_reproduce_rmse_matches_the_flight_logs(reproduced):
     assert summary["scenarios"][3]["rmse"]["x"] == pytest.approx(rmse_x, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_run_a_toml_scenario(tmp_path, capsys):
     toml = tmp_path / "mine.toml"
     toml.write_text('base = "circle"\nduration = 10.0\n[trajectory]\nradius = 3.0\n'
@@ -97,6 +100,7 @@ def test_scenarios_lists_the_paper_four(capsys):
     assert out.count("(paper)") == 4 and "lemniscate" in out
 
 
+@pytest.mark.slow
 def test_console_script_help_and_bad_option():
     import subprocess
     import sys
@@ -110,6 +114,7 @@ def test_console_script_help_and_bad_option():
     assert bad.stderr.count("\n") == 1 and "--seed" in bad.stderr
 
 
+@pytest.mark.slow
 def test_reproduce_writes_the_comparison(reproduced):
     data = json.loads((reproduced / "compare.json").read_text())
     flights = data["flights"]
@@ -123,6 +128,7 @@ def test_reproduce_writes_the_comparison(reproduced):
     assert (reproduced / "figures" / "compare_helix-disturbed_path3d.png").exists()
 
 
+@pytest.mark.slow
 def test_compare_with_seeds(tmp_path, capsys):
     toml = tmp_path / "short.toml"
     toml.write_text('base = "circle-disturbed"\nduration = 5.0\n')
@@ -140,6 +146,7 @@ def test_compare_with_seeds(tmp_path, capsys):
     assert "--controllers" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compare_keeps_a_scenario_files_own_feedback_unless_told(tmp_path):
     toml = tmp_path / "ekf.toml"
     toml.write_text('base = "hover"\nduration = 2.0\n[estimator]\nkind = "ekf"\n')
@@ -150,6 +157,7 @@ def test_compare_keeps_a_scenario_files_own_feedback_unless_told(tmp_path):
         assert set(pd.read_csv(out / "compare.csv")["estimator"]) == kinds
 
 
+@pytest.mark.slow
 def test_step_timings_exclude_compilation(tmp_path):
     """In a fresh process the first flight's first MPC steps are steps, not a cache load.
     Flown on the EKF, so sample by sample from Python: each MPC step is a compiled call
@@ -173,6 +181,7 @@ def test_step_timings_exclude_compilation(tmp_path):
     assert solve[:3].max() < 2000.0 * float(pd.Series(solve).median())
 
 
+@pytest.mark.slow
 def test_reproduce_draws_the_report_the_folder_gives(reproduced):
     """reproduce draws the report's 3-D section from the flights it holds, in a worker;
     ``quadmpc report`` on the folder (its logs read back) gives the same page, byte for byte."""

@@ -79,6 +79,7 @@ def _nees_bounds(seeds: int) -> tuple[float, float]:
     return chi2.ppf(0.025, 15 * seeds) / seeds, chi2.ppf(0.975, 15 * seeds) / seeds
 
 
+@pytest.mark.slow
 def test_time_averaged_nees_is_consistent_and_a_mistuned_filter_is_not(consistency):
     low, high = _nees_bounds(len(SEEDS))
     mean = {scale: rows[:, 0].mean() for scale, rows in consistency.items()}
@@ -94,6 +95,7 @@ def _nis_test(nis_sum: float, poses: int) -> tuple[float, float, float]:
     return chi2.ppf(0.025, dof) / poses, nis_sum / poses, chi2.ppf(0.975, dof) / poses
 
 
+@pytest.mark.slow
 def test_nis_over_every_pose_is_consistent_and_a_mistuned_filter_is_not(consistency):
     verdicts = {}
     for scale, rows in consistency.items():
@@ -142,6 +144,7 @@ def test_a_constant_gyro_bias_is_found_within_10_percent_in_20_s():
     assert log.bias_estimate[-1, 0] == pytest.approx(0.02, rel=0.10)
 
 
+@pytest.mark.slow
 def test_latency_is_fused_at_the_time_of_measurement():
     """Poses 30 ms late: fused at the instant they were taken, the NIS of every pose of four
     flights lies in its chi-square bounds and the time-averaged NEES in its own; fused as if
@@ -165,6 +168,7 @@ def test_latency_is_fused_at_the_time_of_measurement():
     assert verdicts == {False: (True, True), True: (False, False)}, verdicts
 
 
+@pytest.mark.slow
 def test_every_controller_flies_on_the_estimate():
     from quadmpc.registry import CONTROLLERS
 
@@ -269,6 +273,7 @@ def test_the_ekf_estimates_the_disturbances_exactly_without_noise():
     assert np.abs(error[:3]).max() <= 1e-7 * 0.1 and np.abs(error[3:]).max() <= 1e-7 * 1e-3
 
 
+@pytest.mark.slow
 def test_the_ekf_estimates_the_disturbances_without_bias_over_20_seeds():
     """With the default sensors the estimate errors of 20 flights must have zero mean (a
     t-test per channel at 1 %, Bonferroni over the six) and an RMS within 5 % of the size

@@ -144,6 +144,7 @@ FUZZ = settings(max_examples=300, deadline=None, derandomize=True,
 
 @FUZZ
 @given(doc=scenario_documents())
+@pytest.mark.slow
 def test_scenario_documents_are_refused_cleanly_or_fly(doc):
     try:
         scenario = scenario_from_table(doc)

@@ -40,6 +40,7 @@ def _files_under(folder: Path) -> set[Path]:
 
 # 1. names never leave --out
 @pytest.mark.parametrize("name", ["../../escaped", "", "a/b", "x" * 300, ".hidden"])
+@pytest.mark.slow
 def test_1_scenario_names_become_safe_file_names(tmp_path, name):
     scenario = _toml(tmp_path, f'name = "{name}"\nduration = 1.0\n')
     out = tmp_path / "o" / "x"
@@ -292,6 +293,7 @@ def _long_campaign(tmp_path, duration: float = 600.0) -> str:
 # 11. killing the driver leaves no orphan workers
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.slow
 def test_11_workers_die_with_the_driver(tmp_path, sig):
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", _long_campaign(tmp_path),
            "--out", str(tmp_path / "o"), "--workers", "2"]
@@ -311,6 +313,7 @@ def test_11_workers_die_with_the_driver(tmp_path, sig):
 
 
 # 12. Ctrl-C stores every flight in progress
+@pytest.mark.slow
 def test_12_ctrl_c_stores_the_flights_in_progress(tmp_path):
     campaign = _long_campaign(tmp_path, 200.0)
     out = tmp_path / "o"

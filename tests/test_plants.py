@@ -220,6 +220,7 @@ def test_the_plant_ramps_then_approaches_the_command_exponentially(params):
     assert gap[times < 0.114].min() > limit * tau and gap[-1] < 0.01 * limit * tau
 
 
+@pytest.mark.slow
 def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
     scenario = builtin("circle-disturbed").with_(controller="lqr-i")
     ours = simulate(scenario)
@@ -228,6 +229,7 @@ def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
     assert np.abs(ours.log.state[:, 6:9] - theirs.log.state[:, 6:9]).max() <= 1e-4
 
 
+@pytest.mark.slow
 def test_motors_and_aero_on_both_backends_agree():
     full = PlantSettings(motor_dynamics=True, rotor_aero=True)
     scenario = builtin("circle").with_(controller="lpv-mpc-of", duration=20.0, plant=full)

@@ -38,6 +38,7 @@ print(hits, misses)
 
 
 @pytest.mark.skipif(not ENABLED, reason="numba is off: nothing is compiled ahead")
+@pytest.mark.slow
 def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
     for name in ("setup.py", "pyproject.toml", "README.md"):
         shutil.copy(PROJECT / name, tmp_path)  # build a copy: the checkout stays untouched

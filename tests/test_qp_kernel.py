@@ -78,6 +78,7 @@ def _compare(problems, relative: float, absolute: float) -> tuple[int, int]:
     return binding, infeasible
 
 
+@pytest.mark.slow
 def test_compiled_qp_equals_daqp_on_100k_qps():
     """60,000 QPs of flights (rotor limits narrowed so that they bind) and 40,000 random
     well-posed ones (some infeasible). Flights: within 1e-9 relative, or 1e-10 N m absolute

@@ -84,12 +84,14 @@ def cluster():
         yield c
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_exactly_the_local_rows(local_rows, tmp_path, cluster):
     df = sweep(campaign_from_table(SMALL), tmp_path, scheduler=cluster.scheduler_address,
                progress=False)
     pd.testing.assert_frame_equal(_rows(df), local_rows)
 
 
+@pytest.mark.slow
 def test_killing_a_worker_mid_sweep_loses_and_doubles_nothing(tmp_path, cluster):
     from distributed import Client
 
@@ -114,6 +116,7 @@ def test_killing_a_worker_mid_sweep_loses_and_doubles_nothing(tmp_path, cluster)
     assert set(df["flight_id"]) == {j.flight_id for j in campaign.jobs}
 
 
+@pytest.mark.slow
 def test_resume_after_a_limit_completes_without_duplicates(local_rows, tmp_path):
     campaign = campaign_from_table(SMALL)
     first = sweep(campaign, tmp_path, workers=1, limit=5, progress=False)
@@ -128,6 +131,7 @@ def test_resume_after_a_limit_completes_without_duplicates(local_rows, tmp_path)
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes(tmp_path, workers):
     campaign_file = tmp_path / "c.toml"
     campaign_file.write_text(textwrap.dedent("""
@@ -193,6 +197,7 @@ def test_example_campaign_parses():
     assert len(c.jobs) == 3 * 2 * 4 * 2 * 5
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_a_config_error(tmp_path, capsys):
     f = tmp_path / "c.toml"
     f.write_text('seeds = 1\nduration = 1.0\n')
@@ -210,6 +215,7 @@ def test_bad_campaign_file_exits_2(tmp_path, capsys):
     assert "grid.wind" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_local_pool_survives_a_killed_worker(tmp_path):
     table = {**SMALL, "seeds": 4, "duration": 8.0}
     campaign = campaign_from_table(table)
