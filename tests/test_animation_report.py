@@ -1,6 +1,7 @@
 """Issue 11: the animation's frames, and report.html in a real headless browser."""
 
 import io
+import os
 import re
 import shutil
 from pathlib import Path
@@ -28,6 +29,7 @@ def test_frame_times_follow_fps_speed_and_window():
         AnimationSettings(start=5.0, end=4.0)
 
 
+@pytest.mark.slow
 def test_the_drawn_body_moves_along_the_logged_path(tmp_path):
     """Seen from above (x right, y up), the body's pixel centroid in each frame is an affine
     image of the logged x, y at that frame's time."""
@@ -50,12 +52,34 @@ def test_the_drawn_body_moves_along_the_logged_path(tmp_path):
     assert np.corrcoef(centroids[:, 1], logged[:, 1])[0, 1] < -0.99  # y up (rows go down)
 
 
+@pytest.mark.slow
 def test_animate_command_writes_a_video(tmp_path, capsys):
     out = tmp_path / "v.gif"
     assert main(["animate", "hover", "--out", str(out), "--end", "2", "--fps", "5",
                  "--quiet"]) == 0
     assert len(_frames(out)) == 11 and "11 frames" in capsys.readouterr().out
     assert main(["animate", "hover", "--out", str(tmp_path / "v.avi")]) == 2
+
+
+def test_animate_writes_an_mp4_by_default(tmp_path, monkeypatch, capsys):
+    """MP4 is the default: a real ISO media file (``ftyp`` box, H.264), as many frames as
+    asked, of the size drawn, with the body in them."""
+    import imageio_ffmpeg
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["animate", "circle", "--end", "2", "--fps", "5", "--quiet"]) == 0
+    out = tmp_path / "quadmpc-out" / "animation.mp4"
+    assert "11 frames" in capsys.readouterr().out
+    head = out.read_bytes()[:12]
+    assert head[4:8] == b"ftyp" and out.stat().st_size > 10_000
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert frames == 11
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    first = np.frombuffer(next(reader), np.uint8).reshape(meta["size"][1], meta["size"][0], 3)
+    reader.close()
+    magenta = np.array([int(BODY_COLOR[i:i + 2], 16) for i in (1, 3, 5)])
+    assert np.all(np.abs(first.astype(int) - magenta) < 40, axis=2).sum() > 5  # the body
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +90,7 @@ def compared(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_animate_a_comparison_side_by_side(compared, tmp_path):
     out = tmp_path / "c.gif"
     assert main(["animate", "circle-disturbed", "--compare", str(compared), "--out", str(out),
@@ -78,9 +103,12 @@ def _browser():
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     driver = shutil.which("chromedriver")
     if not (chromium and driver):
-        pytest.skip("headless Chromium not installed (.ci/run installs Debian's chromium and "
-                    "chromium-driver)")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium not installed")
+        missing = ("headless Chromium not installed (.ci/run installs Debian's chromium and "
+                   "chromium-driver)")
+        if os.environ.get("CI"):  # CI must open the report, never be green without it
+            pytest.fail(missing + "; CI is set, so this fails instead of skipping")
+        pytest.skip(missing)
+    from selenium import webdriver  # a [test] extra
     from selenium.webdriver.chrome.service import Service
 
     options = webdriver.ChromeOptions()
@@ -94,6 +122,7 @@ def _browser():
     return webdriver.Chrome(service=Service(driver), options=options)
 
 
+@pytest.mark.slow
 def test_the_report_opens_in_a_headless_browser(compared, tmp_path):
     from PIL import Image
 

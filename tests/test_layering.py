@@ -21,7 +21,7 @@ LAYERS = (
     ("quadmpc.controllers",),  # a controller may fly on an estimate, never the reverse
     ("quadmpc.simulation",),
     ("quadmpc.config", "quadmpc.scenarios"),
-    ("quadmpc.outputs",),
+    ("quadmpc.outputs.folders",),
     ("quadmpc.experiments",),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
     ("quadmpc.cli", "quadmpc._numba.precompile"),

@@ -1,5 +1,6 @@
 """Campaigns: parsing, local / pool / Dask equality, worker death, resume, failures."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -77,18 +78,20 @@ def test_process_pool_gives_the_same_rows(local_rows, tmp_path):
 
 @pytest.fixture(scope="module")
 def cluster():
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a [test] extra
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as c:
         yield c
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_exactly_the_local_rows(local_rows, tmp_path, cluster):
     df = sweep(campaign_from_table(SMALL), tmp_path, scheduler=cluster.scheduler_address,
                progress=False)
     pd.testing.assert_frame_equal(_rows(df), local_rows)
 
 
+@pytest.mark.slow
 def test_killing_a_worker_mid_sweep_loses_and_doubles_nothing(tmp_path, cluster):
     from distributed import Client
 
@@ -113,6 +116,7 @@ def test_killing_a_worker_mid_sweep_loses_and_doubles_nothing(tmp_path, cluster)
     assert set(df["flight_id"]) == {j.flight_id for j in campaign.jobs}
 
 
+@pytest.mark.slow
 def test_resume_after_a_limit_completes_without_duplicates(local_rows, tmp_path):
     campaign = campaign_from_table(SMALL)
     first = sweep(campaign, tmp_path, workers=1, limit=5, progress=False)
@@ -127,6 +131,7 @@ def test_resume_after_a_limit_completes_without_duplicates(local_rows, tmp_path)
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes(tmp_path, workers):
     campaign_file = tmp_path / "c.toml"
     campaign_file.write_text(textwrap.dedent("""
@@ -152,12 +157,22 @@ def test_an_interrupted_sweep_resumes(tmp_path, workers):
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "rerun to resume" in err
-    partial = len(list(flights.glob("part-*.parquet")))
-    assert 3 <= partial < 200
+    before = ResultStore(out).done()
+    assert 3 <= len(before) < 200
     assert not list(flights.glob(".*.tmp"))
     assert main(["sweep", str(campaign_file), "--out", str(out), "--workers", "2"]) == 0
     df = ResultStore(out).read()
     assert len(df) == 200 and df["flight_id"].is_unique
+    # the values, not only the count: flights stored before the interrupt and flown after
+    # it equal the same flights of an uninterrupted sweep (every column but the timings)
+    campaign = load_campaign(campaign_file)
+    old = [j for j in campaign.jobs if j.file_stem in before][:3]
+    new = [j for j in campaign.jobs if j.file_stem not in before][-3:]
+    reference = sweep(dataclasses.replace(campaign, jobs=tuple(old + new)),
+                      tmp_path / "uninterrupted", workers=1, progress=False)
+    resumed = df[df["flight_id"].isin(reference["flight_id"])]
+    assert len(resumed) == 6
+    pd.testing.assert_frame_equal(_rows(resumed), _rows(reference))
 
 
 def test_a_diverging_flight_is_recorded_and_the_campaign_goes_on(tmp_path):
@@ -182,10 +197,11 @@ def test_example_campaign_parses():
     assert len(c.jobs) == 3 * 2 * 4 * 2 * 5
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_a_config_error(tmp_path, capsys):
     f = tmp_path / "c.toml"
     f.write_text('seeds = 1\nduration = 1.0\n')
-    pytest.importorskip("distributed")
+    import distributed  # noqa: F401  (a [test] extra: fails, not skips, without it)
     assert main(["sweep", str(f), "--out", str(tmp_path / "o"),
                  "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
@@ -199,6 +215,7 @@ def test_bad_campaign_file_exits_2(tmp_path, capsys):
     assert "grid.wind" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_local_pool_survives_a_killed_worker(tmp_path):
     table = {**SMALL, "seeds": 4, "duration": 8.0}
     campaign = campaign_from_table(table)
