@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 import time
+import types as _types
 
 import numpy as np
 
@@ -44,6 +45,22 @@ def jit(func=None, *, inline: bool = False):
         func.py_func = func
         return func
     return numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(func)
+
+
+def plain(func):
+    """The plain-Python function behind a :func:`jit` kernel, its jitted callees plain too.
+
+    A symbolic backend (casadi's SX/MX scalars) can then evaluate the very source the
+    compiled kernels run: :func:`quadmpc.plant.model_derivative` builds the nonlinear
+    MPC's model this way, so the plant's equations are written once.
+    """
+    f = getattr(func, "py_func", func)
+    scope = dict(f.__globals__)
+    for name in f.__code__.co_names:
+        callee = scope.get(name)
+        if callee is not func and hasattr(callee, "py_func"):
+            scope[name] = plain(callee)
+    return _types.FunctionType(f.__code__, scope, f.__name__, f.__defaults__, f.__closure__)
 
 
 @jit

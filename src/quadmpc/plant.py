@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import jit, plain
 from .params import QuadrotorParams
 from .state import N_STATES
 
@@ -174,6 +174,37 @@ def derivative_at_attitude(c, s, cf, sf, ct, st, cp, sp, inputs, omega_net, fe, 
     out[9] = pr + (sf * qr + cf * rr) * st / ct                         # eq 3-4
     out[10] = cf * qr - sf * rr
     out[11] = (sf * qr + cf * rr) / ct
+
+
+def model_derivative(c, s, inputs, omega_net, cos, sin) -> list:
+    """eq 1, 3 and 11 in still air without disturbance, for any scalar backend.
+
+    The source of the compiled kernel (:func:`derivative_at_attitude`) run as plain
+    Python (:func:`quadmpc._jit.plain`), so scalars that only know + - * / and ``abs``
+    (casadi SX/MX) evaluate the very equations the plant flies: the nonlinear MPC's model.
+
+    Parameters
+    ----------
+    c : sequence
+        :func:`plant_constants`.
+    s, inputs : indexable
+        The state (12) and U1 (N), U2..U4 (N m), of the backend's scalars.
+    omega_net : scalar
+        Omega of eq 12 (rad/s).
+    cos, sin : callable
+        The backend's cosine and sine.
+
+    Returns
+    -------
+    list of 12 scalars
+        ds/dt.
+    """
+    out = [None] * N_STATES
+    still, free = [0.0] * 3, [0.0] * 6
+    plain(derivative_at_attitude)(c, s, cos(s[9]), sin(s[9]), cos(s[10]), sin(s[10]),
+                                  cos(s[11]), sin(s[11]), inputs, omega_net, still, free, still,
+                                  still, out)
+    return out
 
 
 derivative_kernel = _derivative

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import replace
 from typing import Callable
 
 from .baselines import LqrTracker, Se3Tracker
 from .cascade import LpvMpcCascade, OffsetFreeCascade, outer_inner_ratio
 from .controller import Controller
+from .validation import ConfigError
 
 
 def _lpv_mpc(scenario) -> Controller:
@@ -31,12 +33,26 @@ def _se3(scenario) -> Controller:
     return Se3Tracker(scenario.model_params, scenario.se3)
 
 
+def _tinympc(scenario) -> Controller:
+    from .baselines.tinympc_peer import TinyMpcPeer  # imports the optional tinympc
+
+    return TinyMpcPeer(scenario.model_params, scenario.tinympc)
+
+
+def _nmpc(scenario) -> Controller:
+    from .baselines.nmpc import NonlinearMpc  # imports the optional casadi
+
+    return NonlinearMpc(scenario.model_params, scenario.nmpc)
+
+
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "lpv-mpc": _lpv_mpc,
     "lpv-mpc-of": _lpv_mpc_offset_free,
     "lqr": _lqr,
     "lqr-i": _lqr_integral,
     "se3": _se3,
+    "tinympc": _tinympc,
+    "nmpc": _nmpc,
 }
 """Factories taking a :class:`~quadmpc.scenarios.Scenario`; add yours here to fly it by name."""
 
@@ -47,12 +63,28 @@ SAMPLE_TIMES: dict[str, Callable[..., float]] = {
     "lqr": lambda s: s.lqr.sample_time,
     "lqr-i": lambda s: s.lqr.sample_time,
     "se3": lambda s: s.se3.sample_time,
+    "tinympc": lambda s: s.tinympc.sample_time,
+    "nmpc": lambda s: s.nmpc.sample_time,
 }
 """Each built-in controller's sample time (s) from its scenario, known before it is built."""
 
 
+EXTRAS: dict[str, tuple[str, str]] = {"tinympc": ("tinympc", "peers"),
+                                      "nmpc": ("casadi", "peers")}
+"""The optional package each peer controller needs, and the extra that installs it."""
+
+
+def check_extra(controller: str) -> None:
+    """Refuse ``controller`` in one line when the package it needs is not installed."""
+    package, extra = EXTRAS.get(controller, (None, None))
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ConfigError(f"controller: {controller} needs the '{extra}' extra "
+                          f"(the {package} package): pip install \"quadmpc[{extra}]\"")
+
+
 def check_controller_settings(scenario) -> None:
     """Refuse settings the named controller cannot be built with (before anything flies)."""
+    check_extra(scenario.controller)
     if scenario.controller == "lpv-mpc":
         outer_inner_ratio(scenario.position, scenario.mpc)
     elif scenario.controller == "lpv-mpc-of":

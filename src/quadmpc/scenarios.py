@@ -23,6 +23,8 @@ import numpy as np
 from . import config
 from .attitude_mpc import MpcSettings
 from .baselines import LqrSettings, Se3Settings
+from .baselines.nmpc import NmpcSettings
+from .baselines.tinympc_peer import TinyMpcSettings
 from .disturbances import DisturbanceSettings
 from .faults import FaultSettings, delay_steps, plant_params
 from .observer import OffsetFreeSettings
@@ -97,6 +99,8 @@ class Scenario:
     plant: PlantSettings = field(default_factory=PlantSettings)
     sensors: SensorSettings = field(default_factory=SensorSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    tinympc: TinyMpcSettings = field(default_factory=TinyMpcSettings)
+    nmpc: NmpcSettings = field(default_factory=NmpcSettings)
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -238,7 +242,8 @@ _SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": Mpc
              "disturbance": DisturbanceSettings, "envelope": Envelope,
              "lqr": LqrSettings, "se3": Se3Settings, "wind": WindSettings,
              "faults": FaultSettings, "offset_free": OffsetFreeSettings, "plant": PlantSettings,
-             "sensors": SensorSettings, "estimator": EstimatorSettings}
+             "sensors": SensorSettings, "estimator": EstimatorSettings,
+             "tinympc": TinyMpcSettings, "nmpc": NmpcSettings}
 
 
 def scenario_from_table(table: dict) -> Scenario:
