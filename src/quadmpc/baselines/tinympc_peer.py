@@ -15,6 +15,8 @@ derives the formulation.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -155,12 +157,13 @@ class TinyMpcPeer:
              trajectory: Trajectory) -> ControlCommand:
         frame_yaw, x_ref, u_ref = self.references(t, trajectory)
         x0 = heading_frame_state(np.asarray(state, float), frame_yaw)
-        started = time.perf_counter()
-        self.solver.set_x0(x0)
-        self.solver.set_x_ref(x_ref)
-        self.solver.set_u_ref(u_ref)
-        self.solver.solve()
-        solve_us = (time.perf_counter() - started) * 1e6
+        with _quiet_stdout():
+            started = time.perf_counter()
+            self.solver.set_x0(x0)
+            self.solver.set_x_ref(x_ref)
+            self.solver.set_u_ref(u_ref)
+            self.solver.solve()
+            solve_us = (time.perf_counter() - started) * 1e6
         solution = self.solver._solver.solution  # solve() hides the convergence flag
         first = np.array(solution.u[:, 0], float)
         if not np.all(np.isfinite(first)):
@@ -171,3 +174,21 @@ class TinyMpcPeer:
         return ControlCommand(inputs=self._per_thrust @ thrusts, attitude_ref=attitude_ref,
                               solve_us=solve_us, fallback=not bool(solution.solved),
                               u1_limited=at_limit)
+
+
+class _quiet_stdout:
+    """File descriptor 1 sent to the null device for a moment: TinyMPC's C++ prints a
+    line on every converged solve (``admm.cpp``), which would flood a campaign's output."""
+
+    _null: int | None = None
+
+    def __enter__(self):
+        if _quiet_stdout._null is None:
+            _quiet_stdout._null = os.open(os.devnull, os.O_WRONLY)
+        sys.stdout.flush()
+        self._saved = os.dup(1)
+        os.dup2(_quiet_stdout._null, 1)
+
+    def __exit__(self, *_):
+        os.dup2(self._saved, 1)
+        os.close(self._saved)
