@@ -128,8 +128,9 @@ def test_missing_extra_is_refused_in_one_line(monkeypatch, controller, package):
     with pytest.raises(ConfigError) as caught:
         builtin("circle").with_(controller=controller)
     message = str(caught.value)
-    assert message == (f"controller: {controller} needs the 'peers' extra (the {package} "
-                       f"package): pip install \"quadmpc[peers]\"")
+    assert message.startswith(f"controller: {controller} needs the 'peers' extra and the "
+                              f"{package} package: pip install \"quadmpc[peers]\"")
+    assert "\n" not in message
 
 
 def test_settings_are_validated():

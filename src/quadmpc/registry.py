@@ -69,17 +69,20 @@ SAMPLE_TIMES: dict[str, Callable[..., float]] = {
 """Each built-in controller's sample time (s) from its scenario, known before it is built."""
 
 
-EXTRAS: dict[str, tuple[str, str]] = {"tinympc": ("tinympc", "peers"),
-                                      "nmpc": ("casadi", "peers")}
-"""The optional package each peer controller needs, and the extra that installs it."""
+PEERS_INSTALL = 'pip install "quadmpc[peers]"'
+EXTRAS: dict[str, tuple[str, str]] = {
+    "tinympc": ("tinympc", f'{PEERS_INSTALL} && pip install --no-deps "tinympc>=0.0.8"'),
+    "nmpc": ("casadi", PEERS_INSTALL)}
+"""The optional package each peer controller needs, and the command that installs it
+(tinympc without its dependencies: its metadata pins scipy<1.12, which it never imports)."""
 
 
 def check_extra(controller: str) -> None:
     """Refuse ``controller`` in one line when the package it needs is not installed."""
-    package, extra = EXTRAS.get(controller, (None, None))
+    package, command = EXTRAS.get(controller, (None, None))
     if package is not None and importlib.util.find_spec(package) is None:
-        raise ConfigError(f"controller: {controller} needs the '{extra}' extra "
-                          f"(the {package} package): pip install \"quadmpc[{extra}]\"")
+        raise ConfigError(f"controller: {controller} needs the 'peers' extra and the "
+                          f"{package} package: {command}")
 
 
 def check_controller_settings(scenario) -> None:
