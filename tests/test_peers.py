@@ -33,8 +33,8 @@ def position_rmse(result) -> float:
 @pytest.mark.parametrize("controller", PEERS)
 def test_peer_tracks_the_circle(controller):
     """Undisturbed circle, 10 s from rest at the reference: within 5 cm RMS. Measured
-    ~2 cm (tinympc) and ~1 cm (nmpc); a hover model with the roll sign flipped or an
-    NMPC model without gravity leaves the envelope within a second."""
+    ~2 cm (tinympc) and ~1 cm (nmpc); with the hover model's roll sign flipped (tinympc)
+    or the NMPC's model without gravity both leave the envelope (tilt > 80 deg, tried)."""
     s = builtin("circle").with_(controller=controller, duration=10.0)
     result = simulate(s)
     assert result.status == "ok", result.reason
