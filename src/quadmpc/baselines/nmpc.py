@@ -213,12 +213,17 @@ class NonlinearMpc:
         speeds = np.sqrt(thrust[:-1] / (4.0 * p.thrust_factor)) / p.hover_rotor_speed
         return states, np.repeat(speeds[:, None], 4, axis=1)
 
-    def _shifted(self, xref: np.ndarray, uref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The previous plan moved one interval on (the warm start), or the references."""
+    def _shifted(self, xref: np.ndarray, uref: np.ndarray,
+                 yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """The previous plan moved one interval on (the warm start), or the references; its
+        yaw moved by whole turns next to the vehicle's ``yaw`` (rad), so a measured yaw on
+        another branch is not a 2 pi step for the linearization."""
         if self.plan is None:
             return xref.copy(), np.clip(uref, self.low, self.high)
         X, Uv = self.plan
-        return np.vstack([X[1:], X[-1:]]), np.vstack([Uv[1:], Uv[-1:]])
+        X = np.vstack([X[1:], X[-1:]])
+        X[:, PSI] -= nearest_turn(float(X[0, PSI]), yaw) - yaw  # -2 pi k
+        return X, np.vstack([Uv[1:], Uv[-1:]])
 
     def _solve(self, X, Uv, state, xref, uref):
         """(X, Uv, succeeded) of one sample's problem from the guess (X, Uv)."""
@@ -239,7 +244,7 @@ class NonlinearMpc:
              trajectory: Trajectory) -> ControlCommand:
         state = np.asarray(state, float)
         xref, uref = self.references(t, float(state[PSI]), trajectory)
-        guess = self._shifted(xref, uref)
+        guess = self._shifted(xref, uref, float(state[PSI]))
         started = time.perf_counter()
         X, Uv, ok = self._solve(*guess, state, xref, uref)
         solve_us = (time.perf_counter() - started) * 1e6
