@@ -200,6 +200,8 @@ class NonlinearMpc:
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         """Forget the last plan: the first sample starts from the references."""
         self.plan = None
+        if self.settings.solver == "rti":
+            self._rti.reset()
 
     def references(self, t: float, yaw: float,
                    trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:

@@ -89,6 +89,13 @@ class RealTimeIteration:
             self._qp = DaqpSolver(nu * intervals)
             self._no_rows = np.zeros((0, nu * intervals))
 
+    def reset(self) -> None:
+        """Forget DAQP's last active set (a new flight starts cold)."""
+        if self.qp_solver == "daqp":
+            from quadmpc.qp import DaqpSolver
+
+            self._qp = DaqpSolver(self.nu * self.n)
+
     def solve_qp(self, H: np.ndarray, h: np.ndarray, low: np.ndarray,
                  high: np.ndarray) -> tuple[np.ndarray, bool]:
         """argmin 1/2 x' H x + h' x over low <= x <= high, and whether it was found."""

@@ -119,7 +119,7 @@ class TinyMpcPeer:
 
     A sample whose ADMM stops at ``max_iterations`` unconverged flies its last iterate
     (projected on the box, so within the rotor limits), as TinyMPC does on a vehicle, and
-    is recorded as a fallback.
+    is recorded as a fallback; ``u1_limited`` marks a sample with a rotor at its limit.
     """
 
     name = "tinympc"
@@ -127,20 +127,24 @@ class TinyMpcPeer:
     def __init__(self, params: QuadrotorParams, settings: TinyMpcSettings = TinyMpcSettings()):
         import tinympc  # the optional extra; the registry refuses the name without it
 
+        self._tinympc = tinympc
         self.params, self.settings = params, settings
         self.sample_time = settings.sample_time
         self.model_a, self.model_b = rotor_thrust_model(params, settings.sample_time)
-        Q, Rw = tinympc_weights(settings)
         self.box = rotor_thrust_box(params)
-        self.solver = tinympc.TinyMPC()
-        self.solver.setup(self.model_a, self.model_b, Q, Rw, settings.horizon, rho=settings.rho,
-                          max_iter=settings.max_iterations, abs_pri_tol=settings.tolerance,
-                          abs_dua_tol=settings.tolerance, u_min=np.full(4, self.box[0]),
-                          u_max=np.full(4, self.box[1]))
         self._per_thrust = mixing_matrix(params) / params.thrust_factor  # U = this @ T
+        self.reset(np.zeros(12), np.zeros(4))
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
-        """Nothing to clear: TinyMPC starts each sample from its last iterates (warm start)."""
+        """A fresh solver (TinyMPC keeps its iterates from solve to solve, its warm start,
+        and has no call to clear them), so every flight starts alike."""
+        s = self.settings
+        Q, Rw = tinympc_weights(s)
+        self.solver = self._tinympc.TinyMPC()
+        self.solver.setup(self.model_a, self.model_b, Q, Rw, s.horizon, rho=s.rho,
+                          max_iter=s.max_iterations, abs_pri_tol=s.tolerance,
+                          abs_dua_tol=s.tolerance, u_min=np.full(4, self.box[0]),
+                          u_max=np.full(4, self.box[1]))
 
     def references(self, t: float, trajectory: Trajectory) -> tuple[float, np.ndarray,
                                                                     np.ndarray]:
