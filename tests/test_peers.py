@@ -141,3 +141,15 @@ def test_settings_are_validated():
     with pytest.raises(ConfigError, match="tinympc.horizon"):
         TinyMpcSettings(horizon=1)
     assert math.isclose(NmpcSettings().intervals * NmpcSettings().sample_time, 1.0)
+
+
+@pytest.mark.parametrize("controller", PEERS)
+def test_reset_starts_every_flight_alike(controller):
+    """One controller object flies the same flight twice to the same bits (its warm start,
+    TinyMPC's iterates or the NMPC's plan and active set, is cleared by reset)."""
+    from quadmpc.registry import make_controller
+
+    s = builtin("circle-disturbed").with_(controller=controller, duration=2.0)
+    ctrl = make_controller(s)
+    first, second = simulate(s, controller=ctrl), simulate(s, controller=ctrl)
+    np.testing.assert_array_equal(first.log.state, second.log.state)
