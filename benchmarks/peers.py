@@ -1,0 +1,60 @@
+"""The field's MPCs against the package's controllers: cost per step and per flight (issue 20).
+
+    PYTHONPATH=src OPENBLAS_NUM_THREADS=1 python benchmarks/peers.py [--duration 100]
+
+One process, controllers in turn on the disturbed circle (seed 0), each after a 2 s warm-up
+flight (numba compile, casadi's C build); then the NMPC's other solvers (RTI with qpOASES,
+Ipopt) on 20 s. Prints per controller: wall and CPU time of the flight, the solve time and
+the whole step per sample (median / p99, us) and the RMSE per axis. The figures of
+docs/performance.md ("The field's MPCs as peers") come from this script. Needs the peers
+extra (casadi, tinympc).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from quadmpc.baselines.nmpc import NmpcSettings
+from quadmpc.scenarios import builtin, simulate
+
+CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "tinympc", "nmpc", "lqr-i", "se3")
+
+
+def measure(label: str, scenario) -> str:
+    """One flight of ``scenario`` timed: a Markdown table row."""
+    started, cpu = time.perf_counter(), time.process_time()
+    result = simulate(scenario)
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu
+    log = result.log
+    rmse = np.sqrt(np.mean((log.state[:, 6:9] - log.ref_position) ** 2, 0))
+    return (f"| {label} | {scenario.duration:g} | {wall:.2f} / {cpu:.2f} | "
+            f"{np.median(log.solve_us):.0f} / {np.percentile(log.solve_us, 99):.0f} | "
+            f"{np.median(log.step_us):.0f} / {np.percentile(log.step_us, 99):.0f} | "
+            + " / ".join(f"{v:.4f}" for v in rmse) + f" | {result.status} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=100.0)
+    args = parser.parse_args()
+    base = builtin("circle-disturbed")
+    for name in CONTROLLERS:
+        simulate(base.with_(controller=name, duration=2.0))
+    print("| controller | flight (s) | wall / CPU (s) | solve median / p99 (us) "
+          "| step median / p99 (us) | RMSE x / y / z (m) | status |")
+    print("|---|---|---|---|---|---|---|")
+    for name in CONTROLLERS:
+        print(measure(name, base.with_(controller=name, duration=args.duration)), flush=True)
+    for label, settings in (("nmpc, RTI + qpOASES", NmpcSettings(qp_solver="qpoases")),
+                            ("nmpc, Ipopt", NmpcSettings(solver="ipopt"))):
+        print(measure(label, base.with_(controller="nmpc", duration=20.0, nmpc=settings)),
+              flush=True)
+    print(f"\nload average: {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    main()
