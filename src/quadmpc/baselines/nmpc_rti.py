@@ -14,6 +14,12 @@ solved by qpOASES (through casadi). The full step updates inputs and states.
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -52,6 +58,15 @@ def condensed_qp(c: np.ndarray, G: np.ndarray, state_error: np.ndarray, q: np.nd
     return 0.5 * (H + H.T), h
 
 
+@lru_cache(maxsize=1)
+def _build_folder() -> str:
+    """A private temporary folder for casadi's C source and libraries, removed at exit
+    (casadi otherwise writes them into the working directory and leaves them there)."""
+    folder = tempfile.mkdtemp(prefix="quadmpc-nmpc-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder + os.sep
+
+
 def linearized_intervals(shooting, intervals: int, compile_c: bool):
     """casadi ``(X, U) -> (F, dF/dx, dF/du)`` of ``shooting`` over all ``intervals`` at once;
     ``compile_c``: compiled to C by the system's C compiler (casadi's jit, seconds to
@@ -60,8 +75,8 @@ def linearized_intervals(shooting, intervals: int, compile_c: bool):
 
     x, u = ca.SX.sym("x", shooting.size1_in(0)), ca.SX.sym("u", shooting.size1_in(1))
     xn = shooting(x, u)
-    options = {"jit": True, "compiler": "shell",
-               "jit_options": {"flags": ["-O2"], "verbose": False}} if compile_c else {}
+    options = {"jit": True, "compiler": "shell", "jit_name": "quadmpc_nmpc", "jit_options": {
+        "flags": ["-O2"], "verbose": False, "directory": _build_folder()}} if compile_c else {}
     return ca.Function("linearized", [x, u], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)],
                        options).map(intervals)
 
