@@ -15,8 +15,9 @@ solved by qpOASES (through casadi). The full step updates inputs and states.
 from __future__ import annotations
 
 import atexit
+import contextlib
+import gc
 import os
-import shutil
 import tempfile
 from functools import lru_cache
 
@@ -63,8 +64,22 @@ def _build_folder() -> str:
     """A private temporary folder for casadi's C source and libraries, removed at exit
     (casadi otherwise writes them into the working directory and leaves them there)."""
     folder = tempfile.mkdtemp(prefix="quadmpc-nmpc-")
-    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    atexit.register(_remove_build_folder, folder)
     return folder + os.sep
+
+
+def _remove_build_folder(folder: str) -> None:
+    """Drop the cached builds first, so casadi removes its own libraries (it warns about
+    files removed under it), then what it leaves: the C source and the folder."""
+    from quadmpc.baselines import nmpc
+
+    nmpc._linearized.cache_clear()
+    gc.collect()
+    for name in os.listdir(folder):
+        if name.endswith(".c"):
+            os.remove(os.path.join(folder, name))
+    with contextlib.suppress(OSError):
+        os.rmdir(folder)
 
 
 def linearized_intervals(shooting, intervals: int, compile_c: bool):
