@@ -9,10 +9,12 @@ and samples at ``mpc.period``.
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass, replace
 
 from .interface import Controller
+from ..validation import ConfigError
 
 
 def _mpc_period(scenario) -> float:
@@ -133,6 +135,30 @@ def _se3_sample_time(scenario) -> float:
     return scenario.se3.sample_time
 
 
+def _tinympc(scenario) -> Controller:
+    from .baselines.tinympc_peer import TinyMpcPeer  # imports the optional tinympc
+
+    return TinyMpcPeer(scenario.model_params, scenario.tinympc)
+
+
+def _nmpc(scenario) -> Controller:
+    from .baselines.nmpc import NonlinearMpc  # imports the optional casadi
+
+    return NonlinearMpc(scenario.model_params, scenario.nmpc)
+
+
+PEERS_INSTALL = 'pip install "quadmpc[peers]"'
+
+
+def _needs(package: str, command: str) -> Callable[..., None]:
+    """A settings check refusing, in one line, a peer whose optional ``package`` is missing."""
+    def check(scenario) -> None:
+        if importlib.util.find_spec(package) is None:
+            raise ConfigError(f"controller: {scenario.controller} needs the 'peers' extra and "
+                              f"the {package} package: {command}")
+    return check
+
+
 CONTROLLERS = ControllerRegistry({
     "lpv-mpc": ControllerEntry(_lpv_mpc, check=_check_lpv_mpc),
     "lpv-mpc-of": ControllerEntry(_lpv_mpc_offset_free, _lpv_mpc_offset_free_sample_time,
@@ -140,6 +166,11 @@ CONTROLLERS = ControllerRegistry({
     "lqr": ControllerEntry(_lqr, _lqr_sample_time),
     "lqr-i": ControllerEntry(_lqr_integral, _lqr_sample_time),
     "se3": ControllerEntry(_se3, _se3_sample_time),
+    # tinympc without its dependencies: its metadata pins scipy<1.12, which it never imports
+    "tinympc": ControllerEntry(_tinympc, lambda s: s.tinympc.sample_time, _needs(
+        "tinympc", f'{PEERS_INSTALL} && pip install --no-deps "tinympc>=0.0.8"')),
+    "nmpc": ControllerEntry(_nmpc, lambda s: s.nmpc.sample_time,
+                            _needs("casadi", PEERS_INSTALL)),
 })
 """Every controller by name; add yours here to fly it by name (a factory taking a
 :class:`~quadmpc.scenarios.Scenario`, or a whole :class:`ControllerEntry`)."""
