@@ -10,6 +10,7 @@ reason and no RMSE. Example counts are bounded so CI stays quick.
 
 import dataclasses
 import json
+import tomllib
 import math
 import re
 from pathlib import Path
@@ -20,7 +21,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from quadmpc.experiments.campaign import MAX_FLIGHTS, campaign_from_table, load_campaign
 from quadmpc.cli import main
-from quadmpc.scenarios import (_SECTIONS, BUILTINS, Scenario, scenario_from_table,
+from quadmpc.scenarios import (_SECTIONS, BUILTINS, Scenario, load_scenario, scenario_from_table,
                                scenario_to_table, simulate)
 from quadmpc.trajectories import TRAJECTORIES
 from quadmpc.validation import ConfigError
@@ -305,7 +306,12 @@ def _written(scenario) -> dict:
 
 
 @pytest.mark.parametrize("example", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
-def test_every_example_campaign_loads_and_its_scenarios_round_trip(example):
+def test_every_example_loads_and_its_scenarios_round_trip(example):
+    """A campaign (it has a [grid]) with every scenario it flies, or a scenario file."""
+    if "grid" not in tomllib.loads(example.read_text()):
+        table = _written(load_scenario(example))
+        assert _written(scenario_from_table(table)) == table
+        return
     campaign = load_campaign(example)
     assert len(campaign.jobs) > 1
     for job in campaign.jobs[:: max(1, len(campaign.jobs) // 20)]:

@@ -15,15 +15,17 @@ from quadmpc.environment.faults import FaultSettings
 from quadmpc.experiments.margins import (ALL, LOOPS, Identification, closed_loop_response,
                              disk_gain_phase, identify, loop_from_closed, margins, margins_of,
                              mu_upper_bound)
+from quadmpc.controllers.baselines.lqr import LqrSettings
 from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
 
 PREDICTION_CASES = [  # (preset, controller, motor dynamics at the preset's lag)
-    ("hummingbird", "se3", True),
+    ("hummingbird", "lpv-mpc-of", True),
+    ("crazyflie", "lpv-mpc-of", True),   # 72 ms motors, in its model
     ("hummingbird", "lqr", True),
-    ("crazyflie", "se3", True),   # 72 ms motors: se3 is the built-in that flies them
-    ("crazyflie", "lqr", False),  # lqr does not survive the Crazyflie's motor lag
+    ("crazyflie", "lqr", True),
+    ("crazyflie", "se3", True),
 ]
 
 
@@ -73,8 +75,12 @@ def analytic_lqr_identification(scenario, samples):
     return Identification(h, lqr.sample_time, 0, lqr.sample_time, 0.0), (k, ad, bd)
 
 
+STATIC_LQR = LqrSettings(motor_model=False)
+"""The LQR as a static gain (no lagged-input states in the law): its loop has a closed form."""
+
+
 def test_the_identified_lqr_loop_is_the_closed_form_one():
-    scenario = builtin("hover").with_(controller="lqr")
+    scenario = builtin("hover").with_(controller="lqr", lqr=STATIC_LQR)
     ident = identify(scenario)
     exact, _ = analytic_lqr_identification(scenario, ident.h.shape[0])
     peak = np.abs(exact.h).max(axis=(0, 2))  # per output channel (their units differ)
@@ -82,7 +88,7 @@ def test_the_identified_lqr_loop_is_the_closed_form_one():
 
 
 def test_the_margins_match_python_control_on_the_lqr_loop():
-    scenario = builtin("hover").with_(controller="lqr")
+    scenario = builtin("hover").with_(controller="lqr", lqr=STATIC_LQR)
     exact, (k, ad, bd) = analytic_lqr_identification(scenario, 400)
     ours = margins_of(exact, points=6000)
     ts = exact.sample_time

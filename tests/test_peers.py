@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from quadmpc import registry
+from quadmpc.controllers import registry
 from quadmpc.controllers.baselines.nmpc import NmpcSettings
 from quadmpc.controllers.baselines.tinympc_peer import (TinyMpcSettings, rotor_thrust_box,
                                             rotor_thrust_model, tinympc_weights)

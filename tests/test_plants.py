@@ -191,7 +191,7 @@ def test_motor_model_matches_solve_ivp_on_both_branches(params, limit):
     times = np.linspace(0.0, ramp + 8 * tau, 401)[1:]
     ours = np.empty((len(times), 4))
     for k, t in enumerate(times):
-        motor_speeds(omega0, cmd, tau, limit, t, ours[k])
+        motor_speeds(omega0, cmd, tau, tau, limit, t, ours[k])
     theirs = _motor_reference(omega0, cmd, tau, limit, times)
     assert np.abs(ours - theirs).max() <= 1e-6
     if math.isfinite(limit) and limit < 1e4:  # the ramp binds: both branches were taken
