@@ -101,7 +101,9 @@ def test_the_margins_match_python_control_on_the_lqr_loop():
         assert ours[name].disk_margin == pytest.approx(dm, rel=1e-6), name
         assert ours[name].gain_margin_db == pytest.approx(dgm, rel=1e-6), name
         assert ours[name].phase_margin_deg == pytest.approx(dpm, rel=1e-6), name
-        _, pm, _, _, wgc, _ = control.stability_margins(loop)
+        # on the frequency response: python-control 0.10's polynomial crossover search
+        # reports |L| = 1 crossings of this 50 Hz loop that its own response does not have
+        _, pm, _, _, wgc, _ = control.stability_margins(control.frd(loop, omega))
         assert ours[name].delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-3)
     # all loops at once: the broken-open loop is K (zI - Ad)^-1 Bd, and no simultaneous
     # margin exceeds the weakest single loop's
