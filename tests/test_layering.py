@@ -22,7 +22,8 @@ LAYERS = (
     ("quadmpc.simulation",),
     ("quadmpc.config", "quadmpc.scenarios"),
     ("quadmpc.outputs",),
-    ("quadmpc.experiments",),
+    # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
+    ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
     ("quadmpc.cli", "quadmpc._numba.precompile"),
 )

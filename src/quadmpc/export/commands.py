@@ -11,11 +11,20 @@ from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
 from quadmpc.export.readme import readme_text
-from quadmpc.outputs.folders import prepare_out
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
+from quadmpc.outputs.folders import prepare_out
+from quadmpc.scenarios import builtin, load_scenario
 from quadmpc.validation import ConfigError
 
 PRECISIONS = ("float64", "float32")
+
+
+def _scenario(arg: str):
+    """A built-in scenario's name or a .toml file (as every ``quadmpc`` command reads it;
+    not imported from :mod:`quadmpc.cli`, which sits a layer above)."""
+    if arg.endswith(".toml") or Path(arg).is_file():
+        return load_scenario(arg)
+    return builtin(arg)
 
 
 def export(scenario, out: Path, precision: str = "float64",
@@ -34,8 +43,6 @@ def export(scenario, out: Path, precision: str = "float64",
 
 
 def cmd_export(args) -> int:
-    from quadmpc.cli import _scenario
-
     scenario = _scenario(args.scenario).with_(controller=args.controller)
     figures = export(scenario, Path(args.out), args.precision, args.max_iterations)
     s = figures["sizes"]
@@ -55,7 +62,6 @@ def cmd_export(args) -> int:
 
 
 def cmd_sil(args) -> int:
-    from quadmpc.cli import _scenario
     from quadmpc.export.sil import run_sil
 
     folder = Path(args.exported)

@@ -1,10 +1,11 @@
 """What the exported C step is built from: every number taken from the package at export.
 
 Nothing here is typed by hand: the LPV model's affine basis is the package's own model
-function (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.lpv_model`) evaluated at the origin and at unit
+function (``lpv_model``, or ``lag_model`` with the motor lag, of
+:mod:`quadmpc.controllers.lpv_mpc`) evaluated at the origin and at unit
 scheduling points (exact, since A and B are affine in the state and the rotor speed, and
 checked at a random point), the rotor-limit rows and bounds are the package's
-(:attr:`AttitudeMpc.constraint_rows`, :func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.rotor_bounds`, their affine
+(:attr:`AttitudeMpc.constraint_rows`, ``_attitude_mpc_kernel.rotor_bounds``, their affine
 coefficients read the same way), and weights, gains, limits, mixer and observer gains are
 the arrays the compiled flight passes its kernels (``kernel_arguments``).
 """

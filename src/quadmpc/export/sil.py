@@ -1,10 +1,11 @@
 """Software in the loop: the exported C step flown through the package's simulator.
 
-:class:`ExportedStep` loads a folder's C (compiled by :func:`quadmpc.export.build.shared_library`)
-through ctypes; :class:`ExportedController` is a :class:`~quadmpc.controllers.interface.Controller` that
-flies it sample by sample in :func:`quadmpc.simulation.flight.fly`'s Python loop, and steps the
-package's own ``lpv-mpc-of`` (its compiled one-call sample) on the same inputs beside it,
-so every sample's commands are compared and both steps are timed in the same run.
+:class:`ExportedStep` loads a folder's C (compiled by
+:func:`quadmpc.export.build.shared_library`) through ctypes; :class:`ExportedController` is a
+:class:`~quadmpc.controllers.interface.Controller` that flies it sample by sample in
+:func:`quadmpc.simulation.flight.fly`'s Python loop, and steps the package's own
+``lpv-mpc-of`` (its compiled one-call sample) on the same inputs beside it, so every
+sample's commands are compared and both steps are timed in the same run.
 """
 
 from __future__ import annotations
