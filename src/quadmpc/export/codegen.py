@@ -24,7 +24,7 @@ SOURCES = ("qmpc.c", "qmpc_params.c")
 ENGINE_PARTS = ("qmpc_head.c", "qmpc_qp.c", "qmpc_mpc.c", "qmpc_cascade.c")
 """The engine's template parts, joined in this order into the exported ``qmpc.c``."""
 
-INT_FIELDS = ("sched", "a_row", "a_col", "euler", "ratio", "ramp")
+INT_FIELDS = ("sched", "a_row", "a_col", "stride", "euler", "zoh_terms", "ratio", "ramp")
 
 
 def template(name: str) -> str:

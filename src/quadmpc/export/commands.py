@@ -37,7 +37,8 @@ def export(scenario, out: Path, precision: str = "float64",
     write_folder(data, out, precision)
     memory = cortex_m4f_sizes(out)
     figures = {"sizes": data.sizes, "memory": memory,
-               "worst_flops": worst_case_flops(data.sizes), "budget_cap": budget_cap(data.sizes)}
+               "worst_flops": worst_case_flops(data.flop_sizes),
+               "budget_cap": budget_cap(data.flop_sizes)}
     (out / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
     return figures
 

@@ -13,17 +13,20 @@ the arrays the compiled flight passes its kernels (``kernel_arguments``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (_SCALED_NORM, _TAYLOR_TERMS,
+                                                            lag_model, spinning_moments_of)
 from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import lpv_model, rotor_bounds
+from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
 from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX
 from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
-from quadmpc.model.mixer import SPIN, inverse_mixing_matrix
-from quadmpc.controllers.lpv_mpc.disturbance_observer import DisturbanceObserver, OffsetFreeSettings
-from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
+from quadmpc.controllers.lpv_mpc.disturbance_observer import (DisturbanceObserver,
+                                                              OffsetFreeSettings)
 from quadmpc.controllers.registry import make_controller
+from quadmpc.model.mixer import SPIN, inverse_mixing_matrix
 from quadmpc.validation import ConfigError
 
 EXPORTABLE = ("lpv-mpc-of", "lpv-mpc")
@@ -35,11 +38,11 @@ SINGLE_QP_TOLERANCE = 1e-6
 """The QP's violation and dependence tolerances in float32 builds (the package's 1e-10
 is below single precision's resolution of the O(1) scaled rotor rows)."""
 MODEL_STATES = 6
-"""[phi, phi_dot, theta, theta_dot, psi, psi_dot]: what ``qmpc_step`` builds from the state."""
-SERIES_TOLERANCE = 1e-18
-"""Zero-order-hold series tolerance (quadmpc.controllers.lpv_mpc._attitude_mpc_kernel)."""
-
-
+"""[phi, phi_dot, theta, theta_dot, psi, psi_dot]: what ``qmpc_step`` builds from the state;
+the model's further states (the lag's) come from the rotor speeds spinning."""
+WORST_RATE = 20.0
+"""rad/s: the largest Euler rate the worst-case FLOP count assumes (it sets how many times
+the zero-order hold squares, docs/export.md)."""
 @dataclass(frozen=True)
 class ExportData:
     """Sizes and arrays of one exported controller (the fields of ``qmpc_params``)."""
@@ -48,49 +51,83 @@ class ExportData:
     arrays: dict
     scenario: str
     controller: str = "lpv-mpc-of"
+    figures: dict = field(default_factory=dict)
+    """What the FLOP count needs beyond the sizes (ZOH terms, worst-case squarings)."""
+
+    @property
+    def flop_sizes(self) -> dict:
+        """The sizes and figures :mod:`quadmpc.export.flops` counts from."""
+        return {**self.sizes, **self.figures}
 
 
-def _affine_basis(c: np.ndarray, nx: int) -> tuple[np.ndarray, ...]:
-    """(A0, B0, sched, Ap, Bp): the package's lpv_model at z = [x, Omega] = 0 and the change
-    along each unit z_i that changes it; verified at a random point."""
-    zero = np.zeros(nx)
-    A0, B0 = (np.array(m) for m in lpv_model(c, zero, 0.0))
-    sched, Ap, Bp = [], [], []
-    for i in range(nx + 1):
-        z = np.zeros(nx + 1)
+def model_function(c: np.ndarray, tau: float):
+    """The package's continuous attitude model as ``f(x6, Omega) -> (A, G)``: the
+    actuator-aware ``lag_model`` (G = [commanded moments, moment disturbance]) when the
+    controller models the motor lag ``tau`` > 0, else eq 25-26's ``lpv_model`` (G = B; the
+    disturbance then enters with the inputs)."""
+    if tau > 0.0:
+        return lambda x, omega: tuple(np.array(m) for m in lag_model(c, x, omega, tau))
+    return lambda x, omega: tuple(np.array(m) for m in lpv_model(c, x, omega))
+
+
+def _affine_basis(model) -> tuple[np.ndarray, ...]:
+    """(A0, G0, sched, Ap, Gp): the package's ``model`` at z = [x, Omega] = 0 and the change
+    along each unit z_i that changes it; verified at a random point. ``sched`` indexes the
+    C's z = [model state (NX), Omega]: an attitude state by its index, Omega by NX."""
+    nz = MODEL_STATES + 1
+    A0, G0 = model(np.zeros(MODEL_STATES), 0.0)
+    nx = A0.shape[0]
+    sched, Ap, Gp = [], [], []
+    for i in range(nz):
+        z = np.zeros(nz)
         z[i] = 1.0
-        A, B = lpv_model(c, z[:nx], z[nx])
-        dA, dB = np.array(A) - A0, np.array(B) - B0
-        if np.any(dA != 0.0) or np.any(dB != 0.0):
-            sched.append(i)
+        A, G = model(z[:MODEL_STATES], z[MODEL_STATES])
+        dA, dG = A - A0, G - G0
+        if np.any(dA != 0.0) or np.any(dG != 0.0):
+            sched.append(i if i < MODEL_STATES else nx)
             Ap.append(dA)
-            Bp.append(dB)
-    rng = np.random.default_rng(0)
-    z = rng.uniform(-5.0, 5.0, nx + 1) * np.r_[np.ones(nx), 300.0]
-    A, B = lpv_model(c, z[:nx], z[nx])
-    A_aff = A0 + sum(z[i] * a for i, a in zip(sched, Ap))
-    B_aff = B0 + sum(z[i] * b for i, b in zip(sched, Bp))
-    scale = max(np.abs(A).max(), np.abs(B).max(), 1.0)
-    if max(np.abs(A - A_aff).max(), np.abs(B - B_aff).max()) > AFFINE_CHECK * scale:
+            Gp.append(dG)
+    z = np.random.default_rng(0).uniform(-5.0, 5.0, nz) * np.r_[np.ones(MODEL_STATES), 300.0]
+    A, G = model(z[:MODEL_STATES], z[MODEL_STATES])
+    rho = [z[i] if i < MODEL_STATES else z[MODEL_STATES] for i in sched]
+    A_aff = A0 + sum(r * a for r, a in zip(rho, Ap))
+    G_aff = G0 + sum(r * g for r, g in zip(rho, Gp))
+    scale = max(np.abs(A).max(), np.abs(G).max(), 1.0)
+    if max(np.abs(A - A_aff).max(), np.abs(G - G_aff).max()) > AFFINE_CHECK * scale:
         raise ConfigError("export: the attitude model is not affine in its scheduling "
                           "variables; the exporter cannot express it")
-    return A0, B0, np.array(sched, dtype=int), np.array(Ap), np.array(Bp)
+    return A0, G0, np.array(sched, dtype=int), np.array(Ap), np.array(Gp)
 
 
 def _pattern(A0: np.ndarray, Ap: np.ndarray) -> np.ndarray:
-    """(row, column) of every entry of A(rho) that can be nonzero, column by column, rows
-    ascending (the discretization's products skip the others)."""
+    """(row, column) of every entry of A(rho) that can be nonzero, row by row, columns
+    ascending (the order of the package's sums in ``zoh_block``'s product A term: the
+    discretization's products skip the zero entries, the sums stay the package's)."""
     nonzero = (A0 != 0.0) | np.any(np.reshape(Ap, (-1, *A0.shape)) != 0.0, axis=0)
-    return np.array([(r, c) for c in range(A0.shape[1]) for r in range(A0.shape[0])
+    return np.array([(r, c) for r in range(A0.shape[0]) for c in range(A0.shape[1])
                      if nonzero[r, c]], dtype=int).reshape(-1, 2)
 
 
-def _constraint_data(cascade: OffsetFreeCascade, horizon: int) -> dict:
+def _squarings(model, period: float, omega: float) -> int:
+    """How often ``zoh_block`` squares at the worst scheduling point assumed (Euler rates
+    of :data:`WORST_RATE`, the net rotor speed ``omega``): the row-sum norm of A T halved
+    below its threshold."""
+    x = np.zeros(MODEL_STATES)
+    x[1::2] = WORST_RATE
+    norm = max(np.abs(model(x, omega)[0]).sum(axis=1).max(),
+               np.abs(model(x, -omega)[0]).sum(axis=1).max()) * period
+    squarings = 0
+    while norm > _SCALED_NORM:
+        norm *= 0.5
+        squarings += 1
+    return squarings
+
+
+def _constraint_data(rows: np.ndarray, minv_scaled: np.ndarray, lower_sq: float,
+                     horizon: int) -> dict:
     """Per-row data of the rotor-limit constraints: Eu (the rows' moment columns), e1, lo, hi
     with ``lo - e1 u1 - Eu u_prev <= rows dU <= hi - ...``, read off the package's rows and
     bounds (affine in u1 and u_prev) and checked against its block pattern."""
-    rows = cascade.mpc.constraint_rows
-    *_, minv_scaled, lower_sq, _ = cascade.mpc.kernel_arguments()
     nu = rows.shape[1] // horizon
     nr = rows.shape[0] // horizon
     Eu = rows[:nr, :nu].copy()
@@ -111,6 +148,35 @@ def _constraint_data(cascade: OffsetFreeCascade, horizon: int) -> dict:
     return {"Eu": Eu, "e1": e1, "lo": lo0[:nr].copy(), "hi": hi0[:nr].copy()}
 
 
+def _lag_start(mixing: np.ndarray, c: np.ndarray, nl: int) -> dict:
+    """How the lag states start from the rotor speeds spinning: ``lag_mix`` (NL, 4) maps
+    Omega^2 to the spinning moments (``spinning_moments_of``, read at unit Omega^2) and
+    ``lag_inertia`` divides them (the states are m_k / I_k, ``lag_qp_data``)."""
+    if nl == 0:
+        return {"lag_mix": np.zeros((1, 4)), "lag_inertia": np.ones(1)}
+    columns = [np.array(spinning_moments_of(mixing, np.eye(4)[i])) for i in range(4)]
+    return {"lag_mix": np.column_stack(columns)[:nl], "lag_inertia": np.asarray(c[2:2 + nl])}
+
+
+def _check_exportable(scenario) -> None:
+    if scenario.controller not in EXPORTABLE:
+        raise ConfigError(f"--controller: only {' and '.join(EXPORTABLE)} can be exported, "
+                          f"got {scenario.controller}")
+    if scenario.mpc.solver != "compiled":
+        raise ConfigError(f"mpc.solver: the export flies the compiled QP; got "
+                          f"{scenario.mpc.solver!r}")
+    of = scenario.offset_free
+    source, est = of.disturbance_source, scenario.estimator
+    if scenario.controller == "lpv-mpc-of" and (
+            source == "estimator" or (source == "auto" and est.kind == "ekf"
+                                      and est.disturbances)):
+        raise ConfigError("offset_free.disturbance_source: the export has only its own "
+                          "observer; set it to 'observer'")
+    if scenario.controller == "lpv-mpc-of" and of.rotor_speeds != "measured":
+        raise ConfigError("offset_free.rotor_speeds: the exported step takes the measured "
+                          "rotor speeds; set it to 'measured'")
+
+
 def controller_data(scenario, precision: str = "float64",
                     max_iterations: int = MAX_ITERATIONS) -> ExportData:
     """The sizes and arrays of ``scenario``'s lpv-mpc-of (or lpv-mpc) step, from the
@@ -121,49 +187,45 @@ def controller_data(scenario, precision: str = "float64",
     ------
     ConfigError
         ``--controller`` is not lpv-mpc-of, or the controller is not one the C can express
-        (another QP solver than the compiled one, the EKF's disturbances as its source).
+        (another QP solver than the compiled one, the EKF's disturbances as its source,
+        predicted rotor speeds).
     """
-    if scenario.controller not in EXPORTABLE:
-        raise ConfigError(f"--controller: only {' and '.join(EXPORTABLE)} can be exported, "
-                          f"got {scenario.controller}")
-    if scenario.mpc.solver != "compiled":
-        raise ConfigError(f"mpc.solver: the export flies the compiled QP; got "
-                          f"{scenario.mpc.solver!r}")
-    source, est = scenario.offset_free.disturbance_source, scenario.estimator
-    if source == "estimator" or (source == "auto" and est.kind == "ekf" and est.disturbances):
-        raise ConfigError("offset_free.disturbance_source: the export has only its own "
-                          "observer; set it to 'observer'")
+    _check_exportable(scenario)
     cascade = make_controller(scenario)
-    c, _, w_y, w_u, period, euler, horizon, _, _, _ = cascade.mpc.kernel_arguments()
+    c, _, w_y, w_u, model_period, euler, horizon, minv_scaled, lower_sq, rows, mixing, tau = \
+        cascade.mpc.kernel_arguments()
+    period = cascade.sample_time
     if isinstance(cascade, OffsetFreeCascade):
         observer = cascade.observer
     else:  # lpv-mpc: no estimate; the observer's arrays with zero disturbance gains
         observer = DisturbanceObserver(scenario.model_params, OffsetFreeSettings(
             estimate_force=False, estimate_moment=False), period)
     _, _, _, _, l1, l2, scale, mix, obs_period = observer.kernel_arguments()
-    nx = OUTPUT_MATRIX.shape[1]
-    if nx != MODEL_STATES:  # the engine is generic; its glue maps the 6-state model only
-        raise ConfigError(f"export: the attitude model has {nx} states; the export maps the "
-                          f"measured state into a {MODEL_STATES}-state model only")
-    A0, B0, sched, Ap, Bp = _affine_basis(c, nx)
-    nu = B0.shape[1]
+    if obs_period != period:
+        raise ConfigError("export: the observer must run at the inner period")
+    model = model_function(c, tau)
+    A0, G0, sched, Ap, Gp = _affine_basis(model)
+    nx, ng = A0.shape[0], G0.shape[1]
+    nu = rows.shape[1] // horizon
     pattern = _pattern(A0, Ap)
-    constraints = _constraint_data(cascade, horizon)
+    constraints = _constraint_data(rows, minv_scaled, lower_sq, horizon)
     nr = constraints["Eu"].shape[0]
     k1, k2 = cascade._gains
     v = cascade._vehicle
     single = precision == "float32"
-    if obs_period != period:
-        raise ConfigError("export: the observer must run at the inner period")
+    omega_max = 0.5 * float(np.sum(np.abs(SPIN))) * scenario.model_params.rotor_max
     arrays = {
         "mass": c[0], "gravity": c[1], "ixx": c[2], "iyy": c[3], "izz": c[4], "jtp": c[5],
         "A0": A0, "Ap": Ap if len(sched) else np.zeros((1, nx, nx)),
-        "B0": B0, "Bp": Bp if len(sched) else np.zeros((1, nx, nu)),
+        "G0": G0, "Gp": Gp if len(sched) else np.zeros((1, nx, ng)),
         "sched": sched if len(sched) else np.zeros(1, int),
         "a_row": pattern[:, 0], "a_col": pattern[:, 1],
-        "Cq": OUTPUT_MATRIX, "period": period, "euler": int(euler),
-        "series_tolerance": SERIES_TOLERANCE, "w_y": w_y, "w_u": w_u,
-        **constraints,
+        "Cq": np.hstack([OUTPUT_MATRIX, np.zeros((OUTPUT_MATRIX.shape[0],
+                                                   nx - OUTPUT_MATRIX.shape[1]))]),
+        "period": period, "model_period": model_period,
+        "stride": cascade.mpc_settings.stride, "euler": int(euler and tau <= 0.0),
+        "zoh_terms": _TAYLOR_TERMS, "zoh_norm": _SCALED_NORM,
+        **_lag_start(mixing, c, nx - MODEL_STATES), "w_y": w_y, "w_u": w_u, **constraints,
         "qp_tolerance": SINGLE_QP_TOLERANCE if single else TOLERANCE,
         "qp_dependence": SINGLE_QP_TOLERANCE if single else DEPENDENCE,
         "ratio": cascade._ratio, "ramp": int(cascade._ramp), "k1": k1, "k2": k2,
@@ -172,9 +234,12 @@ def controller_data(scenario, precision: str = "float64",
         "mix": mix, "minv": np.asarray(inverse_mixing_matrix(scenario.model_params)),
         "spin": SPIN, "obs_l1": l1, "obs_l2": l2, "obs_scale": scale,
     }
-    sizes = {"NX": nx, "NU": nu, "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched),
+    sizes = {"NX": nx, "NU": nu, "ND": ng - nu, "NL": nx - MODEL_STATES,
+             "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched),
              "NNZ": len(pattern), "N": horizon, "NR": nr, "NQ": OUTPUT_MATRIX.shape[0],
              "STATE_CONSTRAINTS": 0,
              "MAX_ITERATIONS": max_iterations, "SINGLE": int(single)}
+    figures = {"ZOH_TERMS": _TAYLOR_TERMS,
+               "ZOH_SQUARINGS": _squarings(model, model_period, omega_max)}
     return ExportData(sizes=sizes, arrays=arrays, scenario=scenario.label,
-                      controller=scenario.controller)
+                      controller=scenario.controller, figures=figures)

@@ -5,14 +5,12 @@ Each term is the count the engine's ``FLOPS(...)`` marks add up (templates/qmpc_
 or comparison of reals is one operation, a trigonometric call or square root ten. The QP's
 worst case takes every one of its iterations (the cap), each with the largest active set
 (q = NV), one drop per add (so twice as many passes through the small systems as
-iterations), and then the fallback; the zero-order-hold series takes all its 40 terms.
+iterations), and then the fallback; the zero-order hold squares as often as it would at
+Euler rates of ``data.WORST_RATE`` and the largest net rotor speed (``ZOH_SQUARINGS``).
 ``tests/test_export.py`` checks every step a counting build flies stays below this bound.
 """
 
 from __future__ import annotations
-
-SERIES_TERMS = 40
-
 
 def _lu(n: int) -> int:
     elimination = sum((n - 1 - c) * (2 * (n - c) + 3) for c in range(n))
@@ -25,21 +23,26 @@ def _cholesky(n: int) -> int:
 
 def fixed_flops(s: dict) -> int:
     """Everything but the QP's iterations and the fallback, at its worst (outer sample,
-    every series term, yaw moved)."""
+    the squarings assumed, yaw moved); ``s``: the sizes with the data's ``figures``."""
     nx, nu, ny, nq, n, nr, np_ = (s[k] for k in ("NX", "NU", "NY", "NQ", "N", "NR", "NP"))
     nv = nu * n
     rotate = 48
     known = 63 + rotate
     observer = 52 + 2 * known + rotate + 66
     outer = rotate + 16 + 6 + 18 + 80 + 24
-    model = np_ * 2 * nx * (nx + nu)
-    zoh = (SERIES_TERMS - 1) * (2 * nx * s["NNZ"] + 6 * nx * nx) + nx * nu * (2 * nx + 1)
-    condense = n * nq * (2 * nu * nx + 2 * nx * nx + 2 * nx + 2 * nu + 1)
+    ng, nw = nu + s["ND"], nx + nu + s["ND"]
+    model = np_ * 2 * nx * (nx + ng)
+    terms, squarings = s["ZOH_TERMS"], s["ZOH_SQUARINGS"]
+    zoh = (nx * (2 * nx + 2) + 3 * squarings + 1 + nx * nw
+           + terms * (3 * nx * nw + 2 * s["NNZ"] * nw) + squarings * 2 * nx * nx * nw)
+    condense = n * nq * (2 * ng * nx + 2 * nx * nx + 2 * nx + 2 * ng + 1)
+    lag_start = s["NL"] * 13
     hessian = sum(ny * nu * (3 + 2 * nu * (a + 1)) for a in range(n) for _ in range(a, n)) + nv
     constraints = nr * (1 + 2 * nu) + nr * n * (2 + s["STATE_CONSTRAINTS"])
     qp_start = _cholesky(nv) + 2 * nv * nv
     commands = 4 * 18 + 3
-    return (4 + observer + 8 + outer + 9 * n + 50 + nu + model + zoh + condense + hessian
+    return (4 + observer + 8 + outer + 9 * n + 50 + lag_start + nu + model + zoh + condense
+            + hessian
             + constraints + qp_start + nu + commands)
 
 

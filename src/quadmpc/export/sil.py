@@ -93,8 +93,10 @@ class ExportedController:
 
     def __init__(self, scenario, step: ExportedStep, shadow: bool = True):
         self.scenario, self._c = scenario, step
-        self.sample_time = scenario.mpc.period
-        self._shadow = make_controller(scenario) if shadow else None
+        own = make_controller(scenario)
+        self.sample_time = own.sample_time                 # the inner period
+        self._stride = own.mpc_settings.stride             # inner samples per prediction step
+        self._shadow = own if shadow else None
         self.record = StepRecord([], [], [], [], [], [], [])
         self._peer = None
         if shadow:
@@ -116,7 +118,8 @@ class ExportedController:
         k = round(t / ts)
         ref = trajectory.sample(t)
         reference = np.concatenate([ref.position, ref.velocity, ref.acceleration])
-        yaws = [trajectory.yaw_at((k + i + 1) * ts) for i in range(self._c.horizon)]
+        yaws = [trajectory.yaw_at((k + (i + 1) * self._stride) * ts)   # prediction instants
+                for i in range(self._c.horizon)]
         status = self._c.step(t, state, rotor_speeds, reference, trajectory.yaw_at(t), yaws)
         out = self._c.out.copy()
         if status == NUMERICAL_ERROR:  # what the package's step raises there

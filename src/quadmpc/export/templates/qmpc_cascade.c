@@ -194,7 +194,8 @@ static void outer_step(qmpc_real t, const qmpc_real *state, const qmpc_real *ref
     W.memory[OUTER_TIME] = t;
 }
 
-/* [phi, theta, psi] references over the horizon, held or ramped (horizon_references) */
+/* [phi, theta, psi] references at the prediction instants (k + i stride) period, i = 1..N,
+ * held or ramped (horizon_references, fly_cascade's horizon_times) */
 static void horizon_references(qmpc_real t, const qmpc_real *horizon_yaws)
 {
     const qmpc_params *p = W.p;
@@ -203,7 +204,8 @@ static void horizon_references(qmpc_real t, const qmpc_real *horizon_yaws)
     for (i = 0; i < QMPC_N; ++i) {
         qmpc_real frac = R(0.0);
         if (p->ramp)
-            frac = ((qmpc_real)(tick_index + i + 1) * p->period - W.memory[OUTER_TIME])
+            frac = ((qmpc_real)(tick_index + (long)(i + 1) * p->stride) * p->period
+                    - W.memory[OUTER_TIME])
                    / p->outer_period;
         W.refs[i][0] = W.memory[PHI_REF] + frac * (W.memory[PHI_REF] - W.memory[PHI_PREV]);
         W.refs[i][1] = W.memory[THETA_REF] + frac * (W.memory[THETA_REF] - W.memory[THETA_PREV]);
@@ -212,15 +214,21 @@ static void horizon_references(qmpc_real t, const qmpc_real *horizon_yaws)
     }
 }
 
-/* [phi, phi_dot, theta, theta_dot, psi, psi_dot] of the state (mpc_state, eq 3); the
- * model's further states, if any, zero */
-static void model_state(const qmpc_real *state, qmpc_real *x)
+/* [phi, phi_dot, theta, theta_dot, psi, psi_dot] of the state (mpc_state, eq 3); then the
+ * lag states, the moments the rotors spinning give per unit inertia (lag_qp_data) */
+static void model_state(const qmpc_real *state, const qmpc_real *rotor_speeds, qmpc_real *x)
 {
+    const qmpc_params *p = W.p;
     qmpc_real cf = COS(state[9]), sf = SIN(state[9]);
     qmpc_real lateral = sf * state[4] + cf * state[5];
-    int i;
-    for (i = 0; i < QMPC_NX; ++i)
-        x[i] = R(0.0);
+    int i, k;
+    for (i = 0; i < QMPC_NL; ++i) {   /* spinning_moments_of, then / I_k */
+        qmpc_real acc = R(0.0);
+        for (k = 0; k < 4; ++k)
+            acc += p->lag_mix[i][k] * rotor_speeds[k] * rotor_speeds[k];
+        x[QMPC_NX - QMPC_NL + i] = acc / p->lag_inertia[i];
+        FLOPS(4 * 3 + 1);
+    }
     x[0] = state[9];
     x[1] = state[3] + lateral * TAN(state[10]);
     x[2] = state[10];
@@ -286,7 +294,7 @@ int qmpc_step(qmpc_real t, const qmpc_real state_in[12], const qmpc_real rotor_s
     if (u1 > p->thrust_max)
         u1 = p->thrust_max;
     horizon_references(t, horizon_yaws);
-    model_state(state, x);
+    model_state(state, rotor_speeds, x);
     status = mpc_step(x, &W.d_hat[3], omega_net, u1, u, &iterations);
     if (status == -3) {   /* a numerical failure (the package's flight stops there) */
         for (k = 0; k < QMPC_NU; ++k)

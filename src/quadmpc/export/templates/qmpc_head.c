@@ -53,10 +53,10 @@ static struct {
     qmpc_real memory[6], u_prev[QMPC_NU];
     qmpc_real previous[12], y_hat[6], d_hat[6];
     /* model and condensing */
-    qmpc_real A[QMPC_NX][QMPC_NX], B[QMPC_NX][QMPC_NU], Ad[QMPC_NX][QMPC_NX];
-    qmpc_real Bd[QMPC_NX][QMPC_NU], term[QMPC_NX][QMPC_NX], nxt[QMPC_NX][QMPC_NX];
-    qmpc_real s1[QMPC_NX][QMPC_NX];
-    qmpc_real blocks[QMPC_N][QMPC_NQ][QMPC_NU], free_resp[QMPC_N][QMPC_NQ];
+    qmpc_real A[QMPC_NX][QMPC_NX], G[QMPC_NX][QMPC_NG];
+    qmpc_real zoh[3][QMPC_NX][QMPC_NW];   /* [Phi, Gamma], the series' term and the next */
+    qmpc_real (*disc)[QMPC_NW];           /* which of them holds [Phi, Gamma] */
+    qmpc_real blocks[QMPC_N][QMPC_NQ][QMPC_NG], free_resp[QMPC_N][QMPC_NQ];
     qmpc_real prow[QMPC_NQ][QMPC_NX], pnext[QMPC_NQ][QMPC_NX];
     qmpc_real err[QMPC_NY * QMPC_N], refs[QMPC_N][3];
     /* QP */
@@ -64,7 +64,7 @@ static struct {
     qmpc_real lower[QMPC_NC], upper[QMPC_NC];
     qmpc_real L[QMPC_NV][QMPC_NV], x[QMPC_NV], y[QMPC_NV];
     qmpc_real hinv_rows[QMPC_NC][QMPC_NV];
-    qmpc_real S[QMPC_NV][QMPC_NV], G[QMPC_NV][QMPC_NV], col[QMPC_NV];
+    qmpc_real S[QMPC_NV][QMPC_NV], Gq[QMPC_NV][QMPC_NV], col[QMPC_NV];
     qmpc_real r[QMPC_NV], z[QMPC_NV];
     qmpc_real n_p[QMPC_NV], hinv_np[QMPC_NV], lam[QMPC_NV], signs[QMPC_NV];
     int active[QMPC_NC], rows[QMPC_NV];

@@ -3,7 +3,8 @@
  * qmpc_cascade.c into the one exported qmpc.c. */
 /* ---------- the attitude MPC (quadmpc._mpc_kernel) ---------- */
 
-/* A, B of the LPV model at z = [x, Omega] (lpv_model, as its affine basis) */
+/* A, G of the LPV model at z = [x, Omega] (lpv_model, or lag_model with the motor lag, as
+ * their affine basis) */
 static void lpv_model(const qmpc_real *x, qmpc_real omega_net)
 {
     const qmpc_params *p = W.p;
@@ -11,84 +12,106 @@ static void lpv_model(const qmpc_real *x, qmpc_real omega_net)
     for (i = 0; i < QMPC_NX; ++i) {
         for (j = 0; j < QMPC_NX; ++j)
             W.A[i][j] = p->A0[i][j];
-        for (j = 0; j < QMPC_NU; ++j)
-            W.B[i][j] = p->B0[i][j];
+        for (j = 0; j < QMPC_NG; ++j)
+            W.G[i][j] = p->G0[i][j];
     }
     for (k = 0; k < QMPC_NP; ++k) {
         qmpc_real rho = p->sched[k] < QMPC_NX ? x[p->sched[k]] : omega_net;
         for (i = 0; i < QMPC_NX; ++i) {
             for (j = 0; j < QMPC_NX; ++j)
                 W.A[i][j] += rho * p->Ap[k][i][j];
-            for (j = 0; j < QMPC_NU; ++j)
-                W.B[i][j] += rho * p->Bp[k][i][j];
+            for (j = 0; j < QMPC_NG; ++j)
+                W.G[i][j] += rho * p->Gp[k][i][j];
         }
-        FLOPS(2 * QMPC_NX * (QMPC_NX + QMPC_NU));
+        FLOPS(2 * QMPC_NX * (QMPC_NX + QMPC_NG));
     }
 }
 
-/* (Ad, Bd) by zero-order hold, A_d = sum (AT)^k / k!, B_d = T sum (AT)^k / (k+1)! B until
- * the terms fall below the tolerance; or forward Euler (discretize) */
+/* [Phi, Gamma] = [e^(A T), int_0^T e^(A s) ds G] with T the prediction step into W.disc:
+ * exp([[A, G], [0, 0]] T) by scaling and squaring a Taylor series of its top block row
+ * (zoh_block: A T halved below zoh_norm, zoh_terms terms, the squarings), or forward Euler
+ * for the paper's model when it asks for it (discretize_attitude) */
 static void discretize(void)
 {
-    const qmpc_real T = W.p->period;
-    int i, j, c, k, e;
+    const qmpc_real T = W.p->model_period;
+    qmpc_real (*total)[QMPC_NW] = W.zoh[0], (*term)[QMPC_NW] = W.zoh[1];
+    qmpc_real (*nxt)[QMPC_NW] = W.zoh[2], (*swap)[QMPC_NW];
+    qmpc_real norm = R(0.0), h = T;
+    int i, j, c, k, e, squarings = 0;
     if (W.p->euler) {
         for (i = 0; i < QMPC_NX; ++i) {
             for (j = 0; j < QMPC_NX; ++j)
-                W.Ad[i][j] = (i == j ? R(1.0) : R(0.0)) + T * W.A[i][j];
-            for (j = 0; j < QMPC_NU; ++j)
-                W.Bd[i][j] = T * W.B[i][j];
+                total[i][j] = (i == j ? R(1.0) : R(0.0)) + T * W.A[i][j];
+            for (j = 0; j < QMPC_NG; ++j)
+                total[i][QMPC_NX + j] = T * W.G[i][j];
         }
-        FLOPS(QMPC_NX * (2 * QMPC_NX + QMPC_NU));
+        FLOPS(QMPC_NX * (2 * QMPC_NX + QMPC_NG));
+        W.disc = total;
         return;
     }
+    for (i = 0; i < QMPC_NX; ++i) {
+        qmpc_real row = R(0.0);
+        for (j = 0; j < QMPC_NX; ++j)
+            row += FABS(W.A[i][j]);
+        if (row * T > norm)
+            norm = row * T;
+    }
+    FLOPS(QMPC_NX * (2 * QMPC_NX + 2));
+    while (norm > W.p->zoh_norm) {
+        norm *= R(0.5);
+        h *= R(0.5);   /* T / 2^squarings, exactly */
+        squarings += 1;
+        FLOPS(3);
+    }
+    FLOPS(1);
     for (i = 0; i < QMPC_NX; ++i)
-        for (j = 0; j < QMPC_NX; ++j) {
-            W.term[i][j] = i == j ? R(1.0) : R(0.0);
-            W.Ad[i][j] = W.term[i][j];
-            W.s1[i][j] = W.term[i][j];
+        for (j = 0; j < QMPC_NW; ++j) {
+            total[i][j] = i == j ? R(1.0) : R(0.0);
+            term[i][j] = (j < QMPC_NX ? W.A[i][j] : W.G[i][j - QMPC_NX]) * h;
         }
-    for (k = 1; k < QMPC_SERIES_TERMS; ++k) {
-        qmpc_real largest = R(0.0);
-        for (i = 0; i < QMPC_NX; ++i) {
-            /* term A over the entries of A that can be nonzero (a_row, a_col: the model's
-               pattern, column by column, rows ascending: the full loop's order) */
-            for (j = 0; j < QMPC_NX; ++j)
-                W.nxt[i][j] = R(0.0);
-            for (e = 0; e < QMPC_NNZ; ++e) {
-                c = W.p->a_row[e];
-                j = W.p->a_col[e];
-                W.nxt[i][j] += W.term[i][c] * W.A[c][j];
+    FLOPS(QMPC_NX * QMPC_NW);
+    for (k = 2; k < W.p->zoh_terms + 2; ++k) {
+        for (i = 0; i < QMPC_NX; ++i)
+            for (j = 0; j < QMPC_NW; ++j) {
+                total[i][j] += term[i][j];
+                nxt[i][j] = R(0.0);
             }
-            for (j = 0; j < QMPC_NX; ++j) {
-                W.nxt[i][j] = W.nxt[i][j] * T / R(k);
-                if (FABS(W.nxt[i][j]) > largest)
-                    largest = FABS(W.nxt[i][j]);
-            }
+        /* A term over the entries of A that can be nonzero (row by row, columns ascending:
+           the package's sums without their zero products) */
+        for (e = 0; e < QMPC_NNZ; ++e) {
+            i = W.p->a_row[e];
+            c = W.p->a_col[e];
+            for (j = 0; j < QMPC_NW; ++j)
+                nxt[i][j] += W.A[i][c] * term[c][j];
         }
         for (i = 0; i < QMPC_NX; ++i)
-            for (j = 0; j < QMPC_NX; ++j) {
-                W.term[i][j] = W.nxt[i][j];
-                W.Ad[i][j] += W.term[i][j];
-                W.s1[i][j] += W.term[i][j] / R(k + 1);
-            }
-        FLOPS(2 * QMPC_NX * QMPC_NNZ + 6 * QMPC_NX * QMPC_NX);
-        if (largest < W.p->series_tolerance)
-            break;
+            for (j = 0; j < QMPC_NW; ++j)
+                nxt[i][j] = nxt[i][j] * h / R(k);
+        swap = term;
+        term = nxt;
+        nxt = swap;
+        FLOPS(3 * QMPC_NX * QMPC_NW + 2 * QMPC_NNZ * QMPC_NW);
     }
-    for (i = 0; i < QMPC_NX; ++i)
-        for (j = 0; j < QMPC_NU; ++j) {
-            qmpc_real acc = R(0.0);
-            for (c = 0; c < QMPC_NX; ++c)
-                acc += W.s1[i][c] * W.B[c][j];
-            W.Bd[i][j] = T * acc;
-        }
-    FLOPS(QMPC_NX * QMPC_NU * (2 * QMPC_NX + 1));
+    for (k = 0; k < squarings; ++k) {   /* [[Phi, Gamma], [0, I]]^2 */
+        for (i = 0; i < QMPC_NX; ++i)
+            for (j = 0; j < QMPC_NW; ++j) {
+                qmpc_real acc = j >= QMPC_NX ? total[i][j] : R(0.0);
+                for (c = 0; c < QMPC_NX; ++c)
+                    acc += total[i][c] * total[c][j];
+                nxt[i][j] = acc;
+            }
+        swap = total;
+        total = nxt;
+        nxt = swap;
+        FLOPS(2 * QMPC_NX * QMPC_NX * QMPC_NW);
+    }
+    W.disc = total;
 }
 
 /* H, f of eq 32-34 in output space, the free response of the constraints' state rows
- * (condense): P_i = Cq A_d^i, blocks B_i = sum_{j<=i} P_j B_d, free P_(i+1) x + B_i u_free */
-static void condense(const qmpc_real *x, const qmpc_real *u_free)
+ * (condense, lag_predictions): P_i = Cq Phi^i, blocks B_i = sum_{j<=i} P_j Gamma, free
+ * P_(i+1) x + B_i g_free (g_free: the held inputs, then the disturbance) */
+static void condense(const qmpc_real *x, const qmpc_real *g_free)
 {
     const qmpc_params *p = W.p;
     int i, r, k, c, s, a, b, m;
@@ -97,16 +120,16 @@ static void condense(const qmpc_real *x, const qmpc_real *u_free)
             W.prow[r][c] = p->Cq[r][c];
     for (i = 0; i < QMPC_N; ++i) {
         for (r = 0; r < QMPC_NQ; ++r) {
-            for (k = 0; k < QMPC_NU; ++k) {
+            for (k = 0; k < QMPC_NG; ++k) {
                 qmpc_real acc = i > 0 ? W.blocks[i - 1][r][k] : R(0.0);
                 for (c = 0; c < QMPC_NX; ++c)
-                    acc += W.prow[r][c] * W.Bd[c][k];
+                    acc += W.prow[r][c] * W.disc[c][QMPC_NX + k];
                 W.blocks[i][r][k] = acc;
             }
             for (c = 0; c < QMPC_NX; ++c) {
                 qmpc_real acc = R(0.0);
                 for (s = 0; s < QMPC_NX; ++s)
-                    acc += W.prow[r][s] * W.Ad[s][c];
+                    acc += W.prow[r][s] * W.disc[s][c];
                 W.pnext[r][c] = acc;
             }
         }
@@ -116,14 +139,14 @@ static void condense(const qmpc_real *x, const qmpc_real *u_free)
                 W.prow[r][c] = W.pnext[r][c];
                 acc += W.pnext[r][c] * x[c];
             }
-            for (k = 0; k < QMPC_NU; ++k)
-                acc += W.blocks[i][r][k] * u_free[k];
+            for (k = 0; k < QMPC_NG; ++k)
+                acc += W.blocks[i][r][k] * g_free[k];
             W.free_resp[i][r] = acc;
             if (r < QMPC_NY)
                 W.err[QMPC_NY * i + r] = acc - W.refs[i][r];
         }
-        FLOPS(QMPC_NQ * (2 * QMPC_NU * QMPC_NX + 2 * QMPC_NX * QMPC_NX + 2 * QMPC_NX
-                         + 2 * QMPC_NU + 1));
+        FLOPS(QMPC_NQ * (2 * QMPC_NG * QMPC_NX + 2 * QMPC_NX * QMPC_NX + 2 * QMPC_NX
+                         + 2 * QMPC_NG + 1));
     }
     for (a = 0; a < QMPC_NV; ++a) {
         W.f[a] = R(0.0);
@@ -212,18 +235,21 @@ static void safe_moments(qmpc_real u1, qmpc_real *u)
     FLOPS(QMPC_NU);
 }
 
-/* the whole MPC step (mpc_step): u (3,) into `u`; the QP status (-3: numerical failure) */
+/* the whole MPC step (attitude_step: mpc_step, or the lag model's lag_qp_data): u (3,)
+ * into `u`; the QP status (-3: numerical failure) */
 static int mpc_step(const qmpc_real *x, const qmpc_real *moment, qmpc_real omega_net,
                     qmpc_real u1, qmpc_real *u, int *iterations)
 {
-    qmpc_real u_free[QMPC_NU];
+    qmpc_real g_free[QMPC_NG];   /* the held inputs, then the disturbance (if apart) */
     int k, a, b, status;
     for (k = 0; k < QMPC_NU; ++k)
-        u_free[k] = W.u_prev[k] + (k < 3 ? moment[k] : R(0.0));
+        g_free[k] = QMPC_ND > 0 ? W.u_prev[k] : W.u_prev[k] + moment[k];
+    for (k = 0; k < QMPC_ND; ++k)
+        g_free[QMPC_NU + k] = moment[k];
     FLOPS(QMPC_NU);
     lpv_model(x, omega_net);
     discretize();
-    condense(x, u_free);
+    condense(x, g_free);
     constraint_rows(u1);
     *iterations = 0;
     status = solve_qp(iterations);

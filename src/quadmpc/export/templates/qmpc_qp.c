@@ -128,7 +128,7 @@ static int most_violated(qmpc_real *sp)
 /* The small systems of an active-set step, r = (N' H^-1 N)^-1 N' H^-1 n_p (into W.r) and
  * z = H^-1 n_p - H^-1 N r (into W.z), for the q active constraints; 0 when singular.
  * The package forms N' H^-1 N and N' H^-1 n_p afresh at every pass; their entries only
- * change when a constraint joins or leaves, so they are kept (W.G, W.col: the same dot
+ * change when a constraint joins or leaves, so they are kept (W.Gq, W.col: the same dot
  * products, so the same numbers) and only copied here. */
 static int directions(int q)
 {
@@ -136,7 +136,7 @@ static int directions(int q)
     for (a = 0; a < q; ++a) {
         W.r[a] = W.col[a];
         for (b = 0; b < q; ++b)
-            W.S[a][b] = W.G[a][b];
+            W.S[a][b] = W.Gq[a][b];
     }
     if (q > 0 && !lu_solve(W.S, W.r, q))
         return 0;
@@ -160,8 +160,8 @@ static void join_active(int q, int p, qmpc_real sp, qmpc_real lam_p)
     W.lam[q] = lam_p;
     W.active[p] = sp > R(0.0) ? 1 : -1;
     for (a = 0; a <= q; ++a) {
-        W.G[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
-        W.G[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
+        W.Gq[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
+        W.Gq[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
     }
     FLOPS(4 * (q + 1));
 }
@@ -177,11 +177,11 @@ static void drop_active(int q, int k_drop)
         W.lam[j] = W.lam[j + 1];
         W.col[j] = W.col[j + 1];
         for (a = 0; a < q; ++a)
-            W.G[j][a] = W.G[j + 1][a];
+            W.Gq[j][a] = W.Gq[j + 1][a];
     }
     for (a = 0; a < q - 1; ++a)
         for (j = k_drop; j < q - 1; ++j)
-            W.G[a][j] = W.G[a][j + 1];
+            W.Gq[a][j] = W.Gq[a][j + 1];
 }
 
 /* x (W.x) of min 0.5 x'Hx + f'x, lower <= Ac x <= upper: 1 optimal, -1 infeasible, -2 cap;
