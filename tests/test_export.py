@@ -1,6 +1,6 @@
 """The exported C step (quadmpc.export) flown in the loop against the package's own step.
 
-Every flight is short (10 s) to keep the suite fast; the host's ``cc`` compiles the SIL
+Every flight is short (5 s) to keep the suite fast; the host's ``cc`` compiles the SIL
 library, gcc and clang the strict builds, arm-none-eabi-gcc the Cortex-M4F one (each test
 that needs a missing compiler is skipped, and says so).
 """
@@ -33,14 +33,27 @@ from quadmpc.scenarios import builtin, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
-SECONDS = 10.0
+CRAZYFLIE_500HZ = ROOT / "examples" / "crazyflie-export-fast.toml"
+SECONDS = 5.0
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C compiler 'cc'")
 
 
 def scenario(name: str):
-    base = load_scenario(CRAZYFLIE) if name == "crazyflie" else builtin(name)
-    return base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+    """``name``'s lpv-mpc-of at its defaults (the actuator-aware step), or: ``crazyflie``
+    (its 72 ms motor lag in the plant), ``crazyflie-500hz`` (inner period 2 ms, outer 10 ms),
+    ``circle-paper-model`` (``motor_model = false``: the 6-state model inside lpv-mpc-of)."""
+    files = {"crazyflie": CRAZYFLIE, "crazyflie-500hz": CRAZYFLIE_500HZ}
+    base = load_scenario(files[name]) if name in files else builtin(
+        name.removesuffix("-paper-model"))
+    base = base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+    if name.endswith("-paper-model"):
+        base = base.with_(offset_free=replace(base.offset_free, motor_model=False))
+    return base
+
+
+def samples(s) -> int:
+    return round(SECONDS / make_controller(s).sample_time)
 
 
 def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
@@ -49,9 +62,11 @@ def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
     return folder
 
 
-FLOWN = ("circle", "circle-disturbed", "helix", "helix-disturbed", "crazyflie", "helix-takeoff")
-"""The paper's four, the Crazyflie preset, and a take-off whose QP iterates (rotor limits
-bind: up to 25 active-set iterations a step)."""
+FLOWN = ("circle", "circle-disturbed", "helix", "helix-disturbed", "crazyflie",
+         "crazyflie-500hz", "helix-takeoff", "circle-paper-model")
+"""The paper's four, the Crazyflie preset with its motor lag at 50 and at 500 Hz, a take-off
+whose QP iterates (rotor limits bind: up to 32 active-set iterations a step), and the
+6-state model inside lpv-mpc-of."""
 
 
 @needs_cc
@@ -59,7 +74,7 @@ bind: up to 25 active-set iterations a step)."""
 def test_float64_export_flies_the_packages_numbers(name, tmp_path):
     report = run_sil(scenario(name), exported(scenario(name), tmp_path))
     assert report.status == report.package_status == "ok"
-    assert report.samples == round(SECONDS / scenario(name).mpc.period)
+    assert report.samples == samples(scenario(name))
     assert report.step_relative < 1e-9          # same measurements, every sample
     peak = 1e-9 * scenario(name).params.rotor_max
     assert report.rotor_difference < peak        # closed loop against the package's flight
@@ -72,7 +87,8 @@ def test_float64_export_flies_the_packages_numbers(name, tmp_path):
 @pytest.mark.parametrize("name", FLOWN)
 def test_float32_export_flies_close_to_the_package(name, tmp_path):
     """Single precision: the flight succeeds, its positions within 1e-4 m RMS of the
-    package's (measured: below 1e-5 m), its commands within 1e-3 relative (measured ~3e-5)."""
+    package's (measured: below 1e-6 m), its commands within 1e-3 relative (measured: at
+    most 4e-5, on the take-off)."""
     report = run_sil(scenario(name), exported(scenario(name), tmp_path, "float32"))
     assert report.status == "ok"
     assert report.position_rmse < 1e-4
@@ -81,9 +97,12 @@ def test_float32_export_flies_close_to_the_package(name, tmp_path):
 
 
 CHANGES = {
-    "horizon": lambda s: s.with_(mpc=replace(s.mpc, horizon=7)),
+    "horizon": lambda s: s.with_(offset_free=replace(s.offset_free, horizon_time=0.14)),
+    "prediction step": lambda s: s.with_(offset_free=replace(s.offset_free,
+                                                             prediction_period=0.04)),
+    "motor lag": lambda s: s.with_(params=replace(s.params, motor_time_constant=0.03)),
     "weights": lambda s: s.with_(offset_free=replace(s.offset_free,
-                                                     attitude_q=(30.0, 30.0, 3.0))),
+                                                     attitude_q=(100.0, 100.0, 10.0))),
     "vehicle": lambda s: s.with_(params=replace(s.params, mass=0.8, ixx=0.005)),
 }
 
@@ -109,7 +128,7 @@ def test_counted_flops_stay_below_the_bound(tmp_path):
     s = scenario("helix-takeoff")
     folder = exported(s, tmp_path)
     _, controller = fly_exported(s, folder, count_flops=True)
-    sizes = controller_data(s).sizes
+    sizes = controller_data(s).flop_sizes
     counted = np.array(controller.record.flops)
     bound = (fixed_flops(sizes) + fallback_flops(sizes)
              + np.array(controller.record.iterations) * iteration_flops(sizes))
@@ -147,9 +166,10 @@ def test_cortex_m4f_build_meets_the_crazyflie_targets(tmp_path):
 def test_the_step_replayed_on_an_emulated_stm32f405_gives_the_hosts_commands(tmp_path):
     """The Cortex-M4F float64 build (soft double) on qemu's netduinoplus2, on the inputs of a
     take-off whose QP iterates: the host's rotor commands to 1e-9 relative."""
-    s = scenario("crazyflie").with_(start="takeoff", duration=3.0)
+    s = scenario("crazyflie").with_(start="takeoff", duration=1.0)
     replay = qemu.replay_on_qemu(s, exported(s, tmp_path))
-    assert replay["steps"] == 30 and replay["iterations"] > 0
+    assert replay["steps"] == round(1.0 / make_controller(s).sample_time)
+    assert replay["iterations"] > 0
     assert replay["difference"] < 1e-9
 
 
@@ -167,7 +187,8 @@ def test_sil_refuses_a_folder_without_an_export(tmp_path, capsys):
 
 
 def test_sil_refuses_a_folder_exported_from_other_settings(tmp_path, capsys):
-    exported(scenario("circle").with_(mpc=replace(scenario("circle").mpc, horizon=5)), tmp_path)
+    s = scenario("circle")
+    exported(s.with_(offset_free=replace(s.offset_free, horizon_time=0.1)), tmp_path)
     assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
     assert "was not exported from this scenario" in capsys.readouterr().err
 
@@ -190,9 +211,9 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     actuator-aware model's rotor-speed rows): with state rows Ex, its constraint matrix and
     bounds are the package's rotor rows plus ``prediction_matrices(Ad, Bd, N, C=Ex)`` (ZOH by
     scipy's expm), and H, f stay the package's own ``qp_data``."""
-    s = scenario("helix")
+    s = scenario("helix-paper-model")
     data = controller_data(s)
-    sz, n, nu = data.sizes, s.mpc.horizon, data.sizes["NU"]
+    sz, n, nu = data.sizes, data.sizes["N"], data.sizes["NU"]
     ex = np.zeros((sz["NR"], sz["NX"]))
     ex[0, 1], ex[1, 3], ex[2, 5], ex[3, 0] = 0.3, -0.2, 0.1, 0.5
     arrays = dict(data.arrays, Cq=np.vstack([OUTPUT_MATRIX, ex]))
@@ -205,7 +226,7 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     rotors = np.full(4, s.params.hover_rotor_speed) + np.array([10.0, -20.0, 5.0, 0.0])
     step.init(state)
     ref = s.trajectory.sample(0.0)
-    yaws = [s.trajectory.yaw_at((i + 1) * s.mpc.period) for i in range(n)]
+    yaws = [s.trajectory.yaw_at((i + 1) * data.arrays["model_period"]) for i in range(n)]
     step.step(0.0, state, rotors, np.concatenate([ref.position, ref.velocity,
                                                   ref.acceleration]), ref.yaw, yaws)
     u1 = step.out[4]
@@ -215,7 +236,7 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     cascade.reset(state, rotors)
     x, omega = mpc_state(state), net_rotor_speed(rotors)
     A, B = lpv_model(plant_constants(s.params), x, omega)
-    Ad, Bd = discretize(np.array(A), np.array(B), s.mpc.period)
+    Ad, Bd = discretize(np.array(A), np.array(B), data.arrays["model_period"])
     px, pu, g = prediction_matrices(Ad, Bd, n, C=ex)
     rows = cascade.mpc.constraint_rows
     lo_pkg, hi_pkg = rotor_constraint_bounds(s.params, u1, np.zeros(nu), n)
@@ -225,7 +246,7 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     np.testing.assert_allclose(upper, hi_pkg - free, rtol=1e-9, atol=1e-12)
     arguments = cascade.mpc.kernel_arguments()
     H_pkg, _, _, _ = qp_data(arguments[0], x, np.zeros(nu), np.zeros(nu), omega, u1,
-                             np.zeros(3 * n), *arguments[2:-1])
+                             np.zeros(3 * n), *arguments[2:9])
     assert np.max(np.abs(g)) > 1e-3                 # the state rows do enter the rows
     np.testing.assert_allclose(H, H_pkg, rtol=1e-9, atol=1e-12 * np.abs(H_pkg).max())
     assert np.all(np.isfinite(f))
