@@ -10,7 +10,7 @@ from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
-from quadmpc.export.readme import readme_text
+from quadmpc.export.readme import budget_sentence, readme_text
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
 from quadmpc.outputs.folders import prepare_out
 from quadmpc.scenarios import builtin, load_scenario
@@ -57,8 +57,8 @@ def cmd_export(args) -> int:
         print(f"Cortex-M4F ({ARM_GCC} -O2): text {memory['text']} B, data {memory['data']} B, "
               f"bss {memory['bss']} B")
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
-          f"{s['MAX_ITERATIONS']}); a 500 Hz loop at 168 MHz keeps half its cycles with a QP cap "
-          f"of at most {figures['budget_cap']} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
+          f"{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (estimate, "
+          f"{CYCLES_PER_FLOP:g} cycles/FLOP)")
     return 0
 
 

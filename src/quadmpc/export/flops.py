@@ -40,10 +40,11 @@ def fixed_flops(s: dict) -> int:
     hessian = sum(ny * nu * (3 + 2 * nu * (a + 1)) for a in range(n) for _ in range(a, n)) + nv
     constraints = nr * (1 + 2 * nu) + nr * n * (2 + s["STATE_CONSTRAINTS"])
     qp_start = _cholesky(nv) + 2 * nv * nv
+    last_scan = nr * n * (2 * nv + 2)   # the violation scan that finds none and stops
     commands = 4 * 18 + 3
     return (4 + observer + 8 + outer + 9 * n + 50 + lag_start + nu + model + zoh + condense
             + hessian
-            + constraints + qp_start + nu + commands)
+            + constraints + qp_start + last_scan + nu + commands)
 
 
 def iteration_flops(s: dict) -> int:
