@@ -177,6 +177,20 @@ def _check_exportable(scenario) -> None:
                           "rotor speeds; set it to 'measured'")
 
 
+def _observer_arrays(scenario, cascade) -> tuple:
+    """(l1, l2, scale, mix) of the cascade's observer; the paper's ``lpv-mpc`` estimates
+    nothing: the observer's arrays with zero disturbance gains (its estimates stay zero)."""
+    if isinstance(cascade, OffsetFreeCascade):
+        observer = cascade.observer
+    else:
+        observer = DisturbanceObserver(scenario.model_params, OffsetFreeSettings(
+            estimate_force=False, estimate_moment=False), cascade.sample_time)
+    _, _, _, _, l1, l2, scale, mix, obs_period = observer.kernel_arguments()
+    if obs_period != cascade.sample_time:
+        raise ConfigError("export: the observer must run at the inner period")
+    return l1, l2, scale, mix
+
+
 def controller_data(scenario, precision: str = "float64",
                     max_iterations: int = MAX_ITERATIONS) -> ExportData:
     """The sizes and arrays of ``scenario``'s lpv-mpc-of (or lpv-mpc) step, from the
@@ -195,14 +209,7 @@ def controller_data(scenario, precision: str = "float64",
     c, _, w_y, w_u, model_period, euler, horizon, minv_scaled, lower_sq, rows, mixing, tau = \
         cascade.mpc.kernel_arguments()
     period = cascade.sample_time
-    if isinstance(cascade, OffsetFreeCascade):
-        observer = cascade.observer
-    else:  # lpv-mpc: no estimate; the observer's arrays with zero disturbance gains
-        observer = DisturbanceObserver(scenario.model_params, OffsetFreeSettings(
-            estimate_force=False, estimate_moment=False), period)
-    _, _, _, _, l1, l2, scale, mix, obs_period = observer.kernel_arguments()
-    if obs_period != period:
-        raise ConfigError("export: the observer must run at the inner period")
+    l1, l2, scale, mix = _observer_arrays(scenario, cascade)
     model = model_function(c, tau)
     A0, G0, sched, Ap, Gp = _affine_basis(model)
     nx, ng = A0.shape[0], G0.shape[1]
