@@ -21,8 +21,9 @@ LAYERS = (
     ("quadmpc.controllers",),  # a controller may fly on an estimate, never the reverse
     ("quadmpc.simulation",),
     ("quadmpc.config", "quadmpc.scenarios"),
-    ("quadmpc.outputs.folders",),
-    ("quadmpc.experiments",),
+    ("quadmpc.outputs",),
+    # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
+    ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
     ("quadmpc.cli", "quadmpc._numba.precompile"),
 )

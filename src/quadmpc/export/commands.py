@@ -10,12 +10,21 @@ from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
-from quadmpc.export.readme import readme_text
-from quadmpc.outputs.folders import prepare_out
+from quadmpc.export.readme import budget_sentence, readme_text
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
+from quadmpc.outputs.folders import prepare_out
+from quadmpc.scenarios import builtin, load_scenario
 from quadmpc.validation import ConfigError
 
 PRECISIONS = ("float64", "float32")
+
+
+def _scenario(arg: str):
+    """A built-in scenario's name or a .toml file (as every ``quadmpc`` command reads it;
+    not imported from :mod:`quadmpc.cli`, which sits a layer above)."""
+    if arg.endswith(".toml") or Path(arg).is_file():
+        return load_scenario(arg)
+    return builtin(arg)
 
 
 def export(scenario, out: Path, precision: str = "float64",
@@ -28,14 +37,13 @@ def export(scenario, out: Path, precision: str = "float64",
     write_folder(data, out, precision)
     memory = cortex_m4f_sizes(out)
     figures = {"sizes": data.sizes, "memory": memory,
-               "worst_flops": worst_case_flops(data.sizes), "budget_cap": budget_cap(data.sizes)}
+               "worst_flops": worst_case_flops(data.flop_sizes),
+               "budget_cap": budget_cap(data.flop_sizes)}
     (out / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
     return figures
 
 
 def cmd_export(args) -> int:
-    from quadmpc.cli import _scenario
-
     scenario = _scenario(args.scenario).with_(controller=args.controller)
     figures = export(scenario, Path(args.out), args.precision, args.max_iterations)
     s = figures["sizes"]
@@ -49,13 +57,12 @@ def cmd_export(args) -> int:
         print(f"Cortex-M4F ({ARM_GCC} -O2): text {memory['text']} B, data {memory['data']} B, "
               f"bss {memory['bss']} B")
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
-          f"{s['MAX_ITERATIONS']}); a 500 Hz loop at 168 MHz keeps half its cycles with a QP cap "
-          f"of at most {figures['budget_cap']} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
+          f"{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (estimate, "
+          f"{CYCLES_PER_FLOP:g} cycles/FLOP)")
     return 0
 
 
 def cmd_sil(args) -> int:
-    from quadmpc.cli import _scenario
     from quadmpc.export.sil import run_sil
 
     folder = Path(args.exported)

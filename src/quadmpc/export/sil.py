@@ -1,10 +1,11 @@
 """Software in the loop: the exported C step flown through the package's simulator.
 
-:class:`ExportedStep` loads a folder's C (compiled by :func:`quadmpc.export.build.shared_library`)
-through ctypes; :class:`ExportedController` is a :class:`~quadmpc.controllers.interface.Controller` that
-flies it sample by sample in :func:`quadmpc.simulation.flight.fly`'s Python loop, and steps the
-package's own ``lpv-mpc-of`` (its compiled one-call sample) on the same inputs beside it,
-so every sample's commands are compared and both steps are timed in the same run.
+:class:`ExportedStep` loads a folder's C (compiled by
+:func:`quadmpc.export.build.shared_library`) through ctypes; :class:`ExportedController` is a
+:class:`~quadmpc.controllers.interface.Controller` that flies it sample by sample in
+:func:`quadmpc.simulation.flight.fly`'s Python loop, and steps the package's own
+``lpv-mpc-of`` (its compiled one-call sample) on the same inputs beside it, so every
+sample's commands are compared and both steps are timed in the same run.
 """
 
 from __future__ import annotations
@@ -92,8 +93,10 @@ class ExportedController:
 
     def __init__(self, scenario, step: ExportedStep, shadow: bool = True):
         self.scenario, self._c = scenario, step
-        self.sample_time = scenario.mpc.period
-        self._shadow = make_controller(scenario) if shadow else None
+        own = make_controller(scenario)
+        self.sample_time = own.sample_time                 # the inner period
+        self._stride = own.mpc_settings.stride             # inner samples per prediction step
+        self._shadow = own if shadow else None
         self.record = StepRecord([], [], [], [], [], [], [])
         self._peer = None
         if shadow:
@@ -115,7 +118,8 @@ class ExportedController:
         k = round(t / ts)
         ref = trajectory.sample(t)
         reference = np.concatenate([ref.position, ref.velocity, ref.acceleration])
-        yaws = [trajectory.yaw_at((k + i + 1) * ts) for i in range(self._c.horizon)]
+        yaws = [trajectory.yaw_at((k + (i + 1) * self._stride) * ts)   # prediction instants
+                for i in range(self._c.horizon)]
         status = self._c.step(t, state, rotor_speeds, reference, trajectory.yaw_at(t), yaws)
         out = self._c.out.copy()
         if status == NUMERICAL_ERROR:  # what the package's step raises there
