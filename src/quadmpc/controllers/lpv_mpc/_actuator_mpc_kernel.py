@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..._numba.jit import jit
-from ._attitude_mpc_kernel import cost_from_step_responses, mpc_step, rotor_bounds, \
-    solve_and_move
+from ._attitude_mpc_kernel import cost_from_step_responses, lpv_model, mpc_step, \
+    rotor_bounds, solve_and_move
 
 N_LAG_STATES = 9
 """Attitude states and the three moments the rotors give now."""
@@ -44,18 +44,12 @@ def lag_model(c, x, omega_net, tau):
     per unit inertia, ``m_k / I_k`` (rad/s^2): so A's entries stay O(1/tau) on any
     airframe (1/I is 6e4 on the Crazyflie) and the matrix exponential needs few squarings.
     """
-    ixx, iyy, izz, jtp = c[2], c[3], c[4], c[5]
+    A6, _ = lpv_model(c, x, omega_net)  # eq 25-26's six states, then the lag
     A = np.zeros((N_LAG_STATES, N_LAG_STATES))
-    A[0, 1] = 1.0
-    A[2, 3] = 1.0
-    A[4, 5] = 1.0
-    A[1, 3] = -jtp * omega_net / ixx  # SPEC 2: -omega x h
-    A[1, 5] = (iyy - izz) / ixx * x[3]
-    A[3, 1] = jtp * omega_net / iyy
-    A[3, 5] = (izz - ixx) / iyy * x[1]
-    A[5, 1] = (ixx - iyy) / izz * x[3] / 2.0
-    A[5, 3] = (ixx - iyy) / izz * x[1] / 2.0
-    inertia = (ixx, iyy, izz)
+    for row in range(6):
+        for col in range(6):
+            A[row, col] = A6[row, col]
+    inertia = (c[2], c[3], c[4])
     G = np.zeros((N_LAG_STATES, 6))
     for k in range(3):
         A[2 * k + 1, 6 + k] = 1.0               # the spinning moments act on the rates
