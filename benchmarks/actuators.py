@@ -1,11 +1,12 @@
 """Issue 19's cost figures: the actuator-aware inner loop at lpv-mpc-of's defaults.
 
-    python benchmarks/actuators.py [--flights 5] [--qps 1000000]
+    python benchmarks/actuators.py [--flights 5] [--qps 1000000]   (--qps 0: flights only)
 
 1. **Flight time, same process, alternating**: the paper's flight (``lpv-mpc``, disturbed
-   circle, 100 s, 0.1 s inner loop: 1,000 QPs) and ``lpv-mpc-of`` at its defaults (50 Hz,
-   0.2 s horizon, motor lag in the model: 5,000 QPs) on the Hummingbird with its motors'
-   dynamics on, each one compiled call. Medians over ``--flights`` and their ratio.
+   circle, 100 s, 0.1 s inner loop: 1,000 QPs), ``lpv-mpc-of`` at its defaults (50 Hz,
+   0.2 s horizon, motor lag in the model: 5,000 QPs; one compiled call) and the same on the
+   Hummingbird with its motors' dynamics on (flown sample by sample: the compiled flight has
+   no motor dynamics). Medians over ``--flights`` and the ratios to the paper's.
 2. **The MPC step**: flights of ``lpv-mpc-of`` at its defaults flown sample by sample
    (each inner sample one compiled call), over seeds, both presets, circle and helix (the
    Hummingbird's disturbed too), until ``--qps`` QPs: the timed call's median, p99, p99.9
@@ -37,16 +38,25 @@ def real_vehicle(name: str, vehicle: str, seed: int = 0):
                    plant=PlantSettings(motor_dynamics=True), seed=seed)
 
 
-def flight_times(flights: int) -> tuple[list[float], list[float]]:
-    """Wall times (s) of the paper's flight and of the default real-vehicle flight."""
-    paper, real = builtin("circle-disturbed"), real_vehicle("circle-disturbed", "hummingbird")
-    simulate(paper), simulate(real)  # compile / warm
-    out = ([], [])
+FLIGHTS = {
+    "paper: lpv-mpc, 0.1 s (1,000 QPs)": builtin("circle-disturbed"),
+    "lpv-mpc-of defaults (5,000 QPs)": builtin("circle-disturbed").with_(controller="lpv-mpc-of"),
+    "lpv-mpc-of defaults, Hummingbird motors on (5,000 QPs, sample by sample)":
+        real_vehicle("circle-disturbed", "hummingbird"),
+}
+"""The flights timed, the paper's first (the ratios are to it)."""
+
+
+def flight_times(flights: int) -> dict[str, list[float]]:
+    """Wall times (s) of each of :data:`FLIGHTS`, alternating in this process."""
+    for scenario in FLIGHTS.values():
+        simulate(scenario)  # compile / warm
+    out = {name: [] for name in FLIGHTS}
     for _ in range(flights):
-        for times, scenario in zip(out, (paper, real)):
+        for name, scenario in FLIGHTS.items():
             start = time.perf_counter()
             simulate(scenario)
-            times.append(time.perf_counter() - start)
+            out[name].append(time.perf_counter() - start)
     return out
 
 
@@ -94,12 +104,15 @@ def main() -> None:
     parser.add_argument("--flights", type=int, default=5)
     parser.add_argument("--qps", type=int, default=1_000_000)
     args = parser.parse_args()
-    paper, real = flight_times(args.flights)
-    mp, mr = statistics.median(paper), statistics.median(real)
-    print("| flight (100 s, compiled) | median wall time | QPs |\n|---|---|---|")
-    print(f"| paper: lpv-mpc, 0.1 s | {mp * 1e3:.1f} ms | 1,000 |")
-    print(f"| lpv-mpc-of defaults, Hummingbird motors | {mr * 1e3:.1f} ms | 5,000 |")
-    print(f"\nratio (same process, {args.flights} alternating flights each): {mr / mp:.1f}x\n")
+    times = flight_times(args.flights)
+    paper = statistics.median(next(iter(times.values())))
+    print(f"| flight (disturbed circle, 100 s) | median wall time ({args.flights} alternating) "
+          "| / paper's |\n|---|---|---|")
+    for name, walls in times.items():
+        median = statistics.median(walls)
+        print(f"| {name} | {median * 1e3:.1f} ms | {median / paper:.1f}x |")
+    if args.qps <= 0:
+        return
     s = step_statistics(args.qps)
     print("| QPs | step median | p99 | p99.9 | max | iterations median / p99.9 / max "
           "| fallbacks |\n|---|---|---|---|---|---|---|")
