@@ -39,6 +39,7 @@ CASES = [(vehicle, controller, name)
          for controller in ("lpv-mpc-of", "lqr", "lqr-i", "se3") for name in names]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("vehicle,controller,name", CASES)
 def test_every_tracker_but_the_papers_flies_its_preset_motor_lag(vehicle, controller, name):
     result = simulate(real_vehicle(name, vehicle, controller))
@@ -47,6 +48,7 @@ def test_every_tracker_but_the_papers_flies_its_preset_motor_lag(vehicle, contro
     assert worst < 0.05, (vehicle, controller, name, result.rmse(5.0))  # se3: 0.038 disturbed
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller,switch", [("lpv-mpc-of", "offset_free"), ("lqr-i", "lqr")])
 def test_without_the_lag_model_the_crazyflie_flips(controller, switch):
     """The negative control: the same tracker, rates and tuning, the lag left out."""
@@ -56,6 +58,7 @@ def test_without_the_lag_model_the_crazyflie_flips(controller, switch):
     assert simulate(blind).status == "failed"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
 def test_lpv_mpc_of_flies_a_20_ms_delay_at_its_presets_lag(vehicle):
     result = simulate(real_vehicle("circle", vehicle, "lpv-mpc-of", control_delay=0.02))
@@ -137,6 +140,7 @@ def test_rotor_limits_hold_where_narrowed_limits_bind():
     assert spinning.min() >= narrow.rotor_min - tolerance
 
 
+@pytest.mark.slow
 def test_predicted_rotor_speeds_are_the_spinning_ones_when_the_model_is_right():
     """With the plant's motors exactly the model's, the rotor speeds the cascade predicts
     from its commands are those the rotors spin: the flight is the measured one; with a weak
@@ -152,6 +156,7 @@ def test_predicted_rotor_speeds_are_the_spinning_ones_when_the_model_is_right():
     assert weak.status == "ok" and max(weak.rmse(5.0)[a] for a in "xyz") < 0.01
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("inner,outer", [(0.002, 0.01), (0.01, 0.01), (0.1, 0.1)])
 @pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
 def test_lpv_mpc_of_flies_every_rate_from_2_ms_to_0_1_s(vehicle, inner, outer):

@@ -31,6 +31,8 @@ from quadmpc.model.dynamics import plant_constants
 from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, load_scenario
 
+pytestmark = pytest.mark.slow  # flights, C builds, casadi: the quick loop leaves them out
+
 ROOT = Path(__file__).resolve().parents[1]
 CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
 CRAZYFLIE_500HZ = ROOT / "examples" / "crazyflie-export-fast.toml"

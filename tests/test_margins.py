@@ -20,6 +20,8 @@ from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
 
+pytestmark = pytest.mark.slow  # flights, C builds, casadi: the quick loop leaves them out
+
 PREDICTION_CASES = [  # (preset, controller, motor dynamics at the preset's lag)
     ("hummingbird", "lpv-mpc-of", True),
     ("crazyflie", "lpv-mpc-of", True),   # 72 ms motors, in its model

@@ -21,6 +21,8 @@ from quadmpc.model.dynamics import model_derivative, plant_constants, state_deri
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.validation import ConfigError
 
+pytestmark = pytest.mark.slow  # flights, C builds, casadi: the quick loop leaves them out
+
 PEERS = ("tinympc", "nmpc")
 
 
