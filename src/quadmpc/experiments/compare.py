@@ -125,10 +125,11 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
 
 
 def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
-                    scenarios=()) -> tuple[list[Path], list[tuple]]:
+                    scenarios=(), margins: bool = True) -> tuple[list[Path], list[tuple]]:
     """Write the comparison's tables into ``out`` now; return their paths and the jobs that
     write its flight logs and figures (``(function, argument)`` pairs for
-    :func:`quadmpc.experiments.execution.run_task`, to spread over worker processes)."""
+    :func:`quadmpc.experiments.execution.run_task`, to spread over worker processes); with
+    ``margins`` (and ``scenarios``), every controller's stability margins on the first one."""
     scenarios_by_label = {s.label: s for s in scenarios}
     out.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)
@@ -156,7 +157,7 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
         jobs += [(plots.render, (name, flights, scenario,
                                  fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
                  for name in names]
-    if scenarios:  # the report's margins table: every controller on the first scenario
+    if scenarios and margins:  # the report's margins table: every controller on the first
         jobs += [(margins_job, (out, scenarios[0].with_(controller=c)))
                  for c in dict.fromkeys(r["controller"] for r in rows)]
     for (label, controller, seed), result in results.items():  # logs for animate / report

@@ -41,7 +41,8 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
                  for (job, _), r in zip(jobs, fly_all(jobs, workers, pool))}
         results = [known[(s.label, "lpv-mpc", seed)] for s in scenarios]
         rows, flights = run_comparison(scenarios, controllers, (seed,), workers, known, pool)
-        _, jobs = comparison_jobs(out, rows, flights, (seed,), scenarios)  # logs included
+        # logs included; the margins (40 identification flights, 3 s here) are compare's
+        _, jobs = comparison_jobs(out, rows, flights, (seed,), scenarios, margins=False)
         for name in ("circle", "helix"):
             pair = {("with disturbance" if s.disturbed else "without disturbance"): r
                     for s, r in zip(scenarios, results) if s.name == name}
