@@ -60,10 +60,10 @@ class MpcSettings:
         ``"hold"``: roll/pitch references held over the horizon; ``"ramp"``:
         extrapolated from the previous outer sample.
     solver : str
-        QP back-end, one of :data:`quadmpc.controllers.lpv_mpc.qp.SOLVERS`: ``"compiled"`` (default:
-        the whole step, QP and fallback included, in one compiled call,
-        :func:`_attitude_mpc_kernel.mpc_step`), ``"daqp"`` (the reference, called from Python) or
-        ``"quadprog"``.
+        QP back-end, one of :data:`quadmpc.controllers.lpv_mpc.qp.SOLVERS`: ``"compiled"``
+        (default: the whole step, QP and fallback included, in one compiled call,
+        :func:`_actuator_mpc_kernel.attitude_step`), ``"daqp"`` (the reference, called from
+        Python) or ``"quadprog"``.
     warm_start : bool
         Start the QP from the previous active set (off: measured slower, docs/solvers.md).
     """

@@ -228,6 +228,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         self._vehicle[MAX_CLOSING] = settings.max_closing_speed
         self._source = None
         self._predicted = None
+        self._motor_decay = math.exp(-self.sample_time / params.motor_time_constant)
 
     def take_disturbances_from(self, estimator) -> None:
         """Fly on ``estimator``'s disturbance estimates (a
@@ -256,8 +257,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         command = super().step(t, state, self._predicted, trajectory)
         commanded = saturate_rotor_speeds(self.params,
                                           rotor_speeds_from_inputs(self.params, command.inputs))
-        decay = math.exp(-self.sample_time / self.params.motor_time_constant)
-        self._predicted = commanded + (self._predicted - commanded) * decay
+        self._predicted = commanded + (self._predicted - commanded) * self._motor_decay
         return command
 
     def flight_kernel_arguments(self) -> tuple | None:

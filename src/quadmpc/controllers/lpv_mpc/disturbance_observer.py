@@ -63,9 +63,10 @@ class OffsetFreeSettings:
         ``predicted`` (the motor model driven by the commands, for a vehicle that does not
         measure them; flown sample by sample).
     outer_period : float or None
-        Position-loop sample time (s), a whole multiple of ``mpc.period``; None:
-        ``position.period`` (the paper's 0.4 s). Default 0.1 s: a loop held for 0.4 s
-        cannot reject the paper's thrust noise, redrawn every 0.1 s (docs/controllers.md).
+        Position-loop sample time (s), a whole multiple of the inner period; None:
+        ``position.period`` (the paper's 0.4 s). Default 0.02 s, the inner period: a loop
+        held for 0.4 s cannot reject the paper's thrust noise, redrawn every 0.1 s, nor a
+        lagging thrust (docs/controllers.md).
     poles_xy, poles_z : tuple of float
         Continuous-equivalent poles (1/s) of the position error; the gains place the
         sampled loop's eigenvalues at exp(p T) for the actual outer period
