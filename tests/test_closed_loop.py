@@ -96,6 +96,15 @@ def test_dataframe_has_every_logged_signal(flights):
     assert df["t"].iloc[-1] == pytest.approx(99.9)
 
 
+def test_parquet_log_reads_back_as_the_dataframe(flights, tmp_path):
+    import pandas as pd
+
+    result = flights["circle"]
+    result.to_parquet(tmp_path / "log.parquet")
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "log.parquet"),
+                                  result.to_dataframe())
+
+
 def test_lemniscate_and_hover_fly(flights):
     lem = simulate(builtin("lemniscate"))
     assert lem.status == "ok" and max(lem.rmse(20.0).values()) < 0.01

@@ -49,7 +49,7 @@ def write_flight(out_dir: Path, scenario: Scenario, result, seed: int) -> dict:
     flights = out_dir / "flights"
     flights.mkdir(parents=True, exist_ok=True)
     key = scenario_key(scenario)
-    result.to_dataframe().to_parquet(flights / f"{key}.parquet", index=False)
+    result.to_parquet(flights / f"{key}.parquet")
     write_json(flights / f"{key}.config.json", {**scenario_to_table(scenario), "seed": seed})
     return flight_entry(scenario, result)
 

@@ -204,9 +204,18 @@ FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_
            "estimation": estimation}
 
 
+PNG_COMPRESS_LEVEL = 1
+"""zlib level of the PNGs: level 1 writes files about 14 % larger than the default 6 in
+about a tenth of each figure's time (docs/performance.md)."""
+FIXED_TITLES = {"axes.titley": 1.0}
+"""Axes titles at a fixed height: matplotlib's automatic title placement measures every
+tick label of the axes (about a tenth of each figure's time); these figures put no tick
+labels above their axes, so the fixed place is the same place."""
+
+
 def save_figure(fig, path: Path) -> Path:
     """Write ``fig`` as PNG and close it."""
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     plt.close(fig)
     return path
 
@@ -217,7 +226,9 @@ def render(job: tuple) -> Path:
     A plain function of picklable arguments, so figures can be drawn in worker processes.
     """
     name, results, title, path = job
-    return save_figure(FIGURES[name](results, title=title), Path(path))
+    with plt.rc_context(FIXED_TITLES):  # read when the axes are made
+        fig = FIGURES[name](results, title=title)
+    return save_figure(fig, Path(path))
 
 
 def paper_figure_jobs(results: dict, out_dir: Path, prefix: str) -> list[tuple]:

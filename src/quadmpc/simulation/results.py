@@ -156,6 +156,15 @@ class FlightResult:
 
         return pd.DataFrame(self.log.columns())
 
+    def to_parquet(self, path) -> None:
+        """Write the log as Parquet, one row per controller sample: the columns of
+        :meth:`to_dataframe`, written by pyarrow without building the DataFrame (a pool
+        worker writing logs then never imports pandas)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(pa.table(self.log.columns()), path)
+
     def rmse(self, t_from: float = 0.0) -> dict[str, float]:
         """RMSE of x, y, z (m) and yaw (deg) over samples with t >= ``t_from``."""
         return metrics.tracking_rmse(self.log, t_from)
