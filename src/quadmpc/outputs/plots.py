@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..model.params import RPM_TO_RAD_S  # noqa: E402
+from . import canvas  # noqa: E402
 
 _STYLES = ("-", "--", ":", "-.")
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
@@ -30,7 +31,7 @@ def _first(results: dict):
 
 def path_3d(results: dict, title: str = ""):
     """3-D reference and flown paths (paper Fig 3, 9)."""
-    fig = plt.figure(figsize=(6.5, 5.5))
+    fig = canvas.figure(figsize=(6.5, 5.5))
     ax = fig.add_subplot(projection="3d")
     ref = _first(results).log.ref_position
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color="k", lw=2.0, alpha=0.5, label="reference")
@@ -57,7 +58,7 @@ def _lay_out(fig, title: str = "") -> None:
 
 def position_velocity(results: dict, title: str = ""):
     """x, y, z position and velocity against the reference (paper Fig 4-6, 10-12)."""
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    fig, axes = canvas.subplots(3, 2, figsize=(11, 8), sharex=True)
     first = _first(results).log
     for row, axis in enumerate("xyz"):
         ref_style = {"color": "k", "lw": 2, "alpha": 0.5, "label": "reference"}
@@ -77,7 +78,7 @@ def position_velocity(results: dict, title: str = ""):
 
 def attitude(results: dict, title: str = ""):
     """Roll, pitch, yaw against their references, one column per flight (Fig 7, 13)."""
-    fig, axes = plt.subplots(3, len(results), figsize=(5.5 * len(results), 7.5),
+    fig, axes = canvas.subplots(3, len(results), figsize=(5.5 * len(results), 7.5),
                              sharex=True, squeeze=False)
     for col, (label, res) in enumerate(results.items()):
         log = res.log
@@ -95,7 +96,7 @@ def attitude(results: dict, title: str = ""):
 
 def inputs(results: dict, title: str = ""):
     """The four inputs U1..U4 (paper Fig 8, 14)."""
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    fig, axes = canvas.subplots(4, 1, figsize=(9, 9), sharex=True)
     units = ("U1 (N)", "U2 (N m)", "U3 (N m)", "U4 (N m)")
     for i, (label, res) in enumerate(results.items()):
         for row in range(4):
@@ -110,7 +111,7 @@ def inputs(results: dict, title: str = ""):
 
 def rotor_speeds(results: dict, title: str = ""):
     """Commanded rotor speeds with the rotor limits drawn (paper section 5.4.1)."""
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    fig, axes = canvas.subplots(4, 1, figsize=(9, 9), sharex=True)
     params = _first(results).params
     for i, (label, res) in enumerate(results.items()):
         for row in range(4):
@@ -128,7 +129,7 @@ def rotor_speeds(results: dict, title: str = ""):
 
 def tracking_error(results: dict, title: str = ""):
     """Position error norm against time, one line per flight."""
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = canvas.subplots(figsize=(9, 4))
     for i, (label, res) in enumerate(results.items()):
         err = np.linalg.norm(res.log.state[:, 6:9] - res.log.ref_position, axis=1)
         ax.plot(res.log.t, np.maximum(err, 1e-9), label=label, **_style(i))  # log axis
@@ -144,7 +145,7 @@ def tracking_error(results: dict, title: str = ""):
 def disturbance_estimate(results: dict, title: str = ""):
     """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
     constant parts, for the flights whose controller estimates one."""
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
     first = _first(results).log
     for row, axis in enumerate("xyz"):
         axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
@@ -172,7 +173,7 @@ def disturbance_estimate(results: dict, title: str = ""):
 def estimation(results: dict, title: str = ""):
     """Estimate minus truth for position (mm) and attitude (deg), with the filter's
     +-2 sigma where it reports one, for the flights flown on an estimate."""
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
     for i, (label, res) in enumerate(results.items()):
         log = res.log
         if np.isnan(log.estimate).all():
@@ -216,17 +217,19 @@ labels above their axes, so the fixed place is the same place."""
 def save_figure(fig, path: Path) -> Path:
     """Write ``fig`` as PNG and close it."""
     fig.savefig(path, dpi=110, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-    plt.close(fig)
+    canvas.release(fig)
     return path
 
 
 def render(job: tuple) -> Path:
     """Draw and save one figure: ``(name in FIGURES, {label: result}, title, path)``.
 
-    A plain function of picklable arguments, so figures can be drawn in worker processes.
+    A plain function of picklable arguments, so figures can be drawn in worker processes;
+    each draws on the canvas of the process's last figure of the same shape
+    (:mod:`quadmpc.outputs.canvas`).
     """
     name, results, title, path = job
-    with plt.rc_context(FIXED_TITLES):  # read when the axes are made
+    with plt.rc_context(FIXED_TITLES), canvas.reusing():  # rc read when axes are made
         fig = FIGURES[name](results, title=title)
     return save_figure(fig, Path(path))
 

@@ -1,0 +1,61 @@
+"""Figures drawn on a kept canvas (quadmpc.outputs.canvas) are the fresh figures, pixel for
+pixel, whatever figure of the same shape was drawn on it before."""
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from PIL import Image
+
+from quadmpc.estimation import EstimatorSettings
+from quadmpc.outputs import canvas, plots
+from quadmpc.scenarios import builtin, simulate
+
+
+@pytest.fixture(scope="module")
+def flight_sets():
+    """Two different sets of flights (the second shorter, disturbed, other controllers),
+    of two flights each: the attitude figure's shape is one column per flight."""
+    def fly(name, controller, duration, **changes):
+        return simulate(builtin(name).with_(controller=controller, duration=duration,
+                                            steady_from=None, **changes), seed=1)
+
+    ekf = EstimatorSettings(kind="ekf")
+    first = {"lpv-mpc-of": fly("circle", "lpv-mpc-of", 6.0, estimator=ekf),
+             "lqr": fly("circle", "lqr", 6.0, estimator=ekf)}
+    second = {"lpv-mpc-of": fly("helix-disturbed", "lpv-mpc-of", 4.0),
+              "lqr-i": fly("helix-disturbed", "lqr-i", 4.0, estimator=ekf)}
+    return first, second
+
+
+def _pixels(path):
+    return np.asarray(Image.open(path))
+
+
+@pytest.mark.slow
+def test_a_kept_canvas_draws_the_fresh_figure(flight_sets, tmp_path):
+    first, second = flight_sets
+    canvas.forget()
+    for name in plots.FIGURES:
+        # the error figure titles its axes, the others the figure: title, then none
+        earlier = (name, first, "first set", tmp_path / f"{name}_a.png")
+        later = (name, second, "", tmp_path / f"{name}_b.png")
+        plots.render(earlier)
+        plots.render(later)  # on the kept canvas of the same shape
+        kept = _pixels(later[3])
+        assert len(canvas._KEPT) == 1  # both drew on one canvas
+        canvas.forget()
+        plots.render(later)  # a fresh canvas
+        assert np.array_equal(kept, _pixels(later[3])), name
+        canvas.forget()
+
+
+def test_figures_outside_render_are_new_and_closed_by_save(flight_sets, tmp_path):
+    first, _ = flight_sets
+    canvas.forget()
+    a, b = plots.tracking_error(first), plots.tracking_error(first)
+    assert a is not b
+    open_before = len(plt.get_fignums())
+    plots.save_figure(a, tmp_path / "a.png")
+    plots.save_figure(b, tmp_path / "b.png")
+    assert len(plt.get_fignums()) == open_before - 2
+    assert not canvas._KEPT
