@@ -1,12 +1,15 @@
 """Issue 19's cost figures: the actuator-aware inner loop at lpv-mpc-of's defaults.
 
     python benchmarks/actuators.py [--flights 5] [--qps 1000000]   (--qps 0: flights only)
+    python benchmarks/actuators.py --qps 0 --processes 5 --flights 3
 
 1. **Flight time, same process, alternating**: the paper's flight (``lpv-mpc``, disturbed
    circle, 100 s, 0.1 s inner loop: 1,000 QPs), ``lpv-mpc-of`` at its defaults (50 Hz,
-   0.2 s horizon, motor lag in the model: 5,000 QPs; one compiled call) and the same on the
-   Hummingbird with its motors' dynamics on (flown sample by sample: the compiled flight has
-   no motor dynamics). Medians over ``--flights`` and the ratios to the paper's.
+   0.2 s horizon, motor lag in the model: 5,000 QPs; one compiled call), the same on the
+   Hummingbird with its motors' dynamics on (one compiled call since issue 23; and sample by
+   sample for scale) and at 500 Hz (``inner_period = 0.002``: 50,000 QPs). Medians over
+   ``--flights`` and the ratios to the paper's; with ``--processes N``, each of N fresh
+   processes does that and the medians (and ranges) over the processes are printed.
 2. **The MPC step**: flights of ``lpv-mpc-of`` at its defaults flown sample by sample
    (each inner sample one compiled call), over seeds, both presets, circle and helix (the
    Hummingbird's disturbed too), until ``--qps`` QPs: the timed call's median, p99, p99.9
@@ -19,7 +22,10 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import statistics
+import subprocess
+import sys
 import time
 from dataclasses import replace
 
@@ -38,26 +44,67 @@ def real_vehicle(name: str, vehicle: str, seed: int = 0):
                    plant=PlantSettings(motor_dynamics=True), seed=seed)
 
 
+def at_500_hz(scenario):
+    """``scenario`` with lpv-mpc-of's inner loop at 500 Hz (the horizon kept in seconds)."""
+    return scenario.with_(offset_free=replace(scenario.offset_free, inner_period=0.002))
+
+
 FLIGHTS = {
-    "paper: lpv-mpc, 0.1 s (1,000 QPs)": builtin("circle-disturbed"),
-    "lpv-mpc-of defaults (5,000 QPs)": builtin("circle-disturbed").with_(controller="lpv-mpc-of"),
-    "lpv-mpc-of defaults, Hummingbird motors on (5,000 QPs, sample by sample)":
-        real_vehicle("circle-disturbed", "hummingbird"),
+    "paper: lpv-mpc, 0.1 s (1,000 QPs)": (builtin("circle-disturbed"), True),
+    "lpv-mpc-of defaults (5,000 QPs)": (builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of"), True),
+    "lpv-mpc-of defaults, Hummingbird motors on (5,000 QPs, one compiled call)":
+        (real_vehicle("circle-disturbed", "hummingbird"), True),
+    "the same, sample by sample (the path before issue 23)":
+        (real_vehicle("circle-disturbed", "hummingbird"), False),
+    "lpv-mpc-of at 500 Hz, Hummingbird motors on (50,000 QPs, one compiled call)":
+        (at_500_hz(real_vehicle("circle-disturbed", "hummingbird")), True),
 }
-"""The flights timed, the paper's first (the ratios are to it)."""
+"""The flights timed, ``(scenario, as one compiled call)``, the paper's first (the ratios
+are to it)."""
+
+
+def _fly(scenario, compiled: bool) -> float:
+    simulator.COMPILE_FLIGHTS = compiled
+    try:
+        start = time.perf_counter()
+        result = simulate(scenario)
+        wall = time.perf_counter() - start
+    finally:
+        simulator.COMPILE_FLIGHTS = True
+    assert result.status == "ok", result.reason
+    return wall
 
 
 def flight_times(flights: int) -> dict[str, list[float]]:
     """Wall times (s) of each of :data:`FLIGHTS`, alternating in this process."""
-    for scenario in FLIGHTS.values():
-        simulate(scenario)  # compile / warm
+    for scenario, compiled in FLIGHTS.values():
+        _fly(scenario, compiled)  # compile / warm
     out = {name: [] for name in FLIGHTS}
     for _ in range(flights):
-        for name, scenario in FLIGHTS.items():
-            start = time.perf_counter()
-            simulate(scenario)
-            out[name].append(time.perf_counter() - start)
+        for name, (scenario, compiled) in FLIGHTS.items():
+            out[name].append(_fly(scenario, compiled))
     return out
+
+
+def fresh_processes(processes: int, flights: int) -> None:
+    """:func:`flight_times` in ``processes`` fresh processes: per flight, the median over
+    the processes of each one's median wall time and ratio to the paper's (and their
+    ranges), as Markdown."""
+    runs = []
+    for _ in range(processes):
+        out = subprocess.run([sys.executable, __file__, "--json", "--flights", str(flights)],
+                             check=True, capture_output=True, text=True).stdout
+        runs.append(json.loads(out.splitlines()[-1]))
+    paper = next(iter(FLIGHTS))
+    print(f"| flight (disturbed circle, 100 s) | median wall time ({processes} processes x "
+          f"{flights} alternating) | / paper's (range) |\n|---|---|---|")
+    for name in FLIGHTS:
+        walls = [statistics.median(run[name]) for run in runs]
+        ratios = [w / statistics.median(run[paper]) for w, run in zip(walls, runs)]
+        print(f"| {name} | {statistics.median(walls) * 1e3:.1f} ms "
+              f"({min(walls) * 1e3:.1f}-{max(walls) * 1e3:.1f}) | "
+              f"{statistics.median(ratios):.1f}x ({min(ratios):.1f}-{max(ratios):.1f}) |")
 
 
 def step_statistics(qps: int) -> dict[str, float]:
@@ -103,7 +150,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--flights", type=int, default=5)
     parser.add_argument("--qps", type=int, default=1_000_000)
+    parser.add_argument("--processes", type=int, default=1,
+                        help="flight times as medians over this many fresh processes")
+    parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.json:  # one fresh process of fresh_processes
+        print(json.dumps(flight_times(args.flights)))
+        return
+    if args.processes > 1:
+        fresh_processes(args.processes, args.flights)
+        if args.qps > 0:
+            print_step_statistics(args.qps)
+        return
     times = flight_times(args.flights)
     paper = statistics.median(next(iter(times.values())))
     print(f"| flight (disturbed circle, 100 s) | median wall time ({args.flights} alternating) "
@@ -111,9 +169,13 @@ def main() -> None:
     for name, walls in times.items():
         median = statistics.median(walls)
         print(f"| {name} | {median * 1e3:.1f} ms | {median / paper:.1f}x |")
-    if args.qps <= 0:
-        return
-    s = step_statistics(args.qps)
+    if args.qps > 0:
+        print_step_statistics(args.qps)
+
+
+def print_step_statistics(qps: int) -> None:
+    """:func:`step_statistics` as a Markdown row."""
+    s = step_statistics(qps)
     print("| QPs | step median | p99 | p99.9 | max | iterations median / p99.9 / max "
           "| fallbacks |\n|---|---|---|---|---|---|---|")
     print(f"| {s['qps']:,} | {s['median_us']:.1f} us | {s['p99_us']:.1f} us | "

@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import quadmpc.plants.rigid_body as rigid_body
+import quadmpc.simulation.flight as simulator
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.plants import PlantSettings
 from quadmpc.plants.rigid_body import RigidBodyPlant, motor_speeds
@@ -57,6 +58,8 @@ def asymmetric(controller="se3", **plant):
 @pytest.mark.parametrize("plant", [{}, {"motor_rate_limit": 3e4}, {"rotor_aero": True}])
 def test_the_compiled_plant_equals_its_python_twin_on_a_flight(plant, monkeypatch):
     scenario = asymmetric(**plant)
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)  # the plant called from Python,
+    monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)  # where the py_func swap acts
     compiled = simulate(scenario, seed=2)
     for name in ("_rk4_extended", "motor_speeds", "_stage", "_aero_wrench"):
         monkeypatch.setattr(rigid_body, name, getattr(rigid_body, name).py_func)

@@ -171,7 +171,10 @@ def test_the_compiled_flight_is_taken_only_when_every_block_has_a_twin(monkeypat
     assert not flies_compiled(base.with_(estimator=EstimatorSettings(kind="ekf")))
     assert flies_compiled(base.with_(faults=FaultSettings(control_delay=0.1)))
     assert flies_compiled(base.with_(faults=FaultSettings(state_noise=NOISE)))
-    assert not flies_compiled(base.with_(plant=PlantSettings(motor_dynamics=True)))
+    assert flies_compiled(base.with_(plant=PlantSettings(motor_dynamics=True)))
+    assert flies_compiled(base.with_(plant=PlantSettings(rotor_aero=True)))
+    assert not flies_compiled(base.with_(plant=PlantSettings(motor_dynamics=True),
+                                         estimator=EstimatorSettings(kind="ekf")))
     assert not flies_compiled(base, controller=_OwnStep(base.params))
     assert not flies_compiled(base.with_(trajectory=_OwnCircle()))
 

@@ -7,6 +7,7 @@ import quadmpc.simulation.flight as simulator
 from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.environment.faults import FaultSettings
+from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.environment.wind import WindSettings
 
@@ -23,6 +24,11 @@ CASES = {
     "saturating": builtin("helix-takeoff"),
     "EKF in the loop": builtin("circle-disturbed").with_(
         controller="lpv-mpc-of", estimator=EstimatorSettings(kind="ekf")),
+    "spin-up and spin-down motors, rate limit, rotor aero, split delay": builtin(
+        "circle-disturbed").with_(controller="lpv-mpc-of", plant=PlantSettings(
+            motor_dynamics=True, motor_time_constant_up=0.0125, motor_time_constant_down=0.025,
+            motor_rate_limit=2e4, rotor_aero=True), faults=FaultSettings(
+            rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.03)),
 }
 COLUMNS = ("state", "rotor_speeds", "applied_inputs", "force_earth", "wrench_body", "wind",
            "inputs", "estimate")
@@ -46,9 +52,8 @@ def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
 
 def test_the_fused_path_is_the_one_flown(monkeypatch):
     """Flown sample by sample, the paper's plant takes the fused path (with or without
-    sensors); a plant option does not."""
-    from quadmpc.plants import PlantSettings
-
+    sensors), the plant with motors too, but not with sensors (it flies an IMU period at a
+    time)."""
     monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
     seen = []
     original = simulator.PlantSide._advance_fused
@@ -62,8 +67,10 @@ def test_the_fused_path_is_the_one_flown(monkeypatch):
         simulate(builtin("circle").with_(duration=1.0))
         simulate(builtin("circle").with_(duration=1.0,
                                          estimator=EstimatorSettings(kind="ekf")))
-        expected = len(seen) if simulator.FUSE_PLANT_SIDE else 0
         simulate(builtin("circle").with_(duration=1.0, plant=PlantSettings(motor_dynamics=True)))
+        expected = len(seen) if simulator.FUSE_PLANT_SIDE else 0
+        simulate(builtin("circle").with_(duration=1.0, plant=PlantSettings(motor_dynamics=True),
+                                         estimator=EstimatorSettings(kind="ekf")))
     finally:
         simulator.PlantSide._advance_fused = original
-    assert len(seen) == expected and (expected == 20 or not simulator.FUSE_PLANT_SIDE)
+    assert len(seen) == expected and (expected == 30 or not simulator.FUSE_PLANT_SIDE)

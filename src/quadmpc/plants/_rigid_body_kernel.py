@@ -5,9 +5,12 @@ commanded inputs into rotor speeds (eq 14 inverted, nominal parameters), the eq 
 disturbance is drawn, the wind looked up, the motors saturate, the rotors give their
 inputs (eq 13-14 with the plant's parameters and rotor efficiency) and RK4 flies the
 sub-steps. :class:`quadmpc.simulation.flight.PlantSide` runs those blocks one by one for any
-plant; for the paper's plant (no motor or rotor-aerodynamics option) it calls
-:func:`advance_plant_side` instead: the same formulas and the same disturbance and RK4
-kernels, without the Python between them. With sensors, the RK4 steps fall on the IMU
+plant; for quadmpc's own plant it calls :func:`advance_plant_side` instead: the same
+formulas and the same disturbance and RK4 kernels, without the Python between them. The
+paper's plant flies :func:`~quadmpc.plants.rigid_body.fly_held`; with motors or rotor
+aerodynamics on, :func:`~quadmpc.plants.rigid_body.fly_extended` integrates the motors from
+the rotor speeds spinning at the sample's start (the motors' state, which the caller carries
+from sample to sample). With sensors (the paper's plant only), the RK4 steps fall on the IMU
 instants and the path feeds them (``tests/test_plant_sample.py`` checks that both paths
 fly the same numbers).
 """
@@ -21,7 +24,7 @@ import numpy as np
 from .._numba.jit import jit
 from ..environment.paper_disturbance import draw_disturbance
 from ..model.mixer import SPIN
-from .rigid_body import fly_held
+from .rigid_body import fly_extended, fly_held
 from ..environment.wind import held_wind
 
 
@@ -37,9 +40,10 @@ def commanded_speeds(minv, inputs, out):
 
 
 @jit(inline=True)
-def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag, wind_velocity,
-                 wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
-                 snr_db, period, force_earth, moment_body, wrench, wind, path, out):
+def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spinning, h, n,
+                       drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock,
+                       sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body,
+                       wrench, wind, path, out):
     """One controller sample of the plant side, in place.
 
     Parameters
@@ -52,9 +56,16 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag,
         The nominal inverse mixer, and the plant's mixer times each rotor's efficiency.
     rotor_limits : ndarray (2,)
         The plant's rotor speed range (rad/s); the plant itself flies through
-        :func:`quadmpc.plants.rigid_body.fly_held`, as :class:`RigidBodyPlant` does.
+        :func:`quadmpc.plants.rigid_body.fly_held` (or ``fly_extended``), as
+        :class:`RigidBodyPlant` does.
     c, state, drag
         :func:`quadmpc.model.dynamics.plant_constants` of the plant, its 12-state, drag gains.
+    motors : tuple
+        :attr:`quadmpc.plants.rigid_body.RigidBodyPlant.kernel_motors`: whether the plant is
+        the extended one, and its motor and aerodynamic options.
+    spinning : ndarray (4,)
+        The rotor speeds (rad/s) at the sample's start: where the motors start from (read
+        only by the extended plant; may be ``out[4:8]``, read before it is written).
     wind_velocity, wind_dt, wind_on
         The flight's wind series (m/s, earth), its sample time (s), whether it blows.
     dist_on ... wrench
@@ -75,8 +86,12 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n, drag,
         wind[:] = 0.0
     for i in range(3):
         out[12 + i] = wind[0, i]
-    fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind, drag,
-             out[4:8], out[8:12], path)
+    if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
+        fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
+                     wrench, h, n, wind, drag, out[4:8], out[8:12], path)
+    else:
+        fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind,
+                 drag, out[4:8], out[8:12], path)
 
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -171,6 +171,29 @@ def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, d
     rk4_trajectory(c, state, applied, net, fe, wb, h, n, wind, drag, path)
 
 
+@jit
+def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, wb, h, n, wind,
+                 drag, end_speeds, applied, path):
+    """:meth:`RigidBodyPlant.advance` with motors or rotor aerodynamics on, for compiled
+    callers: the command clipped to ``rotor_limits`` (rad/s) drives the motors spinning at
+    ``spinning`` through :func:`_rk4_extended` (``n`` RK4 steps of ``h`` s), the very call
+    the Python plant makes. ``motors`` is :attr:`RigidBodyPlant.kernel_motors`. Writes the
+    rotor speeds at the end into ``end_speeds`` (the motors' state, carried to the next
+    sample by the caller), the inputs they give into ``applied`` and the end state into
+    ``path[n]`` (``path[0]`` = ``state``; the rows between are not written: the Python
+    plant cannot record them either, :attr:`RigidBodyPlant.can_record`)."""
+    _, motor_on, tau_up, tau_down, rate_limit, geometry, aero = motors
+    cmd = np.empty(4)
+    for i in range(4):  # saturate_rotor_speeds
+        cmd[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
+    end, speeds = _rk4_extended(c, state, spinning, cmd, tau_up, tau_down, rate_limit, motor_on,
+                                mix, SPIN, geometry, aero, fe, wb, h, n, wind, drag)
+    path[0] = state
+    path[n] = end
+    end_speeds[:] = speeds
+    rotor_inputs(mix, SPIN, speeds, applied)
+
+
 class RigidBodyPlant:
     """quadmpc's plant (``[plant] kind = "quadmpc"``): holds the state over a flight."""
 
@@ -206,6 +229,15 @@ class RigidBodyPlant:
     def can_record(self) -> bool:
         """Whether :meth:`advance` can return the sub-step states (the paper's plant can)."""
         return not self.extended
+
+    @property
+    def kernel_motors(self) -> tuple:
+        """The extended plant's options as the compiled plant side takes them
+        (:func:`fly_extended`): (extended, motors on, spin-up and spin-down lags (s), rate
+        limit (rad/s^2, inf: none), rotor hubs (4, 3) (m), aerodynamic coefficients (6,),
+        all zero when off). The same types for every plant: one compiled flight for all."""
+        return (bool(self.extended), bool(self.settings.motor_dynamics), float(self._tau_up),
+                float(self._tau_down), float(self._rate_limit), self._geometry, self._aero)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.state = np.array(state, float)

@@ -135,15 +135,16 @@ def log_command(k, applied, step_us, log):
 def fly_sample(k, t, inputs, state, spinning, plant, log):
     """Log sample ``k``'s state (at ``t``) and what the plant side does with ``inputs``,
     then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
-    minv, mix, rotor_limits, c = plant[PLANT_STATIC]
+    minv, mix, rotor_limits, c, motors = plant[PLANT_STATIC]
     h, n_sub, env = plant[PLANT_STEP], plant[PLANT_SUBSTEPS], plant[PLANT_ENVIRONMENT]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
     log[STATE][k] = state
     rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    advance_plant_side(t, inputs, minv, mix, rotor_limits, c, state, h, n_sub, drag, wind_velocity,
-                 wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, sigma_fixed,
-                 snr_db, period, force_earth, moment_body, wrench, wind, path, out)
+    advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spinning, h, n_sub,
+                       drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock,
+                       sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body,
+                       wrench, wind, path, out)
     log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
     log[FORCE][k], log[WRENCH][k] = force_earth, wrench
     spinning[:] = out[4:8]
@@ -156,18 +157,20 @@ def fly_split(k, t, first, then, state, spinning, plant, log):
     switch (``split[0]`` s in), ``then`` after it, each part on its own RK4 steps; one
     disturbance draw; the log takes the first part's commanded speeds and wind (as
     :meth:`quadmpc.simulator.PlantSide.advance` does)."""
-    (minv, mix, rotor_limits, c), env = plant[PLANT_STATIC], plant[PLANT_ENVIRONMENT]
+    (minv, mix, rotor_limits, c, motors), env = plant[PLANT_STATIC], plant[PLANT_ENVIRONMENT]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, _, _, out = env
     a, rest, n1, n2, wind1, path1, wind2, path2 = plant[PLANT_DELAY_SPLIT]
     log[STATE][k] = state
     rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    advance_plant_side(t, first, minv, mix, rotor_limits, c, state, a / n1, n1, drag,
+    advance_plant_side(t, first, minv, mix, rotor_limits, c, motors, state, spinning, a / n1, n1,
+                       drag,
                        wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares,
                        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind1,
                        path1, out)
     log[COMMANDED][k], log[WIND][k] = out[0:4], out[12:15]
-    advance_plant_side(t + a, then, minv, mix, rotor_limits, c, path1[n1], rest / n2, n2, drag,
+    advance_plant_side(t + a, then, minv, mix, rotor_limits, c, motors, path1[n1], out[4:8],
+                       rest / n2, n2, drag,
                        wind_velocity, wind_dt, wind_on, False, unit_noise, clock, sum_squares,
                        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind2,
                        path2, out)

@@ -150,9 +150,10 @@ class PlantSide:
         self.records = sensing is not None and getattr(self.plant, "can_record", False)
         if self.records:
             self.plant.record = True
-        self.fused = (FUSE_PLANT_SIDE and plant is None
-                      and isinstance(self.plant, RigidBodyPlant) and not self.plant.extended)
-        if self.fused:  # the built-in paper plant: the whole sample in one compiled call
+        self.fused = (FUSE_PLANT_SIDE and plant is None and isinstance(self.plant, RigidBodyPlant)
+                      and not (self.plant.extended and sensing is not None))
+        if self.fused:  # the built-in plant: the whole sample in one compiled call (with
+            # sensors only the paper's: the extended one flies an IMU period at a time)
             self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
@@ -166,7 +167,7 @@ class PlantSide:
         self._wind, self._path, self._out = fused_arrays(n_sub)
         self._fused_static = (
             np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant.rotor_mixing,
-            plant.rotor_limits, plant.constants)
+            plant.rotor_limits, plant.constants, plant.kernel_motors)
         self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
                            self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
                            d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
@@ -175,12 +176,12 @@ class PlantSide:
 
     def _advance_fused(self, t: float, command: ControlCommand,
                        then: ControlCommand | None = None):
-        """:meth:`advance` for the paper plant through
+        """:meth:`advance` for quadmpc's plant through
         :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`."""
         plant, out, n = self.plant, self._out, self._path.shape[0] - 1
         if then is None:
             advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
-                               plant.state, self._h, n, *self._fused_env)
+                               plant.state, plant.rotor_speeds, self._h, n, *self._fused_env)
             plant.state = self._path[n].copy()
         else:
             self._fused_split(t, command, then)
@@ -198,11 +199,12 @@ class PlantSide:
         plant, out, env = self.plant, self._out, self._fused_env
         a, rest, n1, n2, wind1, path1, wind2, path2 = self.line.kernel_split()
         advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
-                           plant.state, a / n1, n1, *env[:-3], wind1, path1, out)
+                           plant.state, plant.rotor_speeds, a / n1, n1, *env[:-3], wind1, path1,
+                           out)
         first = out[0:4].copy(), out[12:15].copy()
         advance_plant_side(t + a, np.asarray(then.inputs, float), *self._fused_static,
-                           path1[n1], rest / n2, n2, *env[:4], False, *env[5:-3], wind2, path2,
-                           out)
+                           path1[n1], out[4:8], rest / n2, n2, *env[:4], False, *env[5:-3],
+                           wind2, path2, out)
         out[0:4], out[12:15] = first
         plant.state = path2[n2].copy()
 
