@@ -162,3 +162,18 @@ def test_motor_flights_fly_compiled_only_with_the_truth_fed_back(monkeypatch):
     assert len(taken) == 1
     simulate(base.with_(controller="lqr-i", estimator=EstimatorSettings(kind="ekf")))
     assert len(taken) == 1
+
+
+def test_one_compiled_flight_serves_every_plant():
+    """The plant's options change values, not types: after a flight on the paper's plant,
+    flights with either motor model, a rate limit, rotor aerodynamics, at 50 and 500 Hz,
+    with and without a split delay, compile no new flight (so the one the build precompiles,
+    quadmpc._numba.precompile, serves them all)."""
+    kernel = simulator.KERNELS["cascade"]
+    simulate(builtin("circle").with_(controller="lpv-mpc-of", duration=0.2))
+    before = kernel.signatures[:]
+    for motors in (SYMMETRIC, replace(ASYMMETRIC, motor_rate_limit=2e4, rotor_aero=True)):
+        for rate, delay in itertools.product(RATES, ("none", "split")):
+            simulate(real_vehicle("hummingbird", "lpv-mpc-of", motors, rate, delay).with_(
+                duration=0.2))
+    assert kernel.signatures == before and len(before) >= 1

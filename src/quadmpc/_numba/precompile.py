@@ -31,13 +31,19 @@ GROUPS = (
     ("baselines", ("lqr", "lqr-i", "se3"), ({},)),
     ("plant effects", ALL_CONTROLLERS,
      ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
+    ("plant effects with sensors", ("lqr-i",),
+     ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
+       "estimator": EstimatorSettings(kind="ekf")},)),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
-on the paper's plant fly as one compiled call each; with an estimator (and its sensors) or
-the plant's extra effects the same blocks fly sample by sample (their own kernels). Longest
-first, so that two processes finish together: the groups share few kernels, and each
-process compiles what it needs only once."""
+fly as one compiled call each, on the paper's plant and with the plant's extra effects
+(motors, rotor aerodynamics: the same compiled flight, whatever the motors' constants, rates
+or delays); with an estimator (and its sensors) the same blocks fly sample by sample (their
+own kernels), and with the plant's effects too the plant flies from Python (its own RK4
+kernel, the same for every controller: one controller flies it). Longest first, so that two
+processes finish together: the groups share few kernels, and each process compiles what it
+needs only once."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""

@@ -17,6 +17,10 @@ RK4 (:func:`_rk4_extended`) integrates, per step,
   and parasitic body drag ``D = -|v_a| diag(c_D) v_a``;
 - everything else through eq 11's own kernel
 (:func:`quadmpc.model.dynamics.derivative_at_attitude`).
+
+The compiled plant side (:mod:`quadmpc.plants._rigid_body_kernel`, and through it the
+compiled flight) makes the same call through :func:`fly_extended`, the rotor speeds spinning
+at the end of each sample carried to the next as the motors' state.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 :func:`quadmpc.simulation.flight.fly` wires Figure 2's blocks sample by sample in Python, for any
 controller, plant, trajectory and estimator. When every block of a flight is a built-in
 one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
-compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors or estimator),
+compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; quadmpc's plant, its motors and rotor
+aerodynamics included; no sensors or estimator),
 the same loop runs here instead: the reference comes from a table
 computed before the flight (:meth:`quadmpc.trajectories.Trajectory.table`), and each
 sample calls the kernels the Python loop calls: the envelope check, the controller (the
