@@ -6,9 +6,10 @@
 1. **Flight time, same process, alternating**: the paper's flight (``lpv-mpc``, disturbed
    circle, 100 s, 0.1 s inner loop: 1,000 QPs), ``lpv-mpc-of`` at its defaults (50 Hz,
    0.2 s horizon, motor lag in the model: 5,000 QPs; one compiled call), the same on the
-   Hummingbird with its motors' dynamics on (one compiled call since issue 23; and sample by
-   sample for scale) and at 500 Hz (``inner_period = 0.002``: 50,000 QPs). Medians over
-   ``--flights`` and the ratios to the paper's; with ``--processes N``, each of N fresh
+   Hummingbird with its motors' dynamics on (one compiled call since issue 23; and the path it
+   took before, sample by sample with the plant side's blocks from Python, for scale) and at
+   500 Hz (``inner_period = 0.002``: 50,000 QPs). Medians over ``--flights`` and the ratios
+   to the paper's; with ``--processes N``, each of N fresh
    processes does that and the medians (and ranges) over the processes are printed.
 2. **The MPC step**: flights of ``lpv-mpc-of`` at its defaults flown sample by sample
    (each inner sample one compiled call), over seeds, both presets, circle and helix (the
@@ -55,23 +56,24 @@ FLIGHTS = {
         controller="lpv-mpc-of"), True),
     "lpv-mpc-of defaults, Hummingbird motors on (5,000 QPs, one compiled call)":
         (real_vehicle("circle-disturbed", "hummingbird"), True),
-    "the same, sample by sample (the path before issue 23)":
+    "the same, sample by sample, plant blocks from Python (the path before issue 23)":
         (real_vehicle("circle-disturbed", "hummingbird"), False),
     "lpv-mpc-of at 500 Hz, Hummingbird motors on (50,000 QPs, one compiled call)":
         (at_500_hz(real_vehicle("circle-disturbed", "hummingbird")), True),
 }
 """The flights timed, ``(scenario, as one compiled call)``, the paper's first (the ratios
-are to it)."""
+are to it); not compiled: the path a flight with motors took before issue 23 (sample by
+sample, the plant side's blocks called one by one)."""
 
 
 def _fly(scenario, compiled: bool) -> float:
-    simulator.COMPILE_FLIGHTS = compiled
+    simulator.COMPILE_FLIGHTS = simulator.FUSE_PLANT_SIDE = compiled
     try:
         start = time.perf_counter()
         result = simulate(scenario)
         wall = time.perf_counter() - start
     finally:
-        simulator.COMPILE_FLIGHTS = True
+        simulator.COMPILE_FLIGHTS = simulator.FUSE_PLANT_SIDE = True
     assert result.status == "ok", result.reason
     return wall
 
