@@ -289,8 +289,9 @@ def section_plants(args) -> None:
 
         def extended(motors, aero_on, wind=wind, h=h, steps=steps):
             coefficients = aero * aero_on
-            return lambda: _rk4_extended(c, s, hover, cmd, p.motor_time_constant, math.inf,
-                                         motors, mix, SPIN, geom, coefficients, fe, wb, h,
+            tau = p.motor_time_constant  # symmetric: the same lag up and down
+            return lambda: _rk4_extended(c, s, hover, cmd, tau, tau, math.inf, motors, mix,
+                                         SPIN, geom, coefficients, fe, wb, h,
                                          steps, wind, drag)
 
         calls = {"paper plant (`plant._rk4`)": lambda wind=wind, h=h, steps=steps: _rk4(
