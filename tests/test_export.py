@@ -24,12 +24,12 @@ from quadmpc.export import qemu
 from quadmpc.export.build import cortex_m4f_sizes, shared_library, strict_compile
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import ExportData, controller_data
-from quadmpc.export.flops import fallback_flops, fixed_flops, iteration_flops
+from quadmpc.export.flops import budget_cap, budget_flops, step_bound, worst_case_flops
 from quadmpc.export.sil import ExportedStep, fly_exported, run_sil
 from quadmpc.model.mixer import net_rotor_speed
 from quadmpc.model.dynamics import plant_constants
 from quadmpc.controllers.registry import make_controller
-from quadmpc.scenarios import builtin, load_scenario
+from quadmpc.scenarios import builtin, load_scenario, simulate
 
 pytestmark = pytest.mark.slow  # flights, C builds, casadi: the quick loop leaves them out
 
@@ -43,19 +43,24 @@ needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C co
 
 def scenario(name: str):
     """``name``'s lpv-mpc-of at its defaults (the actuator-aware step), or: ``crazyflie``
-    (its 72 ms motor lag in the plant), ``crazyflie-500hz`` (inner period 2 ms, outer 10 ms),
-    ``circle-paper-model`` (``motor_model = false``: the 6-state model inside lpv-mpc-of)."""
-    files = {"crazyflie": CRAZYFLIE, "crazyflie-500hz": CRAZYFLIE_500HZ}
+    (its 72 ms motor lag in the plant, its QP cap of 8), ``crazyflie-takeoff`` (the same from
+    the ground: steps that need more iterations than the cap fall back), ``crazyflie-500hz``
+    (inner period 2 ms, outer 10 ms), ``circle-paper-model`` (``motor_model = false``: the
+    6-state model inside lpv-mpc-of)."""
+    files = {"crazyflie": CRAZYFLIE, "crazyflie-500hz": CRAZYFLIE_500HZ,
+             "crazyflie-takeoff": CRAZYFLIE}
     base = load_scenario(files[name]) if name in files else builtin(
         name.removesuffix("-paper-model"))
     base = base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+    if name == "crazyflie-takeoff":
+        base = base.with_(start="takeoff", duration=2.0)
     if name.endswith("-paper-model"):
         base = base.with_(offset_free=replace(base.offset_free, motor_model=False))
     return base
 
 
 def samples(s) -> int:
-    return round(SECONDS / make_controller(s).sample_time)
+    return round(s.duration / make_controller(s).sample_time)
 
 
 def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
@@ -65,10 +70,10 @@ def exported(s, folder: Path, precision: str = "float64", **options) -> Path:
 
 
 FLOWN = ("circle", "circle-disturbed", "helix", "helix-disturbed", "crazyflie",
-         "crazyflie-500hz", "helix-takeoff", "circle-paper-model")
+         "crazyflie-500hz", "helix-takeoff", "crazyflie-takeoff", "circle-paper-model")
 """The paper's four, the Crazyflie preset with its motor lag at 50 and at 500 Hz, a take-off
-whose QP iterates (rotor limits bind: up to 32 active-set iterations a step), and the
-6-state model inside lpv-mpc-of."""
+whose QP iterates (rotor limits bind: up to 32 active-set iterations a step), the Crazyflie's
+take-off at its cap of 8 (the fallback flies), and the 6-state model inside lpv-mpc-of."""
 
 
 @needs_cc
@@ -82,7 +87,9 @@ def test_float64_export_flies_the_packages_numbers(name, tmp_path):
     assert report.rotor_difference < peak        # closed loop against the package's flight
     assert report.position_difference < 1e-9
     if name == "helix-takeoff":
-        assert report.max_iterations > 0          # the rotor rows were active
+        assert report.max_iterations > 8          # the rotor rows were active
+    if name == "crazyflie-takeoff":
+        assert report.max_iterations == 8 and report.fallbacks > 0   # the cap bound
 
 
 @needs_cc
@@ -129,13 +136,38 @@ def test_counted_flops_stay_below_the_bound(tmp_path):
     iterations the QP took (the worst case of docs/export.md is that bound at the cap)."""
     s = scenario("helix-takeoff")
     folder = exported(s, tmp_path)
-    _, controller = fly_exported(s, folder, count_flops=True)
+    result, controller = fly_exported(s, folder, count_flops=True)
     sizes = controller_data(s).flop_sizes
     counted = np.array(controller.record.flops)
-    bound = (fixed_flops(sizes) + fallback_flops(sizes)
-             + np.array(controller.record.iterations) * iteration_flops(sizes))
-    assert counted.min() > 0
+    bound = [step_bound(sizes, k, not fell) for k, fell in
+             zip(controller.record.iterations, result.log.fallback)]
+    assert counted.min() > 0 and max(controller.record.iterations) > 8
     assert np.all(counted <= bound)
+    assert np.max(counted / bound) > 0.5          # and the bound is not loose by far
+
+
+@needs_cc
+def test_the_crazyflie_export_fits_half_a_500hz_loop(tmp_path):
+    """At the preset's real-vehicle defaults (float32, its QP cap) the worst-case operations
+    per step fit half the cycles of a 500 Hz loop on a 168 MHz Cortex-M4F (an estimate at
+    ``flops.CYCLES_PER_FLOP``), and a counting build's take-off, whose QP would iterate 31
+    times uncapped, stays below that worst case at every step and flies."""
+    data = controller_data(load_scenario(CRAZYFLIE), "float32")
+    sizes = data.flop_sizes
+    assert sizes["MAX_ITERATIONS"] == load_scenario(CRAZYFLIE).mpc.qp_max_iterations
+    assert sizes["MAX_ITERATIONS"] == budget_cap(sizes) > 0
+    worst = worst_case_flops(sizes)
+    assert worst <= budget_flops() == pytest.approx(56_000)
+    assert worst_case_flops(sizes, sizes["MAX_ITERATIONS"] + 1) > budget_flops()
+    s = scenario("crazyflie-takeoff")
+    result, controller = fly_exported(s, exported(s, tmp_path, "float32"), count_flops=True)
+    assert result.status == "ok" and result.log.fallback.sum() > 0
+    assert max(controller.record.iterations) == sizes["MAX_ITERATIONS"]
+    assert max(controller.record.flops) <= worst
+    uncapped = simulate(s.with_(mpc=replace(s.mpc, qp_max_iterations=200)))
+    assert uncapped.log.fallback.sum() == 0
+    gap = np.abs(result.log.state[:, 6:9] - uncapped.log.state[:, 6:9]).max()
+    assert 1e-6 < gap < 0.1                      # m: the fallbacks change the take-off a little
 
 
 @needs_cc

@@ -24,7 +24,9 @@ SOURCES = ("qmpc.c", "qmpc_params.c")
 ENGINE_PARTS = ("qmpc_head.c", "qmpc_qp.c", "qmpc_mpc.c", "qmpc_cascade.c")
 """The engine's template parts, joined in this order into the exported ``qmpc.c``."""
 
-INT_FIELDS = ("sched", "a_row", "a_col", "stride", "euler", "zoh_terms", "ratio", "ramp")
+INT_FIELDS = ("sched", "aff_p", "aff_i", "aff_j", "zidx", "pl_row", "pl_col", "pl_sum", "dz_start",
+              "dz_row", "stride",
+              "euler", "zoh_terms", "ratio", "ramp")
 
 
 def template(name: str) -> str:

@@ -28,7 +28,7 @@ def _scenario(arg: str):
 
 
 def export(scenario, out: Path, precision: str = "float64",
-           max_iterations: int = MAX_ITERATIONS) -> dict:
+           max_iterations: int | None = None) -> dict:
     """Write ``scenario``'s lpv-mpc-of step as C into ``out``; the sizes and figures reported."""
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
@@ -101,8 +101,9 @@ def add_export_commands(sub, whole_number) -> None:
                    help="the controller to export: lpv-mpc-of (default) or lpv-mpc")
     p.add_argument("--out", required=True, help="folder for the C sources")
     p.add_argument("--precision", default="float64", help="float64 (default) or float32")
-    p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=MAX_ITERATIONS,
-                   help=f"QP iteration cap (default {MAX_ITERATIONS}, the package's)")
+    p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=None,
+                   help="QP iteration cap (default: the scenario's mpc.qp_max_iterations, "
+                        f"{MAX_ITERATIONS} unless set; sil flies the package at the same cap)")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("sil", help="fly a scenario with exported C in the loop and compare")

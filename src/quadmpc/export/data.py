@@ -17,16 +17,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (_SCALED_NORM, _TAYLOR_TERMS,
-                                                            lag_model, spinning_moments_of)
+from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_model, spinning_moments_of
 from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import lpv_model, rotor_bounds
-from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, MAX_ITERATIONS, TOLERANCE
+from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, TOLERANCE
 from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX
 from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
 from quadmpc.controllers.lpv_mpc.disturbance_observer import (DisturbanceObserver,
                                                               OffsetFreeSettings)
 from quadmpc.controllers.registry import make_controller
 from quadmpc.model.mixer import SPIN, inverse_mixing_matrix
+from quadmpc.export.zoh import check_block_zoh, disc_pattern, zoh_tables
 from quadmpc.validation import ConfigError
 
 EXPORTABLE = ("lpv-mpc-of", "lpv-mpc")
@@ -41,8 +41,8 @@ MODEL_STATES = 6
 """[phi, phi_dot, theta, theta_dot, psi, psi_dot]: what ``qmpc_step`` builds from the state;
 the model's further states (the lag's) come from the rotor speeds spinning."""
 WORST_RATE = 20.0
-"""rad/s: the largest Euler rate the worst-case FLOP count assumes (it sets how many times
-the zero-order hold squares, docs/export.md)."""
+"""rad/s: the largest Euler rate the worst-case FLOP count assumes (it sets how many terms
+the zero-order hold's series takes, docs/export.md)."""
 @dataclass(frozen=True)
 class ExportData:
     """Sizes and arrays of one exported controller (the fields of ``qmpc_params``)."""
@@ -52,7 +52,7 @@ class ExportData:
     scenario: str
     controller: str = "lpv-mpc-of"
     figures: dict = field(default_factory=dict)
-    """What the FLOP count needs beyond the sizes (ZOH terms, worst-case squarings)."""
+    """What the FLOP count needs beyond the sizes (the ZOH's terms at the worst rates, ...)."""
 
     @property
     def flop_sizes(self) -> dict:
@@ -99,28 +99,39 @@ def _affine_basis(model) -> tuple[np.ndarray, ...]:
     return A0, G0, np.array(sched, dtype=int), np.array(Ap), np.array(Gp)
 
 
-def _pattern(A0: np.ndarray, Ap: np.ndarray) -> np.ndarray:
-    """(row, column) of every entry of A(rho) that can be nonzero, row by row, columns
-    ascending (the order of the package's sums in ``zoh_block``'s product A term: the
-    discretization's products skip the zero entries, the sums stay the package's)."""
-    nonzero = (A0 != 0.0) | np.any(np.reshape(Ap, (-1, *A0.shape)) != 0.0, axis=0)
-    return np.array([(r, c) for r in range(A0.shape[0]) for c in range(A0.shape[1])
-                     if nonzero[r, c]], dtype=int).reshape(-1, 2)
+def _affine_entries(Ap: np.ndarray, sched: np.ndarray) -> dict:
+    """The scheduled entries of A as lists (parameter, row, column, coefficient): A(rho) =
+    A0 + sum rho_p A_p touches only these (the rate block W)."""
+    entries = [(k, i, j, Ap[k, i, j]) for k in range(len(sched))
+               for i in range(Ap.shape[1]) for j in range(Ap.shape[2]) if Ap[k, i, j] != 0.0]
+    if not entries:
+        entries = [(0, 0, 0, 0.0)]
+    k, i, j, v = (np.array(c) for c in zip(*entries))
+    return {"aff_p": k.astype(int), "aff_i": i.astype(int), "aff_j": j.astype(int),
+            "aff_v": v.astype(float)}
 
 
-def _squarings(model, period: float, omega: float) -> int:
-    """How often ``zoh_block`` squares at the worst scheduling point assumed (Euler rates
-    of :data:`WORST_RATE`, the net rotor speed ``omega``): the row-sum norm of A T halved
-    below its threshold."""
-    x = np.zeros(MODEL_STATES)
-    x[1::2] = WORST_RATE
-    norm = max(np.abs(model(x, omega)[0]).sum(axis=1).max(),
-               np.abs(model(x, -omega)[0]).sum(axis=1).max()) * period
-    squarings = 0
-    while norm > _SCALED_NORM:
-        norm *= 0.5
-        squarings += 1
-    return squarings
+def _check_weights(w_y: np.ndarray, horizon: int) -> None:
+    """The exported cost needs the output weights the same at every step but the last (the
+    package's Q, then S): ConfigError otherwise."""
+    steps = np.reshape(w_y, (horizon, -1))
+    if not np.all(steps[:-1] == steps[0]):
+        raise ConfigError("export: the output weights must be the same at every horizon step "
+                          "but the last")
+
+
+def _worst_points(omega: float) -> list:
+    """Scheduling points (x6, Omega) where the zero-order hold's series is longest: Euler
+    rates of :data:`WORST_RATE` of either sign, the largest net rotor speed; and a random
+    one (the exporter checks the block series against expm there)."""
+    points = []
+    for signs in ((1, 1, 1), (1, -1, 1), (-1, 1, -1), (1, 1, -1)):
+        x = np.zeros(MODEL_STATES)
+        x[1::2] = WORST_RATE * np.array(signs, float)
+        points += [(x, omega), (x, -omega)]
+    rng = np.random.default_rng(2)
+    points.append((rng.uniform(-1.0, 1.0, MODEL_STATES) * 3.0, 0.3 * omega))
+    return points
 
 
 def _constraint_data(rows: np.ndarray, minv_scaled: np.ndarray, lower_sq: float,
@@ -192,9 +203,10 @@ def _observer_arrays(scenario, cascade) -> tuple:
 
 
 def controller_data(scenario, precision: str = "float64",
-                    max_iterations: int = MAX_ITERATIONS) -> ExportData:
+                    max_iterations: int | None = None) -> ExportData:
     """The sizes and arrays of ``scenario``'s lpv-mpc-of (or lpv-mpc) step, from the
-    package's own objects. The paper's ``lpv-mpc`` is the same sample without disturbance
+    package's own objects; the QP cap is the scenario's ``mpc.qp_max_iterations`` unless
+    ``max_iterations`` is given. The paper's ``lpv-mpc`` is the same sample without disturbance
     estimates: its observer runs with zero disturbance gains (its estimates stay zero).
 
     Raises
@@ -206,32 +218,34 @@ def controller_data(scenario, precision: str = "float64",
     """
     _check_exportable(scenario)
     cascade = make_controller(scenario)
-    c, _, w_y, w_u, model_period, euler, horizon, minv_scaled, lower_sq, rows, mixing, tau = \
-        cascade.mpc.kernel_arguments()
+    c, _, w_y, w_u, model_period, euler, horizon, minv_scaled, lower_sq, rows, mixing, tau, \
+        own_cap = cascade.mpc.kernel_arguments()
+    max_iterations = own_cap if max_iterations is None else max_iterations
     period = cascade.sample_time
     l1, l2, scale, mix = _observer_arrays(scenario, cascade)
     model = model_function(c, tau)
     A0, G0, sched, Ap, Gp = _affine_basis(model)
     nx, ng = A0.shape[0], G0.shape[1]
     nu = rows.shape[1] // horizon
-    pattern = _pattern(A0, Ap)
+    omega_max = 0.5 * float(np.sum(np.abs(SPIN))) * scenario.model_params.rotor_max
+    zoh = zoh_tables(A0, G0, Ap, Gp, model_period, tau, nu)
+    terms = check_block_zoh(model, zoh, (nx, nu, ng - nu), model_period,
+                            _worst_points(omega_max))
+    _check_weights(w_y, horizon)
+    affine = _affine_entries(Ap if len(sched) else np.zeros((1, nx, nx)), sched)
     constraints = _constraint_data(rows, minv_scaled, lower_sq, horizon)
     nr = constraints["Eu"].shape[0]
     k1, k2 = cascade._gains
     v = cascade._vehicle
     single = precision == "float32"
-    omega_max = 0.5 * float(np.sum(np.abs(SPIN))) * scenario.model_params.rotor_max
     arrays = {
         "mass": c[0], "gravity": c[1], "ixx": c[2], "iyy": c[3], "izz": c[4], "jtp": c[5],
-        "A0": A0, "Ap": Ap if len(sched) else np.zeros((1, nx, nx)),
-        "G0": G0, "Gp": Gp if len(sched) else np.zeros((1, nx, ng)),
-        "sched": sched if len(sched) else np.zeros(1, int),
-        "a_row": pattern[:, 0], "a_col": pattern[:, 1],
+        "A0": A0, "G0": G0, "sched": sched if len(sched) else np.zeros(1, int), **affine,
         "Cq": np.hstack([OUTPUT_MATRIX, np.zeros((OUTPUT_MATRIX.shape[0],
                                                    nx - OUTPUT_MATRIX.shape[1]))]),
         "period": period, "model_period": model_period,
         "stride": cascade.mpc_settings.stride, "euler": int(euler and tau <= 0.0),
-        "zoh_terms": _TAYLOR_TERMS, "zoh_norm": _SCALED_NORM,
+        **zoh, **disc_pattern(zoh, (nx, nu, ng - nu), bool(euler and tau <= 0.0)),
         **_lag_start(mixing, c, nx - MODEL_STATES), "w_y": w_y, "w_u": w_u, **constraints,
         "qp_tolerance": SINGLE_QP_TOLERANCE if single else TOLERANCE,
         "qp_dependence": SINGLE_QP_TOLERANCE if single else DEPENDENCE,
@@ -243,10 +257,14 @@ def controller_data(scenario, precision: str = "float64",
     }
     sizes = {"NX": nx, "NU": nu, "ND": ng - nu, "NL": nx - MODEL_STATES,
              "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched),
-             "NNZ": len(pattern), "N": horizon, "NR": nr, "NQ": OUTPUT_MATRIX.shape[0],
+             "NAFF": len(affine["aff_v"]), "NB": zoh["zidx"].shape[0],
+             "ZS": zoh["zc"].shape[1], "ZK": zoh["zc"].shape[0], "NPL": len(zoh["pl_row"]),
+             "NDZ": 0, "N": horizon, "NR": nr, "NQ": OUTPUT_MATRIX.shape[0],
              "STATE_CONSTRAINTS": 0,
              "MAX_ITERATIONS": max_iterations, "SINGLE": int(single)}
-    figures = {"ZOH_TERMS": _TAYLOR_TERMS,
-               "ZOH_SQUARINGS": _squarings(model, model_period, omega_max)}
+    sizes["NDZ"] = len(arrays["dz_row"])
+    figures = {"ZOH_TERMS": terms, "ZOH_PLACED": 18 * len(zoh["pl_row"]),
+               "AFFINE_NNZ": int(np.count_nonzero(affine["aff_v"])),
+               "EULER": arrays["euler"]}
     return ExportData(sizes=sizes, arrays=arrays, scenario=scenario.label,
                       controller=scenario.controller, figures=figures)

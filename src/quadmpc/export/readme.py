@@ -42,7 +42,8 @@ Written by `quadmpc export` (quadmpc {__version__}). Do not edit: export again.
 C99, static memory only (no malloc), no library but libm. Cortex-M4F: {sizes}.
 Worst-case floating-point operations per step: {figures['worst_flops']:,} (QP cap
 {s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (an estimate at
-{CYCLES_PER_FLOP:g} cycles per operation; `quadmpc export --max-iterations`).
+{CYCLES_PER_FLOP:g} cycles per operation; the cap is the scenario's `mpc.qp_max_iterations`,
+`quadmpc export --max-iterations` overrides it).
 
 ## Calling it
 

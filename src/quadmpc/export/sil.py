@@ -13,7 +13,7 @@ from __future__ import annotations
 import ctypes
 import re
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -217,12 +217,23 @@ def check_exported_from(scenario, folder: Path) -> None:
                           f"(export it again: quadmpc export SCENARIO --out {folder})")
 
 
+def at_folder_cap(scenario, folder: Path):
+    """``scenario`` with the package's QP cap set to the exported folder's
+    (``QMPC_MAX_ITERATIONS``): the package's step beside the C one flies the same settings."""
+    header = (Path(folder) / "qmpc.h").read_text(encoding="utf-8")
+    cap = re.search(r"#define QMPC_MAX_ITERATIONS (\d+)", header)
+    if cap is None or int(cap.group(1)) == scenario.mpc.qp_max_iterations:
+        return scenario
+    return scenario.with_(mpc=replace(scenario.mpc, qp_max_iterations=int(cap.group(1))))
+
+
 def fly_exported(scenario, folder: Path, count_flops: bool = False, record: bool = False):
     """(SIL flight result, its :class:`ExportedController`): ``scenario`` flown with the C of
-    ``folder`` (compiled by the host's ``cc``); ``record``: every call's inputs and outputs
-    kept in ``controller.recorded``."""
+    ``folder`` (compiled by the host's ``cc``; the package's step beside it at the folder's
+    QP cap); ``record``: every call's inputs and outputs kept in ``controller.recorded``."""
     sources(Path(folder))
     check_exported_from(scenario, folder)
+    scenario = at_folder_cap(scenario, folder)
     with tempfile.TemporaryDirectory() as tmp:
         library = shared_library(Path(folder), Path(tmp), count_flops=count_flops)
         step = ExportedStep(library)
@@ -236,7 +247,7 @@ def fly_exported(scenario, folder: Path, count_flops: bool = False, record: bool
 def run_sil(scenario, folder: Path) -> SilReport:
     """Fly ``scenario`` with the exported step and with the package's, and compare."""
     result, controller = fly_exported(scenario, folder)
-    package = simulate(scenario)
+    package = simulate(at_folder_cap(scenario, folder))
     rec = controller.record
     c, mine = np.array(rec.c_rotors), np.array(rec.package_rotors)
     step_relative = float(np.max(np.abs(c - mine) / np.maximum(np.abs(mine), 1.0)))

@@ -210,7 +210,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         ``(ratio, stride, ramp, cascade, use_observer, observer)``: inner samples per outer
         one, inner samples per prediction step, whether references ramp, ``(memory, k1, k2,
         vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled,
-        rows, mixing, tau)`` of
+        rows, mixing, tau, max_iterations)`` of
         :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
         :func:`observe`).
     plant : tuple
@@ -233,7 +233,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     kinematics, yaws, _ = reference
     ratio, stride, ramp, cascade, use_observer, observer = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
-        lower_sq, rows, mixing, tau = cascade
+        lower_sq, rows, mixing, tau, max_iterations = cascade
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     force, moment = np.zeros(3), np.zeros(3)
     fallbacks = 0
@@ -251,7 +251,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             seen, spinning, k % ratio == 0, t, kinematics[k], yaws[k], horizon_times,
             yaws[k + stride:k + stride * horizon + 1:stride], ramp, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
-            minv_scaled, lower_sq, rows, mixing, tau)
+            minv_scaled, lower_sq, rows, mixing, tau, max_iterations)
         now = clock_us(clock)
         u_prev = u
         fallbacks += status != 1

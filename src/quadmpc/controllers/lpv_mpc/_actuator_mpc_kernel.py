@@ -197,18 +197,21 @@ def spinning_moments_of(mixing, spinning):
 
 @jit(inline=True)
 def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, w_y, w_u, period, euler,
-                  horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau):
+                  horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau, max_iterations):
     """One inner step of either attitude MPC in one compiled call: the paper's model
     (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.mpc_step`, the moment estimate
     added to the held inputs)
     when ``tau`` is 0, else the actuator-aware one on the rotors ``spinning`` (rad/s).
 
-    Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
+    ``max_iterations`` caps the QP (:data:`quadmpc.controllers.lpv_mpc._qp_kernel.MAX_ITERATIONS`
+    by default, ``mpc.qp_max_iterations``). Returns (u (3,), dU (3N,) or zeros after a
+    fallback, QP status, iterations).
     """
     if tau <= 0.0:
         return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u, period,
-                        euler, horizon, minv_scaled, lower_sq_scaled, rows)
+                        euler, horizon, minv_scaled, lower_sq_scaled, rows, max_iterations)
     H, f, lower, upper = lag_qp_data(c, x, spinning_moments_of(mixing, spinning), u_prev,
                                      moment, omega_net, u1, refs, w_y, w_u, period, tau,
                                      horizon, minv_scaled, lower_sq_scaled)
-    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled)
+    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled,
+                          max_iterations)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..._numba.jit import jit
 from ..._numba.linalg import lu_solve
-from ._qp_kernel import solve_qp
+from ._qp_kernel import MAX_ITERATIONS, solve_qp
 
 _SERIES_TOLERANCE = 1e-18
 _MAX_TERMS = 40
@@ -235,7 +235,7 @@ def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
 
 @jit(inline=True)
 def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
-             minv_scaled, lower_sq_scaled, rows):
+             minv_scaled, lower_sq_scaled, rows, max_iterations=MAX_ITERATIONS):
     """The whole inner step in one compiled call: :func:`qp_data`, the QP
     (:func:`quadmpc.controllers.lpv_mpc._qp_kernel.solve_qp` on the rotor ``rows``), eq 35, and the
     fallback (the unconstrained optimum scaled into the rotor limits) when the QP fails.
@@ -244,14 +244,16 @@ def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler,
     """
     H, f, lower, upper = qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period,
                                  euler, horizon, minv_scaled, lower_sq_scaled)
-    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled)
+    return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled,
+                          max_iterations)
 
 
 @jit(inline=True)
-def solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled):
+def solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled,
+                   max_iterations=MAX_ITERATIONS):
     """The QP on the rotor ``rows``, then eq 35's first move, or the fallback when the QP
     fails: (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations)."""
-    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper)
+    du, status, iterations, _ = solve_qp(H, f, rows, lower, upper, max_iterations)
     u = np.empty(3)
     if status == 1:
         for k in range(3):

@@ -79,7 +79,8 @@ def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
 @jit(inline=True)
 def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
                    ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
-                   euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau):
+                   euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau,
+                   max_iterations):
     """One inner sample; ``memory`` (6,) is updated in place.
 
     Parameters
@@ -100,7 +101,7 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
     vehicle : ndarray (7,)
         [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
         closing speed (m/s, inf for the paper's cascade)].
-    c ... tau
+    c ... max_iterations
         :func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`'s arguments.
 
     Returns
@@ -119,5 +120,5 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
     u, du, status, iterations = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
                                      net_rotor_speed(spinning), u1, refs.reshape(-1), w_y, w_u,
                                      period, euler, horizon, minv_scaled, lower_sq_scaled, rows,
-                                     mixing, tau)
+                                     mixing, tau, max_iterations)
     return u1, u1 != memory[U1], u, du, status, iterations

@@ -67,8 +67,9 @@ def _directions(A, rows, signs, q, hinv_rows, hinv_np, S, rhs, z):
 
 
 @jit
-def solve_qp(H, f, A, lower, upper):
-    """(x, status, iterations, active): status 1 optimal, -1 infeasible, -2 not converged;
+def solve_qp(H, f, A, lower, upper, max_iterations=MAX_ITERATIONS):
+    """(x, status, iterations, active): status 1 optimal, -1 infeasible, -2 not converged
+    within ``max_iterations`` active-set iterations;
     ``active`` (m,) is +1 / -1 where the lower / upper side of a row is active, else 0.
 
     ``H^-1 a_i`` is solved once per row, when the row is first violated, and kept; the
@@ -87,7 +88,7 @@ def solve_qp(H, f, A, lower, upper):
     n_p, hinv_np, z = np.empty(n), np.empty(n), np.empty(n)
     S, rhs = np.empty((n, n)), np.empty(n)
     q = 0
-    for iteration in range(MAX_ITERATIONS):
+    for iteration in range(max_iterations):
         p, sp = _most_violated(A, x, lower, upper, active)
         if p < 0:
             return x, 1, iteration, active
@@ -131,4 +132,4 @@ def solve_qp(H, f, A, lower, upper):
             for j in range(k_drop, q - 1):
                 rows[j], signs[j], lam[j] = rows[j + 1], signs[j + 1], lam[j + 1]
             q -= 1
-    return x, -2, MAX_ITERATIONS, active
+    return x, -2, max_iterations, active

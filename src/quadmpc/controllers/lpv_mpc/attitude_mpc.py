@@ -16,6 +16,7 @@ import numpy as np
 
 from ._actuator_mpc_kernel import attitude_step, lag_qp_data, spinning_moments_of
 from ._attitude_mpc_kernel import fallback_moments, qp_data, safe_moments_scaled
+from ._qp_kernel import MAX_ITERATIONS
 from ...model.mixer import inverse_mixing_matrix, mixing_matrix
 from ...model.params import QuadrotorParams
 from ...validation import ConfigError, bounded, one_of, validate
@@ -66,6 +67,10 @@ class MpcSettings:
         Python) or ``"quadprog"``.
     warm_start : bool
         Start the QP from the previous active set (off: measured slower, docs/solvers.md).
+    qp_max_iterations : int
+        The compiled QP's iteration cap; past it the step falls back (the unconstrained
+        move scaled into the rotor limits). The exported C step shares it
+        (docs/export.md: a cap that bounds its worst-case operations).
     """
 
     horizon: int = bounded(4, ge=1, le=50)
@@ -79,10 +84,13 @@ class MpcSettings:
     reference: str = "hold"
     solver: str = "compiled"
     warm_start: bool = False
+    qp_max_iterations: int = bounded(MAX_ITERATIONS, ge=1, le=100_000)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
-            raise ConfigError(f"mpc.horizon: must be a whole number, got {self.horizon!r}")
+        for name in ("horizon", "qp_max_iterations"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ConfigError(f"mpc.{name}: must be a whole number, got {value!r}")
         validate(self, "mpc")
         stride = self.prediction_period / self.period if self.prediction_period else 1.0
         if abs(stride - round(stride)) > 1e-9 or round(stride) < 1:
@@ -280,7 +288,7 @@ class AttitudeMpc:
         self._static = (self._w_y_diag, self._w_u_diag, settings.model_period,
                         settings.discretization == "euler", settings.horizon,
                         self._minv_scaled, self._lower_sq, self.constraint_rows, self._mixing,
-                        self.motor_lag)
+                        self.motor_lag, settings.qp_max_iterations)
         self.u_prev = np.zeros(N_MOMENTS)
         self.fallbacks = 0
         self.last_iterations = -1  # active-set iterations of the last compiled step

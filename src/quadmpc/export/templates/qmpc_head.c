@@ -54,11 +54,11 @@ static struct {
     qmpc_real previous[12], y_hat[6], d_hat[6];
     /* model and condensing */
     qmpc_real A[QMPC_NX][QMPC_NX], G[QMPC_NX][QMPC_NG];
-    qmpc_real zoh[3][QMPC_NX][QMPC_NW];   /* [Phi, Gamma], the series' term and the next */
-    qmpc_real (*disc)[QMPC_NW];           /* which of them holds [Phi, Gamma] */
+    qmpc_real disc[QMPC_NX][QMPC_NW];     /* [Phi, Gamma] at the prediction step */
     qmpc_real blocks[QMPC_N][QMPC_NQ][QMPC_NG], free_resp[QMPC_N][QMPC_NQ];
     qmpc_real prow[QMPC_NQ][QMPC_NX], pnext[QMPC_NQ][QMPC_NX];
     qmpc_real err[QMPC_NY * QMPC_N], refs[QMPC_N][3];
+    qmpc_real qb[QMPC_N][QMPC_NY][QMPC_NU], sb[QMPC_N][QMPC_NY][QMPC_NU];   /* Q B_j, S B_j */
     /* QP */
     qmpc_real H[QMPC_NV][QMPC_NV], f[QMPC_NV], Ac[QMPC_NC][QMPC_NV];
     qmpc_real lower[QMPC_NC], upper[QMPC_NC];
@@ -66,7 +66,8 @@ static struct {
     qmpc_real hinv_rows[QMPC_NC][QMPC_NV];
     qmpc_real S[QMPC_NV][QMPC_NV], Gq[QMPC_NV][QMPC_NV], col[QMPC_NV];
     qmpc_real r[QMPC_NV], z[QMPC_NV];
-    qmpc_real n_p[QMPC_NV], hinv_np[QMPC_NV], lam[QMPC_NV], signs[QMPC_NV];
+    qmpc_real a_p[QMPC_NV], hinv_np[QMPC_NV], lam[QMPC_NV], signs[QMPC_NV], rs[QMPC_NV];
+    qmpc_real cum[QMPC_N][QMPC_NU], x_free[QMPC_NU];   /* cumulative moves; the unconstrained first move */
     int active[QMPC_NC], rows[QMPC_NV];
     unsigned char known[QMPC_NC];
 } W;

@@ -3,6 +3,7 @@
  * qmpc_cascade.c into the one exported qmpc.c. */
 /* ---------- small dense algebra (quadmpc._linalg) ---------- */
 
+#if QMPC_STATE_CONSTRAINTS
 static qmpc_real dot(const qmpc_real *a, const qmpc_real *b, int n)
 {
     qmpc_real acc = R(0.0);
@@ -12,6 +13,7 @@ static qmpc_real dot(const qmpc_real *a, const qmpc_real *b, int n)
     FLOPS(2 * n);
     return acc;
 }
+#endif
 
 /* lower Cholesky factor of H into L; 0 when H is not positive definite */
 static int cholesky(qmpc_real H[QMPC_NV][QMPC_NV], qmpc_real L[QMPC_NV][QMPC_NV])
@@ -101,16 +103,55 @@ static int lu_solve(qmpc_real M[QMPC_NV][QMPC_NV], qmpc_real *b, int n)
 
 /* ---------- the QP (quadmpc.qp_kernel.solve_qp: dual active set, Goldfarb-Idnani) ---------- */
 
+/* Products a_i'v with the constraint rows. The rotor rows have Ac's cumulative pattern (row
+ * (j, r) is Eu_r on the moves 0..j, zero after), so a_i'v = Eu_r (v_0 + ... + v_j): `prepare`
+ * sums v's moves cumulatively once (into cum), `row_value` is then 2 NU - 1 operations a
+ * row where the package's dot product takes 2 NV. Only rounding differs (the same terms,
+ * regrouped). Rows that see the predicted state (QMPC_STATE_CONSTRAINTS) are dense: dot. */
+static void prepare(const qmpc_real *v, qmpc_real cum[QMPC_N][QMPC_NU])
+{
+#if QMPC_STATE_CONSTRAINTS
+    (void)v;
+    (void)cum;
+#else
+    int j, m;
+    for (m = 0; m < QMPC_NU; ++m)
+        cum[0][m] = v[m];
+    for (j = 1; j < QMPC_N; ++j)
+        for (m = 0; m < QMPC_NU; ++m)
+            cum[j][m] = cum[j - 1][m] + v[QMPC_NU * j + m];
+    FLOPS(QMPC_NU * (QMPC_N - 1));
+#endif
+}
+
+static qmpc_real row_value(int i, const qmpc_real *v, qmpc_real cum[QMPC_N][QMPC_NU])
+{
+#if QMPC_STATE_CONSTRAINTS
+    (void)cum;
+    return dot(W.Ac[i], v, QMPC_NV);
+#else
+    const qmpc_real *eu = W.p->Eu[i % QMPC_NR], *c = cum[i / QMPC_NR];
+    qmpc_real acc = eu[0] * c[0];
+    int m;
+    (void)v;
+    for (m = 1; m < QMPC_NU; ++m)
+        acc += eu[m] * c[m];
+    FLOPS(2 * QMPC_NU - 1);
+    return acc;
+#endif
+}
+
 static int most_violated(qmpc_real *sp)
 {
     qmpc_real worst = W.p->qp_tolerance;
     int i, p = -1;
     *sp = R(0.0);
+    prepare(W.x, W.cum);
     for (i = 0; i < QMPC_NC; ++i) {
         qmpc_real ax;
         if (W.active[i] != 0)
             continue;
-        ax = dot(W.Ac[i], W.x, QMPC_NV);
+        ax = row_value(i, W.x, W.cum);
         FLOPS(2);
         if (W.lower[i] - ax > worst) {
             worst = W.lower[i] - ax;
@@ -128,8 +169,8 @@ static int most_violated(qmpc_real *sp)
 /* The small systems of an active-set step, r = (N' H^-1 N)^-1 N' H^-1 n_p (into W.r) and
  * z = H^-1 n_p - H^-1 N r (into W.z), for the q active constraints; 0 when singular.
  * The package forms N' H^-1 N and N' H^-1 n_p afresh at every pass; their entries only
- * change when a constraint joins or leaves, so they are kept (W.Gq, W.col: the same dot
- * products, so the same numbers) and only copied here. */
+ * change when a constraint joins or leaves, so they are kept (W.Gq, W.col: the same
+ * products, so the same numbers to rounding) and only copied here. */
 static int directions(int q)
 {
     int a, b, k, j;
@@ -140,30 +181,33 @@ static int directions(int q)
     }
     if (q > 0 && !lu_solve(W.S, W.r, q))
         return 0;
+    for (j = 0; j < q; ++j)
+        W.rs[j] = W.signs[j] * W.r[j];   /* a sign: exact, so the package's products */
+    FLOPS(q);
     for (k = 0; k < QMPC_NV; ++k) {
         qmpc_real acc = W.hinv_np[k];
         for (j = 0; j < q; ++j)
-            acc -= W.signs[j] * W.hinv_rows[W.rows[j]][k] * W.r[j];
+            acc -= W.hinv_rows[W.rows[j]][k] * W.rs[j];
         W.z[k] = acc;
-        FLOPS(3 * q);
+        FLOPS(2 * q);
     }
     return 1;
 }
 
 /* constraint p (side sp, multiplier lam_p) joins the q active ones: its row and column of
- * N' H^-1 N */
-static void join_active(int q, int p, qmpc_real sp, qmpc_real lam_p)
+ * N' H^-1 N are N' H^-1 n_p (W.col) and n_p' H^-1 n_p, already formed */
+static void join_active(int q, int p, qmpc_real sp, qmpc_real lam_p, qmpc_real np_hinv_np)
 {
     int a;
     W.rows[q] = p;
     W.signs[q] = sp;
     W.lam[q] = lam_p;
     W.active[p] = sp > R(0.0) ? 1 : -1;
-    for (a = 0; a <= q; ++a) {
-        W.Gq[q][a] = sp * W.signs[a] * dot(W.Ac[p], W.hinv_rows[W.rows[a]], QMPC_NV);
-        W.Gq[a][q] = W.signs[a] * sp * dot(W.Ac[W.rows[a]], W.hinv_rows[p], QMPC_NV);
+    for (a = 0; a < q; ++a) {
+        W.Gq[q][a] = W.col[a];
+        W.Gq[a][q] = W.col[a];
     }
-    FLOPS(4 * (q + 1));
+    W.Gq[q][q] = np_hinv_np;
 }
 
 /* active constraint k_drop of the q leaves: its entries leave every kept array */
@@ -184,8 +228,24 @@ static void drop_active(int q, int k_drop)
             W.Gq[a][j] = W.Gq[a][j + 1];
 }
 
+/* H^-1 a_p into W.hinv_rows[p], solved once per row (its dense row built when the rows
+ * are the cumulative pattern) */
+static void hinv_row(int p)
+{
+#if QMPC_STATE_CONSTRAINTS
+    chol_solve(W.L, W.Ac[p], W.hinv_rows[p]);
+#else
+    int i, m;
+    for (i = 0; i < QMPC_N; ++i)
+        for (m = 0; m < QMPC_NU; ++m)
+            W.a_p[QMPC_NU * i + m] = i <= p / QMPC_NR ? W.p->Eu[p % QMPC_NR][m] : R(0.0);
+    chol_solve(W.L, W.a_p, W.hinv_rows[p]);
+#endif
+}
+
 /* x (W.x) of min 0.5 x'Hx + f'x, lower <= Ac x <= upper: 1 optimal, -1 infeasible, -2 cap;
- * -3: H not positive definite or a singular system (the package raises there) */
+ * -3: H not positive definite or a singular system (the package raises there). The
+ * unconstrained optimum's first move is kept in W.x_free: the fallback flies it. */
 static int solve_qp(int *iterations)
 {
     int k, j, a, q = 0, iteration;
@@ -194,6 +254,8 @@ static int solve_qp(int *iterations)
     chol_solve(W.L, W.f, W.x);
     for (k = 0; k < QMPC_NV; ++k)
         W.x[k] = -W.x[k];
+    for (k = 0; k < QMPC_NU; ++k)
+        W.x_free[k] = W.x[k];
     for (k = 0; k < QMPC_NC; ++k) {
         W.active[k] = 0;
         W.known[k] = 0;
@@ -207,18 +269,17 @@ static int solve_qp(int *iterations)
         if (p < 0)
             return 1;
         if (!W.known[p]) {
-            chol_solve(W.L, W.Ac[p], W.hinv_rows[p]);
+            hinv_row(p);
             W.known[p] = 1;
         }
-        for (k = 0; k < QMPC_NV; ++k) {
-            W.n_p[k] = sp * W.Ac[p][k];
+        for (k = 0; k < QMPC_NV; ++k)
             W.hinv_np[k] = sp * W.hinv_rows[p][k];
-        }
-        FLOPS(2 * QMPC_NV);
-        for (a = 0; a < q; ++a)   /* N' H^-1 n_p: fixed while p is tried */
-            W.col[a] = W.signs[a] * dot(W.Ac[W.rows[a]], W.hinv_np, QMPC_NV);
-        FLOPS(q);
-        np_hinv_np = dot(W.hinv_np, W.n_p, QMPC_NV);
+        FLOPS(QMPC_NV);
+        prepare(W.hinv_np, W.cum);   /* N' H^-1 n_p: fixed while p is tried */
+        for (a = 0; a < q; ++a)
+            W.col[a] = W.signs[a] * row_value(W.rows[a], W.hinv_np, W.cum);
+        np_hinv_np = sp * row_value(p, W.hinv_np, W.cum);
+        FLOPS(q + 1);
         b_p = sp > R(0.0) ? W.lower[p] : -W.upper[p];
         for (;;) {
             qmpc_real t1 = R(HUGE_VAL), t2 = R(HUGE_VAL), t, zn;
@@ -233,12 +294,14 @@ static int solve_qp(int *iterations)
                 FLOPS(1);
             }
             /* n_p'z relative to n_p' H^-1 n_p: the part of n_p outside span(N) */
-            zn = dot(W.z, W.n_p, QMPC_NV);
+            prepare(W.z, W.cum);
+            zn = sp * row_value(p, W.z, W.cum);
             step_primal = q < QMPC_NV && zn > W.p->qp_dependence * np_hinv_np;
-            FLOPS(1);
+            FLOPS(3);
             if (step_primal) {
-                t2 = (b_p - dot(W.n_p, W.x, QMPC_NV)) / zn;
-                FLOPS(2);
+                prepare(W.x, W.cum);
+                t2 = (b_p - sp * row_value(p, W.x, W.cum)) / zn;
+                FLOPS(3);
             }
             inf1 = k_drop < 0;
             inf2 = !step_primal;
@@ -253,7 +316,7 @@ static int solve_qp(int *iterations)
             lam_p += t;
             FLOPS((step_primal ? 2 * QMPC_NV : 0) + 2 * q + 1);
             if (step_primal && !inf2 && (inf1 || t2 <= t1)) {   /* p joins the active set */
-                join_active(q++, p, sp, lam_p);
+                join_active(q++, p, sp, lam_p, np_hinv_np);
                 break;
             }
             drop_active(q--, k_drop);   /* k_drop leaves; try p again with the smaller set */
