@@ -295,3 +295,31 @@ def test_the_papers_lpv_mpc_exports_too(tmp_path):
     report = run_sil(s, folder)
     assert report.status == report.package_status == "ok"
     assert report.step_relative < 1e-9 and report.position_difference < 1e-9
+
+
+def test_the_block_zero_order_hold_is_the_matrix_exponential():
+    """The exported discretization (block power series in W T, export/zoh.py) equals scipy's
+    expm of [[A, G], [0, 0]] T on the lag model far from hover, and a model without the
+    block structure (an angle feeding back on itself) is refused."""
+    from scipy.linalg import expm
+
+    from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_model
+    from quadmpc.export.zoh import block_zoh, zoh_tables
+    from quadmpc.validation import ConfigError
+
+    c = plant_constants(load_scenario(CRAZYFLIE).model_params)
+    tau, T = 0.072, 0.02
+    A0, G0 = (np.array(m) for m in lag_model(c, np.zeros(6), 0.0, tau))
+    tables = zoh_tables(A0, G0, np.zeros((0, 9, 9)), np.zeros((0, 9, 6)), T, tau, 3)
+    A, G = (np.array(m) for m in lag_model(c, np.array([0.1, 15.0, -0.2, -12.0, 0.3, 9.0]),
+                                           2500.0, tau))
+    Phi, Gamma, terms = block_zoh(A, (9, 3, 3), tables, T)
+    Z = np.zeros((15, 15))
+    Z[:9, :9], Z[:9, 9:] = A, G
+    E = expm(Z * T)[:9]
+    assert terms > 5
+    np.testing.assert_allclose(np.hstack([Phi, Gamma]), E, rtol=0, atol=1e-13 * np.abs(E).max())
+    bent = A0.copy()
+    bent[0, 0] = -1.0
+    with pytest.raises(ConfigError, match="block structure"):
+        zoh_tables(bent, G0, np.zeros((0, 9, 9)), np.zeros((0, 9, 6)), T, tau, 3)
