@@ -53,7 +53,7 @@ def scenario(name: str):
         name.removesuffix("-paper-model"))
     base = base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
     if name == "crazyflie-takeoff":
-        base = base.with_(start="takeoff", duration=2.0)
+        base = base.with_(start="takeoff", duration=1.0)
     if name.endswith("-paper-model"):
         base = base.with_(offset_free=replace(base.offset_free, motor_model=False))
     return base
