@@ -36,7 +36,7 @@ def _row_products(s: dict) -> tuple[int, int]:
 
 def _scan(s: dict) -> int:
     once, row = _row_products(s)
-    return once + s["NR"] * s["N"] * (row + 2)
+    return once + s["NR"] * s["N"] * (row + 4)
 
 
 def fixed_parts(s: dict) -> dict:
@@ -83,7 +83,7 @@ def _pass(s: dict, q: int) -> int:
     nv = s["NU"] * s["N"]
     once, row = _row_products(s)
     directions = (_lu(q) if q > 0 else 0) + q + 2 * q * nv
-    return directions + q + 2 * (once + row + 3) + 2 * nv + 2 * q + 1
+    return directions + 4 * q + 2 * (once + row + 3) + 2 * nv + 2 * q + 1
 
 
 def iteration_flops(s: dict, k: int) -> int:

@@ -152,7 +152,7 @@ static int most_violated(qmpc_real *sp)
         if (W.active[i] != 0)
             continue;
         ax = row_value(i, W.x, W.cum);
-        FLOPS(2);
+        FLOPS(4);   /* two differences, two comparisons */
         if (W.lower[i] - ax > worst) {
             worst = W.lower[i] - ax;
             p = i;
@@ -291,7 +291,7 @@ static int solve_qp(int *iterations)
                     t1 = W.lam[j] / W.r[j];
                     k_drop = j;
                 }
-                FLOPS(1);
+                FLOPS(4);   /* at most: a comparison, a division, a comparison, a division */
             }
             /* n_p'z relative to n_p' H^-1 n_p: the part of n_p outside span(N) */
             prepare(W.z, W.cum);
