@@ -120,7 +120,7 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and every
     controller's stability margins on the first scenario (``margins/``) into ``out``."""
     tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
-    list((pool or SERIAL).map(run_task, jobs))
+    list((pool or SERIAL).map(run_task, plots.batched_renders(jobs)))
     return tables + [argument[3] for function, argument in jobs if function is plots.render]
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 from ..outputs import files as report
 from .compare import comparison_jobs, run_comparison
 from .execution import fly_all, run_task, workers_pool
-from ..outputs.plots import paper_figure_jobs, render
+from ..outputs.plots import batched_renders, paper_figure_jobs, render
 from ..outputs.report_html import INTERACTIVE_LOGS, interactive_paths_job, write_report
 from ..scenarios import PAPER_SCENARIOS, builtin
 
@@ -47,7 +47,8 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
             pair = {("with disturbance" if s.disturbed else "without disturbance"): r
                     for s, r in zip(scenarios, results) if s.name == name}
             jobs[:0] = [(render, job) for job in paper_figure_jobs(pair, out / "figures", name)]
-        jobs.insert(0, _interactive_job(jobs))  # the longest single job goes first
+        jobs = batched_renders(jobs)
+        jobs.insert(0, _interactive_job(jobs))
         interactive = list(pool.map(run_task, jobs))[0]  # one pass: no worker idles between
     entries = [report.flight_entry(s, r) for s, r in zip(scenarios, results)]
     report.write_summary_json(out, entries, seed)
