@@ -3,7 +3,8 @@
 :func:`quadmpc.simulation.flight.fly` wires Figure 2's blocks sample by sample in Python, for any
 controller, plant, trajectory and estimator. When every block of a flight is a built-in
 one with a compiled twin (a built-in trajectory; ``lpv-mpc`` or ``lpv-mpc-of`` with the
-compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; no sensors or estimator),
+compiled MPC, ``se3``, ``lqr`` or ``lqr-i``; the paper plant; the true state, or the
+sensors with the EKF or raw feedback, :mod:`quadmpc.estimation._sensing_kernel`),
 the same loop runs here instead: the reference comes from a table
 computed before the flight (:meth:`quadmpc.trajectories.Trajectory.table`), and each
 sample calls the kernels the Python loop calls: the envelope check, the controller (the
@@ -30,12 +31,14 @@ from ..controllers.baselines.lqr import lqr_law
 from ..controllers.baselines.se3 import euler_from_rotation, geometric_control
 from ..model.dynamics import rotate_to_earth, rotation_matrix
 from ..plants._rigid_body_kernel import advance_plant_side
+from ..estimation._sensing_kernel import INTS, KIND, NONE, feed, observed, take_disturbances
 
 INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
 """Verdicts of :func:`outside_envelope`."""
 
 STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
-    STEP_US, FALLBACK, LIMITED, ESTIMATE = range(14)
+    STEP_US, FALLBACK, LIMITED, ESTIMATE, SEEN, BIAS_ESTIMATE, BIAS_TRUE, SIGMA, POSE, NEES, \
+    NIS = range(21)
 """Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
 COMMAND, ATTITUDE, SOLVE, FALLEN_BACK, THRUST_LIMITED, DISTURBANCE = 0, 4, 7, 8, 9, 10
 COMMAND_SIZE = 16
@@ -44,7 +47,8 @@ line holds it and the log takes it: inputs (4), attitude reference (3), solve ti
 fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none)."""
 LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
               "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
-              "u1_limited", "disturbance_estimate")
+              "u1_limited", "disturbance_estimate", "estimate", "bias_estimate", "bias_true",
+              "estimate_sigma", "pose_measurement", "nees", "nis")
 """The :class:`~quadmpc.simulation.results.FlightLog` fields the kernels write, in index order."""
 
 
@@ -83,18 +87,25 @@ def observe(observer, k, state, spinning, force, moment):
 
 
 (PLANT_STATIC, PLANT_STEP, PLANT_SUBSTEPS, PLANT_ENVIRONMENT, PLANT_NOISE, PLANT_DELAY_LINE,
- PLANT_DELAY_SPLIT) = range(7)
+ PLANT_DELAY_SPLIT, PLANT_SENSING) = range(8)
 """Indices of the plant-side tuple (:meth:`quadmpc.simulation.flight.PlantSide.kernel_arguments`):
 :func:`advance_plant_side`'s static arrays (mixer inverse, rotor mixing, rotor limits,
 constants), its RK4 step (s), sub-steps per sample and environment arrays; the measurement
 noise (n_steps, 12) added to what the controller sees, or (0, 12); the delay line of command
-records (d, 16), or (0, 16); the split of a delay that is not whole samples (:func:`fly_split`)."""
+records (d, 16), or (0, 16); the split of a delay that is not whole samples (:func:`fly_split`);
+the sensors and estimator (:mod:`quadmpc.estimation._sensing_kernel`; idle on the true state)."""
 
 
 @jit(inline=True)
-def sensed(k, state, plant):
-    """What the controller sees at sample ``k``: the state, plus the plant side's pre-drawn
-    measurement noise (``faults.state_noise``) when there is any."""
+def sensed(k, state, plant, log):
+    """What the controller sees at sample ``k``: the estimator's estimate (logged with its
+    consistency) when sensors are in the loop, else the state, plus the plant side's
+    pre-drawn measurement noise (``faults.state_noise``) when there is any."""
+    sensing = plant[PLANT_SENSING]
+    if sensing[INTS][KIND] != NONE:
+        log[NEES][k], log[NIS][k] = observed(sensing, state, log[SEEN][k], log[BIAS_ESTIMATE][k],
+                                             log[BIAS_TRUE][k], log[SIGMA][k], log[POSE][k])
+        return log[SEEN][k].copy()
     noise = plant[PLANT_NOISE]
     return state + noise[k] if noise.shape[0] > 0 else state
 
@@ -148,6 +159,9 @@ def fly_sample(k, t, inputs, state, spinning, plant, log):
     log[FORCE][k], log[WRENCH][k] = force_earth, wrench
     spinning[:] = out[4:8]
     state[:] = path[n_sub]
+    sensing = plant[PLANT_SENSING]
+    if sensing[INTS][KIND] != NONE:  # the RK4 steps fall on the IMU instants
+        feed(sensing, path, spinning)
 
 
 @jit(inline=True)
@@ -207,12 +221,13 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
     controller : tuple
-        ``(ratio, stride, ramp, cascade, use_observer, observer)``: inner samples per outer
-        one, inner samples per prediction step, whether references ramp, ``(memory, k1, k2,
+        ``(ratio, stride, ramp, cascade, use_observer, observer, source)``: inner samples per
+        outer one, inner samples per prediction step, whether references ramp, ``(memory, k1, k2,
         vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled,
         rows, mixing, tau)`` of
         :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
-        :func:`observe`).
+        :func:`observe`); the scales (2,) of the estimator's force and moment estimates when
+        the cascade takes them from it, or (0,).
     plant : tuple
         The plant side's arrays, indexed by the ``PLANT_*`` constants: ``(static, h, n_sub,
         env, noise, delay line, split)``: :func:`advance_plant_side`'s arguments around the
@@ -231,7 +246,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     (u_prev (3,), number of QP fallbacks)
     """
     kinematics, yaws, _ = reference
-    ratio, stride, ramp, cascade, use_observer, observer = controller
+    ratio, stride, ramp, cascade, use_observer, observer, source = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
         lower_sq, rows, mixing, tau = cascade
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
@@ -242,9 +257,11 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             return u_prev, fallbacks
         t = k * ts
         started = clock_us(clock)
-        seen = yaw_on_reference_branch(sensed(k, state, plant), yaws[k])
+        seen = yaw_on_reference_branch(sensed(k, state, plant, log), yaws[k])
         if use_observer:
             observe(observer, k, seen, spinning, force, moment)
+        elif source.shape[0] > 0:  # the estimator's, scaled by estimate_force, _moment
+            take_disturbances(plant[PLANT_SENSING], source, force, moment)
         horizon_times = np.arange(k + stride, k + stride * horizon + 1, stride) * ts
         solve_start = clock_us(clock)
         u1, limited, u, _, status, _ = cascade_sample(
@@ -260,7 +277,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             memory[PHI_REF], memory[THETA_REF], yaws[k]
         command[SOLVE], command[FALLEN_BACK], command[THRUST_LIMITED] = \
             now - solve_start, status != 1, limited
-        if use_observer:
+        if use_observer or source.shape[0] > 0:
             command[DISTURBANCE:DISTURBANCE + 3] = vehicle[MASS] * force
             command[DISTURBANCE + 3:DISTURBANCE + 6] = moment
         send(k, t, command, now - started, state, spinning, plant, log)
@@ -281,7 +298,7 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
         if not inside(k, state, kinematics, envelope, progress):
             return np.zeros(3), 0
         started = clock_us(clock)
-        seen = sensed(k, state, plant)
+        seen = sensed(k, state, plant, log)
         rotation = rotation_matrix(seen[9], seen[10], seen[11])
         rotate_to_earth(seen, seen[0], seen[1], seen[2], velocity, 0)
         ref = kinematics[k]
@@ -311,7 +328,7 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
         if not inside(k, state, kinematics, envelope, progress):
             return np.zeros(3), 0
         started = clock_us(clock)
-        inputs, attitude = lqr_law(gain, sensed(k, state, plant), kinematics[k], yaws[k],
+        inputs, attitude = lqr_law(gain, sensed(k, state, plant, log), kinematics[k], yaws[k],
                                    yaw_rates[k], integral, mass, gravity, position_limit,
                                    velocity_limit, sample_time, applied, decay, lagged)
         command[COMMAND:COMMAND + 4] = inputs

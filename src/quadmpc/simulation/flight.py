@@ -9,7 +9,8 @@ Faults sit on the plant side: the controllers see (possibly noisy) states and
 are built from the nominal parameters; the plant flies the perturbed ones.
 Everything the controller commanded and the plant received is logged at the
 controller's sample instants. When every block has a compiled twin (built-in trajectory,
-controller and plant, no sensors or estimator) the same loop runs as one compiled
+controller and plant; the true state, or the built-in sensors with the EKF or raw feedback)
+the same loop runs as one compiled
 call (:mod:`quadmpc.simulation._flight_kernel`); any other block flies this module's Python loop.
 """
 
@@ -24,7 +25,7 @@ import numpy as np
 from ..model import mixer
 from ..controllers.interface import CompiledController, ControlCommand, Controller
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE,
+from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE, PLANT_SENSING,
                              TOO_TILTED, outside_envelope)
 from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from ..estimation import DisturbanceEstimator
@@ -38,6 +39,7 @@ from ..plants.rigid_body import RigidBodyPlant
 from ..environment.wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
+from ..estimation._sensing_setup import absorb, idle_sensing, sensing_arguments
 from ..model.state import PHI, THETA, X, Z
 from ..trajectories import TRAJECTORIES, Trajectory
 from ..validation import ConfigError, bounded, validate
@@ -51,6 +53,11 @@ equivalence tests and the benchmarks compare the two)."""
 COMPILE_FLIGHTS = _JIT_ENABLED and HAS_CLOCK
 """Fly a flight made only of blocks with compiled twins as one compiled call
 (:mod:`quadmpc.simulation._flight_kernel`); False runs every flight sample by sample in Python."""
+
+COMPILE_SENSING = True
+"""With :data:`COMPILE_FLIGHTS`, a flight on the built-in sensors and the EKF or raw feedback
+is one compiled call too (:mod:`quadmpc.estimation._sensing_kernel`); False flies it sample by
+sample (the reference twin the equivalence tests and the benchmarks compare with)."""
 
 NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 """Exceptions a flight turns into ``status = "failed"`` instead of raising."""
@@ -115,6 +122,22 @@ class Sensing:
             self.estimator.observe_inputs(self.params, rotor_speeds)
         self.estimate = self.estimator.step(imu, poses)
         self.last_state = path[-1].copy()
+
+    def kernel_arguments(self, n_steps: int, steps_per_imu: int, n_sub: int) -> tuple | None:
+        """The sensing tuple of a compiled flight
+        (:func:`quadmpc.estimation._sensing_setup.sensing_arguments`), or None when the
+        estimator has no compiled twin."""
+        if not COMPILE_SENSING:
+            return None
+        return sensing_arguments(self.sensors, self.estimator, self.params, n_steps,
+                                 steps_per_imu, n_sub, self.estimate)
+
+    def after_compiled_flight(self, sensing: tuple, state: np.ndarray,
+                              rotor_speeds: np.ndarray) -> None:
+        """Carry on from where a compiled flight left the sensors and the estimator."""
+        self.estimate, self.last_pose = absorb(sensing, self.sensors, self.estimator,
+                                               rotor_speeds)
+        self.last_state = np.array(state, float)
 
 
 class PlantSide:
@@ -211,14 +234,20 @@ class PlantSide:
         arguments of :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the
         measurement noise of every sample drawn now (the same stream :meth:`measure` draws
         from, so the same numbers) and the delay line of command records; None when this
-        plant side has Python in it (another plant, sensors)."""
-        if not self.fused or self.sensing is not None:
+        plant side has Python in it (another plant, a user's estimator)."""
+        if not self.fused:
             return None
-        noise = np.zeros((0, 12)) if self.noise_sigma is None else \
-            self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
+        if self.sensing is None:
+            sensing = idle_sensing()
+        else:
+            sensing = self.sensing.kernel_arguments(n_steps, self.steps_per_imu, self.n_sub)
+            if sensing is None:
+                return None
+        noise = np.zeros((0, 12)) if self.noise_sigma is None or self.sensing is not None \
+            else self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
         # in the order of _flight_kernel's PLANT_* indices
         return (self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise,
-                self.line.records(), self.line.kernel_split())
+                self.line.records(), self.line.kernel_split(), sensing)
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -411,6 +440,8 @@ def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
     if progress[1] != INSIDE:
         reason = envelope_violation(envelope, state, reference[0][k, :3])
     plant.state, plant.rotor_speeds = state, spinning
+    if side.sensing is not None:
+        side.sensing.after_compiled_flight(plant_side[PLANT_SENSING], state, spinning)
     log.t[:k], log.ref_yaw[:k] = times[:k], reference[1][:k]
     log.ref_position[:k], log.ref_velocity[:k] = reference[0][:k, :3], reference[0][:k, 3:6]
     return k, reason, state

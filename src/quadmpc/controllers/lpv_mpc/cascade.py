@@ -144,10 +144,15 @@ class LpvMpcCascade:
         cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
         stride = self.mpc_settings.stride
         return "cascade", self.mpc_settings.horizon * stride, (
-            self._ratio, stride, self._ramp, cascade, not idle, observer)
+            self._ratio, stride, self._ramp, cascade, not idle, observer, self._source_scales())
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance
+
+    def _source_scales(self) -> np.ndarray:
+        """The scales of the force and moment estimates taken from the estimator, or (0,)
+        when the cascade takes none from it."""
+        return np.zeros(0)
 
     def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
         """A compiled flight took ``samples`` steps, ending on ``u_prev`` with ``fallbacks``
@@ -261,16 +266,26 @@ class OffsetFreeCascade(LpvMpcCascade):
         return command
 
     def flight_kernel_arguments(self) -> tuple | None:
-        if self._source is not None or self._predicted is not None:  # flown from Python
+        """As the paper cascade's; with the estimator's disturbances the compiled flight takes
+        them from the compiled estimator (the flight flies from Python when the estimator has
+        no compiled twin)."""
+        if self._predicted is not None:  # flown from Python
             return None
         return super().flight_kernel_arguments()
 
     def _observer_arguments(self) -> tuple | None:
-        return self.observer.kernel_arguments()
+        return None if self._source is not None else self.observer.kernel_arguments()
+
+    def _source_scales(self) -> np.ndarray:
+        if self._source is None:
+            return np.zeros(0)
+        return np.array([float(self.settings.estimate_force),
+                         float(self.settings.estimate_moment)])
 
     def after_compiled_flight(self, samples: int, u_prev: np.ndarray, fallbacks: int) -> None:
         super().after_compiled_flight(samples, u_prev, fallbacks)
-        self.observer.absorb()
+        if self._source is None:
+            self.observer.absorb()
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate:
         if self._source is None:
