@@ -51,22 +51,55 @@ class Tuned(Ekf):
 SEEDS = range(10)
 
 
+def _logged_nis(sensors: SensorSettings, log) -> tuple[float, int]:
+    """(NIS sum, poses) from a flight's log: row k holds the mean NIS of the poses that
+    arrived in sample k - 1 (the last sample's poses, never logged, are left out)."""
+    n = round(sensors.imu_rate * (log.t[1] - log.t[0]))
+    every = round(sensors.imu_rate / sensors.pose_rate)
+    latency = round(sensors.pose_latency * sensors.imu_rate)
+    due_by = lambda c: np.maximum(0, (c - latency) // every)  # noqa: E731  poses arrived
+    k = np.arange(len(log.t) - 1)
+    arrived = due_by((k + 1) * n) - due_by(k * n)
+    fused = arrived > 0
+    return float(np.sum(log.nis[1:][fused] * arrived[fused])), int(arrived.sum())
+
+
 @pytest.fixture(scope="module")
 def consistency():
     """Per noise scale, per seed: (time-averaged NEES over the whole flight, NIS sum, poses
-    fused) on the disturbed circle with lqr-i on the EKF (25 s)."""
+    fused) on the disturbed circle with lqr-i on the EKF (25 s). The EKF as built in flies
+    the compiled flight (its NEES and NIS read from the log); the mistuned ones, subclasses,
+    fly sample by sample."""
     scenario = builtin("circle-disturbed").with_(controller="lqr-i", estimator=EKF,
                                                  duration=25.0)
     out = {}
     for scale in (1.0, 0.1, 10.0):
         rows = []
         for seed in SEEDS:
-            ekf = Tuned(scale)
-            result = simulate(scenario, seed=seed, estimator=ekf)
+            if scale == 1.0:
+                result = simulate(scenario, seed=seed)
+                nis_sum, poses = _logged_nis(scenario.sensors, result.log)
+            else:
+                ekf = Tuned(scale)
+                result = simulate(scenario, seed=seed, estimator=ekf)
+                nis_sum, poses = ekf.nis_sum, ekf.poses
             assert result.status == "ok"
-            rows.append((np.nanmean(result.log.nees), ekf.nis_sum, ekf.poses))
+            rows.append((np.nanmean(result.log.nees), nis_sum, poses))
         out[scale] = np.array(rows)
     return out
+
+
+def test_the_logged_nis_counts_the_poses_the_filter_fused():
+    """:func:`_logged_nis` (the compiled flight's NIS, from the log) counts every pose the
+    filter fused but the last sample's, on time and late."""
+    for sensors in (SensorSettings(), SensorSettings(pose_latency=0.034)):
+        scenario = builtin("circle-disturbed").with_(controller="lqr-i", estimator=EKF,
+                                                     sensors=sensors, duration=2.0)
+        ekf = Tuned(1.0)
+        simulate(scenario, seed=0, estimator=ekf)
+        nis_sum, poses = _logged_nis(sensors, simulate(scenario, seed=0).log)
+        assert ekf.poses - poses == 2  # 10 IMU samples per 0.02 s, a pose every 5
+        assert 0.8 * ekf.nis_sum < nis_sum < ekf.nis_sum
 
 
 def _nees_bounds(seeds: int) -> tuple[float, float]:
@@ -148,7 +181,8 @@ def test_a_constant_gyro_bias_is_found_within_10_percent_in_20_s():
 def test_latency_is_fused_at_the_time_of_measurement():
     """Poses 30 ms late: fused at the instant they were taken, the NIS of every pose of four
     flights lies in its chi-square bounds and the time-averaged NEES in its own; fused as if
-    current (the negative control), both are rejected."""
+    current (the negative control), both are rejected. The built-in EKF flies the compiled
+    flight, the negative control (a subclass) sample by sample."""
     late = SensorSettings(pose_latency=0.03)
     scenario = builtin("circle-disturbed").with_(controller="lqr-i", sensors=late,
                                                  estimator=EKF, duration=25.0)
@@ -157,11 +191,16 @@ def test_latency_is_fused_at_the_time_of_measurement():
     for ignore in (False, True):
         nees, nis_sum, poses = [], 0.0, 0
         for seed in seeds:
-            ekf = Tuned(ignore_latency=ignore)
-            result = simulate(scenario, seed=seed, estimator=ekf)
+            if ignore:
+                ekf = Tuned(ignore_latency=ignore)
+                result = simulate(scenario, seed=seed, estimator=ekf)
+                fused = ekf.nis_sum, ekf.poses
+            else:
+                result = simulate(scenario, seed=seed)
+                fused = _logged_nis(late, result.log)
             assert result.status == "ok"
             nees.append(np.nanmean(result.log.nees))
-            nis_sum, poses = nis_sum + ekf.nis_sum, poses + ekf.poses
+            nis_sum, poses = nis_sum + fused[0], poses + fused[1]
         low, mean, high = _nis_test(nis_sum, poses)
         nees_low, nees_high = _nees_bounds(len(seeds))
         verdicts[ignore] = (low <= mean <= high, nees_low <= np.mean(nees) <= nees_high)
