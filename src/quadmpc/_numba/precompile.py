@@ -34,8 +34,9 @@ GROUPS = (
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
-on the paper's plant fly as one compiled call each; with an estimator (and its sensors) or
-the plant's extra effects the same blocks fly sample by sample (their own kernels). Longest
+on the paper's plant fly as one compiled call each, with the built-in estimators (and their
+sensors) too; with the plant's extra effects the same blocks fly sample by sample (their own
+kernels). Longest
 first, so that two processes finish together: the groups share few kernels, and each
 process compiles what it needs only once."""
 

@@ -15,7 +15,8 @@ from typing import Protocol, runtime_checkable
 class CompiledPlantSide(Protocol):
     """What the compiled flight needs of the plant side (actuators, plant, environment):
     :class:`~quadmpc.simulation.flight.PlantSide` offers it for the built-in rigid body
-    without the motor and rotor-aerodynamics effects and without sensors."""
+    without the motor and rotor-aerodynamics effects, on the true state or the built-in
+    sensors and estimators."""
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
         """The plant side's arrays for ``n_steps`` samples, indexed by the ``PLANT_*``
