@@ -170,11 +170,12 @@ n, workers, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
 table = {"name": "bench", "seeds": n, "duration": 100.0,
          "grid": {"controller": ["lpv-mpc"], "scenario": ["circle-disturbed"]}}
 t0 = time.perf_counter()
-df = sweep(campaign_from_table(table), out, workers=workers, progress=False)
+result = sweep(campaign_from_table(table), out, workers=workers, progress=False)
 wall = time.perf_counter() - t0
 parent = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 worker = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # the largest child
-print(json.dumps({"flights": len(df), "wall": wall, "parent_mib": parent, "worker_mib": worker}))
+print(json.dumps({"flights": result.stored, "wall": wall, "parent_mib": parent,
+                  "worker_mib": worker}))
 """
 
 

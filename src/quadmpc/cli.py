@@ -48,6 +48,17 @@ SEED = _whole_number(0, 2**63 - 1, ">= 0 (and below 2**63)")
 WORKERS = _whole_number(1, 256)
 
 
+def _positive_seconds(text: str) -> float:
+    """An argparse ``type``: a finite time > 0 (s)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0.0 < value < 1e9:
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {text}")
+    return value
+
+
 def _scheduler_address(text: str) -> str:
     """An argparse ``type``: a Dask scheduler address such as ``tcp://host:8786``."""
     scheme, sep, rest = text.partition("://")
@@ -247,19 +258,21 @@ def cmd_animate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .experiments.campaign import load_campaign
+    from .experiments.store import StoreSettings
     from .experiments.sweep import sweep
 
     campaign = load_campaign(args.campaign)
+    settings = StoreSettings(batch_rows=args.batch_rows, batch_age_s=args.batch_seconds)
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
-    df = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
-               progress=not args.quiet)
-    done = len(df)
-    failed = int((df["status"] != "ok").sum()) if done else 0
-    print((out / "summary.md").read_text() if done else "no flight finished")
-    print(f"{done}/{len(campaign.jobs)} flights stored ({failed} failed) in {out}/flights; "
-          f"summary.md, summary.csv, figures/ ({time.perf_counter() - start:.1f} s)")
+    result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
+                   limit=args.limit, progress=not args.quiet, store=settings,
+                   compact=True if args.compact else None)
+    print((out / "summary.md").read_text() if result.stored else "no flight finished")
+    print(f"{result.stored}/{len(campaign.jobs)} flights stored ({result.failed} failed) in "
+          f"{out}/flights ({len(result.store.files())} files); summary.md, summary.csv, "
+          f"figures/ ({time.perf_counter() - start:.1f} s)")
     return 0
 
 
@@ -343,6 +356,13 @@ def _add_campaign_and_output_commands(sub) -> None:
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--limit", type=_whole_number(0), default=None,
                    help="fly at most this many new flights now (0: only summarise)")
+    p.add_argument("--compact", action="store_true",
+                   help="merge the store's batch files now, even if the campaign is not "
+                        "complete (a complete one is compacted anyway)")
+    p.add_argument("--batch-rows", type=_whole_number(1, 10_000_000), default=2000,
+                   help="flush rows to the store in batches of this many (default: 2000)")
+    p.add_argument("--batch-seconds", type=_positive_seconds, default=60.0,
+                   help="... or once the oldest waiting row is this old (s, default: 60)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 

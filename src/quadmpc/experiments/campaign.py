@@ -46,6 +46,7 @@ from ..validation import one_of, repeated
 from ..controllers.registry import CONTROLLERS
 from ..scenarios import Scenario, builtin, load_scenario, scenario_to_table
 from ..environment.wind import WindSettings
+from .store import ROW_METRICS
 
 WIND_LEVELS = {
     "none": WindSettings(),
@@ -93,6 +94,11 @@ class FlightJob:
     def config_hash(self) -> str:
         """Hash of the flight's full configuration (:func:`config_hash`)."""
         return config_hash(self.scenario)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        """``(flight_id, config_hash)``: how the store knows the flight."""
+        return self.flight_id, self.config_hash
 
     @property
     def file_stem(self) -> str:
@@ -189,11 +195,6 @@ def load_campaign(path: str | Path) -> Campaign:
     return campaign_from_table(config.read_toml(path), Path(path).parent)
 
 
-ROW_METRICS = ("status", "reason", "failed_at", "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg",
-               "rmse_3d", "steady_3d", "max_position_error", "rotor_margin_rpm",
-               "saturation_time_s", "qp_fallbacks", "step_us_median")
-"""The :func:`quadmpc.simulation.metrics.flat_metrics` columns a campaign row keeps."""
-
 
 def fly_campaign_job(job: FlightJob) -> dict:
     """Fly ``job`` and return its result row (conditions, seed, metrics, status, wall time)."""
@@ -210,8 +211,17 @@ def fly_campaign_job(job: FlightJob) -> dict:
             **{k: flat[k] for k in ROW_METRICS}, "wall_time_s": time.perf_counter() - started}
 
 
+def fly_campaign_chunk(jobs) -> list[dict]:
+    """The rows of several jobs flown one after the other (one task of a pool or cluster:
+    a few dozen short flights per task keep the per-task overhead small)."""
+    return [fly_campaign_job(job) for job in jobs]
+
+
 def summarize(df):
-    """Per condition and controller: flights, failure rate, mean / p95 / max 3-D RMSE."""
+    """Per condition and controller: flights, failure rate, mean / p95 / max 3-D RMSE.
+
+    The reference twin of :class:`Tally` (every row in one DataFrame; tests compare them).
+    """
     import pandas as pd
 
     rows = []
@@ -219,10 +229,56 @@ def summarize(df):
         ok = group[group["status"] == "ok"]["rmse_3d"].to_numpy()
         rows.append({**dict(zip(AXES, key)), "flights": len(group),
                      "failure_rate": float(np.mean(group["status"] != "ok")),
-                     "rmse_3d_mean": float(np.mean(ok)) if ok.size else math.nan,
-                     "rmse_3d_p95": float(np.percentile(ok, 95)) if ok.size else math.nan,
-                     "rmse_3d_max": float(np.max(ok)) if ok.size else math.nan})
+                     **_rmse_stats(ok)})
     return pd.DataFrame(rows)
+
+
+def _rmse_stats(ok: np.ndarray) -> dict:
+    return {"rmse_3d_mean": float(np.mean(ok)) if ok.size else math.nan,
+            "rmse_3d_p95": float(np.percentile(ok, 95)) if ok.size else math.nan,
+            "rmse_3d_max": float(np.max(ok)) if ok.size else math.nan}
+
+
+SUMMARY_COLUMNS = (*AXES, "status", "rmse_3d")
+"""The columns a summary reads from the store."""
+
+
+class Tally:
+    """The summary of a campaign built batch by batch (no more than one batch of rows
+    in pandas at a time): per condition, flights, failures and the successful flights'
+    3-D RMSE (8 bytes a flight)."""
+
+    def __init__(self):
+        self.flights: dict[tuple, int] = {}
+        self.failures: dict[tuple, int] = {}
+        self._ok: dict[tuple, list] = {}
+
+    def add(self, batch) -> None:
+        """Count one pyarrow record batch (or table) holding :data:`SUMMARY_COLUMNS`."""
+        df = batch.to_pandas()
+        for key, group in df.groupby(list(AXES), sort=False):
+            failed = group["status"] != "ok"
+            self.flights[key] = self.flights.get(key, 0) + len(group)
+            self.failures[key] = self.failures.get(key, 0) + int(failed.sum())
+            self._ok.setdefault(key, []).append(group["rmse_3d"].to_numpy()[~failed.to_numpy()])
+
+    def ok_rmse(self) -> dict[tuple, np.ndarray]:
+        """Per condition, the 3-D RMSE (m) of its successful flights."""
+        return {k: np.concatenate(v) for k, v in self._ok.items()}
+
+    def summary(self, grid: dict):
+        """The :func:`summarize` table, conditions in the campaign grid's order."""
+        import pandas as pd
+
+        def order(key):
+            return tuple(grid[a].index(k) if k in grid[a] else len(grid[a])
+                         for a, k in zip(AXES, key))
+
+        ok = self.ok_rmse()
+        rows = [{**dict(zip(AXES, key)), "flights": self.flights[key],
+                 "failure_rate": self.failures[key] / self.flights[key], **_rmse_stats(ok[key])}
+                for key in sorted(self.flights, key=order)]
+        return pd.DataFrame(rows)
 
 
 def summary_markdown(summary, name: str) -> str:
@@ -237,15 +293,23 @@ def summary_markdown(summary, name: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def summary_figures(df, grid: dict, out_dir: Path) -> list[Path]:
-    """RMSE distributions per controller, and RMSE against the wind level."""
+def summary_figures(ok_rmse: dict[tuple, np.ndarray], grid: dict, out_dir: Path) -> list[Path]:
+    """RMSE distributions per controller, and RMSE against the wind level.
+
+    ``ok_rmse`` is :meth:`Tally.ok_rmse`: per condition, the successful flights' 3-D RMSE.
+    """
     from ..outputs import plots
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    ok = df[df["status"] == "ok"]
+
+    def pooled(**labels) -> np.ndarray:
+        picked = [v for k, v in ok_rmse.items()
+                  if all(dict(zip(AXES, k))[a] == label for a, label in labels.items())]
+        return np.concatenate(picked) if picked else np.empty(0)
+
     controllers = grid["controller"]
     fig, ax = plots.plt.subplots(figsize=(8, 4.5))
-    data = [ok[ok["controller"] == c]["rmse_3d"].to_numpy() for c in controllers]
+    data = [pooled(controller=c) for c in controllers]
     ax.boxplot([d if d.size else [np.nan] for d in data], tick_labels=controllers, whis=(5, 95))
     ax.set_ylabel("3-D position RMSE (m)")
     ax.set_title("RMSE over all conditions (whiskers: p5-p95)")
@@ -253,9 +317,9 @@ def summary_figures(df, grid: dict, out_dir: Path) -> list[Path]:
     fig, ax = plots.plt.subplots(figsize=(8, 4.5))
     levels = grid["wind"]
     for i, c in enumerate(controllers):
-        sel = ok[ok["controller"] == c]
-        means = [sel[sel["wind"] == w]["rmse_3d"].mean() for w in levels]
-        p95 = [sel[sel["wind"] == w]["rmse_3d"].quantile(0.95) for w in levels]
+        cells = [pooled(controller=c, wind=w) for w in levels]
+        means = [float(np.mean(v)) if v.size else math.nan for v in cells]
+        p95 = [float(np.percentile(v, 95)) if v.size else math.nan for v in cells]
         ax.plot(levels, means, marker="o", label=f"{c} mean", **plots._style(i))
         ax.plot(levels, p95, marker="x", alpha=0.6, label=f"{c} p95",
                 color=plots._style(i)["color"])
