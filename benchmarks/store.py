@@ -105,17 +105,17 @@ def children(pid: int) -> list[int]:
 
 
 def interrupted_run(campaign: Path, out: Path, workers: int, kill_at: int,
-                    kill_worker: bool) -> dict:
-    """Start the CLI sweep, SIGKILL it (a worker first if asked) once ``kill_at`` rows are
-    stored; returns what the kill left."""
+                    kill_worker_after: float | None) -> dict:
+    """Start the CLI sweep, SIGKILL it once ``kill_at`` rows are stored (and one of its
+    workers ``kill_worker_after`` seconds after the start); returns what the kill left."""
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", str(campaign), "--out", str(out),
            "--workers", str(workers), "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, env=env())
-    killed_worker = None
+    killed_worker, start = None, time.perf_counter()
     while proc.poll() is None and stored(out) < kill_at:
-        if kill_worker and killed_worker is None and stored(out) >= kill_at // 2 \
-                and children(proc.pid):
+        if kill_worker_after is not None and killed_worker is None \
+                and time.perf_counter() - start >= kill_worker_after and children(proc.pid):
             killed_worker = children(proc.pid)[0]
             os.kill(killed_worker, signal.SIGKILL)
         time.sleep(0.2)
@@ -171,8 +171,9 @@ def main() -> None:
               f"{time.perf_counter() - t0:.1f} s\n")
         out = tmp / "killed"
         t0 = time.perf_counter()
-        first = interrupted_run(campaign, out, args.workers, args.flights * 3 // 10, True)
-        second = interrupted_run(campaign, out, args.workers, args.flights * 6 // 10, False)
+        first = interrupted_run(campaign, out, args.workers, args.flights * 3 // 10,
+                                0.1 * full["wall"])
+        second = interrupted_run(campaign, out, args.workers, args.flights * 6 // 10, None)
         final = python(_DRIVER, campaign, out, args.workers)
         rows, unique, same = compare(tmp / "full", out)
         print(f"interrupted twice by SIGKILL and resumed ({time.perf_counter() - t0:.1f} s "

@@ -58,9 +58,9 @@ def test_2_resume_with_changed_settings_flies_again(tmp_path, capsys):
                                     "grid": {"scenario": ["hover"], "fault": ["x"]},
                                     "fault": {"x": {"mass_error_pct": pct}}})
 
-    first = sweep(campaign(0.0), tmp_path, workers=1, progress=False)
+    first = sweep(campaign(0.0), tmp_path, workers=1, progress=False).rows()
     capsys.readouterr()
-    second = sweep(campaign(30.0), tmp_path, workers=1, progress=False)
+    second = sweep(campaign(30.0), tmp_path, workers=1, progress=False).rows()
     assert "1 stored flights were flown with other settings" in capsys.readouterr().err
     assert len(second) == 1 and len(ResultStore(tmp_path).read()) == 1
     # a 30 % heavier plant than the model sags: the stored row is the new flight's

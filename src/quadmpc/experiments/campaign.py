@@ -33,7 +33,7 @@ import itertools
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -69,9 +69,12 @@ def config_hash(scenario: Scenario) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class FlightJob:
-    """One flight of a campaign: its condition labels, seed and full scenario."""
+    """One flight of a campaign: its condition labels, seed and full scenario.
+
+    Slotted, with its id and hash computed once: a campaign holds up to 200,000 of them.
+    """
 
     scenario_label: str
     controller: str
@@ -79,21 +82,23 @@ class FlightJob:
     fault: str
     seed: int
     scenario: Scenario
+    config_hash: str = ""
+    """Hash of the flight's full configuration (:func:`config_hash`); computed when not
+    given (a campaign computes it once per condition: hashing a Scenario takes ~0.1 ms)."""
 
-    @property
-    def flight_id(self) -> str:
-        """Stable identifier of the flight (labels and seed)."""
-        return f"{self.scenario_label}|{self.controller}|{self.wind}|{self.fault}|{self.seed}"
+    flight_id: str = field(init=False, repr=False, compare=False)
+    """Stable identifier of the flight (labels and seed)."""
+
+    def __post_init__(self):
+        if not self.config_hash:
+            object.__setattr__(self, "config_hash", config_hash(self.scenario))
+        object.__setattr__(self, "flight_id", f"{self.scenario_label}|{self.controller}|"
+                                              f"{self.wind}|{self.fault}|{self.seed}")
 
     @property
     def id_stem(self) -> str:
         """File-system safe name derived from :attr:`flight_id` alone."""
         return hashlib.sha1(self.flight_id.encode()).hexdigest()[:20]
-
-    @property
-    def config_hash(self) -> str:
-        """Hash of the flight's full configuration (:func:`config_hash`)."""
-        return config_hash(self.scenario)
 
     @property
     def key(self) -> tuple[str, str]:
@@ -185,8 +190,9 @@ def campaign_from_table(table: dict, base_dir: Path = Path(".")) -> Campaign:
             flight = flight.with_(wind=winds[wind])
         if "fault" in grid:
             flight = flight.with_(faults=faults[fault])
+        digest = config_hash(flight)
         for seed in range(seed_start, seed_start + seeds):
-            jobs.append(FlightJob(sc, ctrl, wind, fault, seed, flight))
+            jobs.append(FlightJob(sc, ctrl, wind, fault, seed, flight, digest))
     return Campaign(name, tuple(jobs), axes)
 
 
