@@ -318,7 +318,7 @@ def test_12_ctrl_c_stores_the_flights_in_progress(tmp_path):
     campaign = _long_campaign(tmp_path, 200.0)
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", campaign, "--out", str(out),
-           "--workers", "2"]
+           "--workers", "2", "--batch-rows", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     flights = out / "flights"
     deadline = time.time() + 90
@@ -327,7 +327,7 @@ def test_12_ctrl_c_stores_the_flights_in_progress(tmp_path):
     proc.send_signal(signal.SIGINT)  # two workers are busy with the next flights now
     err = proc.communicate(timeout=90)[1]
     assert proc.returncode == 130, err
-    stored = len(list(flights.glob("part-*.parquet")))
+    stored = ResultStore(out).count()
     assert 3 <= stored < 40, err
     assert f"{stored} of 40 flights stored" in err
 
