@@ -31,7 +31,7 @@ class Tuned(Ekf):
     def __init__(self, scale: float = 1.0, ignore_latency: bool = False):
         super().__init__(EKF)
         self.scale, self.ignore_latency = scale, ignore_latency
-        self.nis_sum, self.poses = 0.0, 0
+        self.nis_sum, self.poses, self.last_added = 0.0, 0, 0.0
 
     def reset(self, state, sensors):
         super().reset(state, sensors)
@@ -39,8 +39,10 @@ class Tuned(Ekf):
 
     def step(self, imu, poses):
         out = super().step(imu, poses)
+        self.last_added = 0.0
         if poses:  # last_nis is the mean over this sample's poses (6 dof each)
-            self.nis_sum += self.last_nis * len(poses)
+            self.last_added = self.last_nis * len(poses)
+            self.nis_sum += self.last_added
             self.poses += len(poses)
         return out
 
@@ -99,7 +101,9 @@ def test_the_logged_nis_counts_the_poses_the_filter_fused():
         simulate(scenario, seed=0, estimator=ekf)
         nis_sum, poses = _logged_nis(sensors, simulate(scenario, seed=0).log)
         assert ekf.poses - poses == 2  # 10 IMU samples per 0.02 s, a pose every 5
-        assert 0.8 * ekf.nis_sum < nis_sum < ekf.nis_sum
+        # the same flight (Tuned(1.0) is the built-in filter): all but the last sample's
+        assert nis_sum == pytest.approx(ekf.nis_sum - ekf.last_added, rel=1e-12)
+        assert ekf.last_added > 0
 
 
 def _nees_bounds(seeds: int) -> tuple[float, float]:

@@ -20,6 +20,7 @@ from quadmpc.scenarios import builtin, simulate
 from quadmpc.simulation.flight import Envelope
 from quadmpc.trajectories import Circle
 from quadmpc.environment.wind import WindSettings
+from flight_checks import assert_same_flight
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
@@ -71,7 +72,6 @@ CASES = {
     "leaves the envelope (position)": builtin("circle-disturbed").with_(
         envelope=Envelope(max_position_error=0.03)),
 }
-TIMINGS = ("solve_us", "step_us")
 
 
 def both_loops(scenario, monkeypatch, seed=4):
@@ -85,17 +85,7 @@ def both_loops(scenario, monkeypatch, seed=4):
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_compiled_flight_equals_the_sample_by_sample_loop(name, monkeypatch):
     compiled, by_sample = both_loops(CASES[name].with_(duration=40.0), monkeypatch)
-    assert (compiled.status, compiled.reason, compiled.failed_at) == \
-        (by_sample.status, by_sample.reason, by_sample.failed_at)
-    for field in dataclasses.fields(compiled.log):
-        a, b = getattr(compiled.log, field.name), getattr(by_sample.log, field.name)
-        assert a.shape == b.shape, field.name
-        if field.name in TIMINGS:
-            continue
-        a, b = a.astype(float), b.astype(float)
-        scale = max(1.0, np.nanmax(np.abs(b), initial=0.0))
-        same = (np.abs(a - b) <= 1e-9 * scale) | (np.isnan(a) & np.isnan(b))
-        assert same.all(), field.name
+    assert_same_flight(compiled, by_sample)
     assert np.array_equal(compiled.unit_noise, by_sample.unit_noise)
 
 

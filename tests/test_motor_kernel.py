@@ -3,7 +3,6 @@ rate limits, rotor aerodynamics) fly as one compiled call, at 50 Hz and 500 Hz, 
 command delays, and fly the numbers of the sample-by-sample loop; the motors' state is
 carried from sample to sample."""
 
-import dataclasses
 import itertools
 import math
 from dataclasses import replace
@@ -19,6 +18,7 @@ from quadmpc.model.mixer import mixing_matrix, saturate_rotor_speeds
 from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
+from flight_checks import assert_same_flight
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
@@ -31,7 +31,6 @@ DELAYS = {("none", "50 Hz"): 0.0, ("none", "500 Hz"): 0.0, ("split", "50 Hz"): 0
           ("split", "500 Hz"): 0.003}
 """Command delays (s): none, or between samples (half a 50 Hz sample, 1.5 at 500 Hz), where
 the motors' state passes from one part of a sample to the next."""
-TIMINGS = ("solve_us", "step_us")
 
 
 def at_rate(scenario, period: float):
@@ -57,19 +56,6 @@ def real_vehicle(vehicle: str, controller: str, motors: PlantSettings, rate: str
     return at_rate(scenario, period)
 
 
-def assert_same_flight(compiled, by_sample):
-    """Every logged column within 1e-9 relative, the same stop, reason and sample."""
-    assert (compiled.status, compiled.reason, compiled.failed_at) == \
-        (by_sample.status, by_sample.reason, by_sample.failed_at)
-    for field in dataclasses.fields(compiled.log):
-        a, b = getattr(compiled.log, field.name), getattr(by_sample.log, field.name)
-        assert a.shape == b.shape, field.name
-        if field.name in TIMINGS:
-            continue
-        a, b = a.astype(float), b.astype(float)
-        scale = max(1.0, np.nanmax(np.abs(b), initial=0.0))
-        same = (np.abs(a - b) <= 1e-9 * scale) | (np.isnan(a) & np.isnan(b))
-        assert same.all(), field.name
 
 
 def both_loops(scenario, monkeypatch, seed=3):

@@ -17,6 +17,7 @@ from quadmpc.estimation.ekf import Ekf
 from quadmpc.estimation.sensors import SensorSettings, Sensors
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.simulation.flight import Envelope
+from flight_checks import TIMINGS
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
@@ -40,7 +41,6 @@ CASES = {
     "ekf, leaves the envelope": BASE.with_(controller="lqr-i", estimator=EKF,
                                            envelope=Envelope(max_position_error=0.004)),
 }
-TIMINGS = ("solve_us", "step_us")
 
 
 def both_loops(scenario, monkeypatch, seed=5, **kw):

@@ -27,12 +27,13 @@ def sensing_arguments(sensors, estimator, params, n_steps: int, steps_per_imu: i
     """The sensing tuple of a compiled flight of ``n_steps`` controller samples of ``n_sub``
     RK4 steps (``steps_per_imu`` per IMU period), the estimator ``estimator`` (reset at the
     start) on ``sensors``; ``estimate`` (12,) is what the controller sees first. None when
-    the estimator has no compiled twin (nothing is drawn then)."""
+    the estimator has no compiled twin, or the sensors have sampled before (nothing is drawn
+    then: the Python loop flies)."""
     from . import RawFeedback
     from .ekf import Ekf
 
     kind = EKF if type(estimator) is Ekf else RAW if type(estimator) is RawFeedback else None
-    if kind is None:
+    if kind is None or sensors._count != 0:  # the kernel counts IMU samples from the first
         return None
     s, h = sensors.settings, sensors.imu_dt
     n_imu = len(range(0, n_sub + 1, steps_per_imu)) - 1
@@ -78,7 +79,7 @@ def idle_sensing() -> tuple:
 def absorb(sensing: tuple, sensors, estimator, spinning: np.ndarray) -> tuple:
     """After a compiled flight: the sensors and the estimator carry on from where it ended
     (biases, counts, filter state, the disturbance channel's rotor speeds); returns the last
-    (estimate, pose) for :class:`~quadmpc.simulation.flight.Sensing`. The EKF's latency
+    (estimate, pose) for :class:`~quadmpc.simulation.sensing.Sensing`. The EKF's latency
     window (its deques) is not rebuilt: a flight continued after a compiled one with late
     poses starts that window afresh."""
     ints, reals = sensing[INTS], sensing[REALS]

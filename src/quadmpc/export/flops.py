@@ -17,12 +17,12 @@ from __future__ import annotations
 
 
 def _lu(n: int) -> int:
-    elimination = sum((n - 1 - c) * (2 * (n - c) + 3) for c in range(n))
+    elimination = sum((n - 1 - c) * (2 * (n - c) + 3) + (n - c) for c in range(n))
     return elimination + sum(2 * (n - 1 - i) + 1 for i in range(n))
 
 
 def _cholesky(n: int) -> int:
-    return sum(2 * j + 1 for i in range(n) for j in range(i + 1))
+    return sum(2 * j + 1 for i in range(n) for j in range(i + 1)) + 10 * n  # n square roots
 
 
 def _row_products(s: dict) -> tuple[int, int]:
@@ -68,7 +68,7 @@ def zoh_flops(s: dict) -> int:
     if s.get("EULER"):
         nx = s["NX"]
         return nx * (2 * nx + s["NU"] + s["ND"])
-    per_term = 2 * 27 + 9 + 9 + 18 * s["ZS"]
+    per_term = 2 * 27 + 9 + 9 + 18 * s["ZS"] + 1
     return 9 + s["ZOH_TERMS"] * per_term + s["ZOH_PLACED"]
 
 
@@ -83,7 +83,7 @@ def _pass(s: dict, q: int) -> int:
     nv = s["NU"] * s["N"]
     once, row = _row_products(s)
     directions = (_lu(q) if q > 0 else 0) + q + 2 * q * nv
-    return directions + 4 * q + 2 * (once + row + 3) + 2 * nv + 2 * q + 1
+    return directions + 4 * q + 2 * (once + row + 3) + 2 * nv + 2 * q + 1 + 2
 
 
 def iteration_flops(s: dict, k: int) -> int:
@@ -105,7 +105,7 @@ def qp_iterations_flops(s: dict, iterations: int) -> int:
 
 def fallback_flops(s: dict) -> int:
     """The fallback flies the unconstrained first move the QP started from, scaled."""
-    return s["NU"] + s["NR"] * (3 + 2 * s["NU"]) + s["NU"]
+    return s["NU"] + s["NR"] * (6 + 2 * s["NU"]) + s["NU"] + 1
 
 
 def worst_case_flops(s: dict, max_iterations: int | None = None) -> int:

@@ -15,8 +15,8 @@ from typing import Protocol, runtime_checkable
 class CompiledPlantSide(Protocol):
     """What the compiled flight needs of the plant side (actuators, plant, environment):
     :class:`~quadmpc.simulation.flight.PlantSide` offers it for the built-in rigid body
-    without the motor and rotor-aerodynamics effects, on the true state or the built-in
-    sensors and estimators."""
+    (its motors and rotor aerodynamics included) on the true state, and for the paper's
+    rigid body on the built-in sensors and estimators too."""
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
         """The plant side's arrays for ``n_steps`` samples, indexed by the ``PLANT_*``

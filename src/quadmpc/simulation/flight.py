@@ -39,7 +39,8 @@ from ..plants.rigid_body import RigidBodyPlant
 from ..environment.wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
-from ..estimation._sensing_setup import absorb, idle_sensing, sensing_arguments
+from ..estimation._sensing_setup import idle_sensing
+from .sensing import Sensing
 from ..model.state import PHI, THETA, X, Z
 from ..trajectories import TRAJECTORIES, Trajectory
 from ..validation import ConfigError, bounded, validate
@@ -96,48 +97,6 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
         return f"tilt {tilt:.1f} deg exceeds {envelope.max_tilt_deg:g} deg"
     error = float(np.linalg.norm(state[X:Z + 1] - reference_position))
     return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
-
-
-class Sensing:
-    """Sensors and estimator in the loop: the IMU and poses of each sample feed the estimator,
-    whose estimate the controllers see at the next sample. An estimator of disturbances
-    also learns the rotor speeds flown (the flight computer knows what it commanded)."""
-
-    def __init__(self, sensors, estimator, state: np.ndarray, params: QuadrotorParams):
-        self.sensors, self.estimator, self.params = sensors, estimator, params
-        self.takes_inputs = isinstance(estimator, DisturbanceEstimator)
-        self.last_state = np.array(state, float)
-        estimator.reset(self.last_state, sensors)
-        self.estimate = self.last_state.copy()  # the vehicle starts where it was placed
-        self.last_pose = np.full(6, np.nan)
-
-    def feed(self, path: np.ndarray, rotor_speeds: np.ndarray) -> None:
-        """The true states at the IMU instants of one sample, ``path`` (n + 1, 12), flown
-        at ``rotor_speeds`` (rad/s)."""
-        imu = self.sensors.imu(path)
-        poses = self.sensors.poses(path)
-        if poses:
-            self.last_pose = poses[-1][2]
-        if self.takes_inputs:
-            self.estimator.observe_inputs(self.params, rotor_speeds)
-        self.estimate = self.estimator.step(imu, poses)
-        self.last_state = path[-1].copy()
-
-    def kernel_arguments(self, n_steps: int, steps_per_imu: int, n_sub: int) -> tuple | None:
-        """The sensing tuple of a compiled flight
-        (:func:`quadmpc.estimation._sensing_setup.sensing_arguments`), or None when the
-        estimator has no compiled twin."""
-        if not COMPILE_SENSING:
-            return None
-        return sensing_arguments(self.sensors, self.estimator, self.params, n_steps,
-                                 steps_per_imu, n_sub, self.estimate)
-
-    def after_compiled_flight(self, sensing: tuple, state: np.ndarray,
-                              rotor_speeds: np.ndarray) -> None:
-        """Carry on from where a compiled flight left the sensors and the estimator."""
-        self.estimate, self.last_pose = absorb(sensing, self.sensors, self.estimator,
-                                               rotor_speeds)
-        self.last_state = np.array(state, float)
 
 
 class PlantSide:
@@ -242,7 +201,8 @@ class PlantSide:
         if self.sensing is None:
             sensing = idle_sensing()
         else:
-            sensing = self.sensing.kernel_arguments(n_steps, self.steps_per_imu, self.n_sub)
+            sensing = self.sensing.kernel_arguments(n_steps, self.steps_per_imu, self.n_sub) \
+                if COMPILE_SENSING else None
             if sensing is None:
                 return None
         noise = np.zeros((0, 12)) if self.noise_sigma is None or self.sensing is not None \

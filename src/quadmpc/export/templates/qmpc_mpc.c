@@ -102,7 +102,7 @@ static void discretize(void)
                 for (s = 0; s < QMPC_ZS; ++s)
                     sums[s][i][j] += p->zc[k][s] * term[i][j];
             }
-        FLOPS(2 * 27 + 9 + 9 + 18 * QMPC_ZS);
+        FLOPS(2 * 27 + 9 + 9 + 18 * QMPC_ZS + 1);
         if (largest < p->zoh_tolerance)
             break;
     }
@@ -251,7 +251,7 @@ static void safe_moments(qmpc_real u1, qmpc_real *u)
         qmpc_real base = p->e1[r] * u1, d = R(0.0);
         for (k = 0; k < QMPC_NU; ++k)
             d += p->Eu[r][k] * u[k];
-        FLOPS(3 + 2 * QMPC_NU);
+        FLOPS(6 + 2 * QMPC_NU);   /* with the comparisons and the division */
         if (d > R(0.0)) {
             qmpc_real a = (p->hi[r] - base) / d;
             alpha = a < alpha ? a : alpha;
@@ -264,7 +264,7 @@ static void safe_moments(qmpc_real u1, qmpc_real *u)
         alpha = R(0.0);
     for (k = 0; k < QMPC_NU; ++k)
         u[k] = alpha * u[k];
-    FLOPS(QMPC_NU);
+    FLOPS(QMPC_NU + 1);
 }
 
 /* the whole MPC step (attitude_step: mpc_step, or the lag model's lag_qp_data): u (3,)

@@ -27,12 +27,13 @@ static int cholesky(qmpc_real H[QMPC_NV][QMPC_NV], qmpc_real L[QMPC_NV][QMPC_NV]
             qmpc_real acc = H[i][j];
             for (k = 0; k < j; ++k)
                 acc -= L[i][k] * L[j][k];
-            FLOPS(2 * j + 1);
             if (i == j) {
+                FLOPS(2 * j + 11);   /* the comparison and the square root (10) */
                 if (!(acc > R(0.0)))
                     return 0;
                 L[i][i] = SQRT(acc);
             } else {
+                FLOPS(2 * j + 1);
                 L[i][j] = acc / L[j][j];
             }
         }
@@ -70,6 +71,7 @@ static int lu_solve(qmpc_real M[QMPC_NV][QMPC_NV], qmpc_real *b, int n)
         for (i = c + 1; i < n; ++i)
             if (FABS(M[i][c]) > FABS(M[pivot][c]))
                 pivot = i;
+        FLOPS(n - c);   /* the pivot's comparisons and its test against zero */
         if (M[pivot][c] == R(0.0))
             return 0;
         if (pivot != c) {
@@ -148,17 +150,19 @@ static int most_violated(qmpc_real *sp)
     *sp = R(0.0);
     prepare(W.x, W.cum);
     for (i = 0; i < QMPC_NC; ++i) {
-        qmpc_real ax;
+        qmpc_real ax, below, above;
         if (W.active[i] != 0)
             continue;
         ax = row_value(i, W.x, W.cum);
+        below = W.lower[i] - ax;
+        above = ax - W.upper[i];
         FLOPS(4);   /* two differences, two comparisons */
-        if (W.lower[i] - ax > worst) {
-            worst = W.lower[i] - ax;
+        if (below > worst) {
+            worst = below;
             p = i;
             *sp = R(1.0);
-        } else if (ax - W.upper[i] > worst) {
-            worst = ax - W.upper[i];
+        } else if (above > worst) {
+            worst = above;
             p = i;
             *sp = R(-1.0);
         }
@@ -308,6 +312,7 @@ static int solve_qp(int *iterations)
             if (inf1 && inf2)
                 return -1;
             t = inf1 ? t2 : (inf2 ? t1 : (t1 < t2 ? t1 : t2));
+            FLOPS(2);   /* t1 against t2, here and in the test that p joins */
             if (step_primal)
                 for (k = 0; k < QMPC_NV; ++k)
                     W.x[k] += t * W.z[k];
