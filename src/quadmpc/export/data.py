@@ -202,6 +202,18 @@ def _observer_arrays(scenario, cascade) -> tuple:
     return l1, l2, scale, mix
 
 
+def _cascade_arrays(scenario, cascade) -> dict:
+    """The arrays around the MPC step: the outer loop's rates, gains and vehicle limits,
+    the mixer and the offset-free observer."""
+    l1, l2, scale, mix = _observer_arrays(scenario, cascade)
+    (k1, k2), v = cascade._gains, cascade._vehicle
+    return {"ratio": cascade._ratio, "ramp": int(cascade._ramp), "k1": k1, "k2": k2,
+            "max_tilt": v[2], "thrust_min": v[3], "thrust_max": v[4], "outer_period": v[5],
+            "max_closing_speed": v[6] if math.isfinite(v[6]) else 1e30,
+            "mix": mix, "minv": np.asarray(inverse_mixing_matrix(scenario.model_params)),
+            "spin": SPIN, "obs_l1": l1, "obs_l2": l2, "obs_scale": scale}
+
+
 def controller_data(scenario, precision: str = "float64",
                     max_iterations: int | None = None) -> ExportData:
     """The sizes and arrays of ``scenario``'s lpv-mpc-of (or lpv-mpc) step, from the
@@ -222,7 +234,6 @@ def controller_data(scenario, precision: str = "float64",
         own_cap = cascade.mpc.kernel_arguments()
     max_iterations = own_cap if max_iterations is None else max_iterations
     period = cascade.sample_time
-    l1, l2, scale, mix = _observer_arrays(scenario, cascade)
     model = model_function(c, tau)
     A0, G0, sched, Ap, Gp = _affine_basis(model)
     nx, ng = A0.shape[0], G0.shape[1]
@@ -235,8 +246,6 @@ def controller_data(scenario, precision: str = "float64",
     affine = _affine_entries(Ap if len(sched) else np.zeros((1, nx, nx)), sched)
     constraints = _constraint_data(rows, minv_scaled, lower_sq, horizon)
     nr = constraints["Eu"].shape[0]
-    k1, k2 = cascade._gains
-    v = cascade._vehicle
     single = precision == "float32"
     arrays = {
         "mass": c[0], "gravity": c[1], "ixx": c[2], "iyy": c[3], "izz": c[4], "jtp": c[5],
@@ -249,11 +258,7 @@ def controller_data(scenario, precision: str = "float64",
         **_lag_start(mixing, c, nx - MODEL_STATES), "w_y": w_y, "w_u": w_u, **constraints,
         "qp_tolerance": SINGLE_QP_TOLERANCE if single else TOLERANCE,
         "qp_dependence": SINGLE_QP_TOLERANCE if single else DEPENDENCE,
-        "ratio": cascade._ratio, "ramp": int(cascade._ramp), "k1": k1, "k2": k2,
-        "max_tilt": v[2], "thrust_min": v[3], "thrust_max": v[4], "outer_period": v[5],
-        "max_closing_speed": v[6] if math.isfinite(v[6]) else 1e30,
-        "mix": mix, "minv": np.asarray(inverse_mixing_matrix(scenario.model_params)),
-        "spin": SPIN, "obs_l1": l1, "obs_l2": l2, "obs_scale": scale,
+        **_cascade_arrays(scenario, cascade),
     }
     sizes = {"NX": nx, "NU": nu, "ND": ng - nu, "NL": nx - MODEL_STATES,
              "NY": OUTPUT_MATRIX.shape[0], "NP": len(sched),
