@@ -18,7 +18,6 @@ import numpy as np
 from ..outputs import plots, files as report
 from ..simulation.metrics import flat_metrics
 from .execution import SERIAL, fly_all, run_task
-from .margins import margins_job
 from ..outputs.folders import safe_stem
 from ..scenarios import Scenario
 
@@ -158,6 +157,8 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
                                  fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
                  for name in names]
     if scenarios and margins:  # the report's margins table: every controller on the first
+        from .margins import margins_job  # scipy.optimize: only when margins are asked
+
         jobs += [(margins_job, (out, scenarios[0].with_(controller=c)))
                  for c in dict.fromkeys(r["controller"] for r in rows)]
     for (label, controller, seed), result in results.items():  # logs for animate / report
