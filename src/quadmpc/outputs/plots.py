@@ -206,12 +206,12 @@ FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_
 
 
 PNG_COMPRESS_LEVEL = 1
-"""zlib level of the PNGs: level 1 writes files about 14 % larger than the default 6 in
-about a tenth of each figure's time (docs/performance.md)."""
+"""zlib level of the PNGs: level 1 saves about 25 ms of a figure's 0.2-0.3 s against the
+default 6, for 7 % more bytes over reproduce's 22 figures (benchmarks/figures.py)."""
 FIXED_TITLES = {"axes.titley": 1.0}
 """Axes titles at a fixed height: matplotlib's automatic title placement measures every
-tick label of the axes (about a tenth of each figure's time); these figures put no tick
-labels above their axes, so the fixed place is the same place."""
+tick label of the axes (a tenth of the drawing time under cProfile); these figures put no
+tick labels above their axes, so the fixed place is the same place."""
 
 
 def save_figure(fig, path: Path) -> Path:
