@@ -86,6 +86,16 @@ class StoreSettings:
             raise ConfigError(f"file_rows: must be in 2..100,000,000, got {self.file_rows}")
 
 
+def release_read_memory() -> None:
+    """Hand back to the system what pyarrow's memory pool kept from the store's reads
+    (the resume's id listing): a worker forked after it would otherwise inherit it
+    (about 40 MiB at 100,000 stored ids)."""
+    import sys
+
+    if "pyarrow" in sys.modules:
+        sys.modules["pyarrow"].default_memory_pool().release_unused()
+
+
 def _replaced_by(path: Path) -> list[str]:
     """Names of the files a compacted file replaced (read from its footer only)."""
     import pyarrow.parquet as pq

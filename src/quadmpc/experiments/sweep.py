@@ -28,7 +28,7 @@ from pathlib import Path
 from .campaign import (SUMMARY_COLUMNS, Campaign, Tally, fly_campaign_chunk, fly_campaign_job,
                        summary_figures, summary_markdown)
 from .execution import worker_init
-from .store import ResultStore, StoreSettings
+from .store import ResultStore, StoreSettings, release_read_memory
 from ..validation import ConfigError
 
 TIMING_COLUMNS = ("wall_time_s", "step_us_median")
@@ -70,6 +70,7 @@ def _process_pool(jobs, workers: int, stop, max_restarts: int = 3):
     for _ in range(max_restarts + 1):
         if not pending or stop[0]:
             return
+        release_read_memory()  # before the fork: the workers inherit the driver's pages
         pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_init)
         tasks = _chunks(list(pending.values()), chunk_size(len(pending), workers))
         futures: dict = {}
