@@ -48,17 +48,6 @@ SEED = _whole_number(0, 2**63 - 1, ">= 0 (and below 2**63)")
 WORKERS = _whole_number(1, 256)
 
 
-def _positive_seconds(text: str) -> float:
-    """An argparse ``type``: a finite time > 0 (s)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not 0.0 < value < 1e9:
-        raise argparse.ArgumentTypeError(f"must be > 0 s, got {text}")
-    return value
-
-
 def _scheduler_address(text: str) -> str:
     """An argparse ``type``: a Dask scheduler address such as ``tcp://host:8786``."""
     scheme, sep, rest = text.partition("://")
@@ -346,6 +335,8 @@ def _add_flight_commands(sub) -> None:
 
 
 def _add_campaign_and_output_commands(sub) -> None:
+    from .experiments.store import StoreSettings  # standard library only: cheap
+
     """sweep, animate, report, scenarios."""
     p = sub.add_parser("sweep", help="run a Monte Carlo campaign (resumable; local or Dask)")
     p.add_argument("campaign", help="campaign TOML file")
@@ -359,10 +350,12 @@ def _add_campaign_and_output_commands(sub) -> None:
     p.add_argument("--compact", action="store_true",
                    help="merge the store's batch files now, even if the campaign is not "
                         "complete (a complete one is compacted anyway)")
-    p.add_argument("--batch-rows", type=_whole_number(1, 10_000_000), default=2000,
-                   help="flush rows to the store in batches of this many (default: 2000)")
-    p.add_argument("--batch-seconds", type=_positive_seconds, default=60.0,
-                   help="... or once the oldest waiting row is this old (s, default: 60)")
+    # ranges checked once, by StoreSettings (a ConfigError, one line, exit 2)
+    p.add_argument("--batch-rows", type=int, default=StoreSettings.batch_rows,
+                   help="flush rows to the store in batches of this many (default: %(default)s)")
+    p.add_argument("--batch-seconds", type=float, default=StoreSettings.batch_age_s,
+                   help="... or once the oldest waiting row is this old (s, default: "
+                        "%(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
