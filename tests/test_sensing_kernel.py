@@ -2,7 +2,6 @@
 bit for bit the numbers of the sample-by-sample loop (its reference twin), with pose latency
 and the disturbance channel, from the same random streams drawn in the same order."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from quadmpc.estimation.ekf import Ekf
 from quadmpc.estimation.sensors import SensorSettings, Sensors
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.simulation.flight import Envelope
-from flight_checks import TIMINGS
+from flight_checks import assert_same_flight
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
@@ -63,12 +62,7 @@ def both_loops(scenario, monkeypatch, seed=5, **kw):
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_compiled_sensing_flight_is_the_sample_by_sample_one_bit_for_bit(name, monkeypatch):
     compiled, by_sample = both_loops(CASES[name], monkeypatch)
-    assert (compiled.status, compiled.reason, compiled.failed_at) == \
-        (by_sample.status, by_sample.reason, by_sample.failed_at)
-    for field in dataclasses.fields(compiled.log):
-        if field.name not in TIMINGS:
-            a, b = getattr(compiled.log, field.name), getattr(by_sample.log, field.name)
-            assert np.array_equal(a, b, equal_nan=True), field.name
+    assert_same_flight(compiled, by_sample, rtol=0.0)  # bit for bit
     assert np.array_equal(compiled.unit_noise, by_sample.unit_noise)
 
 
