@@ -1,5 +1,7 @@
 """Whole flights of the paper's scenarios (SPEC section 7)."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -99,7 +101,10 @@ def test_dataframe_has_every_logged_signal(flights):
 def test_parquet_log_reads_back_as_the_dataframe(flights, tmp_path):
     import pandas as pd
 
-    result = flights["circle"]
+    result = copy.deepcopy(flights["circle"])
+    # boolean columns are written as packed bits: an irregular pattern catches the bit order
+    result.log.fallback[[0, 3, 8, 9, 10, 999]] = True
+    result.log.u1_limited[1::7] = True
     result.to_parquet(tmp_path / "log.parquet")
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "log.parquet"),
                                   result.to_dataframe())

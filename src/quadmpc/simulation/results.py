@@ -158,12 +158,15 @@ class FlightResult:
 
     def to_parquet(self, path) -> None:
         """Write the log as Parquet, one row per controller sample: the columns of
-        :meth:`to_dataframe`, written by pyarrow without building the DataFrame (a pool
-        worker writing logs then never imports pandas)."""
+        :meth:`to_dataframe`, written by pyarrow without building the DataFrame."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        pq.write_table(pa.table(self.log.columns()), path)
+        columns = self.log.columns()
+        table = pa.Table.from_arrays([_arrow_column(pa, v) for v in columns.values()],
+                                     names=list(columns))
+        # float columns never repeat enough for a dictionary: trying one took half the time
+        pq.write_table(table, path, use_dictionary=False)
 
     def rmse(self, t_from: float = 0.0) -> dict[str, float]:
         """RMSE of x, y, z (m) and yaw (deg) over samples with t >= ``t_from``."""
@@ -172,3 +175,14 @@ class FlightResult:
     def metrics(self, steady_from: float = 20.0) -> dict:
         """All flight metrics (docs/outputs.md)."""
         return metrics.flight_metrics(self, steady_from)
+
+
+def _arrow_column(pa, values: np.ndarray):
+    """``pa.array(values)`` for a 1-D float, integer or bool column, from its buffer:
+    ``pa.array``'s type checks import pandas (0.26-0.4 s in each process that writes a log)."""
+    values = np.ascontiguousarray(values)
+    if values.dtype == bool:  # Arrow packs booleans one bit each, least significant first
+        data = np.packbits(values, bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), len(values), [None, pa.py_buffer(data)])
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values),
+                                 [None, pa.py_buffer(values)])
