@@ -98,3 +98,45 @@ def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
     earlier = cache_file("_flight_kernel.fly_se3-200.py311.1.nbc")
     assert drop_stale(package) == 1 and shipped.exists() and not earlier.exists()
     assert drop_stale(package) == 0 and shipped.exists()
+    # no kernel can reach the figures: editing them keeps every cache
+    plots = package / "outputs" / "plots.py"
+    plots.write_text(plots.read_text() + "\n# edited\n")
+    assert drop_stale(package) == 0 and shipped.exists()
+
+
+def _imported_modules(path: Path, package: Path) -> set[str]:
+    """The quadmpc modules (dotted, from the package root) and third-party top-level
+    names that ``path`` imports, anywhere in it (function-level imports included)."""
+    import ast
+
+    here = path.relative_to(package).with_suffix("").parts
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative: resolve against the module's own package
+                base = list(here[:len(here) - node.level])
+                module = ".".join(["quadmpc", *base, *filter(None, [node.module])])
+            else:
+                module = node.module or ""
+            found.add(module)
+            found |= {f"{module}.{alias.name}" for alias in node.names}
+    return found
+
+
+def test_what_the_digest_leaves_out_no_kernel_can_reach():
+    from quadmpc._numba.cache import KERNEL_FREE, digested_sources
+
+    package = PROJECT / "src" / "quadmpc"
+    left_out = {".".join(["quadmpc", *Path(name).with_suffix("").parts]) for name in KERNEL_FREE}
+    digested = set(digested_sources(package))
+    assert digested and len(digested) < len(list(package.rglob("*.py")))
+    for path in package.rglob("*.py"):
+        imports = _imported_modules(path, package)
+        if path in digested:  # nothing that may be compiled imports what is left out
+            reached = {m for m in imports for out in left_out
+                       if m == out or m.startswith(out + ".")}
+            assert not reached, f"{path.relative_to(package)} imports {sorted(reached)}"
+        else:  # and nothing left out compiles
+            assert not {m for m in imports if "numba" in m}, path.relative_to(package)

@@ -3,8 +3,9 @@
 numba keys a kernel's cache entry on its own source file and bytecode, not on the kernels it
 calls from other files: after an edit of ``position.py`` (or an upgrade that changes it),
 ``_flight_kernel.fly_cascade``'s cached machine code, with the old position law inlined in
-it, would still load. So on import the package compares a digest of all its sources with
-the one its caches were written for and, when they differ, deletes every cache file that may
+it, would still load. So on import the package compares a digest of its sources (all but the
+command line, experiments, export and outputs, which no kernel can reach) with the one its
+caches were written for and, when they differ, deletes every cache file that may
 be stale: all of them, except those the build compiled from exactly these sources (listed in
 the manifest the wheel ships, :func:`write_manifest`).
 """
@@ -24,10 +25,22 @@ MANIFEST = "numba-shipped.txt"
 it wrote (shipped in the wheel)."""
 
 
+KERNEL_FREE = ("cli.py", "experiments", "export", "outputs")
+"""The package's files and folders that no compiled kernel can depend on, left out of the
+digest (editing a figure does not throw every cache away): none of them uses numba, and no
+module outside them imports them (data flows one way; ``tests/test_precompile.py`` checks both)."""
+
+
+def digested_sources(root: Path = PACKAGE) -> list[Path]:
+    """Every ``.py`` file of the package outside :data:`KERNEL_FREE`, in a fixed order."""
+    return sorted(p for p in root.rglob("*.py")
+                  if p.relative_to(root).parts[0] not in KERNEL_FREE)
+
+
 def source_digest(root: Path = PACKAGE) -> str:
-    """SHA-256 over every ``.py`` file of the package, with its relative path."""
+    """SHA-256 over every file of :func:`digested_sources`, with its relative path."""
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in digested_sources(root):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")
         digest.update(path.read_bytes())
     return digest.hexdigest()
