@@ -403,5 +403,17 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console() -> None:
+    """The ``quadmpc`` command: :func:`main`, then exit without tearing the interpreter down
+    (freeing every module and numba's compiled code took 0.4 s after ``reproduce``)."""
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BrokenPipeError:  # the reader is gone (``quadmpc ... | head``): nothing to lose
+        pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
