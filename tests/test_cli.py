@@ -191,3 +191,29 @@ def test_reproduce_draws_the_report_the_folder_gives(reproduced):
     assert b'id="path3d"' in written
     write_report(reproduced)
     assert (reproduced / "report.html").read_bytes() == written
+
+
+@pytest.mark.slow
+def test_reproduce_in_one_process_writes_what_the_pipeline_writes(reproduced, tmp_path):
+    """workers=1 runs every job here in turn; workers=2 pipelines them over processes: the
+    same files, the same flights (timings aside)."""
+    out = tmp_path / "serial"
+    assert main(["reproduce", "--out", str(out), "--seed", "3", "--workers", "1",
+                 "--quiet"]) == 0
+
+    def files(folder):
+        return sorted(p.relative_to(folder) for p in folder.rglob("*") if p.is_file())
+
+    assert files(out) == files(reproduced)
+
+    def untimed(rows):
+        return [{k: v for k, v in row.items() if not k.startswith("step_us")} for row in rows]
+
+    pipelined = json.loads((reproduced / "compare.json").read_text())["flights"]
+    serial = json.loads((out / "compare.json").read_text())["flights"]
+    assert untimed(serial) == untimed(pipelined)
+    assert (out / "table3.md").read_text() == (reproduced / "table3.md").read_text()
+    for key in ("circle", "helix-disturbed-se3"):
+        logs = [pd.read_parquet(folder / "flights" / f"{key}.parquet")
+                .filter(regex="^(?!(solve|step)_us$)") for folder in (out, reproduced)]
+        pd.testing.assert_frame_equal(*logs)

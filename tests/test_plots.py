@@ -59,3 +59,23 @@ def test_figures_outside_render_are_new_and_closed_by_save(flight_sets, tmp_path
     plots.save_figure(b, tmp_path / "b.png")
     assert len(plt.get_fignums()) == open_before - 2
     assert not canvas._KEPT
+
+
+@pytest.mark.slow
+def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, tmp_path):
+    """reproduce's workers draw on canvases the warm-up made on flat flights."""
+    _, second = flight_sets
+    canvas.forget()
+    plots.warm_up({name: len(second) for name in plots.FIGURES}, draw=("error", "path3d"))
+    shapes = len(canvas._KEPT)  # figures of one layout share a canvas
+    assert shapes > 1
+    for name in plots.FIGURES:
+        job = (name, second, "", tmp_path / f"{name}.png")
+        plots.render(job)
+        assert len(canvas._KEPT) == shapes, name  # drawn on a warm canvas, none added
+        warm = _pixels(job[3])
+        canvas.forget()
+        plots.render(job)
+        assert np.array_equal(warm, _pixels(job[3])), name
+        canvas.forget()
+        plots.warm_up({name: len(second) for name in plots.FIGURES}, draw=())

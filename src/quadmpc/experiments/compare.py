@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..outputs import plots, files as report
+from ..outputs import files as report
 from ..simulation.metrics import flat_metrics
 from .execution import SERIAL, fly_all, run_task
 from ..outputs.folders import safe_stem
@@ -118,45 +118,30 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
     """Write compare.json / .csv / .md, per-scenario overlay figures, the first seed's
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and every
     controller's stability margins on the first scenario (``margins/``) into ``out``."""
+    from ..outputs import plots
+
     tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
     list((pool or SERIAL).map(run_task, plots.batched_renders(jobs)))
     return tables + [argument[3] for function, argument in jobs if function is plots.render]
 
 
 def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
-                    scenarios=(), margins: bool = True) -> tuple[list[Path], list[tuple]]:
+                    scenarios=()) -> tuple[list[Path], list[tuple]]:
     """Write the comparison's tables into ``out`` now; return their paths and the jobs that
     write its flight logs and figures (``(function, argument)`` pairs for
     :func:`quadmpc.experiments.execution.run_task`, to spread over worker processes); with
-    ``margins`` (and ``scenarios``), every controller's stability margins on the first one."""
+    ``scenarios``, every controller's stability margins on the first one too."""
+    from ..outputs import plots  # matplotlib: not for a caller that only writes tables
+
     scenarios_by_label = {s.label: s for s in scenarios}
-    out.mkdir(parents=True, exist_ok=True)
-    summary = aggregate(rows)
-    paths = [report.write_json(out / "compare.json", {"seeds": list(seeds), "flights": rows,
-                                                      "summary": summary})]
-    with (out / "compare.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=_CSV_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    paths.append(out / "compare.csv")
-    (out / "compare.md").write_text(comparison_markdown(summary, seeds))
-    paths.append(out / "compare.md")
+    paths = write_tables(out, rows, seeds)
     first_seed = list(seeds)[0]
-    fig_dir = out / "figures"
-    fig_dir.mkdir(exist_ok=True)
     jobs = []
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         flights = {c: res for (s, c, seed), res in results.items()
                    if s == scenario and seed == first_seed}
-        names = ["path3d", "error"]
-        if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):
-            names.append("disturbance")  # estimates against what was applied
-        if any(not np.isnan(r.log.estimate).all() for r in flights.values()):
-            names.append("estimation")  # the state estimate against the truth
-        jobs += [(plots.render, (name, flights, scenario,
-                                 fig_dir / f"compare_{safe_stem(scenario)}_{name}.png"))
-                 for name in names]
-    if scenarios and margins:  # the report's margins table: every controller on the first
+        jobs += [(plots.render, job) for job in figure_jobs(flights, scenario, out / "figures")]
+    if scenarios:  # the report's margins table: every controller on the first
         from .margins import margins_job  # scipy.optimize: only when margins are asked
 
         jobs += [(margins_job, (out, scenarios[0].with_(controller=c)))
@@ -167,3 +152,31 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
                          (out, scenarios_by_label[label].with_(controller=controller), result,
                           seed)))
     return paths, jobs
+
+
+def write_tables(out: Path, rows: list[dict], seeds) -> list[Path]:
+    """Write compare.json, compare.csv and compare.md of ``rows`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    summary = aggregate(rows)
+    paths = [report.write_json(out / "compare.json", {"seeds": list(seeds), "flights": rows,
+                                                      "summary": summary})]
+    with (out / "compare.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=_CSV_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    paths.append(out / "compare.csv")
+    (out / "compare.md").write_text(comparison_markdown(summary, seeds))
+    return paths + [out / "compare.md"]
+
+
+def figure_jobs(flights: dict, scenario: str, fig_dir: Path) -> list[tuple]:
+    """The :func:`~quadmpc.outputs.plots.render` jobs of one scenario's overlay figures,
+    ``{controller: FlightResult}`` flown on it, as ``fig_dir/compare_{scenario}_{name}.png``."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    names = ["path3d", "error"]
+    if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):
+        names.append("disturbance")  # estimates against what was applied
+    if any(not np.isnan(r.log.estimate).all() for r in flights.values()):
+        names.append("estimation")  # the state estimate against the truth
+    return [(name, flights, scenario, fig_dir / f"compare_{safe_stem(scenario)}_{name}.png")
+            for name in names]

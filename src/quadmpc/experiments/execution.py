@@ -7,8 +7,9 @@ import os
 import signal
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
+from queue import Empty
 
 from ..scenarios import Scenario, simulate
 
@@ -19,6 +20,16 @@ class _Serial:
     @staticmethod
     def map(func, items):
         return map(func, items)
+
+    @staticmethod
+    def submit(func, *args) -> Future:
+        """``func(*args)`` now; its result (or exception) in a completed future."""
+        future = Future()
+        try:
+            future.set_result(func(*args))
+        except Exception as exc:  # as a pool would: raised by result()
+            future.set_exception(exc)
+        return future
 
 
 SERIAL = _Serial()
@@ -55,6 +66,61 @@ def workers_pool(workers: int):
         return
     with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
         yield pool
+
+
+def _serve(queue, function, jobs) -> None:
+    """The child of :func:`background_map`: each result queued as soon as it is ready (the
+    queue's thread writes it to the pipe while the next one is computed)."""
+    worker_init()
+    for job in jobs:
+        try:
+            queue.put((True, function(job)))
+        except Exception as exc:  # the parent raises it; nothing after it is computed
+            queue.put((False, exc))
+            break
+    queue.close()
+    queue.join_thread()  # everything written before the process ends
+
+
+@contextmanager
+def background_map(function, jobs: list, background: bool = True):
+    """``map(function, jobs)`` in one child process started now, while this one goes on.
+
+    Yields an iterator of the results in order, each as soon as the child has it (an
+    exception in the child is raised here). With ``background`` false, the iterator
+    computes each result here when it is asked for. The child is forked before this process
+    imports more, so it carries only what is imported by now (``reproduce``'s flights never
+    load matplotlib), and it ends with the block.
+    """
+    if not background:
+        yield map(function, jobs)
+        return
+    queue = multiprocessing.Queue()
+    child = multiprocessing.Process(target=_serve, args=(queue, function, jobs), daemon=True)
+    child.start()
+
+    def results():
+        for _ in jobs:
+            while True:
+                try:
+                    done, value = queue.get(timeout=PARENT_POLL_S)
+                    break
+                except Empty:
+                    if not child.is_alive():
+                        raise RuntimeError(f"the process running {function.__name__} ended "
+                                           f"(exit code {child.exitcode}) before its last "
+                                           "result") from None
+            if not done:
+                raise value
+            yield value
+
+    try:
+        yield results()
+    finally:
+        if child.is_alive():
+            child.terminate()
+        child.join()
+        queue.close()
 
 
 _WARM: set = set()

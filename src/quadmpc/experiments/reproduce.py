@@ -1,17 +1,29 @@
-"""``quadmpc reproduce``: the paper's four scenarios, figures, Table 3, logs, comparison."""
+"""``quadmpc reproduce``: the paper's four scenarios, figures, Table 3, logs, comparison.
+
+The work is pipelined over processes so that neither core idles: one child process,
+forked before matplotlib is imported, flies every scenario's flights in turn; meanwhile
+this process imports matplotlib and draws each figure once on flat data
+(:func:`quadmpc.outputs.plots.warm_up`), then forks the ``workers`` that write each
+scenario's logs and draw its figures as soon as its flights arrive, each worker starting
+with the warm fonts and canvases.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from ..outputs import files as report
-from .compare import comparison_jobs, run_comparison
-from .execution import fly_all, run_task, workers_pool
-from ..outputs.plots import batched_renders, paper_figure_jobs, render
 from ..outputs.report_html import INTERACTIVE_LOGS, interactive_paths_job, write_report
-from ..scenarios import PAPER_SCENARIOS, builtin
+from ..scenarios import PAPER_SCENARIOS, Scenario, builtin
+from . import compare
+from .execution import background_map, fly_job, workers_pool
 
 REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+WARM_UP = {"path3d": 1, "error": 1, "disturbance": 1, "position": 1, "attitude": 2,
+           "inputs": 1}
+"""The figures (and their number of flights) whose canvases reproduce draws on: the
+comparison's three per scenario and the paper's five (the rotor figure shares the inputs'
+canvas)."""
 
 
 def reproduce(out: Path, seed: int = 0, workers: int = 2,
@@ -19,49 +31,89 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
     """Fly SPEC section 7's four scenarios and write every promised file into ``out``.
 
     The paper's controller gives the logs, figures and Table 3; the baselines fly
-    the same scenarios with the same seed for ``compare.*``. Flights, log files
-    and figures are spread over ``workers`` processes.
+    the same scenarios with the same seed for ``compare.*``. With ``workers`` > 1 the
+    flights fly in a child process while ``workers`` processes write the logs and figures
+    (module docstring); with 1, everything runs here, in the same order.
 
     Returns
     -------
     list of dict
         The ``summary.json`` entries, one per scenario.
     """
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(exist_ok=True)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     scenarios = [builtin(name) for name in PAPER_SCENARIOS]
-    # On a cold compile cache one worker compiles the cascades' compiled flight (lpv-mpc)
-    # while the other compiles the baselines' (se3, lqr, lqr-i); lpv-mpc-of, the cascades'
-    # flight again, comes last, by when it is on disk.
-    compile_first = {"lpv-mpc": 0, "se3": 1, "lqr": 2, "lqr-i": 3}
-    jobs = sorted(((s.with_(controller=c), seed) for s in scenarios for c in controllers),
-                  key=lambda job: (job[0].label, compile_first.get(job[0].controller, 4)))
-    with workers_pool(workers) as pool:
-        known = {(job.label, job.controller, seed): r
-                 for (job, _), r in zip(jobs, fly_all(jobs, workers, pool))}
-        results = [known[(s.label, "lpv-mpc", seed)] for s in scenarios]
-        rows, flights = run_comparison(scenarios, controllers, (seed,), workers, known, pool)
-        # logs included; the margins (40 identification flights, 3 s here) are compare's
-        _, jobs = comparison_jobs(out, rows, flights, (seed,), scenarios, margins=False)
-        for name in ("circle", "helix"):
-            pair = {("with disturbance" if s.disturbed else "without disturbance"): r
-                    for s, r in zip(scenarios, results) if s.name == name}
-            jobs[:0] = [(render, job) for job in paper_figure_jobs(pair, out / "figures", name)]
-        jobs = batched_renders(jobs)
-        jobs.insert(0, _interactive_job(jobs))
-        interactive = list(pool.map(run_task, jobs))[0]  # one pass: no worker idles between
-    entries = [report.flight_entry(s, r) for s, r in zip(scenarios, results)]
+    jobs = [(s, tuple(controllers), seed) for s in scenarios]
+    with background_map(fly_scenario, jobs, background=workers > 1) as flown:
+        from ..outputs import plots  # matplotlib: after the flights' process is forked
+
+        if workers > 1:
+            plots.warm_up(WARM_UP)
+        with workers_pool(workers) as pool:
+            outputs, figures, interactive = _submit_outputs(pool, out, scenarios,
+                                                            controllers, seed, flown)
+            rows_entries = [future.result() for future in outputs]
+            for future in figures:
+                future.result()  # raises what the worker raised
+            interactive = interactive.result()
+    rows = [row for rows, _ in rows_entries for row in rows]
+    compare.write_tables(out, rows, (seed,))
+    entries = [entry for _, entry in rows_entries]
     report.write_summary_json(out, entries, seed)
     report.write_table3(out, entries)
     write_report(out, interactive)
     return entries
 
 
-def _interactive_job(jobs: list[tuple]) -> tuple:
-    """The report's interactive 3-D section as a pool job, drawn from the flights the log
-    jobs write: the same first logs by file name that :func:`write_report` would read."""
-    logs = sorted(((report.scenario_key(argument[1]) + ".parquet", argument[2])
-                   for function, argument in jobs if function is report.write_flight_job),
-                  key=lambda log: log[0])[:INTERACTIVE_LOGS]
-    flown = {name.removesuffix(".parquet"): result.log.state[:, 6:9].T for name, result in logs}
-    return interactive_paths_job, (logs[0][1].log.ref_position.T, flown)
+def fly_scenario(job: tuple) -> dict:
+    """``{controller: FlightResult}`` of one ``(scenario, controllers, seed)``."""
+    scenario, controllers, seed = job
+    return {c: fly_job((scenario.with_(controller=c), seed)) for c in controllers}
+
+
+def scenario_outputs(job: tuple) -> tuple[list[dict], dict]:
+    """Write one scenario's flight logs and overlay figures (a pool job): ``(out,
+    scenario, {controller: FlightResult}, seed)``; returns its comparison rows and the
+    ``summary.json`` entry of its ``lpv-mpc`` flight."""
+    from ..outputs.plots import render_batch
+
+    out, scenario, flights, seed = job
+    for controller, result in flights.items():
+        report.write_flight(out, scenario.with_(controller=controller), result, seed)
+    render_batch(compare.figure_jobs(flights, scenario.label, out / "figures"))
+    rows = [compare.flight_row(scenario, c, seed, r) for c, r in flights.items()]
+    return rows, report.flight_entry(scenario, flights["lpv-mpc"])
+
+
+def _submit_outputs(pool, out: Path, scenarios: list[Scenario], controllers, seed, flown):
+    """Submit each scenario's outputs as its flights arrive, each trajectory's paper
+    figures once both its scenarios have flown, the report's interactive section once its
+    flights have; returns the futures of the outputs, of the figures and of the section."""
+    from ..outputs.plots import paper_figure_jobs, render_batch
+
+    names = _interactive_logs(scenarios, controllers)
+    logs, interactive = {}, None
+    pairs = {s.name: {} for s in scenarios}
+    outputs, figures = [], []
+    for scenario, flights in zip(scenarios, flown):
+        pair = pairs[scenario.name]
+        pair["with disturbance" if scenario.disturbed else "without disturbance"] = \
+            flights["lpv-mpc"]
+        if len(pair) == sum(s.name == scenario.name for s in scenarios):
+            # the longest jobs first, in two halves: the last flight's work spreads evenly
+            jobs = paper_figure_jobs(pair, out / "figures", scenario.name)
+            figures += [pool.submit(render_batch, half) for half in (jobs[:2], jobs[2:])]
+        outputs.append(pool.submit(scenario_outputs, (out, scenario, flights, seed)))
+        logs.update({name: flights[c].log for c in controllers
+                     if (name := report.scenario_key(scenario.with_(controller=c))) in names})
+        if interactive is None and len(logs) == len(names):
+            flown_paths = {name: logs[name].state[:, 6:9].T for name in names}
+            interactive = pool.submit(interactive_paths_job,
+                                      (logs[names[0]].ref_position.T, flown_paths))
+    return outputs, figures, interactive
+
+
+def _interactive_logs(scenarios: list[Scenario], controllers) -> list[str]:
+    """The log names (without ``.parquet``) of the report's interactive 3-D section: the
+    first :data:`INTERACTIVE_LOGS` by file name, as :func:`write_report` would read them."""
+    names = [report.scenario_key(s.with_(controller=c)) for s in scenarios for c in controllers]
+    return sorted(names, key=lambda name: name + ".parquet")[:INTERACTIVE_LOGS]

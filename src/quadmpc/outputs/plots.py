@@ -255,6 +255,38 @@ def batched_renders(jobs: list[tuple]) -> list[tuple]:
         + rest
 
 
+def warm_up(shapes: dict[str, int], draw: tuple[str, ...] = ("error",)) -> None:
+    """Make the kept canvas of each figure of ``shapes`` ({name in FIGURES: number of
+    flights}) on flat two-sample flights, drawing those in ``draw``, writing none.
+
+    This process then holds those canvases (:mod:`quadmpc.outputs.canvas`), and the fonts
+    and mathtext parser that drawing the (log-scaled) error figure loads; so does every
+    worker process forked from it afterwards: ``reproduce`` warms up while another process
+    flies. (Drawing every figure here would save its workers less than it costs.)
+    """
+    flat = _flat_flight()
+    with plt.rc_context(FIXED_TITLES), canvas.reusing():
+        for name, count in shapes.items():
+            fig = FIGURES[name]({f"flight {i}": flat for i in range(count)}, title="warm-up")
+            if name in draw:
+                fig.canvas.draw()
+            canvas.release(fig)
+
+
+def _flat_flight():
+    """A flight result of two samples, one second apart, every logged value zero."""
+    from dataclasses import fields
+
+    from ..model.params import QuadrotorParams
+    from ..simulation.results import FlightLog, FlightResult
+
+    log = FlightLog.allocate(2)
+    for field in fields(log):
+        getattr(log, field.name)[...] = 0
+    log.t[:] = (0.0, 1.0)
+    return FlightResult(log, QuadrotorParams(), "ok", "", float("nan"), "warm-up", np.zeros(0))
+
+
 def paper_figure_jobs(results: dict, out_dir: Path, prefix: str) -> list[tuple]:
     """The :func:`render` jobs for every figure of :data:`PAPER_FIGURES`."""
     return [(name, results, prefix, out_dir / f"{prefix}_{name}.png") for name in PAPER_FIGURES]
