@@ -94,7 +94,7 @@ class Trajectory(ABC):
         if self.yaw != "heading":
             return 0.0
         _, vel, acc = self.kinematics(t)
-        speed2 = vel[0] ** 2 + vel[1] ** 2
+        speed2 = vel[0] * vel[0] + vel[1] * vel[1]  # as table's, to the last bit
         if speed2 < _MIN_HEADING_SPEED**2:
             return 0.0
         return float((vel[0] * acc[1] - vel[1] * acc[0]) / speed2)
@@ -148,8 +148,10 @@ class Trajectory(ABC):
             return kinematics, np.full(times.shape, float(self.yaw)), np.zeros(times.shape)
         values = self._heading_branch(float(times.max(initial=0.0)))
         guide = np.interp(times / _HEADING_GRID_STEP, np.arange(values.size), values)
-        raw = np.arctan2(vel[1], vel[0])
-        speed2 = vel[0] ** 2 + vel[1] ** 2  # the same tests as _yaw's and yaw_rate_at's
+        # the C library's atan2, as _yaw's: numpy's own (SIMD on AVX-512 CPUs) differs in
+        # the last bit, and the compiled flight must fly what the per-sample one flies
+        raw = np.fromiter(map(math.atan2, vel[1], vel[0]), float, times.size)
+        speed2 = vel[0] * vel[0] + vel[1] * vel[1]  # the same tests as _yaw's and yaw_rate_at's
         still = speed2 < _MIN_HEADING_SPEED**2
         rate = np.divide(vel[0] * acc[1] - vel[1] * acc[0], speed2, out=np.zeros(times.shape),
                          where=~still)

@@ -113,7 +113,9 @@ def state_from(position, velocity_earth, rotation, rates) -> np.ndarray:
     """The 12-state of :mod:`quadmpc.model.state` from earth position and velocity, R and body
     rates."""
     s = np.empty(12)
-    s[0:3] = rotation.T @ velocity_earth
+    for i in range(3):  # R' v in the compiled twin's order: a BLAS product may round otherwise
+        s[i] = rotation[0, i] * velocity_earth[0] + rotation[1, i] * velocity_earth[1] + \
+            rotation[2, i] * velocity_earth[2]
     s[3:6] = rates
     s[6:9] = position
     s[9] = math.atan2(rotation[2, 1], rotation[2, 2])
