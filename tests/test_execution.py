@@ -54,10 +54,12 @@ def test_a_result_arrives_before_the_child_has_finished(tmp_path):
 @pytest.mark.parametrize("background", [True, False])
 def test_an_exception_in_the_child_is_raised_here(background):
     seen = []
-    with pytest.raises(ValueError, match="no 3"):
+    with pytest.raises(ValueError, match="no 3") as raised:
         with background_map(_fail_on_three, [1, 2, 3, 4], background=background) as results:
             seen.extend(results)
     assert seen == [1, 2]
+    if background:  # where it was raised, over there
+        assert "_fail_on_three" in str(raised.value.__cause__)
 
 
 def test_a_child_that_dies_is_an_error_not_a_hang():
@@ -65,7 +67,39 @@ def test_a_child_that_dies_is_an_error_not_a_hang():
     with pytest.raises(RuntimeError, match="exit code 7"):
         with background_map(_die_on_two, [1, 2, 3]) as results:
             seen.extend(results)
-    assert seen in ([], [1])  # a result still in the dying child's queue thread is lost
+    assert seen == [1]
+
+
+def _big(x):
+    return bytes(8 << 20)  # far more than a pipe holds: the child blocks mid-message
+
+
+def test_a_child_killed_mid_message_is_an_error_not_a_hang():
+    import multiprocessing
+    import signal
+
+    with pytest.raises(RuntimeError, match="exit code -9"):
+        with background_map(_big, [0, 1]) as results:
+            time.sleep(0.5)  # nothing read yet: the child is writing its first result
+            (child,) = multiprocessing.active_children()
+            os.kill(child.pid, signal.SIGKILL)
+            list(results)
+
+
+def _unpicklable_on_one(x):
+    import threading
+
+    return threading.Lock() if x == 1 else x
+
+
+def test_a_result_that_cannot_be_sent_is_that_jobs_error():
+    seen = []
+    with pytest.raises(TypeError, match="pickle") as raised:
+        with background_map(_unpicklable_on_one, [0, 1, 2]) as results:
+            seen.extend(results)
+    assert seen == [0]  # not [0, 2]: no result takes another's place
+    assert "_unpicklable_on_one" not in str(raised.value)
+    assert "connection.send" in str(raised.value.__cause__)  # the child's traceback
 
 
 def test_serial_submit_is_a_completed_future():

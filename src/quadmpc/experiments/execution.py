@@ -7,9 +7,9 @@ import os
 import signal
 import threading
 import time
+import traceback
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
-from queue import Empty
 
 from ..scenarios import Scenario, simulate
 
@@ -33,6 +33,12 @@ class _Serial:
 
 
 SERIAL = _Serial()
+
+FORK = multiprocessing.get_context(
+    "fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+"""The start method of every process here: a forked child starts with what its parent has
+imported and drawn (``reproduce``'s warm canvases), where the platform has ``fork``
+(Python 3.14 no longer makes it Linux's default)."""
 
 
 PARENT_POLL_S = 1.0
@@ -64,22 +70,30 @@ def workers_pool(workers: int):
     if workers <= 1:
         yield SERIAL
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=worker_init,
+                             mp_context=FORK) as pool:
         yield pool
 
 
-def _serve(queue, function, jobs) -> None:
-    """The child of :func:`background_map`: each result queued as soon as it is ready (the
-    queue's thread writes it to the pipe while the next one is computed)."""
+def _serve(connection, function, jobs) -> None:
+    """The child of :func:`background_map`: each result sent as soon as it is ready,
+    pickled in this thread (a result that cannot be is this job's error, not a gap)."""
     worker_init()
     for job in jobs:
         try:
-            queue.put((True, function(job)))
+            connection.send((True, function(job), ""))
         except Exception as exc:  # the parent raises it; nothing after it is computed
-            queue.put((False, exc))
+            text = traceback.format_exc()
+            try:
+                connection.send((False, exc, text))
+            except Exception:  # the exception itself cannot be pickled
+                connection.send((False, RuntimeError(repr(exc)), text))
             break
-    queue.close()
-    queue.join_thread()  # everything written before the process ends
+    connection.close()
+
+
+class ChildTraceback(Exception):
+    """The traceback, as text, of an exception raised in :func:`background_map`'s child."""
 
 
 @contextmanager
@@ -87,31 +101,30 @@ def background_map(function, jobs: list, background: bool = True):
     """``map(function, jobs)`` in one child process started now, while this one goes on.
 
     Yields an iterator of the results in order, each as soon as the child has it (an
-    exception in the child is raised here). With ``background`` false, the iterator
-    computes each result here when it is asked for. The child is forked before this process
-    imports more, so it carries only what is imported by now (``reproduce``'s flights never
-    load matplotlib), and it ends with the block.
+    exception in the child is raised here, its traceback as the cause; a child that dies
+    is a ``RuntimeError``). With ``background`` false, the iterator computes each result
+    here when it is asked for. The child is forked (where the platform can) before this
+    process imports more, so it carries only what is imported by now (``reproduce``'s
+    flights never load matplotlib), and it ends with the block.
     """
     if not background:
         yield map(function, jobs)
         return
-    queue = multiprocessing.Queue()
-    child = multiprocessing.Process(target=_serve, args=(queue, function, jobs), daemon=True)
+    receiver, sender = FORK.Pipe(duplex=False)
+    child = FORK.Process(target=_serve, args=(sender, function, jobs), daemon=True)
     child.start()
+    sender.close()  # only the child writes: its death is the end of the pipe, mid-message too
 
     def results():
         for _ in jobs:
-            while True:
-                try:
-                    done, value = queue.get(timeout=PARENT_POLL_S)
-                    break
-                except Empty:
-                    if not child.is_alive():
-                        raise RuntimeError(f"the process running {function.__name__} ended "
-                                           f"(exit code {child.exitcode}) before its last "
-                                           "result") from None
+            try:
+                done, value, text = receiver.recv()
+            except (EOFError, OSError):  # OSError: the end came mid-message
+                child.join(PARENT_POLL_S)
+                raise RuntimeError(f"the process running {function.__name__} ended (exit "
+                                   f"code {child.exitcode}) before its last result") from None
             if not done:
-                raise value
+                raise value from ChildTraceback(text)
             yield value
 
     try:
@@ -120,7 +133,7 @@ def background_map(function, jobs: list, background: bool = True):
         if child.is_alive():
             child.terminate()
         child.join()
-        queue.close()
+        receiver.close()
 
 
 _WARM: set = set()
@@ -156,15 +169,15 @@ PROGRESS = [True]
 stays silent when standard error is not a terminal."""
 
 
-def fly_all(jobs: list[tuple[Scenario, int]], workers: int = 1, pool=None) -> list:
-    """Fly every ``(scenario, seed)``; results in input order, identical for any ``workers``."""
+def progress(items, total: int, unit: str, desc: str):
+    """``items`` through a tqdm progress bar on standard error (see :data:`PROGRESS`)."""
     from tqdm import tqdm
 
-    def collect(executor):
-        return list(tqdm(executor.map(fly_job, jobs), total=len(jobs), unit="flight",
-                         desc="flying", leave=False, disable=None if PROGRESS[0] else True))
+    return tqdm(items, total=total, unit=unit, desc=desc, leave=False,
+                disable=None if PROGRESS[0] else True)
 
-    if pool is not None:
-        return collect(pool)
-    with workers_pool(min(workers, max(len(jobs), 1))) as new_pool:
-        return collect(new_pool)
+
+def fly_all(jobs: list[tuple[Scenario, int]], workers: int = 1) -> list:
+    """Fly every ``(scenario, seed)``; results in input order, identical for any ``workers``."""
+    with workers_pool(min(workers, max(len(jobs), 1))) as pool:
+        return list(progress(pool.map(fly_job, jobs), len(jobs), "flight", "flying"))
