@@ -114,6 +114,28 @@ def test_console_script_help_and_bad_option():
     assert bad.stderr.count("\n") == 1 and "--seed" in bad.stderr
 
 
+def test_the_command_runs_exit_handlers_and_flushes_before_its_fast_exit(tmp_path):
+    """``cli.console`` ends with ``os._exit``: what Python would do on the way out (exit
+    handlers, buffered output into a pipe) must still happen."""
+    import subprocess
+    import sys
+
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a real buffer
+    marker = tmp_path / "handler-ran"
+    code = ("import atexit, sys; from quadmpc import cli; "
+            f"atexit.register(lambda: open({str(marker)!r}, 'w').close()); "
+            "sys.argv = ['quadmpc', 'scenarios']; cli.console()")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env)
+    assert done.returncode == 0, done.stderr
+    assert "helix-disturbed" in done.stdout and marker.exists()
+    refused = subprocess.run([sys.executable, "-c", code.replace("'scenarios'", "'nope'")],
+                             capture_output=True, text=True, env=env)
+    assert refused.returncode == 2 and "nope" in refused.stderr
+
+
 @pytest.mark.slow
 def test_reproduce_writes_the_comparison(reproduced):
     data = json.loads((reproduced / "compare.json").read_text())
@@ -196,7 +218,7 @@ def test_reproduce_draws_the_report_the_folder_gives(reproduced):
 @pytest.mark.slow
 def test_reproduce_in_one_process_writes_what_the_pipeline_writes(reproduced, tmp_path):
     """workers=1 runs every job here in turn; workers=2 pipelines them over processes: the
-    same files, the same flights (timings aside)."""
+    same files, the same flights (timings aside), the same figures byte for byte."""
     out = tmp_path / "serial"
     assert main(["reproduce", "--out", str(out), "--seed", "3", "--workers", "1",
                  "--quiet"]) == 0
@@ -213,6 +235,8 @@ def test_reproduce_in_one_process_writes_what_the_pipeline_writes(reproduced, tm
     serial = json.loads((out / "compare.json").read_text())["flights"]
     assert untimed(serial) == untimed(pipelined)
     assert (out / "table3.md").read_text() == (reproduced / "table3.md").read_text()
+    for png in (out / "figures").glob("*.png"):  # warm canvases in workers, or none here
+        assert png.read_bytes() == (reproduced / "figures" / png.name).read_bytes(), png.name
     for key in ("circle", "helix-disturbed-se3"):
         logs = [pd.read_parquet(folder / "flights" / f"{key}.parquet")
                 .filter(regex="^(?!(solve|step)_us$)") for folder in (out, reproduced)]

@@ -2,7 +2,7 @@
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
 and exit with status 2; they never show a traceback. Every option is checked
-by its argparse ``type`` (below) and the output folder is checked before
+by its argparse ``type`` (``cli_arguments.py``) and the output folder is checked before
 anything is flown, so nothing is written when the command is refused.
 """
 
@@ -16,59 +16,19 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import atexit  # noqa: E402
+import ctypes  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .outputs.folders import prepare_out, safe_stem  # noqa: E402
-from .validation import ConfigError, one_of, repeated  # noqa: E402
+from .cli_arguments import SEED, WORKERS, distinct_names, scheduler_address, whole_number  # noqa: E402
+from .validation import ConfigError  # noqa: E402
 
 EXIT_CONFIG = 2
 MAX_SEEDS = 10_000
 """Most seeds ``quadmpc compare`` flies per scenario and controller."""
-
-
-def _whole_number(low: int, high: int | None = None, bound: str | None = None):
-    """An argparse ``type``: a whole number in [low, high] (``bound`` says it in words)."""
-    bound = bound or (f">= {low}" if high is None else f"in {low}..{high}")
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if value < low or (high is not None and value > high):
-            raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
-        return value
-    parse.__name__ = "whole number"
-    return parse
-
-
-SEED = _whole_number(0, 2**63 - 1, ">= 0 (and below 2**63)")
-WORKERS = _whole_number(1, 256)
-
-
-def _scheduler_address(text: str) -> str:
-    """An argparse ``type``: a Dask scheduler address such as ``tcp://host:8786``."""
-    scheme, sep, rest = text.partition("://")
-    if not sep or scheme not in ("tcp", "tls", "ws", "wss", "ucx", "inproc") or not rest \
-            or any(c.isspace() for c in rest):
-        raise argparse.ArgumentTypeError(
-            f"expected an address like tcp://host:8786, got {text!r}")
-    return text
-
-
-def _names(text: str, option: str, known) -> list[str]:
-    """A comma-separated list of distinct names from ``known`` (a ConfigError otherwise)."""
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    if not names:
-        raise ConfigError(f"{option}: name at least one of {', '.join(known)}")
-    for n in names:
-        one_of(n, known, option)
-    twice = repeated(names)
-    if twice:
-        raise ConfigError(f"{option}: {', '.join(twice)} named more than once")
-    return names
 
 
 def _scenario(arg: str):
@@ -169,16 +129,16 @@ def cmd_compare(args) -> int:
     from .controllers.registry import CONTROLLERS
     from .scenarios import PAPER_SCENARIOS
 
-    controllers = _names(args.controllers, "--controllers", CONTROLLERS)
+    controllers = distinct_names(args.controllers, "--controllers", CONTROLLERS)
     if args.seed + args.seeds > 2**63:
         raise ConfigError(f"--seed: seeds {args.seed}.. must stay below 2**63")
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
     if args.plants is not None:  # else each scenario's own plant and feedback
-        plants = _names(args.plants, "--plants", PLANT_KINDS)
+        plants = distinct_names(args.plants, "--plants", PLANT_KINDS)
         scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios
                      for kind in plants]
     if args.estimators is not None:
-        feedback = _names(args.estimators, "--estimators", ESTIMATORS)
+        feedback = distinct_names(args.estimators, "--estimators", ESTIMATORS)
         scenarios = [s.with_(estimator=replace(s.estimator, kind=kind)) for s in scenarios
                      for kind in feedback]
     labels = [s.label for s in scenarios]
@@ -284,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_campaign_and_output_commands(sub)
     from .export.commands import add_export_commands
 
-    add_export_commands(sub, _whole_number)
+    add_export_commands(sub, whole_number)
     return parser
 
 
@@ -294,7 +254,9 @@ def _add_flight_commands(sub) -> None:
                        help="fly the paper's four scenarios, write figures and Table 3")
     p.add_argument("--out", default="quadmpc-out", help="output folder (default: quadmpc-out)")
     p.add_argument("--seed", type=SEED, default=0, help="disturbance seed (default: 0)")
-    p.add_argument("--workers", type=WORKERS, default=2, help="processes to fly in (default: 2)")
+    p.add_argument("--workers", type=WORKERS, default=2,
+                   help="processes writing logs and figures while one more flies; 1: all in "
+                        "this one (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_reproduce)
 
@@ -325,7 +287,7 @@ def _add_flight_commands(sub) -> None:
     p.add_argument("--plants", default=None,
                    help="comma-separated plants to fly each scenario on (quadmpc, rotorpy; "
                         "default: the scenario's own, quadmpc for the built-ins)")
-    p.add_argument("--seeds", type=_whole_number(1, MAX_SEEDS), default=1,
+    p.add_argument("--seeds", type=whole_number(1, MAX_SEEDS), default=1,
                    help="number of seeds (default: 1)")
     p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")
     p.add_argument("--workers", type=WORKERS, default=2, help="processes (default: 2)")
@@ -343,9 +305,9 @@ def _add_campaign_and_output_commands(sub) -> None:
     p.add_argument("--out", default=None, help="output folder (default: quadmpc-out/sweep-NAME)")
     p.add_argument("--workers", type=WORKERS, default=None,
                    help="local processes (default: all cores)")
-    p.add_argument("--scheduler", type=_scheduler_address, default=None,
+    p.add_argument("--scheduler", type=scheduler_address, default=None,
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
-    p.add_argument("--limit", type=_whole_number(0), default=None,
+    p.add_argument("--limit", type=whole_number(0), default=None,
                    help="fly at most this many new flights now (0: only summarise)")
     p.add_argument("--compact", action="store_true",
                    help="merge the store's batch files now, even if the campaign is not "
@@ -404,13 +366,22 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def console() -> None:
-    """The ``quadmpc`` command: :func:`main`, then exit without tearing the interpreter down
-    (freeing every module and numba's compiled code took 0.4 s after ``reproduce``)."""
+    """The ``quadmpc`` command: :func:`main`, then a fast exit.
+
+    The exit handlers run and every stream is flushed, Python's and C's; then the process
+    ends without freeing each module and numba's compiled code, which took 0.4 s after
+    ``reproduce``.
+    """
     code = main()
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except BrokenPipeError:  # the reader is gone (``quadmpc ... | head``): nothing to lose
+    atexit._run_exitfuncs()  # e.g. the nmpc peer's build folder is removed
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):  # the reader is gone (``| head``), or closed
+            pass
+    try:  # what a C extension printed through stdio
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to ask (not POSIX)
         pass
     os._exit(code)
 
