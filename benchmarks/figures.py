@@ -25,6 +25,7 @@ if os.environ.get("OPENBLAS_NUM_THREADS") != "1":  # one BLAS thread, as the oth
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     os.execv(sys.executable, [sys.executable, *sys.argv])
 
+from quadmpc.experiments import compare  # noqa: E402
 from quadmpc.experiments.reproduce import REPRODUCE_CONTROLLERS  # noqa: E402
 from quadmpc.outputs import canvas, plots  # noqa: E402
 from quadmpc.scenarios import PAPER_SCENARIOS, builtin, simulate  # noqa: E402
@@ -39,13 +40,11 @@ def figure_jobs(out: Path) -> list[tuple]:
     scenarios = [builtin(name) for name in PAPER_SCENARIOS]
     flights = {s.label: {c: simulate(s.with_(controller=c), seed=0)
                          for c in REPRODUCE_CONTROLLERS} for s in scenarios}
-    jobs = [(name, flights[s.label], s.label, out / f"compare_{s.label}_{name}.png")
-            for s in scenarios for name in ("path3d", "error", "disturbance")]
+    jobs = [job for s in scenarios for job in compare.figure_jobs(flights[s.label], s.label, out)]
     for prefix in ("circle", "helix"):
         pair = {label: flights[label]["lpv-mpc"] for label in flights
                 if label.startswith(prefix)}
-        jobs += [(name, pair, prefix, out / f"{prefix}_{name}.png")
-                 for name in plots.PAPER_FIGURES]
+        jobs += plots.paper_figure_jobs(pair, out, prefix)
     return jobs
 
 

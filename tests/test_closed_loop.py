@@ -1,6 +1,7 @@
 """Whole flights of the paper's scenarios (SPEC section 7)."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -102,12 +103,15 @@ def test_parquet_log_reads_back_as_the_dataframe(flights, tmp_path):
     import pandas as pd
 
     result = copy.deepcopy(flights["circle"])
-    # boolean columns are written as packed bits: an irregular pattern catches the bit order
-    result.log.fallback[[0, 3, 8, 9, 10, 999]] = True
+    # boolean columns are written as packed bits: an irregular pattern catches the bit order,
+    # a length that is no multiple of 8 the last byte
+    result.log.fallback[[0, 3, 8, 9, 10, 995]] = True
     result.log.u1_limited[1::7] = True
-    result.to_parquet(tmp_path / "log.parquet")
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "log.parquet"),
-                                  result.to_dataframe())
+    for rows in (len(result.log.t), 997):
+        cut = dataclasses.replace(result, log=result.log.truncated(rows))
+        cut.to_parquet(tmp_path / "log.parquet")
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "log.parquet"),
+                                      cut.to_dataframe())
 
 
 def test_lemniscate_and_hover_fly(flights):

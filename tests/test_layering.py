@@ -3,6 +3,7 @@ from a layer above its own (read from the import graph of the sources, module-le
 function-level imports alike); and the registry names controllers without importing them."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +26,7 @@ LAYERS = (
     # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
     ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
-    ("quadmpc.cli", "quadmpc._numba.precompile"),
+    ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc._numba.precompile"),
 )
 """Bottom first. A module belongs to the layer of the longest prefix naming it. Modules of
 one layer may import each other; the package root (``quadmpc``: its version and lazy public
@@ -124,3 +125,25 @@ def test_a_factory_registered_by_name_flies_at_the_mpc_period():
     finally:
         del CONTROLLERS["my-law"]
     assert "my-law" not in CONTROLLERS
+
+
+def test_what_the_cache_digest_leaves_out_no_kernel_can_reach():
+    """``_numba/cache.py`` keeps the compile caches when only KERNEL_FREE files change:
+    sound while no module it digests imports them and none of them compiles."""
+    from quadmpc._numba.cache import KERNEL_FREE, digested_sources
+
+    left_out = {module_name(PACKAGE / name) for name in KERNEL_FREE}
+    digested = set(digested_sources(PACKAGE))
+    every = list(PACKAGE.rglob("*.py"))
+    assert digested and len(digested) < len(every)
+    for path in every:
+        found = imports(path)
+        if path in digested:
+            reached = {m for m in found for out in left_out
+                       if m == out or m.startswith(out + ".")}
+            assert not reached, f"{path.relative_to(PACKAGE)} imports {sorted(reached)}"
+        else:
+            compiles = {m for m in found if m.startswith("quadmpc._numba")}
+            compiles |= set(re.findall(r"^\s*(?:import|from)\s+(numba)\b", path.read_text(),
+                                       re.M))
+            assert not compiles, f"{path.relative_to(PACKAGE)} uses {sorted(compiles)}"

@@ -62,20 +62,23 @@ def test_figures_outside_render_are_new_and_closed_by_save(flight_sets, tmp_path
 
 
 @pytest.mark.slow
-def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, tmp_path):
-    """reproduce's workers draw on canvases the warm-up made on flat flights."""
+@pytest.mark.parametrize("drawn", ["error", "every"])
+def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, tmp_path, drawn):
+    """reproduce's workers draw, one after another, on canvases the warm-up built on flat
+    flights (drawing the error figure there, as reproduce does, or every figure)."""
     _, second = flight_sets
     canvas.forget()
-    plots.warm_up({name: len(second) for name in plots.FIGURES}, draw=("error", "path3d"))
+    plots.warm_up({name: len(second) for name in plots.FIGURES},
+                  draw=tuple(plots.FIGURES) if drawn == "every" else ("error",))
     shapes = len(canvas._KEPT)  # figures of one layout share a canvas
     assert shapes > 1
+    warm = {}
     for name in plots.FIGURES:
-        job = (name, second, "", tmp_path / f"{name}.png")
-        plots.render(job)
-        assert len(canvas._KEPT) == shapes, name  # drawn on a warm canvas, none added
-        warm = _pixels(job[3])
+        plots.render((name, second, "", tmp_path / f"{name}.png"))
+        warm[name] = _pixels(tmp_path / f"{name}.png")
+    assert len(canvas._KEPT) == shapes  # each drawn on a warm canvas, none added
+    for name in plots.FIGURES:
         canvas.forget()
-        plots.render(job)
-        assert np.array_equal(warm, _pixels(job[3])), name
-        canvas.forget()
-        plots.warm_up({name: len(second) for name in plots.FIGURES}, draw=())
+        plots.render((name, second, "", tmp_path / f"{name}.png"))
+        assert np.array_equal(warm[name], _pixels(tmp_path / f"{name}.png")), name
+    canvas.forget()

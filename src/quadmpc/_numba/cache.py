@@ -25,10 +25,11 @@ MANIFEST = "numba-shipped.txt"
 it wrote (shipped in the wheel)."""
 
 
-KERNEL_FREE = ("cli.py", "experiments", "export", "outputs")
+KERNEL_FREE = ("cli.py", "cli_arguments.py", "experiments", "export", "outputs")
 """The package's files and folders that no compiled kernel can depend on, left out of the
 digest (editing a figure does not throw every cache away): none of them uses numba, and no
-module outside them imports them (data flows one way; ``tests/test_precompile.py`` checks both)."""
+module outside them imports them (data flows one way; ``tests/test_precompile.py`` checks
+both), but for the package's lazy ``quadmpc.plots`` attribute, which no kernel touches."""
 
 
 def digested_sources(root: Path = PACKAGE) -> list[Path]:

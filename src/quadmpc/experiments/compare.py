@@ -40,8 +40,8 @@ def flight_row(scenario: Scenario, controller: str, seed: int, result) -> dict:
 
 
 def run_comparison(scenarios: list[Scenario], controllers=DEFAULT_CONTROLLERS,
-                   seeds=(0,), workers: int = 2, known: dict | None = None, pool=None):
-    """Fly the grid; ``known`` maps (scenario label, controller, seed) to flights already flown.
+                   seeds=(0,), workers: int = 2):
+    """Fly every scenario with every controller and seed, over ``workers`` processes.
 
     Returns
     -------
@@ -50,17 +50,10 @@ def run_comparison(scenarios: list[Scenario], controllers=DEFAULT_CONTROLLERS,
     results : dict
         (scenario label, controller, seed) -> FlightResult.
     """
-    known = dict(known or {})
     grid = [(s, c, seed) for s in scenarios for c in controllers for seed in seeds]
-    todo = [(s.with_(controller=c), seed) for s, c, seed in grid
-            if (s.label, c, seed) not in known]
-    flown = iter(fly_all(todo, workers, pool))
-    results = {}
-    for s, c, seed in grid:
-        key = (s.label, c, seed)
-        results[key] = known[key] if key in known else next(flown)
-    rows = [flight_row(s, c, seed, results[(s.label, c, seed)])
-            for s, c, seed in grid]
+    flown = fly_all([(s.with_(controller=c), seed) for s, c, seed in grid], workers)
+    results = {(s.label, c, seed): result for (s, c, seed), result in zip(grid, flown)}
+    rows = [flight_row(s, c, seed, results[(s.label, c, seed)]) for s, c, seed in grid]
     return rows, results
 
 
@@ -171,7 +164,8 @@ def write_tables(out: Path, rows: list[dict], seeds) -> list[Path]:
 
 def figure_jobs(flights: dict, scenario: str, fig_dir: Path) -> list[tuple]:
     """The :func:`~quadmpc.outputs.plots.render` jobs of one scenario's overlay figures,
-    ``{controller: FlightResult}`` flown on it, as ``fig_dir/compare_{scenario}_{name}.png``."""
+    ``{controller: FlightResult}`` flown on it, as ``fig_dir/compare_{scenario}_{name}.png``
+    (``fig_dir`` is made now, for the workers that draw them)."""
     fig_dir.mkdir(parents=True, exist_ok=True)
     names = ["path3d", "error"]
     if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):

@@ -2,10 +2,11 @@
 
 The work is pipelined over processes so that neither core idles: one child process,
 forked before matplotlib is imported, flies every scenario's flights in turn; meanwhile
-this process imports matplotlib and draws each figure once on flat data
+this process imports matplotlib and builds each figure's canvas on flat data
 (:func:`quadmpc.outputs.plots.warm_up`), then forks the ``workers`` that write each
 scenario's logs and draw its figures as soon as its flights arrive, each worker starting
-with the warm fonts and canvases.
+with the warm fonts and canvases. So ``workers`` counts the processes that write; the
+flights fly in one more (``docs/decisions.md``).
 """
 
 from __future__ import annotations
@@ -13,10 +14,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..outputs import files as report
-from ..outputs.report_html import INTERACTIVE_LOGS, interactive_paths_job, write_report
+from ..outputs.report_html import interactive_logs, interactive_paths_job, write_report
 from ..scenarios import PAPER_SCENARIOS, Scenario, builtin
 from . import compare
-from .execution import background_map, fly_job, workers_pool
+from .execution import background_map, fly_job, progress, workers_pool
 
 REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 WARM_UP = {"path3d": 1, "error": 1, "disturbance": 1, "position": 1, "attitude": 2,
@@ -40,12 +41,17 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
     list of dict
         The ``summary.json`` entries, one per scenario.
     """
+    controllers = tuple(controllers)
+    if "lpv-mpc" not in controllers or len(set(controllers)) < len(controllers):
+        raise ValueError(f"reproduce flies lpv-mpc (the paper's) and each controller once, "
+                         f"not {controllers}")
     (out / "figures").mkdir(parents=True, exist_ok=True)
     scenarios = [builtin(name) for name in PAPER_SCENARIOS]
-    jobs = [(s, tuple(controllers), seed) for s in scenarios]
+    jobs = [(s, controllers, seed) for s in scenarios]
     with background_map(fly_scenario, jobs, background=workers > 1) as flown:
         from ..outputs import plots  # matplotlib: after the flights' process is forked
 
+        flown = progress(flown, len(jobs), "scenario", "flying")
         if workers > 1:
             plots.warm_up(WARM_UP)
         with workers_pool(workers) as pool:
@@ -113,7 +119,8 @@ def _submit_outputs(pool, out: Path, scenarios: list[Scenario], controllers, see
 
 
 def _interactive_logs(scenarios: list[Scenario], controllers) -> list[str]:
-    """The log names (without ``.parquet``) of the report's interactive 3-D section: the
-    first :data:`INTERACTIVE_LOGS` by file name, as :func:`write_report` would read them."""
-    names = [report.scenario_key(s.with_(controller=c)) for s in scenarios for c in controllers]
-    return sorted(names, key=lambda name: name + ".parquet")[:INTERACTIVE_LOGS]
+    """The log names (without ``.parquet``) of the report's interactive 3-D section, as
+    :func:`write_report` would choose them from the folder."""
+    names = [report.scenario_key(s.with_(controller=c)) + ".parquet"
+             for s in scenarios for c in controllers]
+    return [name.removesuffix(".parquet") for name in interactive_logs(names)]

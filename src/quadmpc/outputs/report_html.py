@@ -84,12 +84,18 @@ INTERACTIVE_LOGS = 8
 """How many flight logs the interactive 3-D path draws (the first by file name)."""
 
 
+def interactive_logs(names) -> list[str]:
+    """The flight logs, of these file names, that the interactive 3-D path draws: the first
+    :data:`INTERACTIVE_LOGS` by name (a campaign store's ``part-`` files are not logs)."""
+    return sorted(n for n in names if not n.startswith("part-"))[:INTERACTIVE_LOGS]
+
+
 def _interactive_paths(out: Path) -> str:
     """A plotly 3-D figure of reference and flown paths of the folder's flight logs."""
     import pandas as pd
 
-    logs = sorted((out / "flights").glob("*.parquet")) if (out / "flights").is_dir() else []
-    logs = [p for p in logs if not p.name.startswith("part-")][:INTERACTIVE_LOGS]
+    found = (out / "flights").glob("*.parquet") if (out / "flights").is_dir() else ()
+    logs = [out / "flights" / name for name in interactive_logs(p.name for p in found)]
     if not logs:
         return "<p>No flight logs in this folder.</p>"
     first = pd.read_parquet(logs[0], columns=["x_ref", "y_ref", "z_ref"])
