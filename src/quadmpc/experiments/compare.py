@@ -109,25 +109,13 @@ def comparison_markdown(summary: list[dict], seeds) -> str:
 def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=None,
                      scenarios=()) -> list[Path]:
     """Write compare.json / .csv / .md, per-scenario overlay figures, the first seed's
-    flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and every
-    controller's stability margins on the first scenario (``margins/``) into ``out``."""
-    from ..outputs import plots
-
-    tables, jobs = comparison_jobs(out, rows, results, seeds, scenarios)
-    list((pool or SERIAL).map(run_task, plots.batched_renders(jobs)))
-    return tables + [argument[3] for function, argument in jobs if function is plots.render]
-
-
-def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
-                    scenarios=()) -> tuple[list[Path], list[tuple]]:
-    """Write the comparison's tables into ``out`` now; return their paths and the jobs that
-    write its flight logs and figures (``(function, argument)`` pairs for
-    :func:`quadmpc.experiments.execution.run_task`, to spread over worker processes); with
-    ``scenarios``, every controller's stability margins on the first one too."""
+    flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and, with
+    ``scenarios``, every controller's stability margins on the first one (``margins/``)
+    into ``out``; the figures, logs and margins as jobs over ``pool`` (default: here)."""
     from ..outputs import plots  # matplotlib: not for a caller that only writes tables
 
     scenarios_by_label = {s.label: s for s in scenarios}
-    paths = write_tables(out, rows, seeds)
+    tables = write_tables(out, rows, seeds)
     first_seed = list(seeds)[0]
     jobs = []
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
@@ -144,7 +132,8 @@ def comparison_jobs(out: Path, rows: list[dict], results: dict, seeds,
             jobs.append((report.write_flight_job,
                          (out, scenarios_by_label[label].with_(controller=controller), result,
                           seed)))
-    return paths, jobs
+    list((pool or SERIAL).map(run_task, plots.batched_renders(jobs)))
+    return tables + [argument[3] for function, argument in jobs if function is plots.render]
 
 
 def write_tables(out: Path, rows: list[dict], seeds) -> list[Path]:

@@ -163,9 +163,10 @@ class FlightResult:
         import pyarrow.parquet as pq
 
         columns = self.log.columns()
-        table = pa.Table.from_arrays([_arrow_column(pa, v) for v in columns.values()],
+        table = pa.Table.from_arrays([_arrow_column(v) for v in columns.values()],
                                      names=list(columns))
-        # float columns never repeat enough for a dictionary: trying one took half the time
+        # float columns never repeat enough for a dictionary: trying one tripled the write
+        # time (36 ms against 12 for an se3 log, docs/performance.md)
         pq.write_table(table, path, use_dictionary=False)
 
     def rmse(self, t_from: float = 0.0) -> dict[str, float]:
@@ -177,9 +178,11 @@ class FlightResult:
         return metrics.flight_metrics(self, steady_from)
 
 
-def _arrow_column(pa, values: np.ndarray):
+def _arrow_column(values: np.ndarray):
     """``pa.array(values)`` for a 1-D float, integer or bool column, from its buffer:
     ``pa.array``'s type checks import pandas (0.26-0.4 s in each process that writes a log)."""
+    import pyarrow as pa
+
     values = np.ascontiguousarray(values)
     if values.dtype == bool:  # Arrow packs booleans one bit each, least significant first
         data = np.packbits(values, bitorder="little")
