@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -141,29 +142,41 @@ _COMPACT = textwrap.dedent("""
 """)
 
 
+def _start_compaction(out: Path, env: dict) -> subprocess.Popen:
+    """A compaction in its own process, returned once the store is open."""
+    proc = subprocess.Popen([sys.executable, "-c", _COMPACT, str(out), "200"],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout.readline().strip() == "open"
+    return proc
+
+
 @pytest.mark.slow
 def test_compaction_survives_sigkill_at_any_moment(tmp_path):
     """Kill a real compaction at growing delays until one finishes: no row lost or doubled."""
     n = 1200
-    fill(tmp_path, n, batch_rows=10)  # 120 batch files, merged 20 at a time
-    reference = ResultStore(tmp_path).read()
+    store_dir, rehearsal = tmp_path / "store", tmp_path / "rehearsal"
+    fill(store_dir, n, batch_rows=10)  # 120 batch files, merged 20 at a time
+    reference = ResultStore(store_dir).read()
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
-    kills, delay = 0, 0.08
-    while any(p.name.startswith(BATCH_PREFIX) for p in ResultStore(tmp_path).files()):
-        proc = subprocess.Popen([sys.executable, "-c", _COMPACT, str(tmp_path), "200"],
-                                stdout=subprocess.PIPE, text=True, env=env)
-        assert proc.stdout.readline().strip() == "open"
+    # The kill delays are fractions of an uninterrupted compaction timed on this machine
+    # (a copy of the store), so the loop interrupts it on a fast machine as on a slow one.
+    shutil.copytree(store_dir, rehearsal)
+    proc, start = _start_compaction(rehearsal, env), time.monotonic()
+    proc.wait(timeout=60)
+    kills, delay = 0, 0.05 * (time.monotonic() - start)
+    while any(p.name.startswith(BATCH_PREFIX) for p in ResultStore(store_dir).files()):
+        proc = _start_compaction(store_dir, env)
         time.sleep(delay)
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             kills += 1
         proc.wait(timeout=60)
-        stored = ResultStore(tmp_path).read()
+        stored = ResultStore(store_dir).read()
         assert len(stored) == n and stored["flight_id"].is_unique
         delay *= 1.5
     assert kills >= 2  # the loop did interrupt compactions, more than once
-    pd.testing.assert_frame_equal(ResultStore(tmp_path).read(), reference)
-    sizes = [pq.read_metadata(p).num_rows for p in ResultStore(tmp_path).files()]
+    pd.testing.assert_frame_equal(ResultStore(store_dir).read(), reference)
+    sizes = [pq.read_metadata(p).num_rows for p in ResultStore(store_dir).files()]
     assert max(sizes) <= 200 and sum(sizes) == n
 
 
