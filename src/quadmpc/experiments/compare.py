@@ -106,12 +106,12 @@ def comparison_markdown(summary: list[dict], seeds) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=None,
+def write_comparison(out: Path, rows: list[dict], results: dict, seeds,
                      scenarios=()) -> list[Path]:
     """Write compare.json / .csv / .md, per-scenario overlay figures, the first seed's
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and, with
     ``scenarios``, every controller's stability margins on the first one (``margins/``)
-    into ``out``; the figures, logs and margins as jobs over ``pool`` (default: here)."""
+    into ``out``, in this process (figures of one kind drawn in a batch)."""
     from ..outputs import plots  # matplotlib: not for a caller that only writes tables
 
     scenarios_by_label = {s.label: s for s in scenarios}
@@ -132,7 +132,7 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds, pool=Non
             jobs.append((report.write_flight_job,
                          (out, scenarios_by_label[label].with_(controller=controller), result,
                           seed)))
-    list((pool or SERIAL).map(run_task, plots.batched_renders(jobs)))
+    list(SERIAL.map(run_task, plots.batched_renders(jobs)))
     return tables + [argument[3] for function, argument in jobs if function is plots.render]
 
 
