@@ -117,10 +117,9 @@ def test_console_script_help_and_bad_option():
 def test_the_command_runs_exit_handlers_and_flushes_before_its_fast_exit(tmp_path):
     """``cli.console`` ends with ``os._exit``: what Python would do on the way out (exit
     handlers, buffered output into a pipe) must still happen."""
+    import os
     import subprocess
     import sys
-
-    import os
 
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a real buffer
     marker = tmp_path / "handler-ran"
@@ -134,6 +133,16 @@ def test_the_command_runs_exit_handlers_and_flushes_before_its_fast_exit(tmp_pat
     refused = subprocess.run([sys.executable, "-c", code.replace("'scenarios'", "'nope'")],
                              capture_output=True, text=True, env=env)
     assert refused.returncode == 2 and "nope" in refused.stderr
+
+
+@pytest.mark.parametrize("controllers", [("lqr", "se3"), ("lpv-mpc", "lqr", "lpv-mpc")])
+def test_reproduce_refuses_a_list_without_the_papers_controller_or_with_repeats(
+        tmp_path, controllers):
+    from quadmpc.experiments.reproduce import reproduce
+
+    with pytest.raises(ValueError, match="each controller once"):
+        reproduce(tmp_path / "out", controllers=controllers)
+    assert not (tmp_path / "out").exists()  # refused before anything is written
 
 
 @pytest.mark.slow

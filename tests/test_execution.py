@@ -78,10 +78,12 @@ def test_a_child_killed_mid_message_is_an_error_not_a_hang():
     import multiprocessing
     import signal
 
+    started_before = {c.name for c in multiprocessing.active_children()}
     with pytest.raises(RuntimeError, match="exit code -9"):
         with background_map(_big, [0, 1]) as results:
             time.sleep(0.5)  # nothing read yet: the child is writing its first result
-            (child,) = multiprocessing.active_children()
+            (child,) = [c for c in multiprocessing.active_children()
+                        if c.name not in started_before]  # the child background_map started
             os.kill(child.pid, signal.SIGKILL)
             list(results)
 

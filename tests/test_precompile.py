@@ -102,4 +102,3 @@ def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
     plots = package / "outputs" / "plots.py"
     plots.write_text(plots.read_text() + "\n# edited\n")
     assert drop_stale(package) == 0 and shipped.exists()
-

@@ -32,17 +32,18 @@ GROUPS = (
     ("plant effects", ALL_CONTROLLERS,
      ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
     ("plant effects with sensors", ("lqr-i",),
-     ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
-       "estimator": EstimatorSettings(kind="ekf")},)),
+     tuple({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
+            "estimator": EstimatorSettings(kind=kind)} for kind in ("ekf", "raw"))),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
 fly as one compiled call each: on the paper's plant, with the built-in estimators (and
 their sensors) and with the plant's extra effects (motors, rotor aerodynamics: the same
 compiled flight, whatever the motors' constants, rates or delays); with an estimator and the
-plant's effects together the plant flies from Python (its own RK4 kernel, the same for every
-controller: one controller flies it). Longest first, so that two processes finish together:
-the groups share few kernels, and each process compiles what it needs only once."""
+plant's effects together the plant flies from Python (its own RK4 kernel, and the raw
+feedback's ``raw_state``, the same for every controller: one controller flies it). Longest
+first, so that two processes finish together: the groups share few kernels, and each
+process compiles what it needs only once."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""

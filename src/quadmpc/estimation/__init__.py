@@ -23,6 +23,7 @@ import numpy as np
 from ..model.dynamics import earth_velocity, rotation_matrix
 from ..model.rotations import quat_exp, quat_matrix
 from ..validation import bounded, one_of, validate
+from ._sensing_kernel import raw_state
 
 ESTIMATORS = ("truth", "ekf", "raw")
 
@@ -110,17 +111,11 @@ def make_estimator(settings: EstimatorSettings):
 
 
 def state_from(position, velocity_earth, rotation, rates) -> np.ndarray:
-    """The 12-state of :mod:`quadmpc.model.state` from earth position and velocity, R and body
-    rates."""
+    """The 12-state of :mod:`quadmpc.model.state` from earth position and velocity (m, m/s),
+    R and body rates (rad/s): the compiled flights' own :func:`._sensing_kernel.raw_state`,
+    so both paths feed the controller the same bits."""
     s = np.empty(12)
-    for i in range(3):  # R' v in the compiled twin's order: a BLAS product may round otherwise
-        s[i] = rotation[0, i] * velocity_earth[0] + rotation[1, i] * velocity_earth[1] + \
-            rotation[2, i] * velocity_earth[2]
-    s[3:6] = rates
-    s[6:9] = position
-    s[9] = math.atan2(rotation[2, 1], rotation[2, 2])
-    s[10] = -math.asin(max(-1.0, min(1.0, rotation[2, 0])))
-    s[11] = math.atan2(rotation[1, 0], rotation[0, 0])
+    raw_state(position, velocity_earth, rotation, rates, s)
     return s
 
 

@@ -256,7 +256,8 @@ def take_disturbances(sensing, scale, force, moment):
 
 @jit(inline=True)
 def raw_state(position, velocity, rotation, rates, out):
-    """:func:`quadmpc.estimation.state_from` (body velocity R' v, Euler angles of R)."""
+    """The 12-state of body velocity R' v, ``rates``, ``position`` and the Euler angles of R
+    into ``out`` (:func:`quadmpc.estimation.state_from` calls it from Python)."""
     for i in range(3):
         out[i] = rotation[0, i] * velocity[0] + rotation[1, i] * velocity[1] + \
             rotation[2, i] * velocity[2]

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..outputs import files as report
 from ..simulation.metrics import flat_metrics
-from .execution import SERIAL, fly_all, run_task
+from .execution import fly_all
 from ..outputs.folders import safe_stem
 from ..scenarios import Scenario
 
@@ -111,29 +111,27 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds,
     """Write compare.json / .csv / .md, per-scenario overlay figures, the first seed's
     flight logs (``flights/``, for ``quadmpc animate --compare`` and the report) and, with
     ``scenarios``, every controller's stability margins on the first one (``margins/``)
-    into ``out``, in this process (figures of one kind drawn in a batch)."""
+    into ``out``, in this process; returns the tables' and figures' paths."""
     from ..outputs import plots  # matplotlib: not for a caller that only writes tables
 
     scenarios_by_label = {s.label: s for s in scenarios}
-    tables = write_tables(out, rows, seeds)
+    paths = write_tables(out, rows, seeds)
     first_seed = list(seeds)[0]
-    jobs = []
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         flights = {c: res for (s, c, seed), res in results.items()
                    if s == scenario and seed == first_seed}
-        jobs += [(plots.render, job) for job in figure_jobs(flights, scenario, out / "figures")]
+        paths += plots.render_batch(figure_jobs(flights, scenario, out / "figures"))
     if scenarios:  # the report's margins table: every controller on the first
         from .margins import margins_job  # scipy.optimize: only when margins are asked
 
-        jobs += [(margins_job, (out, scenarios[0].with_(controller=c)))
-                 for c in dict.fromkeys(r["controller"] for r in rows)]
+        for controller in dict.fromkeys(r["controller"] for r in rows):
+            margins_job((out, scenarios[0].with_(controller=controller)))
     for (label, controller, seed), result in results.items():  # logs for animate / report
         if seed == first_seed and label in scenarios_by_label:
-            jobs.append((report.write_flight_job,
-                         (out, scenarios_by_label[label].with_(controller=controller), result,
-                          seed)))
-    list(SERIAL.map(run_task, plots.batched_renders(jobs)))
-    return tables + [argument[3] for function, argument in jobs if function is plots.render]
+            report.write_flight(out, scenarios_by_label[label].with_(controller=controller),
+                                result, seed)
+    return paths
 
 
 def write_tables(out: Path, rows: list[dict], seeds) -> list[Path]:
@@ -154,8 +152,7 @@ def write_tables(out: Path, rows: list[dict], seeds) -> list[Path]:
 def figure_jobs(flights: dict, scenario: str, fig_dir: Path) -> list[tuple]:
     """The :func:`~quadmpc.outputs.plots.render` jobs of one scenario's overlay figures,
     ``{controller: FlightResult}`` flown on it, as ``fig_dir/compare_{scenario}_{name}.png``
-    (``fig_dir`` is made now, for the workers that draw them)."""
-    fig_dir.mkdir(parents=True, exist_ok=True)
+    (``fig_dir`` must exist)."""
     names = ["path3d", "error"]
     if any(not np.isnan(r.log.disturbance_estimate).all() for r in flights.values()):
         names.append("disturbance")  # estimates against what was applied

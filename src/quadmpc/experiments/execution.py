@@ -5,6 +5,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -34,11 +35,11 @@ class _Serial:
 
 SERIAL = _Serial()
 
-FORK = multiprocessing.get_context(
-    "fork" if "fork" in multiprocessing.get_all_start_methods() else None)
-"""The start method of every process here: a forked child starts with what its parent has
-imported and drawn (``reproduce``'s warm canvases), where the platform has ``fork``
-(Python 3.14 no longer makes it Linux's default)."""
+FORK = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else None)
+"""The start method of :func:`workers_pool`'s pools and :func:`background_map`'s child: on
+Linux a forked process starts with what its parent has imported and drawn (``reproduce``'s
+warm canvases; Python 3.14 no longer makes ``fork`` Linux's default); elsewhere the
+platform's default (macOS's ``spawn``: forking is unsafe there), which starts afresh."""
 
 
 PARENT_POLL_S = 1.0
@@ -103,7 +104,7 @@ def background_map(function, jobs: list, background: bool = True):
     Yields an iterator of the results in order, each as soon as the child has it (an
     exception in the child is raised here, its traceback as the cause; a child that dies
     is a ``RuntimeError``). With ``background`` false, the iterator computes each result
-    here when it is asked for. The child is forked (where the platform can) before this
+    here when it is asked for. The child is forked (on Linux, :data:`FORK`) before this
     process imports more, so it carries only what is imported by now (``reproduce``'s
     flights never load matplotlib), and it ends with the block.
     """
@@ -155,13 +156,6 @@ def fly_job(job: tuple[Scenario, int]):
     scenario, seed = job
     warm_up(scenario)
     return simulate(scenario, seed=seed)
-
-
-def run_task(job: tuple):
-    """``function(argument)`` of a ``(function, argument)`` job: one map over a pool can
-    then mix kinds of work (figures, log files), keeping every worker busy to the end."""
-    function, argument = job
-    return function(argument)
 
 
 PROGRESS = [True]

@@ -315,9 +315,9 @@ def margins_table(result: dict[str, LoopMargins]) -> str:
 
 def margins_job(job: tuple) -> Path:
     """Write the margins of one ``(out, scenario)`` (its controller) as
-    ``out/margins/<scenario>-<controller>.json`` for the report; a pool job of
-    :func:`quadmpc.experiments.compare.write_comparison`. A controller that cannot hold the
-    trim gets its reason instead of margins."""
+    ``out/margins/<scenario>-<controller>.json`` for the report (called by
+    :func:`quadmpc.experiments.compare.write_comparison`). A controller that cannot hold
+    the trim gets its reason instead of margins."""
     out, scenario = job
     folder = Path(out) / "margins"
     folder.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..outputs import files as report
-from ..outputs.report_html import interactive_logs, interactive_paths_job, write_report
+from ..outputs.report_html import interactive_logs, interactive_paths, write_report
 from ..scenarios import PAPER_SCENARIOS, Scenario, builtin
+from ..validation import repeated
 from . import compare
 from .execution import background_map, fly_job, progress, workers_pool
 
@@ -42,7 +43,7 @@ def reproduce(out: Path, seed: int = 0, workers: int = 2,
         The ``summary.json`` entries, one per scenario.
     """
     controllers = tuple(controllers)
-    if "lpv-mpc" not in controllers or len(set(controllers)) < len(controllers):
+    if "lpv-mpc" not in controllers or repeated(list(controllers)):
         raise ValueError(f"reproduce flies lpv-mpc (the paper's) and each controller once, "
                          f"not {controllers}")
     (out / "figures").mkdir(parents=True, exist_ok=True)
@@ -76,13 +77,13 @@ def fly_scenario(job: tuple) -> dict:
     return {c: fly_job((scenario.with_(controller=c), seed)) for c in controllers}
 
 
-def scenario_outputs(job: tuple) -> tuple[list[dict], dict]:
-    """Write one scenario's flight logs and overlay figures (a pool job): ``(out,
-    scenario, {controller: FlightResult}, seed)``; returns its comparison rows and the
-    ``summary.json`` entry of its ``lpv-mpc`` flight."""
+def scenario_outputs(out: Path, scenario: Scenario, flights: dict, seed: int
+                     ) -> tuple[list[dict], dict]:
+    """Write one scenario's flight logs and overlay figures, ``{controller: FlightResult}``
+    flown on it (a pool job); returns its comparison rows and the ``summary.json`` entry
+    of its ``lpv-mpc`` flight."""
     from ..outputs.plots import render_batch
 
-    out, scenario, flights, seed = job
     for controller, result in flights.items():
         report.write_flight(out, scenario.with_(controller=controller), result, seed)
     render_batch(compare.figure_jobs(flights, scenario.label, out / "figures"))
@@ -108,13 +109,13 @@ def _submit_outputs(pool, out: Path, scenarios: list[Scenario], controllers, see
             # the longest jobs first, in two halves: the last flight's work spreads evenly
             jobs = paper_figure_jobs(pair, out / "figures", scenario.name)
             figures += [pool.submit(render_batch, half) for half in (jobs[:2], jobs[2:])]
-        outputs.append(pool.submit(scenario_outputs, (out, scenario, flights, seed)))
+        outputs.append(pool.submit(scenario_outputs, out, scenario, flights, seed))
         logs.update({name: flights[c].log for c in controllers
                      if (name := report.scenario_key(scenario.with_(controller=c))) in names})
         if interactive is None and len(logs) == len(names):
             flown_paths = {name: logs[name].state[:, 6:9].T for name in names}
-            interactive = pool.submit(interactive_paths_job,
-                                      (logs[names[0]].ref_position.T, flown_paths))
+            interactive = pool.submit(interactive_paths, logs[names[0]].ref_position.T,
+                                      flown_paths)
     return outputs, figures, interactive
 
 

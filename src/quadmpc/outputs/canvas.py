@@ -1,13 +1,13 @@
 """Figures kept between the renders of one process.
 
 matplotlib spends much of one of quadmpc's figures making its axes, ticks and tick labels.
-When a process draws many figures of the same few shapes (``reproduce`` and ``compare``
-draw 22 in two workers), each new figure of a shape can take the last one's figure, axes
-and ticks, cleared of everything the figure functions draw: with the PNG level and the
-fixed titles of :mod:`quadmpc.outputs.plots`, reproduce's figures take 0.66 of the CPU
-time fresh ones do (``benchmarks/figures.py``). Inside
-:func:`reusing` the figure functions of :mod:`quadmpc.outputs.plots` do so; outside it
-(a user calling ``plots.path_3d``) every call makes a new figure. ``tests/test_plots.py``
+When a process draws many figures of the same few shapes (``reproduce`` draws 22 in two
+workers, ``compare`` its overlay figures in one process), each new figure of a shape can
+take the last one's figure, axes and ticks, cleared of everything the figure functions
+draw: with the PNG level and the fixed titles of :mod:`quadmpc.outputs.plots`,
+reproduce's figures take 0.66 of the CPU time fresh ones do (``benchmarks/figures.py``).
+Inside :func:`reusing` the figure functions of :mod:`quadmpc.outputs.plots` do so; outside
+it (a user calling ``plots.path_3d``) every call makes a new figure. ``tests/test_plots.py``
 checks that a figure drawn on a kept canvas is the fresh one, pixel for pixel.
 """
 

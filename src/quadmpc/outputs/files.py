@@ -54,11 +54,6 @@ def write_flight(out_dir: Path, scenario: Scenario, result, seed: int) -> dict:
     return flight_entry(scenario, result)
 
 
-def write_flight_job(job: tuple) -> dict:
-    """:func:`write_flight` of one ``(out_dir, scenario, result, seed)`` (for a pool)."""
-    return write_flight(*job)
-
-
 def flight_entry(scenario: Scenario, result) -> dict:
     """One scenario's summary: identity plus every metric."""
     return {"name": scenario.name, "disturbed": scenario.disturbed,

@@ -236,23 +236,8 @@ def render(job: tuple) -> Path:
 
 def render_batch(jobs: list[tuple]) -> list[Path]:
     """:func:`render` of several figures in turn (a pool job): figures of one kind drawn
-    by one worker share one canvas, where spread over the workers each would make its own."""
+    in one process share one canvas, where spread over processes each would make its own."""
     return [render(job) for job in jobs]
-
-
-def batched_renders(jobs: list[tuple]) -> list[tuple]:
-    """``jobs``, ``(function, argument)`` pairs for a pool, with the :func:`render` ones
-    gathered into one :func:`render_batch` job per figure kind: those first, the largest
-    first (the longest jobs start first, the short ones fill the workers' ends)."""
-    kinds: dict[str, list] = {}
-    rest = []
-    for function, argument in jobs:
-        if function is render:
-            kinds.setdefault(argument[0], []).append(argument)
-        else:
-            rest.append((function, argument))
-    return [(render_batch, batch) for batch in sorted(kinds.values(), key=len, reverse=True)] \
-        + rest
 
 
 def warm_up(shapes: dict[str, int], draw: tuple[str, ...] = ("error",)) -> None:

@@ -122,11 +122,6 @@ def interactive_paths(reference, flown: dict) -> str:
     return pio.to_html(fig, include_plotlyjs=True, full_html=False, div_id="path3d")
 
 
-def interactive_paths_job(job: tuple) -> str:
-    """:func:`interactive_paths` of one ``(reference, flown)`` (for a pool)."""
-    return interactive_paths(*job)
-
-
 MARGIN_KEYS = ("disk_margin", "gain_margin_db", "phase_margin_deg", "delay_margin_s")
 
 

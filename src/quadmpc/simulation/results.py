@@ -180,7 +180,8 @@ class FlightResult:
 
 def _arrow_column(values: np.ndarray):
     """``pa.array(values)`` for a 1-D float, integer or bool column, from its buffer:
-    ``pa.array``'s type checks import pandas (0.26-0.4 s in each process that writes a log)."""
+    ``pa.array``'s type checks import pandas (0.26 s in each process that writes a log,
+    docs/performance.md)."""
     import pyarrow as pa
 
     values = np.ascontiguousarray(values)
