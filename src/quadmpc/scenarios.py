@@ -34,12 +34,14 @@ from .estimation.sensors import SensorSettings
 from .model.params import ConfigError, QuadrotorParams, preset
 from .controllers.lpv_mpc.position import PositionSettings
 from .simulation.flight import Envelope, fly
+from .model.flatness import rotor_inputs_on_path, state_on_path
+from .model.mixer import net_rotor_speed, rotor_speeds_from_inputs
 from .model.state import state_at_rest
 from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
 from .validation import bounded, one_of, validate
 from .environment.wind import WindSettings
 
-STARTS = ("reference", "takeoff")
+STARTS = ("reference", "takeoff", "on-path")
 
 MAX_SAMPLES = 1_000_000
 """Most controller samples in one flight: the log holds ~0.5 KB a sample (0.5 GB here)."""
@@ -69,7 +71,10 @@ class Scenario:
         Largest RK4 step of the plant (s).
     start : str
         ``"reference"``: at rest at the reference's first point, level, yawed to
-        psi_ref(0); ``"takeoff"``: at rest at ``takeoff_position`` (m).
+        psi_ref(0); ``"takeoff"``: at rest at ``takeoff_position`` (m); ``"on-path"``:
+        on the reference in motion at t = 0 (position, velocity, attitude and body rates
+        from its flat outputs, :func:`quadmpc.model.flatness.state_on_path`), the rotors
+        at the speeds that fly it (:meth:`initial_rotor_speeds`).
     seed : int
         Seeds every random draw (0 <= seed < 2**63).
     steady_from : float or None
@@ -150,11 +155,27 @@ class Scenario:
         return self.disturbance.enabled
 
     def initial_state(self) -> np.ndarray:
-        """Plant state at t = 0 (SPEC section 7)."""
+        """Plant state at t = 0 (SPEC section 7; ``start``)."""
+        if self.start == "on-path":
+            return state_on_path(self.trajectory.flat_outputs(0.0), self.params.gravity)
         ref = self.trajectory.sample(0.0)
         if self.start == "takeoff":
             return state_at_rest(self.takeoff_position, ref.yaw)
         return state_at_rest(ref.position, ref.yaw)
+
+    def initial_rotor_speeds(self) -> np.ndarray:
+        """Rotor speeds (rad/s) at t = 0: those that hold the hover, or for ``"on-path"``
+        those whose thrust and moments fly the reference's flat outputs at t = 0 (with the
+        nominal parameters, as the controllers assume them)."""
+        p = self.params
+        if self.start != "on-path":
+            return np.full(4, p.hover_rotor_speed)
+        flat, speeds = self.trajectory.flat_outputs(0.0), np.full(4, p.hover_rotor_speed)
+        for _ in range(3):  # the gyroscopic term depends on the speeds: a fixed point
+            inputs = rotor_inputs_on_path(flat, p.mass, (p.ixx, p.iyy, p.izz), p.jtp,
+                                          net_rotor_speed(speeds), p.gravity)
+            speeds = np.clip(rotor_speeds_from_inputs(p, inputs), p.rotor_min, p.rotor_max)
+        return speeds
 
     def with_(self, **changes) -> "Scenario":
         """A copy with some fields changed (e.g. ``controller="lqr"``)."""
@@ -318,6 +339,7 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
     ctrl = controller if controller is not None else make_controller(scenario)
     return fly(scenario.params, scenario.trajectory, ctrl, scenario.initial_state(),
                scenario.duration, plant_step=scenario.plant_step,
+               rotor_speeds=scenario.initial_rotor_speeds(),
                disturbance=scenario.disturbance, wind=scenario.wind, faults=scenario.faults,
                seed=scenario.seed if seed is None else seed, envelope=scenario.envelope,
                plant=plant, plant_settings=scenario.plant, sensors=scenario.sensors,

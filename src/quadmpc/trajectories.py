@@ -3,7 +3,11 @@
 A trajectory is anything with ``kinematics(t) -> (position, velocity, acceleration)``
 (earth frame, m, m/s, m/s^2; ``t`` a float or an array). Subclass
 :class:`Trajectory` and implement that one method to add your own; the base
-class supplies the yaw reference (the path heading, unwrapped, or a constant).
+class supplies the yaw reference (the path heading, unwrapped, or a constant) and the
+flat outputs (:meth:`Trajectory.flat_outputs`: jerk and snap too, which the agile
+trackers and the feasibility check need). A subclass that also implements
+``higher_derivatives(t) -> (jerk, snap)`` gives them exactly; otherwise they are central
+differences of its acceleration.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .model.flatness import FlatOutputs
 from .validation import ConfigError, bounded, validate
 
 MAX_EXTENT = 1e4
@@ -25,6 +30,7 @@ MAX_YAW = 1e3
 """Largest constant yaw accepted (rad)."""
 _HEADING_GRID_STEP = 0.01  # s; only picks the 2*pi branch, the value itself is exact
 _MIN_HEADING_SPEED = 1e-6  # m/s; below this the heading is undefined
+_DIFFERENCE_STEP = 1e-3  # s; central differences of a path without analytic jerk and snap
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,37 @@ class Trajectory(ABC):
         if speed2 < _MIN_HEADING_SPEED**2:
             return 0.0
         return float((vel[0] * acc[1] - vel[1] * acc[0]) / speed2)
+
+    def higher_derivatives(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Jerk (m/s^3) and snap (m/s^4) at ``t`` (s), earth frame.
+
+        The base class differentiates :meth:`kinematics`' acceleration numerically (central
+        differences of 1 ms: about 1e-6 relative on smooth paths); the built-in paths
+        override this with the exact derivatives.
+        """
+        h = _DIFFERENCE_STEP
+        acc = [np.asarray(self.kinematics(t + k * h)[2], float) for k in (-2, -1, 0, 1, 2)]
+        jerk = (acc[0] - 8.0 * acc[1] + 8.0 * acc[3] - acc[4]) / (12.0 * h)
+        snap = (-acc[0] + 16.0 * acc[1] - 30.0 * acc[2] + 16.0 * acc[3] - acc[4]) / (12.0 * h * h)
+        return jerk, snap
+
+    def flat_outputs(self, t: float) -> FlatOutputs:
+        """Position to snap and yaw to its second derivative at ``t`` (s)
+        (:class:`~quadmpc.model.flatness.FlatOutputs`)."""
+        return self._memo("flat", float(t), self._flat_outputs)
+
+    def _flat_outputs(self, t: float) -> FlatOutputs:
+        pos, vel, acc = (np.asarray(v, float) for v in self.kinematics(t))
+        jerk, snap = (np.asarray(v, float) for v in self.higher_derivatives(t))
+        yaw, rate, accel = self.yaw_at(t), 0.0, 0.0
+        if self.yaw == "heading":
+            speed2 = vel[0] * vel[0] + vel[1] * vel[1]
+            if speed2 >= _MIN_HEADING_SPEED**2:
+                turn = vel[0] * acc[1] - vel[1] * acc[0]
+                rate = turn / speed2
+                accel = ((vel[0] * jerk[1] - vel[1] * jerk[0]) * speed2
+                         - turn * 2.0 * (vel[0] * acc[0] + vel[1] * acc[1])) / speed2**2
+        return FlatOutputs(pos, vel, acc, jerk, snap, yaw, float(rate), float(accel))
 
     def _unwrapped_heading_grid(self, t: float) -> float:
         values = self._heading_branch(t)
@@ -190,6 +227,14 @@ def circle_kinematics(radius: float, frequency: float, t, z, z_rate: float):
     return pos, vel, acc
 
 
+def circle_jerk_snap(radius: float, frequency: float, t: float):
+    """Jerk (m/s^3) and snap (m/s^4) of :func:`circle_kinematics` (the climb is linear)."""
+    w = 2.0 * math.pi * frequency
+    c, s = math.cos(w * t), math.sin(w * t)
+    return (np.array([radius * w**3 * s, -radius * w**3 * c, 0.0]),
+            np.array([radius * w**4 * c, radius * w**4 * s, 0.0]))
+
+
 @dataclass(frozen=True, eq=False)
 class Circle(Trajectory):
     """x = r cos(2 pi f t), y = r sin(2 pi f t), z = h0 (SPEC section 7)."""
@@ -201,6 +246,9 @@ class Circle(Trajectory):
 
     def kinematics(self, t):
         return circle_kinematics(self.radius, self.frequency, t, self.altitude, 0.0)
+
+    def higher_derivatives(self, t: float):
+        return circle_jerk_snap(self.radius, self.frequency, t)
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,6 +266,9 @@ class Helix(Trajectory):
         rate = (self.altitude_end - self.altitude_start) / self.climb_time
         return circle_kinematics(self.radius, self.frequency, t,
                                  self.altitude_start + rate * np.asarray(t, float), rate)
+
+    def higher_derivatives(self, t: float):
+        return circle_jerk_snap(self.radius, self.frequency, t)
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,6 +291,13 @@ class Lemniscate(Trajectory):
         acc = np.array([-a * w * w * s1, -2.0 * a * w * w * s2, zero])
         return pos, vel, acc
 
+    def higher_derivatives(self, t: float):
+        w, a = 2.0 * math.pi * self.frequency, self.amplitude
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
+        return (np.array([-a * w**3 * c1, -4.0 * a * w**3 * c2, 0.0]),
+                np.array([a * w**4 * s1, 8.0 * a * w**4 * s2, 0.0]))
+
 
 @dataclass(frozen=True, eq=False)
 class Hover(Trajectory):
@@ -254,6 +312,9 @@ class Hover(Trajectory):
         zero = 0.0 * np.asarray(t, float)
         pos = np.array([self.x + zero, self.y + zero, self.altitude + zero])
         return pos, np.array([zero, zero, zero]), np.array([zero, zero, zero])
+
+    def higher_derivatives(self, t: float):
+        return np.zeros(3), np.zeros(3)
 
 
 TRAJECTORIES: dict[str, type[Trajectory]] = {

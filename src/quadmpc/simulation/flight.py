@@ -284,7 +284,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         wind: WindSettings = WindSettings(), faults: FaultSettings = FaultSettings(),
         seed: int = 0, envelope: Envelope = Envelope(), plant: Plant | None = None,
         plant_settings: PlantSettings = PlantSettings(),
-        sensors: SensorSettings = SensorSettings(), estimator=None) -> FlightResult:
+        sensors: SensorSettings = SensorSettings(), estimator=None,
+        rotor_speeds: np.ndarray | None = None) -> FlightResult:
     """Fly ``controller`` along ``trajectory`` for ``duration`` seconds.
 
     Parameters
@@ -305,6 +306,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     sensors, estimator
         With an estimator (any :class:`~quadmpc.estimation.Estimator`), the IMU and
         pose source of ``sensors`` fly along and the controller sees the estimate.
+    rotor_speeds : ndarray (4,), optional
+        Rotor speeds (rad/s) at t = 0; the nominal hover speed by default.
 
     Returns
     -------
@@ -321,7 +324,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         connect(estimator if isinstance(estimator, DisturbanceEstimator) else None)
     side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
                      plant, plant_settings, sensing)
-    rotor_speeds = np.full(4, params.hover_rotor_speed)
+    rotor_speeds = (np.full(4, params.hover_rotor_speed) if rotor_speeds is None
+                    else np.array(rotor_speeds, float))
     side.plant.reset(state, rotor_speeds)
     controller.reset(state, rotor_speeds)
     log = FlightLog.allocate(n_steps)
