@@ -10,7 +10,9 @@ from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
-from quadmpc.export.readme import budget_sentence, readme_text
+from quadmpc.export.crazyflie import arm_build, firmware_from_environment, write_app
+from quadmpc.export.readme import (budget_sentence, crazyflie_lines, crazyflie_readme,
+                                   readme_text)
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
 from quadmpc.outputs.folders import prepare_out
 from quadmpc.scenarios import builtin, load_scenario
@@ -27,27 +29,66 @@ def _scenario(arg: str):
     return builtin(arg)
 
 
-def export(scenario, out: Path, precision: str = "float64",
-           max_iterations: int | None = None) -> dict:
-    """Write ``scenario``'s lpv-mpc-of step as C into ``out``; the sizes and figures reported."""
+TARGETS = ("c", "crazyflie")
+
+
+def export(scenario, out: Path, precision: str | None = None,
+           max_iterations: int | None = None, target: str = "c") -> dict:
+    """Write ``scenario``'s lpv-mpc-of step as C into ``out`` (``target`` "crazyflie": as a
+    crazyflie-firmware app, the step in ``out/src``); the sizes and figures reported."""
+    if target not in TARGETS:
+        raise ConfigError(f"--target: {target!r} is not one of {', '.join(TARGETS)}")
+    precision = precision or ("float32" if target == "crazyflie" else "float64")
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
     data = controller_data(scenario, precision, max_iterations)
     out = prepare_out(out)
-    write_folder(data, out, precision)
-    memory = cortex_m4f_sizes(out)
-    figures = {"sizes": data.sizes, "memory": memory,
+    step_dir = out
+    if target == "crazyflie":
+        step_dir = out / "src"
+        step_dir.mkdir(exist_ok=True)
+    write_folder(data, step_dir, precision)
+    figures = {"sizes": data.sizes, "precision": precision, "target": target,
                "worst_flops": worst_case_flops(data.flop_sizes),
                "budget_cap": budget_cap(data.flop_sizes)}
-    (out / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
+    if target == "crazyflie":
+        figures.update(_crazyflie(data, scenario, out))
+    figures["memory"] = cortex_m4f_sizes(step_dir)
+    (step_dir / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
+    if target == "crazyflie":
+        (out / "README.md").write_text(crazyflie_readme(data, precision, figures),
+                                       encoding="utf-8")
     return figures
+
+
+def _crazyflie(data, scenario, out: Path) -> dict:
+    """The app's files, and its Cortex-M4F builds (own declarations; with
+    ``QUADMPC_CF_FIRMWARE``, also the checkout's headers)."""
+    write_app(data, scenario, out)
+    figures = {"app_memory": arm_build(out), "firmware": firmware_from_environment(),
+               "firmware_memory": None}
+    if figures["firmware"] is not None:
+        try:
+            figures["firmware_memory"] = arm_build(out, figures["firmware"])
+        except RuntimeError as exc:
+            raise ConfigError(f"QUADMPC_CF_FIRMWARE: the app does not build against "
+                              f"{figures['firmware']}'s headers: "
+                              f"{_first_error(str(exc))}") from None
+    return figures
+
+
+def _first_error(log: str) -> str:
+    errors = [line.strip() for line in log.splitlines() if "error" in line]
+    return errors[0] if errors else log.splitlines()[-1]
 
 
 def cmd_export(args) -> int:
     scenario = _scenario(args.scenario).with_(controller=args.controller)
-    figures = export(scenario, Path(args.out), args.precision, args.max_iterations)
-    s = figures["sizes"]
-    print(f"wrote {args.out}/qmpc.h, qmpc.c, qmpc_params.c, README.md ({args.precision}; "
+    figures = export(scenario, Path(args.out), args.precision, args.max_iterations,
+                     args.target)
+    s, precision = figures["sizes"], figures["precision"]
+    where = f"{args.out}/src" if args.target == "crazyflie" else args.out
+    print(f"wrote {where}/qmpc.h, qmpc.c, qmpc_params.c, README.md ({precision}; "
           f"N = {s['N']}, {s['NX']} states, {s['NU'] * s['N']} QP variables, "
           f"{s['NR'] * s['N']} rows, QP cap {s['MAX_ITERATIONS']})")
     memory = figures["memory"]
@@ -56,6 +97,8 @@ def cmd_export(args) -> int:
     else:
         print(f"Cortex-M4F ({ARM_GCC} -O2): text {memory['text']} B, data {memory['data']} B, "
               f"bss {memory['bss']} B")
+    if args.target == "crazyflie":
+        print("\n".join(crazyflie_lines(args.out, figures)))
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
           f"{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (estimate, "
           f"{CYCLES_PER_FLOP:g} cycles/FLOP)")
@@ -63,20 +106,30 @@ def cmd_export(args) -> int:
 
 
 def cmd_sil(args) -> int:
-    from quadmpc.export.sil import run_sil
-
     folder = Path(args.exported)
     if not folder.is_dir():
         raise ConfigError(f"--exported: {folder} is not a folder")
+    if args.target not in TARGETS:
+        raise ConfigError(f"--target: {args.target!r} is not one of {', '.join(TARGETS)}")
     if shutil.which("cc") is None:
         raise ConfigError("--exported: the SIL needs the system C compiler 'cc'")
-    header = folder / "qmpc.h"
+    step_dir = folder / "src" if args.target == "crazyflie" else folder
+    header = step_dir / "qmpc.h"
     found = re.search(r'#define QMPC_CONTROLLER "([^"]+)"', header.read_text()) \
         if header.is_file() else None
     controller = found[1] if found else "lpv-mpc-of"
     scenario = _scenario(args.scenario).with_(controller=controller)
     if args.duration is not None:
         scenario = scenario.with_(duration=args.duration, steady_from=None)
+    if args.target == "crazyflie":
+        from quadmpc.export.cf_sil import run_firmware_sil
+
+        if args.qemu:
+            raise ConfigError("--qemu: replays the plain export (--target c) only")
+        print("\n".join(run_firmware_sil(scenario, folder).lines()))
+        return 0
+    from quadmpc.export.sil import run_sil
+
     report = run_sil(scenario, folder)
     print("\n".join(report.lines()))
     if args.qemu:
@@ -100,7 +153,10 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("--controller", default="lpv-mpc-of",
                    help="the controller to export: lpv-mpc-of (default) or lpv-mpc")
     p.add_argument("--out", required=True, help="folder for the C sources")
-    p.add_argument("--precision", default="float64", help="float64 (default) or float32")
+    p.add_argument("--precision", default=None,
+                   help="float64 or float32 (default: float64; float32 for crazyflie)")
+    p.add_argument("--target", default="c", help="c (default: the step alone) or crazyflie "
+                   "(a crazyflie-firmware out-of-tree controller app, the step in DIR/src)")
     p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=None,
                    help="QP iteration cap (default: the scenario's mpc.qp_max_iterations, "
                         f"{MAX_ITERATIONS} unless set; sil flies the package at the same cap)")
@@ -110,6 +166,8 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
     p.add_argument("--exported", required=True, help="a folder written by 'quadmpc export'")
     p.add_argument("--duration", type=float, default=None, help="fly this long (s)")
+    p.add_argument("--target", default="c", help="c (default) or crazyflie: fly the app as "
+                   "the firmware's stabilizer calls it (1 kHz ticks, firmware units)")
     p.add_argument("--qemu", action="store_true", help="also replay the flight's inputs on an "
                    "emulated STM32F405 (qemu-system-arm -M netduinoplus2) and compare")
     p.set_defaults(func=cmd_sil)

@@ -73,3 +73,95 @@ int status = qmpc_step(t, state, rotor_speeds, reference, yaw_now, horizon_yaws,
 Build: add both `.c` files; `-std=c99 -O2` and `-lm` (with the FPU flags of your MCU). The
 package checks this code in the loop: `quadmpc sil SCENARIO --exported THIS_FOLDER`.
 """
+
+
+FRAMES = (
+    ("firmware field", "unit, frame", "step input"),
+    ("`state->attitudeQuaternion` (w, x, y, z; stored x, y, z, w)", "body to world, z up",
+     "ZYX Euler angles (rad), R"),
+    ("`state->velocity`", "m/s, world", "body velocity R' v"),
+    ("`state->position`", "m, world, z up", "x, y, z"),
+    ("`sensors->gyro`", "deg/s, body (x forward, y left, z up)", "p, q, r (rad/s)"),
+    ("`setpoint->position`, `velocity`, `acceleration`", "m, m/s, m/s², world", "reference"),
+    ("`setpoint->attitude.yaw`, `attitudeRate.yaw`", "deg, deg/s",
+     "yaw now; the horizon's yaws at that rate"),
+    ("rotor speeds", "none in the firmware", "`qmpcCfSetRotorSpeeds` (rad/s, qmpc.h's rotor "
+     "order) or modelled: the commands through the vehicle's motor time constant"),
+    ("`control_t` (`controlModeForceTorque`)", "N; N m, body", "U1; U2, U3, U4"),
+)
+"""The adapter's units and frames (README.md of a crazyflie export, docs/export.md)."""
+
+
+def frames_table() -> str:
+    """:data:`FRAMES` as a Markdown table."""
+    rows = ["| " + " | ".join(row) + " |" for row in FRAMES]
+    return "\n".join([rows[0], "|---|---|---|", *rows[1:]])
+
+
+def _sizes(memory: dict | None) -> str:
+    if memory is None:
+        return "not built (arm-none-eabi-gcc was not installed at export)"
+    return f"text {memory['text']} B, data {memory['data']} B, bss {memory['bss']} B"
+
+
+def crazyflie_lines(out, figures: dict) -> list[str]:
+    """What ``quadmpc export --target crazyflie`` prints about the app."""
+    lines = [f"crazyflie-firmware app in {out} (controllerOutOfTree, force/torque control_t); "
+             f"Cortex-M4F, own declarations: {_sizes(figures['app_memory'])}"]
+    if figures["firmware"] is not None:
+        lines.append(f"  against {figures['firmware']}'s headers (QUADMPC_CF_FIRMWARE): "
+                     f"{_sizes(figures['firmware_memory'])}")
+    return lines
+
+
+def crazyflie_readme(data: ExportData, precision: str, figures: dict) -> str:
+    """README.md of a ``--target crazyflie`` export: how to build and fly it."""
+    a = data.arrays
+    step_hz, outer_hz = round(1.0 / a["period"]), round(1.0 / a["outer_period"])
+    firmware = ("" if figures["firmware"] is None else
+                f"\nAgainst `{figures['firmware']}`'s own headers (`QUADMPC_CF_FIRMWARE`): "
+                f"{_sizes(figures['firmware_memory'])}.\n")
+    return f"""# {data.controller} for the Crazyflie: {data.scenario} ({precision})
+
+Written by `quadmpc export --target crazyflie` (quadmpc {__version__}). Do not edit: export
+again. An out-of-tree controller app for bitcraze/crazyflie-firmware (its
+`examples/app_out_of_tree_controller` layout). quadmpc's files are MIT; no firmware code is in
+this folder (`src/qmpc_cf_types.h` declares the few firmware types it touches, in their
+layout, and checks them against the firmware's headers when built there).
+
+## Build and flash
+
+```
+make CRAZYFLIE_BASE=/path/to/crazyflie-firmware    # the firmware with this app
+make CRAZYFLIE_BASE=/path/to/crazyflie-firmware cload
+```
+
+`app-config` enables the app layer and `CONFIG_CONTROLLER_OOT`; select the controller at
+run time with the parameter `stabilizer.controller` = the out-of-tree one. `src/Kbuild` builds
+`qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with `QMPC_CF_FIRMWARE_HEADERS`.
+
+Cortex-M4F (`arm-none-eabi-gcc -O2 {' '.join(CORTEX_M4F)} -Wall -Wextra -Werror`), the
+three sources against quadmpc's own declarations: {_sizes(figures['app_memory'])}.
+{firmware}
+## What runs when
+
+The stabilizer calls `controllerOutOfTree` every 1 kHz tick. `qmpc_step` runs on the ticks
+`RATE_DO_EXECUTE({step_hz}, tick)` selects, its position loop every {a['ratio']}th step
+({outer_hz} Hz), a flight starting on a tick both execute. Between steps `control_t` keeps the
+last command. Output: `control_t` in `controlModeForceTorque` (`thrustSi` N, `torque` N m).
+The QP cap is {data.sizes['MAX_ITERATIONS']} iterations ({figures['worst_flops']:,} operations
+at most per step, {budget_sentence(figures['budget_cap'])}; an estimate).
+
+## Frames and units
+
+{frames_table()}
+
+`state->attitude` (Euler, degrees, pitch inverted in the legacy CF2 frame) is not read. A
+setpoint without absolute x, y, z (the null setpoint) gives zero thrust and ends the flight.
+The preset's rotors spin opposite to the firmware's M1..M4 at the same places; force/torque
+mode lets the firmware's own power distribution mix (its arm length and thrust-to-torque
+ratio, not the preset's).
+
+Checked on the host by `quadmpc sil SCENARIO --exported THIS_FOLDER --target crazyflie`; not
+flown on a vehicle.
+"""
