@@ -1,0 +1,179 @@
+"""``quadmpc export --target crazyflie`` and its firmware-in-the-loop SIL.
+
+One export of ``examples/crazyflie-export-fast.toml`` (500 Hz step, 100 Hz position loop,
+72 ms motors, float32) is shared by the module; the flights are short (0.5 s at 1 kHz ticks).
+The layout test needs no firmware: it measures quadmpc's declarations and compares them with
+the offsets and sizes recorded on the firmware's own headers (tests/data).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from quadmpc.cli import main
+from quadmpc.export.build import STRICT_FLAGS, _run
+from quadmpc.export.cf_layout import VARIANTS, measure_export
+from quadmpc.export.cf_sil import run_firmware_sil
+from quadmpc.export.commands import export
+from quadmpc.export.crazyflie import APP_SOURCES, LAYOUT, arm_build, firmware_from_environment
+from quadmpc.scenarios import load_scenario
+from quadmpc.validation import ConfigError
+
+pytestmark = pytest.mark.slow  # C builds and flights: the quick loop leaves them out
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = ROOT / "examples" / "crazyflie-export-fast.toml"
+RECORD = json.loads((Path(__file__).parent / "data" / "crazyflie_layout.json").read_text())
+SECONDS = 0.5
+TARGET_RMS = 1e-3
+"""m: the firmware-in-the-loop flight's positions against the package's (the issue's)."""
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C compiler 'cc'")
+needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                               reason="no arm-none-eabi-gcc")
+
+
+def flight(start: str = "reference"):
+    return load_scenario(FAST).with_(duration=SECONDS, steady_from=None, start=start)
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cf")
+    export(flight(), out, target="crazyflie")
+    return out
+
+
+def slipped(app: Path, tmp_path: Path, pattern: str, repl, count: int) -> Path:
+    """A copy of the app whose adapter has ``pattern`` replaced (exactly ``count`` times)."""
+    folder = tmp_path / "slipped"
+    shutil.copytree(app, folder)
+    adapter = folder / "src" / "qmpc_crazyflie.c"
+    text, n = re.subn(pattern, repl, adapter.read_text())
+    assert n == count, f"the slip {pattern!r} matched {n} times"
+    adapter.write_text(text)
+    return folder
+
+
+def test_the_app_folder_is_a_firmware_app(app):
+    assert {p.name for p in app.iterdir()} == {"Kbuild", "Makefile", "app-config", "README.md",
+                                               "src"}
+    assert "CONFIG_CONTROLLER_OOT=y" in (app / "app-config").read_text()
+    kbuild = (app / "src" / "Kbuild").read_text()
+    assert all(name.replace(".c", ".o") in kbuild for name in APP_SOURCES)
+    assert "typedef float qmpc_real;" in (app / "src" / "qmpc.h").read_text()
+    types = (app / "src" / "qmpc_cf_types.h").read_text()
+    assert "#define QMPC_CF_STEP_HZ 500" in types and "#define QMPC_CF_OUTER_HZ 100" in types
+
+
+def test_the_record_covers_every_declared_field():
+    assert re.fullmatch(r"[0-9a-f]{40}", RECORD["commit"])
+    for variant in VARIANTS:
+        layout = RECORD["layout"][variant]
+        assert {name: set(fields) - {"sizeof"} for name, fields in layout.items()} == \
+            {name: set(fields) for name, fields in LAYOUT.items()}
+
+
+@needs_cc
+def test_the_declarations_have_the_firmwares_recorded_layout(app):
+    # the firmware's arm-none-eabi-gcc packs enums in a byte (setpoint_t.mode at 121);
+    # the host's cc measures the same layout with -fshort-enums
+    if shutil.which("arm-none-eabi-gcc"):
+        measured = measure_export(app / "src")
+    else:
+        measured = measure_export(app / "src", compiler="cc", flags=("-fshort-enums",))
+    assert measured == RECORD["layout"]
+
+
+@needs_cc
+def test_a_moved_field_is_caught_by_the_layout_check(app, tmp_path):
+    folder = tmp_path / "moved"
+    shutil.copytree(app, folder)
+    header = folder / "src" / "qmpc_cf_types.h"
+    text = header.read_text()
+    swapped = text.replace("float thrustSi;                  /* N */\n    float torque[3];",
+                           "float torque[3];\n    float thrustSi;")
+    assert swapped != text
+    header.write_text(swapped)
+    measured = measure_export(folder / "src", compiler="cc", flags=("-fshort-enums",))
+    assert measured["default"]["control_t"] != RECORD["layout"]["default"]["control_t"]
+
+
+@needs_arm
+def test_the_app_builds_for_the_cortex_m4f_within_the_crazyflies_memory(app):
+    memory = arm_build(app)   # -Wall -Wextra -Werror -pedantic, the firmware's CPU flags
+    assert memory["text"] <= 64 * 1024
+    assert memory["data"] + memory["bss"] <= 40 * 1024
+
+
+@needs_arm
+@pytest.mark.skipif(firmware_from_environment() is None,
+                    reason="QUADMPC_CF_FIRMWARE names no crazyflie-firmware checkout")
+def test_the_app_builds_against_the_firmwares_own_headers(app, tmp_path):
+    firmware = firmware_from_environment()
+    assert arm_build(app, firmware) is not None
+    folder = tmp_path / "moved"   # the compile-time checks reject a declaration moved
+    shutil.copytree(app, folder)
+    header = folder / "src" / "qmpc_cf_types.h"
+    header.write_text(header.read_text().replace("float roll, pitch, yaw;",
+                                                 "float pitch, roll, yaw;"))
+    with pytest.raises(RuntimeError, match="qmpc_cf_same_attitude_t_roll"):
+        arm_build(folder, firmware)
+
+
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+def test_the_adapter_compiles_strictly_on_the_host(app, compiler, tmp_path):
+    if shutil.which(compiler) is None:
+        pytest.skip(f"no {compiler}")
+    src = app / "src"
+    _run([compiler, *STRICT_FLAGS, f"-I{src}", "-c", str(src / "qmpc_crazyflie.c"), "-o",
+          str(tmp_path / "a.o")])
+
+
+def test_a_rate_the_firmware_lacks_is_refused(tmp_path):
+    s = flight()
+    s = s.with_(offset_free=replace(s.offset_free, inner_period=0.005))   # 200 Hz
+    with pytest.raises(ConfigError, match="not one of the firmware's rates"):
+        export(s, tmp_path, target="crazyflie")
+
+
+def test_an_unknown_target_is_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["export", str(FAST), "--target", "px4", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "quadmpc: error: --target: 'px4' is not one of c, crazyflie"
+
+
+@needs_cc
+@pytest.mark.parametrize("start, measured", [("reference", True), ("takeoff", True),
+                                             ("takeoff", False)])
+def test_firmware_in_the_loop_flies_the_packages_flight(app, start, measured):
+    # measured: the plant's rotor speeds through qmpcCfSetRotorSpeeds; else the adapter's
+    # model of them (the plant's motors are the same first-order lag)
+    report = run_firmware_sil(flight(start), app, measured)
+    assert report.status == "ok" and report.package_status == "ok"
+    assert report.ticks == round(SECONDS * 1000) and report.steps == report.ticks // 2
+    assert report.position_rmse <= TARGET_RMS
+
+
+SLIPS = {
+    "degrees as radians": (r"(sensors->gyro\.[xyz]) \* CF_DEG", r"\1", 3),
+    "z down": (r"= \(qmpc_real\)state->(position|velocity)\.z;", r"= -(qmpc_real)state->\1.z;",
+               2),
+    "quaternion order": (r"attitudeQuaternion\.([wxyz]);",
+                         lambda m: "attitudeQuaternion." + "xyzw"["wxyz".index(m[1])] + ";", 4),
+}
+
+
+@needs_cc
+@pytest.mark.parametrize("slip", SLIPS)
+def test_a_unit_or_frame_slip_fails_the_comparison(app, slip, tmp_path):
+    pattern, repl, count = SLIPS[slip]
+    report = run_firmware_sil(flight("takeoff"), slipped(app, tmp_path, pattern, repl, count))
+    assert report.package_status == "ok"
+    assert report.status != "ok" or report.position_rmse > TARGET_RMS
