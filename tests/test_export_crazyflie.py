@@ -14,12 +14,14 @@ import shutil
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from quadmpc.cli import main
 from quadmpc.export.build import STRICT_FLAGS, _run
 from quadmpc.export.cf_layout import VARIANTS, measure_export
-from quadmpc.export.cf_sil import run_firmware_sil
+from quadmpc.export.cf_sil import (FirmwareController, firmware_inputs, firmware_library,
+                                   run_firmware_sil)
 from quadmpc.export.commands import export
 from quadmpc.export.crazyflie import APP_SOURCES, LAYOUT, arm_build, firmware_from_environment
 from quadmpc.scenarios import load_scenario
@@ -150,6 +152,34 @@ def test_an_unknown_target_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 @needs_cc
+def test_the_adapter_steps_on_the_firmwares_ticks_and_stops_on_a_null_setpoint(app, tmp_path):
+    s = flight()
+    controller = FirmwareController(firmware_library(app, tmp_path))
+    controller.reset(None, None)
+    ref = s.trajectory.sample(0.0)
+    state = np.zeros(12)
+    state[6:9], state[11] = ref.position, s.trajectory.yaw_at(0.0)
+    v = firmware_inputs(state, ref, state[11], s.trajectory.yaw_rate_at(0.0))
+    v[31:35], v[35] = s.model_params.hover_rotor_speed, 1.0
+
+    def tick(n, position_setpoint=True):
+        v[36] = float(position_setpoint)
+        out = controller.tick(n, v)
+        return int(out[5]), float(out[0]), int(out[4])   # steps, thrustSi, controlMode
+
+    assert tick(1001)[:2] == (0, 0.0)             # not a 500 Hz tick
+    assert tick(1002)[:2] == (0, 0.0)             # 500 Hz, but a flight starts at 100 Hz
+    steps, thrust, mode = tick(1010)
+    hover = s.model_params.mass * s.model_params.gravity
+    assert steps == 1 and mode == 1 and abs(thrust - hover) < 0.1 * hover   # force/torque
+    assert tick(1011) == (1, thrust, 1)            # between steps control_t is kept
+    assert tick(1012)[0] == 2
+    assert tick(1013, position_setpoint=False)[1:] == (0.0, 1)   # null setpoint: no thrust
+    assert tick(1014)[:2] == (2, 0.0)             # waits for the next 100 Hz tick
+    assert tick(1020)[0] == 1                     # a new flight
+
+
+@needs_cc
 @pytest.mark.parametrize("start, measured", [("reference", True), ("takeoff", True),
                                              ("takeoff", False)])
 def test_firmware_in_the_loop_flies_the_packages_flight(app, start, measured):
@@ -177,3 +207,18 @@ def test_a_unit_or_frame_slip_fails_the_comparison(app, slip, tmp_path):
     report = run_firmware_sil(flight("takeoff"), slipped(app, tmp_path, pattern, repl, count))
     assert report.package_status == "ok"
     assert report.status != "ok" or report.position_rmse > TARGET_RMS
+
+
+@needs_cc
+def test_the_sil_command_flies_the_app(app, capsys):
+    assert main(["sil", str(FAST), "--exported", str(app), "--target", "crazyflie",
+                 "--duration", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "100 ticks at 1 kHz, 50 steps; app flight ok, package flight ok" in out
+
+
+@needs_cc
+def test_the_sil_command_refuses_a_folder_without_the_app(tmp_path, capsys):
+    assert main(["sil", str(FAST), "--exported", str(tmp_path), "--target", "crazyflie"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("quadmpc: error: --exported:") and len(err.strip().splitlines()) == 1

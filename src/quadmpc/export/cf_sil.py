@@ -36,7 +36,7 @@ TICK = 1.0 / MAIN_LOOP_HZ
 FIRST_TICK = 1000
 """The firmware's tick at t = 0: a multiple of every rate's divisor, so that both the
 step's and the position loop's ticks fall on t = 0, as the package's flight starts."""
-IN_SIZE, OUT_SIZE = 36, 19
+IN_SIZE, OUT_SIZE = 37, 19
 """Doubles ``qmpc_cf_sil_tick`` reads and writes."""
 
 
@@ -85,6 +85,7 @@ def firmware_inputs(state: np.ndarray, ref, yaw: float, yaw_rate: float) -> np.n
     v[17:20] = (0.0, 0.0, 1.0)                    # g; the adapter does not read it
     v[20:23], v[23:26], v[26:29] = ref.position, ref.velocity, ref.acceleration
     v[29], v[30] = math.degrees(yaw), math.degrees(yaw_rate)
+    v[36] = 1.0                                   # a position setpoint (modes absolute)
     return v
 
 
@@ -108,13 +109,17 @@ class FirmwareController:
         self._lib.qmpc_cf_sil_init()
         self.steps, self.iterations, self.step_us, self.fallbacks = 0, [], [], 0
 
+    def tick(self, tick: int, inputs: np.ndarray) -> np.ndarray:
+        """One stabilizer tick on :func:`firmware_inputs`' numbers; the harness's outputs."""
+        inputs[0] = tick
+        self._lib.qmpc_cf_sil_tick(inputs, self.out)
+        return self.out
+
     def step(self, t, state, rotor_speeds, trajectory) -> ControlCommand:
         v = firmware_inputs(state, trajectory.sample(t), trajectory.yaw_at(t),
                             trajectory.yaw_rate_at(t))
-        v[0] = FIRST_TICK + round(t / TICK)
         v[31:35], v[35] = rotor_speeds, float(self.measured)
-        self._lib.qmpc_cf_sil_tick(v, self.out)
-        out = self.out
+        out = self.tick(FIRST_TICK + round(t / TICK), v)
         if int(out[5]) > self.steps:   # the step ran on this tick
             self.steps = int(out[5])
             self.iterations.append(int(out[6]))

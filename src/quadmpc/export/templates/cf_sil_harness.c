@@ -32,7 +32,7 @@ static void vec3(struct qmpc_cf_vec3 *v, const double *x)
 /* in: tick, quaternion w x y z, position (3), world velocity (3), Euler roll pitch yaw (deg,
  * the legacy inverted pitch), gyro (3, deg/s), acc (3, g), setpoint position, velocity,
  * acceleration (3 each), yaw (deg), yaw rate (deg/s), rotor speeds (4, rad/s), 1 if they
- * are measured; out: thrustSi, torque (3), control mode, steps so far, qp iterations,
+ * are measured, 1 for a position setpoint (0: the null setpoint, every mode disabled); out: thrustSi, torque (3), control mode, steps so far, qp iterations,
  * fallback, attitude ref (3), disturbance (6), u1 limited, elapsed ns */
 int qmpc_cf_sil_tick(const double *in, double *out)
 {
@@ -66,7 +66,8 @@ int qmpc_cf_sil_tick(const double *in, double *out)
     vec3(&setpoint.acceleration, &in[26]);
     setpoint.attitude.yaw = (float)in[29];
     setpoint.attitudeRate.yaw = (float)in[30];
-    setpoint.mode.x = setpoint.mode.y = setpoint.mode.z = setpoint.mode.yaw = QMPC_CF_ABS;
+    if (in[36] != 0.0)
+        setpoint.mode.x = setpoint.mode.y = setpoint.mode.z = setpoint.mode.yaw = QMPC_CF_ABS;
     for (i = 0; i < 4; ++i)
         omega[i] = (float)in[31 + i];
     if (in[35] != 0.0)
