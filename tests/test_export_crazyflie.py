@@ -46,10 +46,14 @@ def flight(start: str = "reference"):
 
 
 @pytest.fixture(scope="module")
-def app(tmp_path_factory) -> Path:
+def exported(tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("cf")
-    export(flight(), out, target="crazyflie")
-    return out
+    return out, export(flight(), out, target="crazyflie")
+
+
+@pytest.fixture(scope="module")
+def app(exported) -> Path:
+    return exported[0]
 
 
 def slipped(app: Path, tmp_path: Path, pattern: str, repl, count: int) -> Path:
@@ -108,8 +112,8 @@ def test_a_moved_field_is_caught_by_the_layout_check(app, tmp_path):
 
 
 @needs_arm
-def test_the_app_builds_for_the_cortex_m4f_within_the_crazyflies_memory(app):
-    memory = arm_build(app)   # -Wall -Wextra -Werror -pedantic, the firmware's CPU flags
+def test_the_app_builds_for_the_cortex_m4f_within_the_crazyflies_memory(exported):
+    memory = exported[1]["app_memory"]   # arm_build: -Wall -Wextra -Werror, the CPU flags
     assert memory["text"] <= 64 * 1024
     assert memory["data"] + memory["bss"] <= 40 * 1024
 
