@@ -114,6 +114,9 @@ def cmd_sil(args) -> int:
     if shutil.which("cc") is None:
         raise ConfigError("--exported: the SIL needs the system C compiler 'cc'")
     step_dir = folder / "src" if args.target == "crazyflie" else folder
+    if args.target == "c" and (folder / "src" / "qmpc_crazyflie.c").is_file():
+        raise ConfigError(f"--exported: {folder} is a crazyflie app; fly it with "
+                          f"--target crazyflie")
     header = step_dir / "qmpc.h"
     found = re.search(r'#define QMPC_CONTROLLER "([^"]+)"', header.read_text()) \
         if header.is_file() else None
