@@ -69,9 +69,13 @@ def firmware_includes(firmware: Path) -> list[str]:
     return [f"-I{firmware / d}" for d in dirs]
 
 
-FIRMWARE_FLAGS = ("-std=gnu11", "-Wall", "-Wextra", "-Werror", "-O2",
-                  "-DQMPC_CF_FIRMWARE_HEADERS", "-DCONFIG_CONTROLLER_OOT=1")
-"""Against the firmware's headers (their anonymous unions are C11): its C dialect."""
+FIRMWARE_FLAGS = ("-std=gnu11", "-Wall", "-Wextra", "-Werror", "-Wmissing-braces",
+                  "-Wdouble-promotion", "-fno-strict-aliasing", "-ffunction-sections",
+                  "-fdata-sections", "-Os", "-fno-math-errno", "-DQMPC_CF_FIRMWARE_HEADERS",
+                  "-DCONFIG_CONTROLLER_OOT=1")
+"""Against the firmware's headers: the firmware's own C dialect, warnings and optimization
+(its Kbuild's KBUILD_CFLAGS and release ARCH_CFLAGS; the headers' anonymous unions are C11),
+with -Wextra on top."""
 
 
 def _rate(period: float, what: str) -> int:
