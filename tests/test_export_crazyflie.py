@@ -226,3 +226,8 @@ def test_the_sil_command_refuses_a_folder_without_the_app(tmp_path, capsys):
     assert main(["sil", str(FAST), "--exported", str(tmp_path), "--target", "crazyflie"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("quadmpc: error: --exported:") and len(err.strip().splitlines()) == 1
+
+
+def test_a_crazyflie_app_is_not_flown_as_a_plain_export(app, capsys):
+    assert main(["sil", str(FAST), "--exported", str(app)]) == 2
+    assert capsys.readouterr().err.strip().endswith("fly it with --target crazyflie")

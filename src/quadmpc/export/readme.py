@@ -137,7 +137,9 @@ make CRAZYFLIE_BASE=/path/to/crazyflie-firmware cload
 ```
 
 `app-config` enables the app layer and `CONFIG_CONTROLLER_OOT`; select the controller at
-run time with the parameter `stabilizer.controller` = the out-of-tree one. `src/Kbuild` builds
+run time with the parameter `stabilizer.controller` = `ControllerTypeOot` (6 in the
+firmware's `controller.h` at 2a18fc2) and fly with position setpoints (the high-level
+commander's take-off, go-to and trajectories). `src/Kbuild` builds
 `qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with `QMPC_CF_FIRMWARE_HEADERS`.
 
 Cortex-M4F (`arm-none-eabi-gcc -O2 {' '.join(CORTEX_M4F)} -Wall -Wextra -Werror`), the
