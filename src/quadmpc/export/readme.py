@@ -142,8 +142,8 @@ firmware's `controller.h` at 2a18fc2) and fly with position setpoints (the high-
 commander's take-off, go-to and trajectories). `src/Kbuild` builds
 `qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with `QMPC_CF_FIRMWARE_HEADERS`.
 
-Cortex-M4F (`arm-none-eabi-gcc -O2 {' '.join(CORTEX_M4F)} -Wall -Wextra -Werror`), the
-three sources against quadmpc's own declarations: {_sizes(figures['app_memory'])}.
+Cortex-M4F (`arm-none-eabi-gcc {' '.join(STRICT_FLAGS + CORTEX_M4F)}`), the three
+sources against quadmpc's own declarations: {_sizes(figures['app_memory'])}.
 {firmware}
 ## What runs when
 
