@@ -1,4 +1,8 @@
-"""Command line: ``quadmpc reproduce | run | compare | margins | sweep | scenarios | export | sil``.
+"""Command line: ``quadmpc reproduce | run | compare | margins | sweep | animate | report |
+scenarios | controllers | export | sil``.
+
+The shared flags (``--quiet``, ``--out``, ``--json``, ``--seed``, ``--controller``) are
+defined once, in ``cli_arguments.py``, and mean the same on every command that has them.
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
 and exit with status 2; they never show a traceback. Every option is checked
@@ -23,12 +27,10 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .outputs.folders import prepare_out, safe_stem  # noqa: E402
-from .cli_arguments import SEED, WORKERS, distinct_names, scheduler_address, whole_number  # noqa: E402
+from .cli_arguments import distinct_names, whole_number  # noqa: E402
 from .validation import ConfigError  # noqa: E402
 
 EXIT_CONFIG = 2
-MAX_SEEDS = 10_000
-"""Most seeds ``quadmpc compare`` flies per scenario and controller."""
 
 
 def _scenario(arg: str):
@@ -39,13 +41,37 @@ def _scenario(arg: str):
     return builtin(arg)
 
 
-def cmd_scenarios(args) -> int:
-    from .scenarios import BUILTINS, PAPER_SCENARIOS
+def _print_json(data) -> None:
+    import json
 
-    for name, s in BUILTINS.items():
-        tag = " (paper)" if name in PAPER_SCENARIOS else ""
-        print(f"{name:<22}{type(s.trajectory).__name__.lower():<12}"
-              f"{'disturbed' if s.disturbed else 'clean':<11}{s.start:<10}{s.duration:g} s{tag}")
+    from .outputs.files import _clean
+
+    print(json.dumps(_clean(data), indent=2))
+
+
+def cmd_scenarios(args) -> int:
+    from .catalog import scenarios
+
+    listed = scenarios()
+    if args.json:
+        _print_json(listed)
+        return 0
+    width = max(map(len, listed)) + 2
+    for name, line in listed.items():
+        print(f"{name:<{width}}{line}")
+    return 0
+
+
+def cmd_controllers(args) -> int:
+    from .catalog import controllers
+
+    listed = controllers()
+    if args.json:
+        _print_json(listed)
+        return 0
+    width = max(map(len, listed)) + 2
+    for name, line in listed.items():
+        print(f"{name:<{width}}{line}")
     return 0
 
 
@@ -63,15 +89,20 @@ def cmd_run(args) -> int:
     warm_up(scenario)
     result = simulate(scenario, seed=seed)
     entry = report.write_flight(out, scenario, result, seed)
-    report.write_summary_json(out, [entry], seed)
+    entries = report.merge_summary(out, entry, seed)  # earlier runs into this --out stay
     from .outputs.plots import save_paper_figures
+    from .outputs.report_html import write_report
 
     save_paper_figures({report.scenario_key(scenario): result}, out / "figures",
                        report.scenario_key(scenario))
-    print(report.console_table([entry]))
+    write_report(out)
+    if args.json:
+        _print_json(entry)
+        return 0
+    print(report.console_table(entries))
     if result.status != "ok":
         print(f"flight {result.status} at t = {result.failed_at:.1f} s: {result.reason}")
-    print(f"wrote {out}/summary.json, flights/, figures/")
+    print(f"wrote {out}/summary.json ({len(entries)} flights), report.html, flights/, figures/")
     return 0
 
 
@@ -95,12 +126,15 @@ def cmd_margins(args) -> int:
     if args.json:
         print(json.dumps(as_json(result), indent=2))
         return 0
+    from .experiments.margins import margins_reading
+
     multirate = (f", pulses at the outer loop's {ident.outer_period:g} s instants"
                  if ident.outer_period > ident.sample_time * 1.0001 else "")
     print(f"{scenario.controller} at hover trim of {scenario.label} (loop broken at the plant "
           f"input, sampled at {ident.sample_time:g} s{multirate}; response tail "
           f"{ident.tail:.1e} of its peak)")
     print(margins_table(result))
+    print(margins_reading(result, ident.sample_time))
     return 0
 
 
@@ -110,6 +144,9 @@ def cmd_reproduce(args) -> int:
     start = time.perf_counter()
     out = prepare_out(args.out)
     entries = reproduce(out, seed=args.seed, workers=args.workers)
+    if args.json:
+        _print_json(entries)
+        return 0
     from .outputs.files import console_table
 
     print(console_table(entries))
@@ -130,9 +167,10 @@ def cmd_compare(args) -> int:
     from .scenarios import PAPER_SCENARIOS
 
     controllers = distinct_names(args.controllers, "--controllers", CONTROLLERS)
-    if args.seed + args.seeds > 2**63:
-        raise ConfigError(f"--seed: seeds {args.seed}.. must stay below 2**63")
     scenarios = [_scenario(a) for a in (args.scenario or PAPER_SCENARIOS)]
+    for first in {s.seed for s in scenarios} if args.seed is None else {args.seed}:
+        if first + args.seeds > 2**63:
+            raise ConfigError(f"--seed: seeds {first}.. must stay below 2**63")
     if args.plants is not None:  # else each scenario's own plant and feedback
         plants = distinct_names(args.plants, "--plants", PLANT_KINDS)
         scenarios = [s.with_(plant=replace(s.plant, kind=kind)) for s in scenarios
@@ -144,13 +182,20 @@ def cmd_compare(args) -> int:
     labels = [s.label for s in scenarios]
     if len(set(labels)) < len(labels):
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
-    seeds = tuple(range(args.seed, args.seed + args.seeds))
+    # each scenario's own seed first unless --seed says where to start
+    seeds = {s.label: tuple(range(first, first + args.seeds)) for s in scenarios
+             for first in [s.seed if args.seed is None else args.seed]}
     out = prepare_out(args.out)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
     from .outputs.report_html import write_report
 
     write_report(out)
+    if args.json:
+        import json
+
+        print(json.dumps(json.loads((out / "compare.json").read_text())["summary"], indent=2))
+        return 0
     print((out / "compare.md").read_text())
     print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
     return 0
@@ -197,7 +242,7 @@ def cmd_animate(args) -> int:
         if args.controller:
             scenario = scenario.with_(controller=args.controller)
         flights = {f"{scenario.label} / {scenario.controller}":
-                   (simulate(scenario).log, scenario.params)}
+                   (simulate(scenario, seed=args.seed).log, scenario.params)}
     out = Path(args.out or f"quadmpc-out/{default_video_name()}")
     prepare_out(out.parent, "--out")
     path, frames = animate(flights, out, settings, progress=not args.quiet)
@@ -218,6 +263,9 @@ def cmd_sweep(args) -> int:
     result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
                    limit=args.limit, progress=not args.quiet, store=settings,
                    compact=True if args.compact else None)
+    if args.json:
+        _print_json(result.summary.to_dict("records") if result.stored else [])
+        return 0
     print((out / "summary.md").read_text() if result.stored else "no flight finished")
     print(f"{result.stored}/{len(campaign.jobs)} flights stored ({result.failed} failed) in "
           f"{out}/flights ({len(result.store.files())} files); summary.md, summary.csv, "
@@ -240,110 +288,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"quadmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    _add_flight_commands(sub)
-    _add_campaign_and_output_commands(sub)
+    from . import cli_parsers
+
+    cli_parsers.add_flight_commands(sub, sys.modules[__name__])
+    cli_parsers.add_campaign_and_output_commands(sub, sys.modules[__name__])
     from .export.commands import add_export_commands
 
     add_export_commands(sub, whole_number)
     return parser
-
-
-def _add_flight_commands(sub) -> None:
-    """reproduce, run, compare."""
-    p = sub.add_parser("reproduce",
-                       help="fly the paper's four scenarios, write figures and Table 3")
-    p.add_argument("--out", default="quadmpc-out", help="output folder (default: quadmpc-out)")
-    p.add_argument("--seed", type=SEED, default=0, help="disturbance seed (default: 0)")
-    p.add_argument("--workers", type=WORKERS, default=2,
-                   help="processes writing logs and figures while one more flies; 1: all in "
-                        "this one (default: 2)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_reproduce)
-
-    p = sub.add_parser("run", help="fly one scenario (built-in name or TOML file)")
-    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
-    p.add_argument("--out", default="quadmpc-out/run", help="output folder")
-    p.add_argument("--seed", type=SEED, default=None, help="overrides the scenario's seed")
-    p.add_argument("--controller", default=None, help="overrides the scenario's controller")
-    p.set_defaults(func=cmd_run)
-
-    p = sub.add_parser("margins", help="stability margins at the scenario's hover trim, "
-                       "loop broken at the plant input")
-    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
-    p.add_argument("--controller", default=None, help="overrides the scenario's controller")
-    p.add_argument("--json", action="store_true", help="one JSON object, a key per loop")
-    p.set_defaults(func=cmd_margins)
-
-    from .experiments.compare import DEFAULT_CONTROLLERS
-
-    p = sub.add_parser("compare", help="fly several controllers on the same scenarios and seeds")
-    p.add_argument("scenario", nargs="*", help="built-in names or .toml files "
-                   "(default: the paper's four)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
-                   help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
-    p.add_argument("--estimators", default=None,
-                   help="comma-separated feedback to fly each scenario on (truth, ekf, raw; "
-                        "default: the scenario's own, truth for the built-ins)")
-    p.add_argument("--plants", default=None,
-                   help="comma-separated plants to fly each scenario on (quadmpc, rotorpy; "
-                        "default: the scenario's own, quadmpc for the built-ins)")
-    p.add_argument("--seeds", type=whole_number(1, MAX_SEEDS), default=1,
-                   help="number of seeds (default: 1)")
-    p.add_argument("--seed", type=SEED, default=0, help="first seed (default: 0)")
-    p.add_argument("--workers", type=WORKERS, default=2, help="processes (default: 2)")
-    p.add_argument("--out", default="quadmpc-out/compare", help="output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_compare)
-
-
-def _add_campaign_and_output_commands(sub) -> None:
-    from .experiments.store import StoreSettings  # standard library only: cheap
-
-    """sweep, animate, report, scenarios."""
-    p = sub.add_parser("sweep", help="run a Monte Carlo campaign (resumable; local or Dask)")
-    p.add_argument("campaign", help="campaign TOML file")
-    p.add_argument("--out", default=None, help="output folder (default: quadmpc-out/sweep-NAME)")
-    p.add_argument("--workers", type=WORKERS, default=None,
-                   help="local processes (default: all cores)")
-    p.add_argument("--scheduler", type=scheduler_address, default=None,
-                   help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
-    p.add_argument("--limit", type=whole_number(0), default=None,
-                   help="fly at most this many new flights now (0: only summarise)")
-    p.add_argument("--compact", action="store_true",
-                   help="merge the store's batch files now, even if the campaign is not "
-                        "complete (a complete one is compacted anyway)")
-    # ranges checked once, by StoreSettings (a ConfigError, one line, exit 2)
-    p.add_argument("--batch-rows", type=int, default=StoreSettings.batch_rows,
-                   help="flush rows to the store in batches of this many (default: %(default)s)")
-    p.add_argument("--batch-seconds", type=float, default=StoreSettings.batch_age_s,
-                   help="... or once the oldest waiting row is this old (s, default: "
-                        "%(default)s)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_sweep)
-
-    p = sub.add_parser("animate", help="render a flight (or a comparison) as MP4 or GIF")
-    p.add_argument("source", help="a flight log (.parquet), a scenario name or .toml, "
-                   "or with --compare the scenario label to pick")
-    p.add_argument("--controller", default=None, help="for a scenario: which controller flies; "
-                   "with --compare: which of the folder's controllers to show (comma-separated)")
-    p.add_argument("--compare", default=None, help="an output folder of compare/reproduce: "
-                   "every controller's flight of SOURCE, side by side")
-    p.add_argument("--out", default=None, help="video file, .mp4 or .gif "
-                   "(default: quadmpc-out/animation.mp4, .gif without ffmpeg)")
-    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: 20)")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="flight seconds per video second (default: 1)")
-    p.add_argument("--start", type=float, default=0.0, help="first flight second (default: 0)")
-    p.add_argument("--end", type=float, default=None, help="last flight second (default: end)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_animate)
-
-    p = sub.add_parser("report", help="write report.html for an output folder")
-    p.add_argument("folder", help="a folder written by reproduce, compare, run or sweep")
-    p.set_defaults(func=cmd_report)
-
-    p = sub.add_parser("scenarios", help="list the built-in scenarios")
-    p.set_defaults(func=cmd_scenarios)
 
 
 def main(argv: list[str] | None = None) -> int:

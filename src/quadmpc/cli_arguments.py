@@ -50,3 +50,39 @@ def distinct_names(text: str, option: str, known) -> list[str]:
     if twice:
         raise ConfigError(f"{option}: {', '.join(twice)} named more than once")
     return names
+
+
+# The flags every command spells and means alike. A command adds the ones it has with these
+# functions (never its own ``add_argument`` for them), so a new command gets the same name,
+# type and meaning; docs/cli.md lists them.
+
+def add_quiet(parser: argparse.ArgumentParser) -> None:
+    """``--quiet``: no progress bar (results are still printed)."""
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar on stderr (results are still printed)")
+
+
+def add_out(parser: argparse.ArgumentParser, default: str | None, what: str = "output folder",
+            **kwargs) -> None:
+    """``--out``: where the command writes (a folder unless ``what`` says otherwise)."""
+    shown = f" (default: {default})" if default is not None else ""
+    parser.add_argument("--out", default=default, help=f"{what}{shown}", **kwargs)
+
+
+def add_json(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--json``: print ``what`` as one JSON document on stdout instead of the text."""
+    parser.add_argument("--json", action="store_true",
+                        help=f"print {what} as one JSON document instead of text")
+
+
+def add_seed(parser: argparse.ArgumentParser, default: int | None = None,
+             what: str = "seed of every random draw") -> None:
+    """``--seed``: the seed of every random draw; by default the scenario's own ``seed``."""
+    shown = "the scenario's own seed" if default is None else str(default)
+    parser.add_argument("--seed", type=SEED, default=default, help=f"{what} (default: {shown})")
+
+
+def add_controller(parser: argparse.ArgumentParser) -> None:
+    """``--controller``: fly this controller instead of the scenario's."""
+    parser.add_argument("--controller", default=None,
+                        help="overrides the scenario's controller (see 'quadmpc controllers')")

@@ -18,7 +18,8 @@ import types
 import typing
 from pathlib import Path
 
-from .validation import ConfigError, bounded, check_field, validate  # noqa: F401 (re-exported)
+from .validation import (ConfigError, bounded, check_field, unknown_setting,  # noqa: F401
+                         validate)
 
 
 def _is_number(value) -> bool:
@@ -82,7 +83,7 @@ def _short(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def build(cls, table, section: str, **fixed):
+def build(cls, table, section: str, elsewhere: dict | None = None, **fixed):
     """An instance of dataclass ``cls`` from ``table``; unknown keys are refused.
 
     Parameters
@@ -91,16 +92,17 @@ def build(cls, table, section: str, **fixed):
         Field values; missing fields keep their defaults.
     section : str
         Name used in error messages (``"params"``, ``"mpc"``, ...).
+    elsewhere : dict, optional
+        ``{other section: its keys}``: an unknown key one of them has is pointed there.
     fixed : dict
         Values that are not read from ``table``.
     """
     table = as_dict(table, section)
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
+    names = setting_names(cls)
     unknown = sorted(set(table) - names)
     if unknown:
-        raise ConfigError(f"{section}.{unknown[0]}: unknown setting; "
-                          f"known: {', '.join(sorted(names))}")
+        raise unknown_setting(f"{section}.{unknown[0]}", unknown[0], names, elsewhere)
     values = {k: convert(v, hints[k], f"{section}.{k}") for k, v in table.items()}
     values.update(fixed)
     for f in dataclasses.fields(cls):
@@ -112,6 +114,11 @@ def build(cls, table, section: str, **fixed):
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from None
+
+
+def setting_names(cls) -> set[str]:
+    """The keys a table of dataclass ``cls`` may hold."""
+    return {f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
 
 
 def as_table(instance) -> dict:

@@ -15,6 +15,7 @@ built-in (see README "Writing a scenario")::
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -157,8 +158,15 @@ class Scenario:
         return state_at_rest(ref.position, ref.yaw)
 
     def with_(self, **changes) -> "Scenario":
-        """A copy with some fields changed (e.g. ``controller="lqr"``)."""
-        return replace(self, **changes)
+        """A copy with some fields changed, checked as a scenario file's are.
+
+        A value replaces a field (``controller="lqr"``, ``duration=20.0``). A section
+        (``params``, ``mpc``, ``plant``, ...) or ``trajectory`` also takes a dict of some of
+        its keys, merged into the current ones (``params={"mass": 0.8}``; a trajectory dict
+        with ``kind`` starts a new trajectory). A bad key or value is a one-line
+        :class:`ConfigError` naming it, with a hint for a misspelled or misplaced key.
+        """
+        return replace(self, **merged_changes(self, changes))
 
 
 def check_flight_size(s: Scenario) -> None:
@@ -246,6 +254,48 @@ _SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": Mpc
              "tinympc": TinyMpcSettings, "nmpc": NmpcSettings}
 
 
+def _elsewhere(but: str = "") -> dict[str, set[str]]:
+    """Each section's keys except ``but``'s, for "belongs in [section]" hints."""
+    return {name: config.setting_names(cls) for name, cls in _SECTIONS.items() if name != but}
+
+
+_TOP_HINTS = {"name": str, "controller": str, "duration": float, "plant_step": float,
+              "start": str, "seed": int, "steady_from": float | None,
+              "takeoff_position": tuple[float, float, float]}
+"""The types of a scenario's top-level keys (everything but the sections)."""
+
+
+def _unknown_top(key: str) -> ConfigError:
+    top = set(_TOP_HINTS) | set(_SECTIONS) | {"trajectory", "base"}
+    return config.unknown_setting(key, key, top, _elsewhere())
+
+
+def merged_changes(scenario: Scenario, changes: dict) -> dict:
+    """:meth:`Scenario.with_`'s ``changes`` as field values: section and trajectory dicts
+    merged into ``scenario``'s own and built (checked as a file's), other keys checked."""
+    out = {}
+    for key, value in changes.items():
+        if key not in _TOP_HINTS and key not in _SECTIONS and key != "trajectory":
+            raise _unknown_top(key)
+        if key == "trajectory" and isinstance(value, dict):
+            value = _trajectory_from_table(value, scenario.trajectory)
+        elif key in _SECTIONS and isinstance(value, dict):
+            start = config.as_table(getattr(scenario, key))
+            value = config.build(_SECTIONS[key], {**start, **value}, key, _elsewhere(key))
+        elif key in _SECTIONS and not isinstance(value, _SECTIONS[key]):
+            raise ConfigError(f"{key}: expected a dict of settings or a "
+                              f"{_SECTIONS[key].__name__}, got {type(value).__name__}")
+        elif key == "trajectory" and not hasattr(value, "sample"):
+            raise ConfigError(f"trajectory: expected a dict of settings or a trajectory "
+                              f"object, got {type(value).__name__}")
+        elif key in _TOP_HINTS:
+            if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+                value = int(value)  # a numpy integer is a whole number too
+            value = config.convert(value, _TOP_HINTS[key], key)
+        out[key] = value
+    return out
+
+
 def scenario_from_table(table: dict) -> Scenario:
     """A scenario from a parsed TOML/JSON table (see the module docstring)."""
     table = dict(table)
@@ -261,18 +311,14 @@ def scenario_from_table(table: dict) -> Scenario:
             if section == "params" and "preset" in own:  # a vehicle preset, then overrides
                 start = config.as_table(preset(config.convert(own.pop("preset"), str,
                                                               "params.preset")))
-            changes[section] = config.build(cls, {**start, **own}, section)
-    top = {f.name for f in dataclasses.fields(Scenario)} - set(_SECTIONS) - {"trajectory"}
+            changes[section] = config.build(cls, {**start, **own}, section,
+                                            _elsewhere(section))
     for key in list(table):
-        if key not in top:
-            raise ConfigError(f"{key}: unknown setting; known: "
-                              f"{', '.join(sorted(top | set(_SECTIONS) | {'trajectory', 'base'}))}")
-    hints = {"name": str, "controller": str, "duration": float, "plant_step": float,
-             "start": str, "seed": int, "steady_from": float | None,
-             "takeoff_position": tuple[float, float, float]}
+        if key not in _TOP_HINTS:
+            raise _unknown_top(key)
     fields = {f.name: f for f in dataclasses.fields(Scenario)}
     for key, value in table.items():
-        changes[key] = config.convert(value, hints[key], key)
+        changes[key] = config.convert(value, _TOP_HINTS[key], key)
         config.check_field(fields[key], changes[key], key)
     return replace(base, **changes)
 
@@ -323,3 +369,8 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
                plant=plant, plant_settings=scenario.plant, sensors=scenario.sensors,
                estimator=estimator if estimator is not None
                else make_estimator(scenario.estimator))
+
+
+from ._callable import make_callable  # noqa: E402 (the module's last act)
+
+make_callable(__name__, "scenarios")  # quadmpc.scenarios(): the built-ins, one line each

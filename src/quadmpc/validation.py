@@ -66,7 +66,34 @@ def bounded(default, *, gt=None, ge=None, lt=None, le=None, **field_kwargs):
 def one_of(value, choices, field: str) -> None:
     """Refuse ``value`` unless it is one of ``choices``: one line naming ``field``."""
     if value not in choices:
-        raise ConfigError(f"{field}: {value!r} is not one of {', '.join(choices)}")
+        import difflib
+
+        close = difflib.get_close_matches(value, list(choices), n=1, cutoff=0.6) \
+            if isinstance(value, str) else []
+        hint = f"; did you mean {close[0]}?" if close else ""
+        raise ConfigError(f"{field}: {value!r} is not one of {', '.join(choices)}{hint}")
+
+
+def unknown_setting(where: str, key: str, known, elsewhere: dict | None = None) -> ConfigError:
+    """The error for an unknown ``key`` at ``where`` (``section.key`` or ``key``): a close
+    spelling of one of ``known`` if there is one (``did you mean duration?``), else the
+    section of ``elsewhere`` ({section: its keys}) that has that key, else every known key.
+    """
+    import difflib
+
+    known = sorted(known)
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.75)
+    homes = [section for section, keys in (elsewhere or {}).items() if key in keys]
+    if homes:
+        return ConfigError(f"{where}: unknown setting here; {key} belongs in "
+                           f"[{homes[0]}] ({homes[0]}.{key})")
+    if close:
+        return ConfigError(f"{where}: unknown setting; did you mean {close[0]}?")
+    for section, keys in (elsewhere or {}).items():  # a misspelling in another section
+        near = difflib.get_close_matches(key, sorted(keys), n=1, cutoff=0.8)
+        if near:
+            return ConfigError(f"{where}: unknown setting; did you mean [{section}] {near[0]}?")
+    return ConfigError(f"{where}: unknown setting; known: {', '.join(known)}")
 
 
 def repeated(names: list) -> list:

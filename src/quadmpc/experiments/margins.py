@@ -313,6 +313,37 @@ def margins_table(result: dict[str, LoopMargins]) -> str:
     return "\n".join(lines)
 
 
+THIN_GAIN_DB = 6.0
+"""A gain margin below this (dB) is thin: the classical 6 dB rule (a factor of 2)."""
+THIN_PHASE_DEG = 30.0
+"""A phase margin below this (deg) is thin: the classical 30 deg rule."""
+THIN_DELAY_SAMPLES = 2.0
+"""A delay margin below this many controller samples is thin: two late commands away."""
+
+
+def margins_reading(result: dict[str, LoopMargins], sample_time: float) -> str:
+    """What the margins mean, in words: the loops whose margins are thin and by which
+    rule, or that none is. The gain and phase rules are the classical ones, applied to the
+    disk's margins (stricter than the classical margins, which vary one at a time)."""
+    thin = []
+    for name, m in result.items():
+        why = []
+        if m.gain_margin_db < THIN_GAIN_DB:
+            why.append(f"gain {m.gain_margin_db:.1f} dB < {THIN_GAIN_DB:g} dB")
+        if m.phase_margin_deg < THIN_PHASE_DEG:
+            why.append(f"phase {m.phase_margin_deg:.1f} deg < {THIN_PHASE_DEG:g} deg")
+        if m.delay_margin_s < THIN_DELAY_SAMPLES * sample_time:
+            why.append(f"delay {1e3 * m.delay_margin_s:.1f} ms < {THIN_DELAY_SAMPLES:g} "
+                       f"samples ({1e3 * THIN_DELAY_SAMPLES * sample_time:g} ms)")
+        if why:
+            thin.append(f"{name} ({', '.join(why)})")
+    rule = (f"rule: thin below {THIN_GAIN_DB:g} dB of gain, {THIN_PHASE_DEG:g} deg of phase "
+            f"(the disk's margins) or {THIN_DELAY_SAMPLES:g} samples of delay")
+    if not thin:
+        return f"No loop has thin margins ({rule})."
+    return f"Thin margins: {'; '.join(thin)} ({rule})."
+
+
 def margins_job(job: tuple) -> Path:
     """Write the margins of one ``(out, scenario)`` (its controller) as
     ``out/margins/<scenario>-<controller>.json`` for the report (called by

@@ -57,7 +57,8 @@ def write_flight(out_dir: Path, scenario: Scenario, result, seed: int) -> dict:
 def flight_entry(scenario: Scenario, result) -> dict:
     """One scenario's summary: identity plus every metric."""
     return {"name": scenario.name, "disturbed": scenario.disturbed,
-            "controller": result.controller, **result.metrics(scenario.steady_start)}
+            "controller": result.controller, "label": scenario.label,
+            "steady_from": scenario.steady_start, **result.metrics(scenario.steady_start)}
 
 
 def write_summary_json(out_dir: Path, entries: list[dict], seed: int) -> Path:
@@ -65,6 +66,24 @@ def write_summary_json(out_dir: Path, entries: list[dict], seed: int) -> Path:
     return write_json(out_dir / "summary.json",
                       {"package": "quadmpc", "version": __version__, "seed": seed,
                        "scenarios": entries})
+
+
+def merge_summary(out_dir: Path, entry: dict, seed: int) -> list[dict]:
+    """Add one flight's ``entry`` to ``out_dir/summary.json``, keeping the flights earlier
+    runs wrote there (one entry per flight file: the same scenario and controller flown
+    again replaces its entry); returns every entry. ``seed`` is the newest flight's."""
+    path = out_dir / "summary.json"
+    try:
+        entries = json.loads(path.read_text())["scenarios"] if path.is_file() else []
+    except (ValueError, KeyError, TypeError):  # not one of ours: start afresh
+        entries = []
+
+    def key(e: dict) -> tuple:
+        return (e.get("label", e.get("name")), e.get("disturbed"), e.get("controller"))
+
+    entries = [e for e in entries if isinstance(e, dict) and key(e) != key(entry)] + [entry]
+    write_summary_json(out_dir, entries, seed)
+    return entries
 
 
 def _label(entry: dict) -> str:
@@ -93,9 +112,10 @@ def _fmt(v) -> str:
 def write_table3(out_dir: Path, entries: list[dict]) -> tuple[Path, Path]:
     """``table3.md`` and ``table3.csv``: quoted rows labelled as quoted, ours as measured."""
     rows = table3_rows(entries)
+    starts = sorted({e.get("steady_from", 20.0) for e in entries})
     md = ["# Table 3: RMSE, paper (quoted) and quadmpc (measured)", "",
-          "Steady columns: t >= 20 s. The paper does not say which scenario its rows "
-          "were measured on; we report all four.", "",
+          f"Steady columns: t >= {', '.join(f'{v:g}' for v in starts)} s. The paper does "
+          "not say which scenario its rows were measured on; we report all four.", "",
           "| " + " | ".join(TABLE3_HEADER) + " |",
           "|" + "---|" * len(TABLE3_HEADER)]
     md += ["| " + " | ".join([r[0]] + [_fmt(v) for v in r[1:]]) + " |" for r in rows]
@@ -110,11 +130,21 @@ def write_table3(out_dir: Path, entries: list[dict]) -> tuple[Path, Path]:
     return md_path, csv_path
 
 
+def _number(v, width: int) -> str:
+    return f"{'n/a':>{width}}" if v is None or v != v else f"{v:>{width}.4f}"
+
+
 def console_table(entries: list[dict]) -> str:
-    """A short fixed-width table for the terminal."""
-    lines = [f"{'scenario':<28}{'x':>9}{'y':>9}{'z':>9}{'yaw deg':>10}{'fallbk':>8}{'status':>8}"]
-    for e in entries:
+    """A fixed-width table for the terminal: RMSE per axis (m, yaw in deg), the QP
+    fallbacks (steps whose QP failed, so the safe fallback input flew), the status.
+    The first column is as wide as the longest name, so the columns never shift."""
+    names = [_label(e).replace(" [measured]", "") for e in entries]
+    width = max([len("flight"), *map(len, names)]) + 2
+    lines = [f"{'flight':<{width}}{'x (m)':>9}{'y (m)':>9}{'z (m)':>9}{'yaw (deg)':>11}"
+             f"{'QP fallbacks':>14}  status"]
+    for name, e in zip(names, entries):
         r = e["rmse"]
-        lines.append(f"{_label(e).replace(' [measured]', ''):<28}{r['x']:>9.4f}{r['y']:>9.4f}"
-                     f"{r['z']:>9.4f}{r['yaw_deg']:>10.4f}{e['qp_fallbacks']:>8}{e['status']:>8}")
+        lines.append(f"{name:<{width}}{_number(r['x'], 9)}{_number(r['y'], 9)}"
+                     f"{_number(r['z'], 9)}{_number(r['yaw_deg'], 11)}{e['qp_fallbacks']:>14}"
+                     f"  {e['status']}")
     return "\n".join(lines)

@@ -1,11 +1,13 @@
 """The paper's figures (SPEC section 9), each overlaying flights as the paper does.
 
-Every function takes ``{label: FlightResult}`` and returns a matplotlib Figure;
-:func:`save_paper_figures` writes the full set for one trajectory as PNG.
+Every function takes ``{label: FlightResult}`` (or one FlightResult, labelled by its
+controller) and returns a matplotlib Figure; :func:`save_paper_figures` writes the full set
+for one trajectory as PNG, and ``result.plot()`` draws :data:`USUAL` for one flight.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import matplotlib
@@ -29,6 +31,26 @@ def _first(results: dict):
     return next(iter(results.values()))
 
 
+def as_flights(results) -> dict:
+    """``{label: FlightResult}`` of a dict of them, or of one (labelled by its controller)."""
+    if isinstance(results, dict):
+        if not results:
+            raise ValueError("no flights to draw: pass a FlightResult or a non-empty dict")
+        return results
+    if hasattr(results, "log"):
+        return {results.controller: results}
+    raise TypeError(f"expected a FlightResult or a dict of them, got {type(results).__name__}")
+
+
+def _one_or_many(draw):
+    """Let a figure function take one FlightResult as well as ``{label: FlightResult}``."""
+    @functools.wraps(draw)
+    def wrapper(results, *args, **kwargs):
+        return draw(as_flights(results), *args, **kwargs)
+    return wrapper
+
+
+@_one_or_many
 def path_3d(results: dict, title: str = ""):
     """3-D reference and flown paths (paper Fig 3, 9)."""
     fig = canvas.figure(figsize=(6.5, 5.5))
@@ -56,6 +78,7 @@ def _lay_out(fig, title: str = "") -> None:
                         top=1.0 - (0.6 if title else 0.4) / height, hspace=0.15, wspace=0.3)
 
 
+@_one_or_many
 def position_velocity(results: dict, title: str = ""):
     """x, y, z position and velocity against the reference (paper Fig 4-6, 10-12)."""
     fig, axes = canvas.subplots(3, 2, figsize=(11, 8), sharex=True)
@@ -76,6 +99,7 @@ def position_velocity(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def attitude(results: dict, title: str = ""):
     """Roll, pitch, yaw against their references, one column per flight (Fig 7, 13)."""
     fig, axes = canvas.subplots(3, len(results), figsize=(5.5 * len(results), 7.5),
@@ -94,6 +118,7 @@ def attitude(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def inputs(results: dict, title: str = ""):
     """The four inputs U1..U4 (paper Fig 8, 14)."""
     fig, axes = canvas.subplots(4, 1, figsize=(9, 9), sharex=True)
@@ -109,6 +134,7 @@ def inputs(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def rotor_speeds(results: dict, title: str = ""):
     """Commanded rotor speeds with the rotor limits drawn (paper section 5.4.1)."""
     fig, axes = canvas.subplots(4, 1, figsize=(9, 9), sharex=True)
@@ -127,6 +153,7 @@ def rotor_speeds(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def tracking_error(results: dict, title: str = ""):
     """Position error norm against time, one line per flight."""
     fig, ax = canvas.subplots(figsize=(9, 4))
@@ -142,6 +169,7 @@ def tracking_error(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def disturbance_estimate(results: dict, title: str = ""):
     """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
     constant parts, for the flights whose controller estimates one."""
@@ -170,6 +198,7 @@ def disturbance_estimate(results: dict, title: str = ""):
     return fig
 
 
+@_one_or_many
 def estimation(results: dict, title: str = ""):
     """Estimate minus truth for position (mm) and attitude (deg), with the filter's
     +-2 sigma where it reports one, for the flights flown on an estimate."""
@@ -203,6 +232,28 @@ PAPER_FIGURES = {"path3d": path_3d, "position": position_velocity, "attitude": a
                  "inputs": inputs, "rotors": rotor_speeds}
 FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate,
            "estimation": estimation}
+
+
+USUAL = ("path3d", "position", "attitude", "inputs", "rotors", "error")
+"""The figures ``result.plot()`` draws by default."""
+
+
+def draw(results, names=USUAL, title: str = "") -> dict:
+    """The figures ``names`` (of :data:`FIGURES`) of one flight or ``{label: FlightResult}``.
+
+    Returns
+    -------
+    dict
+        ``{name: matplotlib Figure}``; show them with ``plt.show()`` or save each with
+        :func:`save_figure`.
+    """
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        from ..validation import ConfigError
+
+        raise ConfigError(f"figure: {unknown[0]!r} is not one of {', '.join(FIGURES)}")
+    flights = as_flights(results)
+    return {name: FIGURES[name](flights, title=title) for name in names}
 
 
 PNG_COMPRESS_LEVEL = 1

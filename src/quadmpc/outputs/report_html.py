@@ -33,34 +33,82 @@ def _cell(v) -> str:
     return html.escape(str(v))
 
 
+def _num(v) -> float:
+    """A number from JSON (``None`` is what NaN became there)."""
+    return math.nan if v is None else float(v)
+
+
+def _rmse_3d(e: dict) -> float:
+    return math.sqrt(sum(_num(e[f"rmse_{a}"]) ** 2 for a in "xyz"))
+
+
+def _flown(e: dict) -> int:
+    return e.get("flown", e["n"] - e["failed"])
+
+
+def failure_text(e: dict) -> str:
+    """``controller k/n: seed S failed at t = T s (reason); ...`` of one summary entry, any
+    status but "ok" counting as a failure."""
+    parts = []
+    for f in e.get("failures", []):
+        when = "" if f.get("failed_at") is None else f" at t = {f['failed_at']:.2f} s"
+        parts.append(f"seed {f['seed']} {f['status']}{when} ({f.get('reason') or 'no reason'})")
+    detail = f": {'; '.join(parts)}" if parts else ""
+    return f"{e['controller']} {e['failed']}/{e['n']}{detail}"
+
+
+def ranking(entries: list[dict]) -> tuple[str, str]:
+    """(best, runner-up) sentences of one scenario's summary entries: 3-D RMSE (mean over
+    the flights that flew, their count beside it) and the margin between the two."""
+    rmse = sorted(((_rmse_3d(e), e) for e in entries if _flown(e) > 0
+                   and math.isfinite(_rmse_3d(e))), key=lambda pair: pair[0])
+    if not rmse:
+        return "none flew", "none"
+    (best, e1), rest = rmse[0], rmse[1:]
+    first = f"{e1['controller']}: {best:.4f} m ({_flown(e1)}/{e1['n']} flew)"
+    if not rest:
+        return first, "no other controller flew" if len(entries) > 1 else "no other controller"
+    second, e2 = rest[0]
+    more = f", {100 * (second - best) / best:.0f} % more" if best > 0 else ""
+    return first, (f"{e2['controller']}: {second:.4f} m ({_flown(e2)}/{e2['n']} flew), "
+                   f"+{second - best:.4f} m{more}")
+
+
+def _status(e: dict) -> str:
+    """A flight's status, with its time and reason when it did not fly."""
+    if e["status"] == "ok":
+        return "ok"
+    when = "" if e.get("failed_at") is None else f" at t = {e['failed_at']:.2f} s"
+    return f"{e['status']}{when}: {e.get('reason') or 'no reason given'}"
+
+
 def _comparison_verdict(summary: list[dict]) -> tuple[str, str]:
-    """(verdict table, full table) from compare.json's summary."""
+    """(verdict table, full table) from compare.json's summary: flights that flew and
+    failed of every entry, means over those that flew."""
     by_scenario: dict[str, list[dict]] = {}
     for e in summary:
         by_scenario.setdefault(e["scenario"], []).append(e)
     verdict = []
     for scenario, entries in by_scenario.items():
-        flown = [e for e in entries if e["failed"] < e["n"]]
-        rmse = {e["controller"]: math.sqrt(sum(e[f"rmse_{a}"] ** 2 for a in "xyz"))
-                for e in flown}
-        best = min(rmse, key=rmse.get) if rmse else "none"
-        failures = ", ".join(f"{e['controller']} {e['failed']}/{e['n']}" for e in entries
-                             if e["failed"]) or "none"
-        saturated = ", ".join(f"{e['controller']} {e['saturation_time_s']:.1f} s"
-                              for e in entries if e["saturation_time_s"] > 0) or "none"
-        fallbacks = ", ".join(f"{e['controller']} {e['qp_fallbacks']:.1f}" for e in entries
-                              if e.get("qp_fallbacks", 0) > 0) or "none"
-        steps = ", ".join(f"{e['controller']} {e['step_us_median']:.0f}" for e in entries)
-        verdict.append([scenario, best, rmse.get(best, math.nan), failures, saturated, fallbacks,
-                        steps])
-    header = ["scenario", "best tracker (3-D RMSE)", "its RMSE (m)", "failed flights",
-              "time beyond rotor limits", "QP fallbacks (mean per flight)", "median step (µs)"]
-    full = [[e["scenario"], e["controller"], e["rmse_x"], e["rmse_y"], e["rmse_z"],
-             e["rmse_yaw_deg"], e["steady_x"], e["steady_y"], e["steady_z"],
-             f"{e['failed']}/{e['n']}"] for e in summary]
+        best, runner_up = ranking(entries)
+        failures = "; ".join(failure_text(e) for e in entries if e["failed"]) or "none"
+        saturated = ", ".join(f"{e['controller']} {_num(e['saturation_time_s']):.1f} s"
+                              for e in entries if _num(e["saturation_time_s"]) > 0) or "none"
+        fallbacks = ", ".join(f"{e['controller']} {_num(e['qp_fallbacks']):.1f}"
+                              for e in entries if _num(e.get("qp_fallbacks")) > 0) or "none"
+        steps = ", ".join(f"{e['controller']} {_num(e['step_us_median']):.0f}"
+                          for e in entries if math.isfinite(_num(e["step_us_median"])))
+        verdict.append([scenario, best, runner_up, failures, saturated, fallbacks,
+                        steps or "n/a"])
+    header = ["scenario", "best tracker (mean 3-D RMSE)", "runner-up and its margin",
+              "failed flights (seed, time, reason)", "time beyond rotor limits",
+              "QP fallbacks (mean per flight)", "median step (µs)"]
+    full = [[e["scenario"], e["controller"], *(_num(e[k]) for k in (
+                "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg", "steady_x", "steady_y",
+                "steady_z")), f"{_flown(e)}/{e['n']}"] for e in summary]
     return (_table(header, verdict, "verdict"),
             _table(["scenario", "controller", "x (m)", "y (m)", "z (m)", "yaw (deg)",
-                    "steady x", "steady y", "steady z", "failed"], full))
+                    "steady x", "steady y", "steady z", "flew"], full))
 
 
 def _campaign_verdict(path: Path) -> tuple[str, str]:
@@ -154,14 +202,58 @@ def _margins(out: Path) -> str | None:
     return "\n".join(parts)
 
 
+FIGURE_WORDS = {
+    "path3d": "3-D path against the reference", "position": "position and velocity "
+    "against the reference", "attitude": "attitude against its command", "inputs":
+    "control inputs (thrust and moments)", "rotors": "rotor speeds and their limits",
+    "error": "tracking error", "disturbance": "estimated disturbance against the applied "
+    "one", "estimation": "state estimate minus the truth", "rmse_by_controller":
+    "3-D RMSE of every controller over all conditions", "rmse_vs_wind":
+    "3-D RMSE against the wind level"}
+"""Each figure's name (the end of its file name) in words, for its caption."""
+
+
+def caption(stem: str) -> str:
+    """A figure's caption from its file stem: ``compare_helix-disturbed_error`` ->
+    "Tracking error of every controller on helix-disturbed"."""
+    if stem in FIGURE_WORDS:
+        return FIGURE_WORDS[stem][0].upper() + FIGURE_WORDS[stem][1:]
+    head, _, name = stem.rpartition("_")
+    words = FIGURE_WORDS.get(name)
+    if words is None or not head:
+        return stem
+    words = words[0].upper() + words[1:]
+    if head.startswith("compare_"):
+        return f"{words} of every controller on {head.removeprefix('compare_')}"
+    return f"{words} on {head}, with and without the paper's disturbance"
+
+
 def _figures(out: Path) -> str:
     parts = []
     for png in sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []:
         data = base64.b64encode(png.read_bytes()).decode()
-        parts.append(f'<figure><img alt="{html.escape(png.stem)}" class="figure" '
-                     f'src="data:image/png;base64,{data}"><figcaption>{html.escape(png.stem)}'
-                     f'</figcaption></figure>')
+        words = html.escape(caption(png.stem))
+        parts.append(f'<figure><img alt="{words}" class="figure" '
+                     f'src="data:image/png;base64,{data}"><figcaption>{words} '
+                     f'<small>({html.escape(png.name)})</small></figcaption></figure>')
     return "\n".join(parts) or "<p>No figures in this folder.</p>"
+
+
+CONTROLLER_SECTIONS = {"lpv-mpc": ("position", "mpc"),
+                       "lpv-mpc-of": ("position", "mpc", "offset_free"),
+                       "lqr": ("lqr",), "lqr-i": ("lqr",), "se3": ("se3",),
+                       "tinympc": ("tinympc",), "nmpc": ("nmpc",)}
+"""The settings sections each built-in controller reads; another controller's are left
+out of its configuration (a user's own controller keeps every section)."""
+
+
+def own_sections(config: dict) -> dict:
+    """A flight's configuration without the sections of controllers it did not fly."""
+    mine = CONTROLLER_SECTIONS.get(config.get("controller"))
+    if mine is None:
+        return config
+    others = {s for sections in CONTROLLER_SECTIONS.values() for s in sections} - set(mine)
+    return {k: v for k, v in config.items() if k not in others}
 
 
 def _configuration(out: Path) -> str:
@@ -169,10 +261,27 @@ def _configuration(out: Path) -> str:
         else []
     if not configs:
         return "<p>No flight configuration in this folder.</p>"
-    first = json.loads(configs[0].read_text())
-    names = ", ".join(c.name.removesuffix(".config.json") for c in configs)
-    return (f"<p>{len(configs)} flights ({html.escape(names)}); the first one's exact "
-            f"configuration:</p><pre>{html.escape(json.dumps(first, indent=2))}</pre>")
+    parts = [f"<p>{len(configs)} flights; the exact configuration of each, with the "
+             f"settings of its own controller only:</p>"]
+    for path in configs:
+        config = own_sections(json.loads(path.read_text()))
+        name = path.name.removesuffix(".config.json")
+        title = f"{name} ({config.get('controller')}, seed {config.get('seed')})"
+        parts.append(f"<details><summary>{html.escape(title)}</summary>"
+                     f"<pre>{html.escape(json.dumps(config, indent=2))}</pre></details>")
+    return "\n".join(parts)
+
+
+def _table3(out: Path) -> str:
+    """table3.csv as an HTML table (quoted rows and measured ones), with table3.md's note."""
+    import csv
+
+    with (out / "table3.csv").open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    note = next((line for line in (out / "table3.md").read_text().splitlines()
+                 if line.startswith("Steady")), "") if (out / "table3.md").is_file() else ""
+    body = [[r[0], *(float(v) if v else "" for v in r[1:])] for r in rows[1:]]
+    return f"<p>{html.escape(note)}</p>" + _table(rows[0], body, "table3")
 
 
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}
@@ -200,19 +309,17 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
         sections += [("Verdict", verdict), ("Campaign summary", full)]
     elif (out / "summary.json").is_file():
         entries = json.loads((out / "summary.json").read_text())["scenarios"]
-        rows = [[f"{e['controller']} on {e['name']}{' (disturbed)' if e['disturbed'] else ''}",
-                 e["status"], *(e["rmse"][a] if e["rmse"][a] is not None else math.nan
-                                for a in ("x", "y", "z", "yaw_deg")),
-                 e["qp_fallbacks"], e["saturation_time_s"]] for e in entries]
+        rows = [[f"{e['controller']} on {e.get('label', e['name'])}", _status(e),
+                 *(_num(e["rmse"][a]) for a in ("x", "y", "z", "yaw_deg")),
+                 e["qp_fallbacks"], _num(e["saturation_time_s"])] for e in entries]
         sections.append(("Verdict", _table(["flight", "status", "x (m)", "y (m)", "z (m)",
                                             "yaw (deg)", "QP fallbacks", "beyond limits (s)"],
                                            rows, "verdict")))
     margins = _margins(out)
     if margins is not None:
         sections.append(("Stability margins", margins))
-    if (out / "table3.md").is_file():
-        sections.append(("Table 3: the paper (quoted) and quadmpc (measured)",
-                         f"<pre>{html.escape((out / 'table3.md').read_text())}</pre>"))
+    if (out / "table3.csv").is_file():
+        sections.append(("Table 3: the paper (quoted) and quadmpc (measured)", _table3(out)))
     sections += [("Interactive 3-D path",
                   _interactive_paths(out) if interactive is None else interactive),
                  ("Figures", _figures(out)),

@@ -177,6 +177,14 @@ class FlightResult:
         """All flight metrics (docs/outputs.md)."""
         return metrics.flight_metrics(self, steady_from)
 
+    def plot(self, names=None, title: str = "") -> dict:
+        """The usual figures of this flight (path, position, attitude, inputs, rotors,
+        tracking error; or ``names`` of :data:`quadmpc.plots.FIGURES`) as
+        ``{name: matplotlib Figure}`` (:func:`quadmpc.plots.draw`)."""
+        from ..outputs import plots
+
+        return plots.draw(self, plots.USUAL if names is None else names, title)
+
 
 def _arrow_column(values: np.ndarray):
     """``pa.array(values)`` for a 1-D float, integer or bool column, from its buffer:
