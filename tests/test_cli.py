@@ -97,7 +97,7 @@ def test_unknown_builtin_exits_2(capsys):
 def test_scenarios_lists_the_paper_four(capsys):
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out
-    assert out.count("(paper)") == 4 and "lemniscate" in out
+    assert out.count("one of the paper's four") == 4 and "lemniscate" in out
 
 
 @pytest.mark.slow
@@ -250,3 +250,70 @@ def test_reproduce_in_one_process_writes_what_the_pipeline_writes(reproduced, tm
         logs = [pd.read_parquet(folder / "flights" / f"{key}.parquet")
                 .filter(regex="^(?!(solve|step)_us$)") for folder in (out, reproduced)]
         pd.testing.assert_frame_equal(*logs)
+
+
+def _subcommands():
+    import argparse
+
+    from quadmpc.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return {name: {o: a for a in p._actions for o in a.option_strings}
+            for name, p in sub.choices.items()}
+
+
+def test_the_shared_flags_mean_the_same_on_every_command():
+    from quadmpc.cli_arguments import SEED
+
+    commands = _subcommands()
+    for name, flags in commands.items():
+        assert "--quiet" in flags, name
+        for flag in ("--quiet", "--json"):
+            if flag in flags:
+                assert flags[flag].const is True and flags[flag].default is False, (name, flag)
+        if "--seed" in flags:
+            assert flags["--seed"].type is SEED, name
+    has = {flag: {n for n, f in commands.items() if flag in f}
+           for flag in ("--json", "--seed", "--out")}
+    assert {"run", "compare", "reproduce", "margins", "scenarios", "controllers",
+            "sweep"} <= has["--json"]
+    assert {"run", "compare", "reproduce", "animate"} <= has["--seed"]
+    assert {"run", "compare", "reproduce", "sweep", "animate", "export"} <= has["--out"]
+
+
+def test_controllers_are_listed_one_line_each(capsys):
+    from quadmpc.controllers.registry import CONTROLLERS
+
+    assert main(["controllers"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == list(CONTROLLERS)
+    assert main(["controllers", "--json"]) == 0
+    assert list(json.loads(capsys.readouterr().out)) == list(CONTROLLERS)
+    assert main(["scenarios", "--json", "--quiet"]) == 0
+    assert "hover" in json.loads(capsys.readouterr().out)
+
+
+def test_runs_into_one_folder_keep_every_summary_and_write_the_report(tmp_path, capsys):
+    out = tmp_path / "o"
+    for controller in ("lqr", "lqr-i", "lqr"):  # the third replaces the first's entry
+        assert main(["run", "hover", "--controller", controller, "--out", str(out),
+                     "--quiet", "--seed", "2"]) == 0
+    entries = json.loads((out / "summary.json").read_text())["scenarios"]
+    assert [e["controller"] for e in entries] == ["lqr-i", "lqr"]
+    assert (out / "report.html").read_text().count(" on hover</td>") == 2
+    assert main(["run", "hover", "--controller", "lqr", "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.split("\n", 0)[0])["controller"] == "lqr"
+
+
+def test_the_terminal_table_keeps_its_columns_for_long_names():
+    from quadmpc.outputs.files import console_table
+
+    def entry(name, x):
+        return {"controller": "lqr", "name": name, "disturbed": False, "status": "ok",
+                "qp_fallbacks": 0, "rmse": {"x": x, "y": 0.1, "z": 0.1, "yaw_deg": 0.1}}
+
+    lines = console_table([entry("a", 0.5), entry("a-very-long-scenario-name-indeed", None)
+                           ]).splitlines()
+    assert "QP fallbacks" in lines[0] and "fallbk" not in lines[0]
+    assert len({len(line.rstrip().rsplit(" ", 1)[0]) for line in lines}) == 1
+    assert "n/a" in lines[2]

@@ -13,7 +13,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "quadmpc"
 
 LAYERS = (
-    ("quadmpc.validation", "quadmpc._numba"),
+    ("quadmpc.validation", "quadmpc._numba", "quadmpc._callable"),
     ("quadmpc.model",),
     ("quadmpc.trajectories",),
     ("quadmpc.environment",),
@@ -21,12 +21,12 @@ LAYERS = (
     ("quadmpc.estimation",),
     ("quadmpc.controllers",),  # a controller may fly on an estimate, never the reverse
     ("quadmpc.simulation",),
-    ("quadmpc.config", "quadmpc.scenarios"),
+    ("quadmpc.config", "quadmpc.scenarios", "quadmpc.catalog"),
     ("quadmpc.outputs",),
     # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
     ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
-    ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc._numba.precompile"),
+    ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc.cli_parsers", "quadmpc._numba.precompile"),
 )
 """Bottom first. A module belongs to the layer of the longest prefix naming it. Modules of
 one layer may import each other; the package root (``quadmpc``: its version and lazy public

@@ -295,6 +295,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .export.commands import add_export_commands
 
     add_export_commands(sub, whole_number)
+    from .cli_arguments import add_quiet
+
+    for name in ("export", "sil"):  # the export block's commands take the shared flag too
+        add_quiet(sub.choices[name])
     return parser
 
 

@@ -25,7 +25,8 @@ MANIFEST = "numba-shipped.txt"
 it wrote (shipped in the wheel)."""
 
 
-KERNEL_FREE = ("cli.py", "cli_arguments.py", "experiments", "export", "outputs")
+KERNEL_FREE = ("cli.py", "cli_arguments.py", "cli_parsers.py", "experiments", "export",
+               "outputs")
 """The package's files and folders that no compiled kernel can depend on, left out of the
 digest (editing a figure does not throw every cache away): none of them uses numba, and no
 module outside them imports them (data flows one way; ``tests/test_layering.py`` checks

@@ -243,7 +243,8 @@ def sweep(campaign: Campaign, out: Path, workers: int | None = None,
     for batch in results.dataset().to_batches(columns=list(SUMMARY_COLUMNS),
                                               filter=campaign_filter(campaign)):
         tally.add(batch)
-    summary = write_campaign_summary(campaign, tally, Path(out))
+    summary = write_campaign_summary(campaign, tally, Path(out),
+                                     failed_flights(results, campaign))
     stored = sum(tally.flights.values())
     if interrupted[0]:
         print(f"quadmpc: interrupted; {stored} of {len(campaign.jobs)} flights stored, "
@@ -283,15 +284,49 @@ def _fly(todo, results: ResultStore, already: int, workers, scheduler, stop, pro
     return flown
 
 
-def write_campaign_summary(campaign: Campaign, tally: Tally, out: Path):
-    """summary.md, summary.csv and the campaign figures; returns the summary table."""
+FAILURE_COLUMNS = ("flight_id", "scenario", "controller", "wind", "fault", "seed", "status",
+                   "reason", "failed_at")
+"""What ``failures.csv`` and summary.md say of each flight that did not fly."""
+LISTED_FAILURES = 50
+"""Most failed flights summary.md lists one by one (failures.csv holds every one)."""
+
+
+def failed_flights(store: ResultStore, campaign: Campaign):
+    """The campaign's stored flights whose status is not "ok" (whatever it is), with
+    their reason and time (:data:`FAILURE_COLUMNS`), as a DataFrame."""
+    import pyarrow.dataset as ds
+
+    return store.read(filter=campaign_filter(campaign) & (ds.field("status") != "ok"),
+                      columns=list(FAILURE_COLUMNS))
+
+
+def failures_markdown(failures) -> str:
+    """The flights that did not fly, one line each (at most :data:`LISTED_FAILURES`)."""
+    if failures is None or not len(failures):
+        return ""
+    lines = ["", "## Flights that did not fly", ""]
+    for r in failures.head(LISTED_FAILURES).itertuples(index=False):
+        when = "" if r.failed_at != r.failed_at else f" at t = {r.failed_at:.2f} s"
+        lines.append(f"- {r.scenario} / {r.controller} / wind {r.wind} / fault {r.fault} / "
+                     f"seed {r.seed}: {r.status}{when}: {r.reason or 'no reason given'}")
+    if len(failures) > LISTED_FAILURES:
+        lines.append(f"- ... and {len(failures) - LISTED_FAILURES} more (failures.csv)")
+    return "\n".join(lines) + "\n"
+
+
+def write_campaign_summary(campaign: Campaign, tally: Tally, out: Path, failures=None):
+    """summary.md, summary.csv, failures.csv (every flight that did not fly, with its
+    reason and time) and the campaign figures; returns the summary table."""
     summary = tally.summary(campaign.grid)
     if summary.empty:
         return summary
     from ..outputs.report_html import write_report
 
     summary.to_csv(out / "summary.csv", index=False)
-    (out / "summary.md").write_text(summary_markdown(summary, campaign.name))
+    if failures is not None:
+        failures.to_csv(out / "failures.csv", index=False)
+    (out / "summary.md").write_text(summary_markdown(summary, campaign.name)
+                                    + failures_markdown(failures))
     summary_figures(tally.ok_rmse(), campaign.grid, out / "figures")
     write_report(out)
     return summary

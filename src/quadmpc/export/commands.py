@@ -36,9 +36,10 @@ def export(scenario, out: Path, precision: str = "float64",
     out = prepare_out(out)
     write_folder(data, out, precision)
     memory = cortex_m4f_sizes(out)
+    rate_hz = 1.0 / data.arrays["period"]  # the scenario's own loop rate
     figures = {"sizes": data.sizes, "memory": memory,
-               "worst_flops": worst_case_flops(data.flop_sizes),
-               "budget_cap": budget_cap(data.flop_sizes)}
+               "worst_flops": worst_case_flops(data.flop_sizes), "rate_hz": rate_hz,
+               "budget_cap": budget_cap(data.flop_sizes, rate_hz=rate_hz)}
     (out / "README.md").write_text(readme_text(data, precision, figures), encoding="utf-8")
     return figures
 
@@ -56,9 +57,9 @@ def cmd_export(args) -> int:
     else:
         print(f"Cortex-M4F ({ARM_GCC} -O2): text {memory['text']} B, data {memory['data']} B, "
               f"bss {memory['bss']} B")
+    budget = budget_sentence(figures["budget_cap"], figures["rate_hz"])
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
-          f"{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (estimate, "
-          f"{CYCLES_PER_FLOP:g} cycles/FLOP)")
+          f"{s['MAX_ITERATIONS']}); {budget} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
     return 0
 
 

@@ -8,13 +8,14 @@ from quadmpc.export.data import ExportData
 from quadmpc.export.flops import CYCLES_PER_FLOP
 
 
-def budget_sentence(cap: int) -> str:
-    """What :func:`quadmpc.export.flops.budget_cap` says, in words."""
+def budget_sentence(cap: int, rate_hz: float = 500.0) -> str:
+    """What :func:`quadmpc.export.flops.budget_cap` says, in words, at the step's own
+    ``rate_hz`` (the scenario's: one over the exported step's period)."""
+    loop = f"the scenario's {rate_hz:g} Hz loop on a 168 MHz Cortex-M4F"
     if cap < 0:
-        return ("a 500 Hz loop on a 168 MHz Cortex-M4F does not keep half its cycles at any QP "
-                "cap: the step without QP iterations, with its fallback, already takes more")
-    return (f"a 500 Hz loop on a 168 MHz Cortex-M4F keeps half its cycles with a QP cap of at "
-            f"most {cap} iterations")
+        return (f"{loop} does not keep half its cycles at any QP cap: the step without QP "
+                f"iterations, with its fallback, already takes more")
+    return f"{loop} keeps half its cycles with a QP cap of at most {cap} iterations"
 
 
 def readme_text(data: ExportData, precision: str, figures: dict) -> str:
@@ -41,7 +42,7 @@ Written by `quadmpc export` (quadmpc {__version__}). Do not edit: export again.
 
 C99, static memory only (no malloc), no library but libm. Cortex-M4F: {sizes}.
 Worst-case floating-point operations per step: {figures['worst_flops']:,} (QP cap
-{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (an estimate at
+{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'], figures['rate_hz'])} (an estimate at
 {CYCLES_PER_FLOP:g} cycles per operation; the cap is the scenario's `mpc.qp_max_iterations`,
 `quadmpc export --max-iterations` overrides it).
 

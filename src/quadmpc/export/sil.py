@@ -72,6 +72,16 @@ class ExportedStep:
         return status
 
 
+def qp_sentence(max_iterations: int) -> str:
+    """The most QP iterations a step of the flight took, in words: none means that no
+    rotor limit was ever active (the unconstrained optimum was feasible), not that no QP
+    ran."""
+    if max_iterations == 0:
+        return "no active constraint in any step (0 iterations: every QP's optimum lay " \
+               "inside the rotor limits)"
+    return f"at most {max_iterations} iterations a step"
+
+
 @dataclass
 class StepRecord:
     """Per sample: both steps' rotor-speed commands (rad/s), their times (us), QP figures."""
@@ -191,7 +201,7 @@ class SilReport:
             f"  time per call: C step median {self.c_us[0]:.2f} us, p99 {self.c_us[1]:.2f} us;"
             f" package compiled step median {self.package_us[0]:.2f} us, "
             f"p99 {self.package_us[1]:.2f} us",
-            f"  QP: at most {self.max_iterations} iterations, {self.fallbacks} fallbacks",
+            f"  QP: {qp_sentence(self.max_iterations)}, {self.fallbacks} fallbacks",
         ] + ([] if self.tinympc_us is None else [
             f"  TinyMPC (hover-linearized attitude model, same N and weights, box limits on the"
             f" moments; from Python): median {self.tinympc_us[0]:.2f} us, "

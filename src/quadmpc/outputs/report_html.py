@@ -125,6 +125,15 @@ def _campaign_verdict(path: Path) -> tuple[str, str]:
                                for r in group.itertuples() if r.failure_rate > 0) or "none"])
     verdict = _table(["scenario", "wind", "fault", "best tracker (mean 3-D RMSE)", "its RMSE (m)",
                       "failure rate"], rows, "verdict")
+    failures = path.parent / "failures.csv"
+    if failures.is_file() and failures.stat().st_size:
+        failed = pd.read_csv(failures, keep_default_na=False)
+        if len(failed):
+            verdict += "<h3>Flights that did not fly</h3>" + _table(
+                ["scenario", "controller", "wind", "fault", "seed", "status", "reason",
+                 "failed at (s)"], failed[["scenario", "controller", "wind", "fault", "seed",
+                                           "status", "reason", "failed_at"]].head(
+                    200).values.tolist())
     return verdict, _table(list(df.columns), df.values.tolist())
 
 
@@ -225,7 +234,7 @@ def caption(stem: str) -> str:
     words = words[0].upper() + words[1:]
     if head.startswith("compare_"):
         return f"{words} of every controller on {head.removeprefix('compare_')}"
-    return f"{words} on {head}, with and without the paper's disturbance"
+    return f"{words} on {head}"
 
 
 def _figures(out: Path) -> str:

@@ -181,7 +181,7 @@ class FlightResult:
         """The usual figures of this flight (path, position, attitude, inputs, rotors,
         tracking error; or ``names`` of :data:`quadmpc.plots.FIGURES`) as
         ``{name: matplotlib Figure}`` (:func:`quadmpc.plots.draw`)."""
-        from ..outputs import plots
+        from .. import plots  # the package's lazy attribute: outputs sit a layer above
 
         return plots.draw(self, plots.USUAL if names is None else names, title)
 

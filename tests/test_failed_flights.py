@@ -1,0 +1,138 @@
+"""compare, report and sweep with flights that flew and flights that failed: every output
+accounts for every seed, means over what flew, failures with their reason and time.
+
+The case: hover with lqr for 3 s, noise on the state the controller sees, an envelope of
+3 cm around the reference. Seed 0's noise takes the vehicle 4 cm away (the flight fails),
+seed 1's 2 cm (it flies); an envelope of 5 mm fails both."""
+
+import json
+import shutil
+
+import pandas as pd
+import pytest
+
+from quadmpc.cli import main
+from quadmpc.experiments.compare import run_comparison, write_comparison
+from quadmpc.outputs.report_html import write_report
+from quadmpc.scenarios import load_scenario
+
+NOISY_HOVER = """base = "hover"
+duration = 3.0
+controller = "lqr"
+seed = {seed}
+[faults]
+state_noise = [0.05, 0.05, 0.05, 0.05]
+[envelope]
+max_position_error = {limit}
+"""
+MIXED, ALL_FAIL = 0.03, 0.005
+
+
+def write_case(folder, limit, seed=0):
+    path = folder / f"hover-{limit:g}-{seed}.toml"
+    path.write_text(NOISY_HOVER.format(limit=limit, seed=seed))
+    return path
+
+
+@pytest.fixture(scope="module")
+def cases(tmp_path_factory):
+    """{name: (output folder, rows)} of the mixed and the all-failed comparison."""
+    root = tmp_path_factory.mktemp("failed")
+    out = {}
+    for name, limit in (("mixed", MIXED), ("all", ALL_FAIL)):
+        scenario = load_scenario(write_case(root, limit))
+        rows, results = run_comparison([scenario], ("lqr",), (0, 1), workers=1)
+        write_comparison(root / name, rows, results, (0, 1), scenarios=[scenario],
+                         margins=False)
+        write_report(root / name)
+        out[name] = (root / name, rows)
+    return out
+
+
+def test_the_mixed_case_is_one_failure_and_one_flight(cases):
+    _, rows = cases["mixed"]
+    assert [(r["seed"], r["status"]) for r in rows] == [(0, "failed"), (1, "ok")]
+    assert rows[0]["reason"] and 0 < rows[0]["failed_at"] < 3.0
+    _, rows = cases["all"]
+    assert [r["status"] for r in rows] == ["failed", "failed"]
+
+
+def test_compare_json_and_csv_keep_every_seed_and_the_reason(cases):
+    out, rows = cases["mixed"]
+    data = json.loads((out / "compare.json").read_text())
+    (entry,) = data["summary"]
+    assert (entry["n"], entry["flown"], entry["failed"]) == (2, 1, 1)
+    (failure,) = entry["failures"]
+    assert failure["seed"] == 0 and failure["reason"] == rows[0]["reason"]
+    assert failure["failed_at"] == pytest.approx(rows[0]["failed_at"])
+    assert entry["rmse_x"] == pytest.approx(rows[1]["rmse_x"])  # the mean of what flew
+    csv = pd.read_csv(out / "compare.csv", keep_default_na=False)
+    assert {"reason", "failed_at", "steady_from"} <= set(csv.columns)
+    assert list(csv["status"]) == ["failed", "ok"] and csv["reason"][0] == rows[0]["reason"]
+
+
+def test_compare_md_shows_the_seed_that_flew_and_why_the_other_did_not(cases):
+    md = (cases["mixed"][0] / "compare.md").read_text()
+    row = next(line for line in md.splitlines() if "lqr [measured]" in line)
+    assert row.endswith("| 1/2 |") and "n/a" not in row  # the seed that flew shows
+    assert "seed 0: failed at t = " in md and cases["mixed"][1][0]["reason"] in md
+    assert "'steady' is t >= 1.5 s" in md  # half of this 3 s flight, as computed
+    assert "quoted" not in md  # a hover is not the paper's scenario
+
+
+def test_every_flight_failed_still_writes_every_output(cases):
+    out, _ = cases["all"]
+    (entry,) = json.loads((out / "compare.json").read_text())["summary"]
+    assert (entry["flown"], entry["failed"], len(entry["failures"])) == (0, 2, 2)
+    assert entry["rmse_x"] is None  # NaN: no number for what did not fly
+    md = (out / "compare.md").read_text()
+    assert "| 0/2 |" in md and "seed 1: failed" in md
+    page = (out / "report.html").read_text()
+    assert "none flew" in page and "seed 1 failed at t = " in page
+
+
+def test_the_report_names_the_failure_and_what_flew(cases):
+    out, rows = cases["mixed"]
+    page = (out / "report.html").read_text()
+    assert "lqr: " in page and "(1/2 flew)" in page
+    assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in page
+    # the report command rewrites it from the folder alone
+    before = page
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.html").read_text() == before
+
+
+def test_a_sweep_lists_its_failed_flights_with_reason(cases, tmp_path):
+    from quadmpc.experiments.campaign import campaign_from_table
+    from quadmpc.experiments.sweep import sweep
+
+    write_case(tmp_path, MIXED)
+    campaign = campaign_from_table({"name": "mixed", "seeds": 2, "grid": {
+        "scenario": [f"hover-{MIXED:g}-0.toml"], "controller": ["lqr"]}}, tmp_path)
+    result = sweep(campaign, tmp_path / "sweep", workers=1, progress=False)
+    assert (result.stored, result.failed) == (2, 1)
+    failures = pd.read_csv(tmp_path / "sweep" / "failures.csv")
+    assert list(failures["seed"]) == [0] and failures["reason"][0]
+    md = (tmp_path / "sweep" / "summary.md").read_text()
+    assert "seed 0: failed at t = " in md and failures["reason"][0] in md
+    assert "Flights that did not fly" in (tmp_path / "sweep" / "report.html").read_text()
+
+
+@pytest.mark.slow
+def test_the_command_line_compare_of_the_mixed_case(tmp_path, capsys):
+    """The crashing case of the issue, on the command line: exit 0, every output, and the
+    scenario file's own seed (4) unless --seed is given."""
+    toml = write_case(tmp_path, MIXED, seed=4)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(toml), "--controllers", "lqr,se3", "--seeds", "2",
+                 "--workers", "1", "--quiet", "--out", str(out)]) == 0
+    data = json.loads((out / "compare.json").read_text())
+    assert data["seeds"] == [4, 5] and len(data["flights"]) == 4
+    for name in ("compare.csv", "compare.md", "report.html"):
+        assert (out / name).stat().st_size > 0
+    assert "Seeds: [4, 5]" in capsys.readouterr().out
+    shutil.rmtree(out)
+    assert main(["compare", str(toml), "--controllers", "lqr", "--seed", "0", "--seeds", "2",
+                 "--workers", "1", "--quiet", "--out", str(out), "--json"]) == 0
+    (entry,) = json.loads(capsys.readouterr().out)
+    assert (entry["flown"], entry["failed"]) == (1, 1)

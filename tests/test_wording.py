@@ -1,0 +1,50 @@
+"""Outputs that say what they mean: the export's own loop rate, a QP that needed no
+iteration, which margins are thin and by which rule, report captions in words."""
+
+import math
+
+from quadmpc.experiments.margins import (THIN_DELAY_SAMPLES, THIN_GAIN_DB, THIN_PHASE_DEG,
+                                         LoopMargins, margins_reading)
+from quadmpc.export.readme import budget_sentence
+from quadmpc.export.sil import qp_sentence
+from quadmpc.outputs.report_html import caption, own_sections
+
+
+def test_the_budget_speaks_of_the_scenarios_own_rate():
+    assert "the scenario's 50 Hz loop" in budget_sentence(4, 50.0)
+    assert "500 Hz" not in budget_sentence(4, 50.0) + budget_sentence(-1, 50.0)
+    assert "any QP cap" in budget_sentence(-1, 50.0)
+
+
+def test_a_qp_without_iterations_reads_as_no_active_constraint():
+    assert "no active constraint" in qp_sentence(0) and "at most" not in qp_sentence(0)
+    assert qp_sentence(3) == "at most 3 iterations a step"
+
+
+def test_margins_say_which_loop_is_thin_and_by_which_rule():
+    ts = 0.02
+    fine = LoopMargins(0.8, THIN_GAIN_DB + 1, THIN_PHASE_DEG + 1, THIN_DELAY_SAMPLES * ts * 2)
+    thin = LoopMargins(0.3, THIN_GAIN_DB - 1, THIN_PHASE_DEG + 1, math.inf)
+    late = LoopMargins(0.8, THIN_GAIN_DB + 1, THIN_PHASE_DEG + 1, THIN_DELAY_SAMPLES * ts / 2)
+    assert margins_reading({"roll": fine}, ts).startswith("No loop has thin margins")
+    reading = margins_reading({"roll": fine, "pitch": thin, "yaw": late}, ts)
+    assert "pitch (gain 5.0 dB < 6 dB)" in reading and "roll" not in reading.split("(rule")[0]
+    assert "yaw (delay 20.0 ms < 2 samples (40 ms))" in reading and "rule: thin below" in reading
+
+
+def test_captions_are_words_not_file_stems():
+    assert caption("compare_helix-disturbed_error") == \
+        "Tracking error of every controller on helix-disturbed"
+    assert caption("circle_path3d").startswith("3-D path against the reference on circle")
+    assert caption("rmse_vs_wind") == "3-D RMSE against the wind level"
+    assert caption("something_else") == "something_else"
+
+
+def test_a_flights_configuration_keeps_only_its_own_controllers_sections():
+    config = {"controller": "lpv-mpc-of", "mpc": {}, "position": {}, "offset_free": {},
+              "lqr": {}, "se3": {}, "nmpc": {}, "tinympc": {}, "params": {}, "wind": {}}
+    assert set(own_sections(config)) == {"controller", "mpc", "position", "offset_free",
+                                         "params", "wind"}
+    assert set(own_sections({**config, "controller": "lqr-i"})) == {
+        "controller", "lqr", "params", "wind"}
+    assert own_sections({**config, "controller": "mine"}) == {**config, "controller": "mine"}
