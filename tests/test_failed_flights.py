@@ -36,7 +36,8 @@ def write_case(folder, limit, seed=0):
 
 @pytest.fixture(scope="module")
 def cases(tmp_path_factory):
-    """{name: (output folder, rows)} of the mixed and the all-failed comparison."""
+    """{name: (output folder, rows, scenario, results)} of the mixed and the all-failed
+    comparison."""
     root = tmp_path_factory.mktemp("failed")
     out = {}
     for name, limit in (("mixed", MIXED), ("all", ALL_FAIL)):
@@ -45,20 +46,20 @@ def cases(tmp_path_factory):
         write_comparison(root / name, rows, results, (0, 1), scenarios=[scenario],
                          margins=False)
         write_report(root / name)
-        out[name] = (root / name, rows)
+        out[name] = (root / name, rows, scenario, results)
     return out
 
 
 def test_the_mixed_case_is_one_failure_and_one_flight(cases):
-    _, rows = cases["mixed"]
+    rows = cases["mixed"][1]
     assert [(r["seed"], r["status"]) for r in rows] == [(0, "failed"), (1, "ok")]
     assert rows[0]["reason"] and 0 < rows[0]["failed_at"] < 3.0
-    _, rows = cases["all"]
+    rows = cases["all"][1]
     assert [r["status"] for r in rows] == ["failed", "failed"]
 
 
 def test_compare_json_and_csv_keep_every_seed_and_the_reason(cases):
-    out, rows = cases["mixed"]
+    out, rows = cases["mixed"][:2]
     data = json.loads((out / "compare.json").read_text())
     (entry,) = data["summary"]
     assert (entry["n"], entry["flown"], entry["failed"]) == (2, 1, 1)
@@ -81,7 +82,7 @@ def test_compare_md_shows_the_seed_that_flew_and_why_the_other_did_not(cases):
 
 
 def test_every_flight_failed_still_writes_every_output(cases):
-    out, _ = cases["all"]
+    out = cases["all"][0]
     (entry,) = json.loads((out / "compare.json").read_text())["summary"]
     assert (entry["flown"], entry["failed"], len(entry["failures"])) == (0, 2, 2)
     assert entry["rmse_x"] is None  # NaN: no number for what did not fly
@@ -92,7 +93,7 @@ def test_every_flight_failed_still_writes_every_output(cases):
 
 
 def test_the_report_names_the_failure_and_what_flew(cases):
-    out, rows = cases["mixed"]
+    out, rows = cases["mixed"][:2]
     page = (out / "report.html").read_text()
     assert "lqr: " in page and "(1/2 flew)" in page
     assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in page
@@ -136,3 +137,42 @@ def test_the_command_line_compare_of_the_mixed_case(tmp_path, capsys):
                  "--workers", "1", "--quiet", "--out", str(out), "--json"]) == 0
     (entry,) = json.loads(capsys.readouterr().out)
     assert (entry["flown"], entry["failed"]) == (1, 1)
+
+
+@pytest.mark.slow
+def test_the_report_reads_in_a_browser(cases, tmp_path):
+    """Table 3 as a table, the verdict with what flew, what did not and why, captions in
+    words and each flight's configuration with its own controller's sections only."""
+    from test_animation_report import _browser
+
+    from quadmpc.outputs.files import flight_entry, write_table3
+
+    out, rows, scenario, results = cases["mixed"]
+    folder = tmp_path / "mixed"
+    shutil.copytree(out, folder)
+    entries = [flight_entry(scenario, results[(scenario.label, "lqr", seed)]) for seed in (0, 1)]
+    write_table3(folder, entries)
+    write_report(folder)
+    browser = _browser()
+    try:
+        browser.get((folder / "report.html").resolve().as_uri())
+        browser.implicitly_wait(5)
+        table3 = browser.find_elements("css selector", "table.table3 tbody tr")
+        assert len(table3) == 4 and "quoted" in table3[0].text
+        assert "steady" in browser.find_element("css selector", "table.table3 thead").text
+        head = browser.find_element("css selector", "table.verdict thead").text
+        assert "runner-up" in head
+        verdict = browser.find_element("css selector", "table.verdict tbody").text
+        assert "(1/2 flew)" in verdict and f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" \
+            in verdict and rows[0]["reason"] in verdict
+        captions = [c.text for c in browser.find_elements("css selector", "figcaption")]
+        assert captions and all(c.startswith(("Tracking error", "3-D path")) and
+                                "of every controller on hover" in c for c in captions)
+        shown = browser.find_elements("css selector", "details")
+        assert len(shown) == len(list((folder / "flights").glob("*.config.json"))) > 0
+        browser.execute_script("document.querySelectorAll('details').forEach("
+                               "d => d.open = true)")
+        config = browser.find_element("css selector", "details pre").text
+        assert '"lqr"' in config and '"mpc"' not in config and '"se3"' not in config
+    finally:
+        browser.quit()
