@@ -293,16 +293,20 @@ def test_controllers_are_listed_one_line_each(capsys):
     assert "hover" in json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_runs_into_one_folder_keep_every_summary_and_write_the_report(tmp_path, capsys):
-    out = tmp_path / "o"
-    for controller in ("lqr", "lqr-i", "lqr"):  # the third replaces the first's entry
-        assert main(["run", "hover", "--controller", controller, "--out", str(out),
+    out, short = tmp_path / "o", tmp_path / "short.toml"
+    short.write_text('base = "hover"\nduration = 2.0\n')
+    for controller in ("lqr", "lqr-i"):
+        assert main(["run", str(short), "--controller", controller, "--out", str(out),
                      "--quiet", "--seed", "2"]) == 0
+    capsys.readouterr()
+    # the same flight again replaces its entry; --json prints the flight's summary alone
+    assert main(["run", str(short), "--controller", "lqr", "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["controller"] == "lqr"
     entries = json.loads((out / "summary.json").read_text())["scenarios"]
     assert [e["controller"] for e in entries] == ["lqr-i", "lqr"]
     assert (out / "report.html").read_text().count(" on hover</td>") == 2
-    assert main(["run", "hover", "--controller", "lqr", "--out", str(out), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out.split("\n", 0)[0])["controller"] == "lqr"
 
 
 def test_the_terminal_table_keeps_its_columns_for_long_names():
@@ -317,3 +321,16 @@ def test_the_terminal_table_keeps_its_columns_for_long_names():
     assert "QP fallbacks" in lines[0] and "fallbk" not in lines[0]
     assert len({len(line.rstrip().rsplit(" ", 1)[0]) for line in lines}) == 1
     assert "n/a" in lines[2]
+
+
+def test_a_path_the_vehicle_cannot_follow_is_warned_of(tmp_path, capsys):
+    from quadmpc.cli import _scenario
+
+    fast = tmp_path / "fast.toml"
+    fast.write_text('base = "circle"\n[trajectory]\nfrequency = 1.0\n')
+    _scenario(str(fast))
+    err = capsys.readouterr().err
+    assert "cannot be followed" in err and "thrust acceleration" in err  # 80 m/s^2 > 32
+    fast.write_text('base = "circle"\n[trajectory]\nfrequency = 0.05\n')  # the paper's twice
+    _scenario(str(fast))
+    assert capsys.readouterr().err == ""

@@ -125,7 +125,7 @@ def test_the_command_line_compare_of_the_mixed_case(tmp_path, capsys):
     scenario file's own seed (4) unless --seed is given."""
     toml = write_case(tmp_path, MIXED, seed=4)
     out = tmp_path / "cmp"
-    assert main(["compare", str(toml), "--controllers", "lqr,se3", "--seeds", "2",
+    assert main(["compare", str(toml), "--controllers", "lqr,lqr-i", "--seeds", "2",
                  "--workers", "1", "--quiet", "--out", str(out)]) == 0
     data = json.loads((out / "compare.json").read_text())
     assert data["seeds"] == [4, 5] and len(data["flights"]) == 4

@@ -37,8 +37,42 @@ def _scenario(arg: str):
     from .scenarios import builtin, load_scenario
 
     if arg.endswith(".toml") or Path(arg).is_file():
-        return load_scenario(arg)
+        scenario = load_scenario(arg)
+        warn_if_unflyable(scenario)
+        return scenario
     return builtin(arg)
+
+
+def warn_if_unflyable(scenario, samples: int = 2001) -> str | None:
+    """Warn on stderr (and return the warning) when the reference asks for more thrust than
+    the rotors give, or for more tilt than the envelope allows: such a flight flies and
+    fails. Checked on the reference's acceleration alone (a bound, not a prediction)."""
+    import numpy as np
+
+    from .model.params import RPM_TO_RAD_S
+
+    if not hasattr(scenario.trajectory, "kinematics"):
+        return None  # a user's trajectory: only sample() is promised
+    p = scenario.plant_params
+    t = np.linspace(0.0, scenario.duration, samples)
+    acc = np.asarray(scenario.trajectory.kinematics(t)[2], float).reshape(3, -1)
+    lift = acc[2] + p.gravity
+    need = float(np.max(np.sqrt(acc[0] ** 2 + acc[1] ** 2 + lift ** 2)))
+    give = 4.0 * p.thrust_factor * (p.rotor_max_rpm * RPM_TO_RAD_S) ** 2 / p.mass
+    tilt = float(np.degrees(np.max(np.arctan2(np.hypot(acc[0], acc[1]), lift))))
+    problems = []
+    if need > give:
+        problems.append(f"{need:.1f} m/s^2 of thrust acceleration where the rotors give at "
+                        f"most {give:.1f}")
+    if tilt > scenario.envelope.max_tilt_deg:
+        problems.append(f"a tilt of {tilt:.0f} deg beyond the envelope's "
+                        f"{scenario.envelope.max_tilt_deg:g} deg")
+    if not problems:
+        return None
+    text = (f"quadmpc: warning: {scenario.label}: the reference asks for "
+            f"{' and '.join(problems)}; it cannot be followed (slow the trajectory down)")
+    print(text, file=sys.stderr)
+    return text
 
 
 def _print_json(data) -> None:
