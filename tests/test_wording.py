@@ -48,3 +48,21 @@ def test_a_flights_configuration_keeps_only_its_own_controllers_sections():
     assert set(own_sections({**config, "controller": "lqr-i"})) == {
         "controller", "lqr", "params", "wind"}
     assert own_sections({**config, "controller": "mine"}) == {**config, "controller": "mine"}
+
+
+def test_the_papers_rows_stand_only_beside_the_papers_scenarios():
+    from quadmpc.experiments.compare import aggregate, comparison_markdown, is_paper_scenario
+    from quadmpc.scenarios import builtin
+
+    paper = builtin("circle-disturbed")
+    assert is_paper_scenario(paper) and is_paper_scenario(paper.with_(controller="lqr"))
+    assert not is_paper_scenario(paper.with_(duration=5.0))
+    assert not is_paper_scenario(builtin("hover"))
+    row = {"scenario": "hover", "plant": "quadmpc", "controller": "lqr", "seed": 0,
+           "status": "ok", "steady_from": 20.0, **dict.fromkeys((
+               "rmse_x", "rmse_y", "rmse_z", "rmse_yaw_deg", "steady_x", "steady_y",
+               "steady_z", "max_position_error", "saturation_time_s", "step_us_median",
+               "qp_fallbacks"), 0.5)}
+    summary = aggregate([row])
+    assert "quoted" in comparison_markdown(summary, [0], paper=True)
+    assert "quoted" not in comparison_markdown(summary, [0], paper=False)
