@@ -175,9 +175,13 @@ def disturbance_estimate(results: dict, title: str = ""):
     constant parts, for the flights whose controller estimates one."""
     fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
     first = _first(results).log
+    # the wind's drag is not logged: say so where the estimate would otherwise look wrong
+    windy = bool(np.any(np.nan_to_num(first.wind) != 0.0))
+    applied = ("paper's disturbance (constant part; the wind's drag, not drawn, adds to it)"
+               if windy else "applied (constant part)")
     for row, axis in enumerate("xyz"):
         axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
-                          label="applied (constant part)")
+                          label=applied)
         moment = first.wrench_body[:, 3 + row]
         axes[row, 1].plot(first.t, moment, color="k", lw=1, alpha=0.4,
                           label="applied (with noise)")
