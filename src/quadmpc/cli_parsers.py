@@ -55,8 +55,8 @@ def add_flight_commands(sub, cli) -> None:
                    help="comma-separated plants to fly each scenario on (quadmpc, rotorpy; "
                         "default: the scenario's own, quadmpc for the built-ins)")
     p.add_argument("--seeds", "--n-seeds", dest="seeds", type=whole_number(1, MAX_SEEDS),
-                   default=1, help="HOW MANY seeds each scenario flies, --seed, --seed + 1, "
-                   "... (default: 1)")
+                   default=1, metavar="N", help="how many seeds each scenario flies (a count: "
+                   "--seed, --seed + 1, ...; default: 1)")
     add_seed(p, what="the first seed")
     p.add_argument("--workers", type=WORKERS, default=2, help="processes (default: 2)")
     add_out(p, "quadmpc-out/compare")
