@@ -48,9 +48,10 @@ def export(scenario, out: Path, precision: str | None = None,
         step_dir = out / "src"
         step_dir.mkdir(exist_ok=True)
     write_folder(data, step_dir, precision)
+    rate_hz = 1.0 / data.arrays["period"]  # the scenario's own loop rate
     figures = {"sizes": data.sizes, "precision": precision, "target": target,
-               "worst_flops": worst_case_flops(data.flop_sizes),
-               "budget_cap": budget_cap(data.flop_sizes)}
+               "worst_flops": worst_case_flops(data.flop_sizes), "rate_hz": rate_hz,
+               "budget_cap": budget_cap(data.flop_sizes, rate_hz=rate_hz)}
     if target == "crazyflie":
         figures.update(_crazyflie(data, scenario, out))
     figures["memory"] = cortex_m4f_sizes(step_dir)
@@ -99,9 +100,9 @@ def cmd_export(args) -> int:
               f"bss {memory['bss']} B")
     if args.target == "crazyflie":
         print("\n".join(crazyflie_lines(args.out, figures)))
+    budget = budget_sentence(figures["budget_cap"], figures["rate_hz"])
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
-          f"{s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'])} (estimate, "
-          f"{CYCLES_PER_FLOP:g} cycles/FLOP)")
+          f"{s['MAX_ITERATIONS']}); {budget} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
     return 0
 
 
