@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,9 +22,11 @@ from quadmpc.cli import main
 from quadmpc.export.build import STRICT_FLAGS, _run
 from quadmpc.export.cf_layout import VARIANTS, measure_export
 from quadmpc.export.cf_sil import (FirmwareController, firmware_inputs, firmware_library,
+                                   quaternion,
                                    run_firmware_sil)
 from quadmpc.export.commands import export
-from quadmpc.export.crazyflie import APP_SOURCES, LAYOUT, arm_build, firmware_from_environment
+from quadmpc.export.crazyflie import (APP_SOURCES, LAYOUT, OWN, arm_build,
+                                      firmware_from_environment)
 from quadmpc.scenarios import load_scenario
 from quadmpc.validation import ConfigError
 
@@ -133,6 +136,42 @@ def test_the_app_builds_against_the_firmwares_own_headers(app, tmp_path):
         arm_build(folder, firmware)
 
 
+STUB_CONTROLLER_H = """/* a stand-in for the firmware's controller.h, made of quadmpc's own declarations */
+#define RATE_MAIN_LOOP 1000
+#define RATE_DO_EXECUTE(HZ, TICK) (((TICK) % (RATE_MAIN_LOOP / (HZ))) == 0)
+#define controlModeForceTorque QMPC_CF_FORCE_TORQUE
+#define modeAbs QMPC_CF_ABS
+#define modeDisable QMPC_CF_DISABLE
+@TYPES@
+void controllerOutOfTreeInit(void);
+bool controllerOutOfTreeTest(void);
+void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
+                         const sensorData_t *sensors, const state_t *state,
+                         const stabilizerStep_t stabilizerStep);
+""".replace("@TYPES@", "\n".join(f"typedef {own} {name};" for name, own in OWN.items()))
+
+
+@needs_cc
+def test_the_app_defines_appmain_when_app_config_enables_the_app_layer(app, tmp_path):
+    # app_handler.c's appTask calls appMain(): without it the firmware does not link
+    if "CONFIG_APP_ENABLE=y" not in (app / "app-config").read_text():
+        pytest.skip("the app layer is off")
+    (tmp_path / "controller.h").write_text(STUB_CONTROLLER_H)
+    defined = set()
+    for path in app_sources_of(app):
+        obj = tmp_path / (path.stem + ".o")
+        _run(["cc", *STRICT_FLAGS, "-fshort-enums", "-DQMPC_CF_FIRMWARE_HEADERS",
+              f"-I{tmp_path}", f"-I{app / 'src'}", "-c", str(path), "-o", str(obj)])
+        names = subprocess.run(["nm", "--defined-only", str(obj)], capture_output=True,
+                               text=True, check=True).stdout
+        defined |= {line.split()[-1] for line in names.splitlines() if " T " in line}
+    assert "appMain" in defined and "controllerOutOfTree" in defined
+
+
+def app_sources_of(app: Path) -> list[Path]:
+    return [app / "src" / name for name in APP_SOURCES]
+
+
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 def test_the_adapter_compiles_strictly_on_the_host(app, compiler, tmp_path):
     if shutil.which(compiler) is None:
@@ -181,6 +220,59 @@ def test_the_adapter_steps_on_the_firmwares_ticks_and_stops_on_a_null_setpoint(a
     assert tick(1013, position_setpoint=False)[1:] == (0.0, 1)   # null setpoint: no thrust
     assert tick(1014)[:2] == (2, 0.0)             # waits for the next 100 Hz tick
     assert tick(1020)[0] == 1                     # a new flight
+
+
+def hover_inputs(s, measured: bool = True):
+    """The harness's inputs for a vehicle resting at the reference's start."""
+    ref = s.trajectory.sample(0.0)
+    state = np.zeros(12)
+    state[6:9], state[11] = ref.position, s.trajectory.yaw_at(0.0)
+    v = firmware_inputs(state, ref, state[11], s.trajectory.yaw_rate_at(0.0))
+    v[31:35], v[35] = s.model_params.hover_rotor_speed, float(measured)
+    return v
+
+
+@needs_cc
+def test_the_supervisors_level_out_keeps_the_vehicle_flying(app, tmp_path):
+    # supervisor.c's level-out disables x and y but keeps z: cutting thrust would drop it
+    s = flight()
+    controller = FirmwareController(firmware_library(app, tmp_path))
+    controller.reset(None, None)
+    v = hover_inputs(s)
+    hover = s.model_params.mass * s.model_params.gravity
+    assert controller.tick(1000, v)[5] == 1
+    v[36] = 2.0                       # level-out, the setpoint's x and y moved 5 m away
+    v[20:22] += 5.0
+    for n in range(1001, 1041):
+        out = controller.tick(n, v)
+        assert out[0] > 0.5 * hover and int(out[4]) == 1
+    assert int(out[5]) == 21          # stepping on, a flight not restarted
+    assert np.max(np.abs(out[8:10])) < 1e-3   # the last x, y held: no tilt towards them
+    v[36] = 1.0                       # the same moved x, y as a position setpoint: tilts
+    for n in range(1041, 1061):
+        out = controller.tick(n, v)
+    assert np.max(np.abs(out[8:10])) > 0.05
+    v[36] = 0.0                       # the null setpoint (z disabled) still stops
+    assert controller.tick(1061, v)[0] == 0.0
+
+
+@needs_cc
+def test_a_new_flight_starts_its_rotor_model_from_hover(app, tmp_path):
+    s = flight()
+    controller = FirmwareController(firmware_library(app, tmp_path))
+    controller.reset(None, None)
+    v = hover_inputs(s, measured=False)
+    v[22] += 0.02                     # below the setpoint, yawed 0.3 rad, turning: the rotors
+    v[1:5] = quaternion(0.0, 0.0, s.trajectory.yaw_at(0.0) + 0.3)   # part, and their net
+    v[14:17] = 5.0                    # spin enters the step's gyroscopic term
+    first = [controller.tick(n, v)[0:4].copy() for n in range(1000, 1005)]
+    for n in range(1005, 1200):
+        controller.tick(n, v)
+    v[36] = 0.0
+    controller.tick(1200, v)          # the null setpoint ends the flight
+    v[36] = 1.0
+    again = [controller.tick(n, v)[0:4].copy() for n in range(1210, 1215)]
+    assert np.array_equal(again, first)
 
 
 @needs_cc

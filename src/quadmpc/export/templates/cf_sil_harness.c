@@ -32,8 +32,11 @@ static void vec3(struct qmpc_cf_vec3 *v, const double *x)
 /* in: tick, quaternion w x y z, position (3), world velocity (3), Euler roll pitch yaw (deg,
  * the legacy inverted pitch), gyro (3, deg/s), acc (3, g), setpoint position, velocity,
  * acceleration (3 each), yaw (deg), yaw rate (deg/s), rotor speeds (4, rad/s), 1 if they
- * are measured, 1 for a position setpoint (0: the null setpoint, every mode disabled); out: thrustSi, torque (3), control mode, steps so far, qp iterations,
- * fallback, attitude ref (3), disturbance (6), u1 limited, elapsed ns */
+ * are measured, the setpoint's kind (1: a position setpoint, modes absolute; 0: the null
+ * setpoint, every mode disabled; 2: the supervisor's level-out of it, x and y disabled, roll
+ * and pitch absolute at 0, yaw rate 0, z kept); out: thrustSi, torque (3), control mode,
+ * steps so far, qp iterations, fallback, attitude ref (3), disturbance (6), u1 limited,
+ * elapsed ns */
 int qmpc_cf_sil_tick(const double *in, double *out)
 {
     state_t state;
@@ -68,6 +71,13 @@ int qmpc_cf_sil_tick(const double *in, double *out)
     setpoint.attitudeRate.yaw = (float)in[30];
     if (in[36] != 0.0)
         setpoint.mode.x = setpoint.mode.y = setpoint.mode.z = setpoint.mode.yaw = QMPC_CF_ABS;
+    if (in[36] == 2.0) {   /* supervisor.c's supervisorStateWarningLevelOut */
+        setpoint.mode.x = setpoint.mode.y = QMPC_CF_DISABLE;
+        setpoint.mode.roll = setpoint.mode.pitch = QMPC_CF_ABS;
+        setpoint.mode.yaw = QMPC_CF_VELOCITY;
+        setpoint.attitude.roll = setpoint.attitude.pitch = 0.0f;
+        setpoint.attitudeRate.yaw = 0.0f;
+    }
     for (i = 0; i < 4; ++i)
         omega[i] = (float)in[31 + i];
     if (in[35] != 0.0)

@@ -14,9 +14,12 @@
  * ZYX Euler angles and R; state->velocity (m/s, world) is rotated into the body frame;
  * state->position (m, world, z up); sensors->gyro (deg/s, body) the rates. The setpoint's
  * position, velocity, acceleration (m, m/s, m/s^2) and its yaw (deg), its yaw rate (deg/s)
- * extrapolating the yaws over the horizon. A setpoint without absolute x, y and z (the
- * firmware's null setpoint when it may not fly) stops the step: zero thrust, and the next
- * valid one starts a new flight.
+ * extrapolating the yaws over the horizon. A setpoint with z disabled (the firmware's null
+ * setpoint when it may not fly) stops the step: zero thrust, and the next setpoint with
+ * absolute x, y and z starts a new flight. In flight, an axis whose mode is not absolute
+ * holds the last absolute position setpoint of that axis at rest (the supervisor's level-out
+ * disables x and y and keeps z: the vehicle hovers where it was told to be); a yaw that is
+ * not absolute holds the last absolute yaw. Velocity-mode setpoints are not followed.
  */
 #include <math.h>
 
@@ -40,6 +43,7 @@ static struct {
     unsigned long steps;       /* qmpc_step calls since the flight started */
     int measured;              /* qmpcCfSetRotorSpeeds gave this tick's rotor speeds */
     qmpc_real omega[4];        /* rotor speeds the step gets (rad/s, qmpc.h's order) */
+    qmpc_real hold[4];         /* the last absolute x, y, z (m) and yaw (rad) set */
     qmpc_output out;
 } cf;
 
@@ -66,6 +70,13 @@ void controllerOutOfTreeInit(void)
 }
 
 bool controllerOutOfTreeTest(void) { return true; }
+
+#ifdef QMPC_CF_FIRMWARE_HEADERS
+/* app-config enables the app layer (as the firmware's examples/app_out_of_tree_controller
+ * does), whose task calls appMain once; the controller needs no task of its own, and when
+ * appMain returns the app task sleeps for ever. */
+void appMain(void) {}
+#endif
 
 /* qmpc_step's state [u v w p q r x y z phi theta psi] from the firmware's estimate */
 static void measured_state(const state_t *state, const sensorData_t *sensors, qmpc_real x[12])
@@ -111,24 +122,41 @@ static void measured_state(const state_t *state, const sensorData_t *sensors, qm
 }
 
 /* reference [position, velocity, acceleration], the yaw now and at the prediction instants
- * (the setpoint's yaw rate held over the horizon) */
+ * (the setpoint's yaw rate held over the horizon); an axis not absolute holds cf.hold */
 static void setpoint_reference(const setpoint_t *setpoint, qmpc_real reference[9],
                                qmpc_real *yaw_now, qmpc_real yaws[QMPC_N])
 {
+    const stab_mode_t modes[3] = {setpoint->mode.x, setpoint->mode.y, setpoint->mode.z};
+    const float position[3] = {setpoint->position.x, setpoint->position.y, setpoint->position.z};
+    const float velocity[3] = {setpoint->velocity.x, setpoint->velocity.y, setpoint->velocity.z};
+    const float acceleration[3] = {setpoint->acceleration.x, setpoint->acceleration.y,
+                                   setpoint->acceleration.z};
     qmpc_real rate = (qmpc_real)setpoint->attitudeRate.yaw * CF_DEG;
     int i;
-    reference[0] = (qmpc_real)setpoint->position.x;
-    reference[1] = (qmpc_real)setpoint->position.y;
-    reference[2] = (qmpc_real)setpoint->position.z;
-    reference[3] = (qmpc_real)setpoint->velocity.x;
-    reference[4] = (qmpc_real)setpoint->velocity.y;
-    reference[5] = (qmpc_real)setpoint->velocity.z;
-    reference[6] = (qmpc_real)setpoint->acceleration.x;
-    reference[7] = (qmpc_real)setpoint->acceleration.y;
-    reference[8] = (qmpc_real)setpoint->acceleration.z;
-    *yaw_now = (qmpc_real)setpoint->attitude.yaw * CF_DEG;
+    for (i = 0; i < 3; ++i) {
+        if (modes[i] == (stab_mode_t)QMPC_CF_ABS) {
+            cf.hold[i] = (qmpc_real)position[i];
+            reference[3 + i] = (qmpc_real)velocity[i];
+            reference[6 + i] = (qmpc_real)acceleration[i];
+        } else {
+            reference[3 + i] = reference[6 + i] = 0;
+        }
+        reference[i] = cf.hold[i];
+    }
+    if (setpoint->mode.yaw == (stab_mode_t)QMPC_CF_ABS)
+        cf.hold[3] = (qmpc_real)setpoint->attitude.yaw * CF_DEG;
+    else
+        rate = 0;
+    *yaw_now = cf.hold[3];
     for (i = 0; i < QMPC_N; ++i)
         yaws[i] = *yaw_now + rate * (qmpc_real)(i + 1) * CF_REAL(QMPC_CF_PREDICTION_PERIOD);
+}
+
+static int absolute_position(const setpoint_t *setpoint)
+{
+    return setpoint->mode.x == (stab_mode_t)QMPC_CF_ABS
+        && setpoint->mode.y == (stab_mode_t)QMPC_CF_ABS
+        && setpoint->mode.z == (stab_mode_t)QMPC_CF_ABS;
 }
 
 /* the rotor speeds the next step gets when none are measured: its commands through the
@@ -161,8 +189,10 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
     qmpc_real x[12], reference[9], yaw_now, yaws[QMPC_N], t;
     int measured = cf.measured;
     cf.measured = 0;
-    if (setpoint->mode.x != (stab_mode_t)QMPC_CF_ABS || setpoint->mode.y != (stab_mode_t)QMPC_CF_ABS
-        || setpoint->mode.z != (stab_mode_t)QMPC_CF_ABS) {
+    /* only the null setpoint (z disabled) cuts thrust: a flying vehicle is never dropped
+     * for a setpoint that keeps z; a flight starts only on a full position setpoint */
+    if (setpoint->mode.z == (stab_mode_t)QMPC_CF_DISABLE
+        || (!cf.started && !absolute_position(setpoint))) {
         stop(control);
         return;
     }
@@ -171,13 +201,19 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
     if (!cf.started && !QMPC_CF_EXECUTE(QMPC_CF_OUTER_HZ, stabilizerStep))
         return;   /* a flight starts on a position-loop tick */
     measured_state(state, sensors, x);
-    if (!cf.started) {
+    if (!cf.started) {   /* a new flight: the rotor model starts from hover again */
+        int i;
         qmpc_init(0, x);
+        for (i = 0; i < 4 && !measured; ++i)
+            cf.omega[i] = CF_REAL(QMPC_CF_HOVER);
         cf.started = 1;
         cf.steps = 0;
     }
     setpoint_reference(setpoint, reference, &yaw_now, yaws);
-    /* t restarts at a position-loop sample: float32 keeps the step's time exact */
+    /* t restarts at a position-loop sample every QMPC_CF_WRAP_STEPS steps (1000 of
+     * them: 10 s at 100 Hz) so that float32 resolves it to ~1e-6 s, far below a step; it is not exact (0.002 is
+     * not a float); the step uses t only rounded to its tick and as the time since its
+     * position-loop sample */
     t = (qmpc_real)(cf.steps % QMPC_CF_WRAP_STEPS) / CF_REAL(QMPC_CF_STEP_HZ);
     if (qmpc_step(t, x, cf.omega, reference, yaw_now, yaws, &cf.out) == QMPC_NUMERICAL_ERROR)
         cf.out.inputs[1] = cf.out.inputs[2] = cf.out.inputs[3] = 0;
