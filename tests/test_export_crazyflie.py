@@ -25,7 +25,7 @@ from quadmpc.export.cf_sil import (FirmwareController, firmware_inputs, firmware
                                    quaternion,
                                    run_firmware_sil)
 from quadmpc.export.commands import export
-from quadmpc.export.crazyflie import (APP_SOURCES, LAYOUT, OWN, arm_build,
+from quadmpc.export.crazyflie import (APP_SOURCES, LAYOUT, OWN, app_sources, arm_build,
                                       firmware_from_environment)
 from quadmpc.scenarios import load_scenario
 from quadmpc.validation import ConfigError
@@ -136,7 +136,7 @@ def test_the_app_builds_against_the_firmwares_own_headers(app, tmp_path):
         arm_build(folder, firmware)
 
 
-STUB_CONTROLLER_H = """/* a stand-in for the firmware's controller.h, made of quadmpc's own declarations */
+STUB_CONTROLLER_H = """/* the firmware's controller.h stood in for by quadmpc's declarations */
 #define RATE_MAIN_LOOP 1000
 #define RATE_DO_EXECUTE(HZ, TICK) (((TICK) % (RATE_MAIN_LOOP / (HZ))) == 0)
 #define controlModeForceTorque QMPC_CF_FORCE_TORQUE
@@ -158,7 +158,7 @@ def test_the_app_defines_appmain_when_app_config_enables_the_app_layer(app, tmp_
         pytest.skip("the app layer is off")
     (tmp_path / "controller.h").write_text(STUB_CONTROLLER_H)
     defined = set()
-    for path in app_sources_of(app):
+    for path in app_sources(app):
         obj = tmp_path / (path.stem + ".o")
         _run(["cc", *STRICT_FLAGS, "-fshort-enums", "-DQMPC_CF_FIRMWARE_HEADERS",
               f"-I{tmp_path}", f"-I{app / 'src'}", "-c", str(path), "-o", str(obj)])
@@ -166,10 +166,6 @@ def test_the_app_defines_appmain_when_app_config_enables_the_app_layer(app, tmp_
                                text=True, check=True).stdout
         defined |= {line.split()[-1] for line in names.splitlines() if " T " in line}
     assert "appMain" in defined and "controllerOutOfTree" in defined
-
-
-def app_sources_of(app: Path) -> list[Path]:
-    return [app / "src" / name for name in APP_SOURCES]
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
@@ -181,11 +177,55 @@ def test_the_adapter_compiles_strictly_on_the_host(app, compiler, tmp_path):
           str(tmp_path / "a.o")])
 
 
-def test_a_rate_the_firmware_lacks_is_refused(tmp_path):
+def test_a_rate_the_firmware_lacks_is_refused_before_anything_is_written(tmp_path):
     s = flight()
     s = s.with_(offset_free=replace(s.offset_free, inner_period=0.005))   # 200 Hz
     with pytest.raises(ConfigError, match="not one of the firmware's rates"):
         export(s, tmp_path, target="crazyflie")
+    assert list(tmp_path.iterdir()) == []
+
+
+def broken_checkout(root: Path, missing: str | None = None) -> Path:
+    """A folder shaped as a firmware checkout whose controller.h does not compile."""
+    for d in ("src/modules/interface/controller", "src/hal/interface",
+              "src/utils/interface/lighthouse"):
+        if d != missing:
+            (root / d).mkdir(parents=True)
+    (root / "src/modules/interface/stabilizer_types.h").write_text("#error broken\n")
+    if missing != "src/modules/interface/controller":
+        (root / "src/modules/interface/controller/controller.h").write_text(
+            '#include "stabilizer_types.h"\n')
+    return root
+
+
+@needs_arm
+def test_a_broken_firmware_checkout_is_one_line_naming_the_first_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("QUADMPC_CF_FIRMWARE", str(broken_checkout(tmp_path / "fw")))
+    with pytest.raises(ConfigError) as caught:
+        export(flight(), tmp_path / "out", target="crazyflie")
+    message = str(caught.value)
+    assert len(message.splitlines()) == 1
+    assert message.startswith("QUADMPC_CF_FIRMWARE: the app does not build against")
+    assert message.endswith("error: #error broken")
+
+
+def test_a_checkout_without_a_header_folder_is_refused_naming_it(tmp_path, monkeypatch):
+    fw = broken_checkout(tmp_path / "fw", missing="src/hal/interface")
+    monkeypatch.setenv("QUADMPC_CF_FIRMWARE", str(fw))
+    with pytest.raises(ConfigError, match=r"\(no src/hal/interface/\)$"):
+        export(flight(), tmp_path / "out", target="crazyflie")
+
+
+@needs_arm
+def test_a_failing_app_build_is_one_line(tmp_path, monkeypatch):
+    import quadmpc.export.crazyflie as crazyflie
+
+    monkeypatch.setattr(crazyflie, "STRICT_FLAGS",
+                        (*STRICT_FLAGS, "-include", str(tmp_path / "missing.h")))
+    with pytest.raises(ConfigError) as caught:
+        export(flight(), tmp_path / "out", target="crazyflie")
+    message = str(caught.value)
+    assert len(message.splitlines()) == 1 and "missing.h" in message
 
 
 def test_an_unknown_target_is_one_line_and_exit_2(tmp_path, capsys):

@@ -10,7 +10,8 @@ from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
-from quadmpc.export.crazyflie import arm_build, firmware_from_environment, write_app
+from quadmpc.export.crazyflie import (arm_build, check_rates, firmware_from_environment,
+                                      write_app)
 from quadmpc.export.readme import (budget_sentence, crazyflie_lines, crazyflie_readme,
                                    readme_text)
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
@@ -42,6 +43,8 @@ def export(scenario, out: Path, precision: str | None = None,
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
     data = controller_data(scenario, precision, max_iterations)
+    if target == "crazyflie":
+        check_rates(data)   # before anything is written to ``out``
     out = prepare_out(out)
     step_dir = out
     if target == "crazyflie":
@@ -65,8 +68,12 @@ def _crazyflie(data, scenario, out: Path) -> dict:
     """The app's files, and its Cortex-M4F builds (own declarations; with
     ``QUADMPC_CF_FIRMWARE``, also the checkout's headers)."""
     write_app(data, scenario, out)
-    figures = {"app_memory": arm_build(out), "firmware": firmware_from_environment(),
-               "firmware_memory": None}
+    figures = {"firmware": firmware_from_environment(), "firmware_memory": None}
+    try:
+        figures["app_memory"] = arm_build(out)
+    except RuntimeError as exc:
+        raise ConfigError(f"--target crazyflie: the app does not build for the Cortex-M4F: "
+                          f"{_first_error(str(exc))}") from None
     if figures["firmware"] is not None:
         try:
             figures["firmware_memory"] = arm_build(out, figures["firmware"])
@@ -78,8 +85,11 @@ def _crazyflie(data, scenario, out: Path) -> dict:
 
 
 def _first_error(log: str) -> str:
-    errors = [line.strip() for line in log.splitlines() if "error" in line]
-    return errors[0] if errors else log.splitlines()[-1]
+    """The first line of a compiler's log that reports an error, stripped (else its last
+    line): what a one-line ConfigError quotes of a failed build."""
+    errors = [line.strip() for line in log.splitlines() if "error:" in line]
+    lines = log.strip().splitlines()
+    return errors[0] if errors else (lines[-1].strip() if lines else "no output")
 
 
 def cmd_export(args) -> int:

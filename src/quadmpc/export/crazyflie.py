@@ -62,10 +62,13 @@ def firmware_includes(firmware: Path) -> list[str]:
     """The ``-I`` flags for a crazyflie-firmware checkout's headers that controller.h needs."""
     dirs = ("src/modules/interface", "src/modules/interface/controller", "src/hal/interface",
             "src/utils/interface/lighthouse")
-    missing = [d for d in dirs if not (firmware / d).is_dir()]
-    if missing or not (firmware / "src/modules/interface/stabilizer_types.h").is_file():
+    missing = [d + "/" for d in dirs if not (firmware / d).is_dir()]
+    missing += [f for f in ("src/modules/interface/stabilizer_types.h",
+                            "src/modules/interface/controller/controller.h")
+                if not (firmware / f).is_file()]
+    if missing:
         raise ConfigError(f"QUADMPC_CF_FIRMWARE: {firmware} is not a crazyflie-firmware "
-                          f"checkout (no src/modules/interface/stabilizer_types.h)")
+                          f"checkout (no {', '.join(missing)})")
     return [f"-I{firmware / d}" for d in dirs]
 
 
@@ -86,6 +89,27 @@ def _rate(period: float, what: str) -> int:
     return hz
 
 
+def check_rates(data: ExportData) -> tuple[int, int]:
+    """The step's and its position loop's rates as firmware rates.
+
+    Parameters
+    ----------
+    data : ExportData
+        The exported controller (its ``period`` and ``outer_period``, s).
+
+    Returns
+    -------
+    tuple of int
+        (step rate, position-loop rate) in Hz, each one of :data:`FIRMWARE_RATES`.
+
+    Raises
+    ------
+    ConfigError
+        When either period is not one of the firmware's rates.
+    """
+    return _rate(data.arrays["period"], "inner"), _rate(data.arrays["outer_period"], "outer")
+
+
 def firmware_checks() -> str:
     """The compile-time checks of every declaration against the firmware's headers."""
     lines = []
@@ -99,7 +123,7 @@ def firmware_checks() -> str:
 def types_header(data: ExportData, scenario) -> str:
     """qmpc_cf_types.h: the declarations, the rates and the adapter's constants."""
     a, p = data.arrays, scenario.model_params
-    step_hz, outer_hz = _rate(a["period"], "inner"), _rate(a["outer_period"], "outer")
+    step_hz, outer_hz = check_rates(data)
     tau = p.motor_time_constant
     gain = 1.0 if tau <= 0.0 else -math.expm1(-a["period"] / tau)
     fills = {"SCENARIO": data.scenario, "VERSION": __version__, "STEP_HZ": str(step_hz),
