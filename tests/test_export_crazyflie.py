@@ -315,6 +315,48 @@ def test_a_new_flight_starts_its_rotor_model_from_hover(app, tmp_path):
     assert np.array_equal(again, first)
 
 
+def with_wrap(app: Path, root: Path, wrap: int | None) -> FirmwareController:
+    """The app's host build with QMPC_CF_WRAP_STEPS set to ``wrap`` (None: as exported)."""
+    folder = root / f"wrap{wrap}"
+    shutil.copytree(app, folder)
+    header = folder / "src" / "qmpc_cf_types.h"
+    if wrap is not None:
+        text, n = re.subn(r"#define QMPC_CF_WRAP_STEPS \d+", f"#define QMPC_CF_WRAP_STEPS {wrap}",
+                          header.read_text())
+        assert n == 1
+        header.write_text(text)
+    (folder / "build").mkdir()
+    controller = FirmwareController(firmware_library(folder, folder / "build"))
+    controller.reset(None, None)
+    return controller
+
+
+@needs_cc
+def test_the_steps_time_restarts_across_its_wrap_as_if_it_had_not(tmp_path):
+    # the ramped horizon references use t: the 10 s wrap (5000 steps at 500 Hz) must land on
+    # a position-loop sample; a build that never wraps is the reference
+    s = flight()
+    s = s.with_(mpc=replace(s.mpc, reference="ramp"))
+    export(s, tmp_path / "ramp", target="crazyflie")
+    assert "#define QMPC_CF_WRAP_STEPS 5000" in \
+        (tmp_path / "ramp" / "src" / "qmpc_cf_types.h").read_text()
+    wrapped, never = (with_wrap(tmp_path / "ramp", tmp_path, w) for w in (None, 10**8))
+    outputs = {id(wrapped): [], id(never): []}
+    for n in range(1000, 11400, 2):   # the steps' ticks, 200 past the wrap
+        t = (n - 1000) * 1e-3
+        ref = s.trajectory.sample(t)
+        state = np.zeros(12)          # on the moving reference, level
+        state[0:3], state[6:9], state[11] = ref.velocity, ref.position, s.trajectory.yaw_at(t)
+        v = firmware_inputs(state, ref, state[11], s.trajectory.yaw_rate_at(t))
+        v[31:35], v[35] = s.model_params.hover_rotor_speed, 1.0
+        for c in (wrapped, never):
+            outputs[id(c)].append(c.tick(n, v)[[0, 1, 2, 3, 5]].copy())
+    a, b = np.array(outputs[id(wrapped)]), np.array(outputs[id(never)])
+    assert a[-1, 4] == b[-1, 4] == 5200   # stepping on past the wrap
+    torque = np.abs(b[:, 1:4]).max()
+    assert torque > 1e-3 and np.abs(a[:, 0:4] - b[:, 0:4]).max() <= 1e-4 * torque
+
+
 @needs_cc
 @pytest.mark.parametrize("start, measured", [("reference", True), ("takeoff", True),
                                              ("takeoff", False)])

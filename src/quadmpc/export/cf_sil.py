@@ -38,6 +38,11 @@ FIRST_TICK = 1000
 step's and the position loop's ticks fall on t = 0, as the package's flight starts."""
 IN_SIZE, OUT_SIZE = 37, 19
 """Doubles ``qmpc_cf_sil_tick`` reads and writes."""
+HL_COMMANDER_HZ = 100
+"""The high-level commander's rate (the firmware's RATE_HL_COMMANDER): it writes a new
+setpoint on these ticks only, and the stabilizer holds it in between."""
+GRAV = 9.81
+"""m/s²: the gravity of the firmware's trajectory evaluation (pptraj.c's GRAV)."""
 
 
 def firmware_library(folder: Path, work: Path, compiler: str = "cc") -> Path:
@@ -72,9 +77,44 @@ def quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
                      s[2] * c[1] * c[0] - c[2] * s[1] * s[0]])
 
 
+def commander_yaw_rate(yaw_rate: float, acceleration) -> float:
+    """The yaw rate the high-level commander sets: the flat output's body rate.
+
+    Parameters
+    ----------
+    yaw_rate : float
+        The reference's yaw rate dψ/dt (rad/s).
+    acceleration : array_like
+        The reference's acceleration (m/s², world, z up).
+
+    Returns
+    -------
+    float
+        ω_z = dψ/dt times the z component of the thrust direction a + g e_z normalized
+        (rad/s), as pptraj.c's ``poly4d_eval`` fills ``omega.z``.
+    """
+    thrust = np.asarray(acceleration, dtype=float) + (0.0, 0.0, GRAV)
+    return float(yaw_rate * thrust[2] / np.linalg.norm(thrust))
+
+
 def firmware_inputs(state: np.ndarray, ref, yaw: float, yaw_rate: float) -> np.ndarray:
-    """The harness's state_t / sensorData_t / setpoint_t numbers (firmware units) for the
-    package state [u v w p q r x y z phi theta psi] and the reference at this tick."""
+    """The harness's state_t / sensorData_t / setpoint_t numbers (firmware units).
+
+    Parameters
+    ----------
+    state : ndarray, shape (12,)
+        The package state [u v w p q r x y z phi theta psi] (m/s body, rad/s, m, rad).
+    ref : reference sample
+        The reference (``position`` m, ``velocity`` m/s, ``acceleration`` m/s², world).
+    yaw, yaw_rate : float
+        The setpoint's yaw (rad) and yaw rate (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (IN_SIZE,)
+        The harness's input: quaternion, m, m/s, deg, deg/s, the setpoint in m, m/s, m/s²,
+        deg and deg/s, a position setpoint (its tick and rotor speeds left to the caller).
+    """
     phi, theta, psi = state[9:12]
     v = np.zeros(IN_SIZE)
     v[1:5] = quaternion(phi, theta, psi)
@@ -97,6 +137,16 @@ class FirmwareController:
     sample_time = TICK
 
     def __init__(self, library: Path, measured: bool = True):
+        """Load the app's host build.
+
+        Parameters
+        ----------
+        library : Path
+            The shared library of :func:`firmware_library`.
+        measured : bool
+            Hand the plant's rotor speeds (rad/s) to the adapter each tick.
+        """
+        self._setpoint = None
         self._lib = ctypes.CDLL(str(library))
         pointer = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         self._lib.qmpc_cf_sil_tick.argtypes = [pointer, pointer]
@@ -106,20 +156,67 @@ class FirmwareController:
         self.steps, self.iterations, self.step_us, self.fallbacks = 0, [], [], 0
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
+        """Start a flight: the adapter's ``controllerOutOfTreeInit`` and a zero control_t.
+
+        Parameters
+        ----------
+        state, rotor_speeds : ndarray
+            Unused (the adapter starts from the first state it is given).
+        """
+        self._setpoint = None
         self._lib.qmpc_cf_sil_init()
         self.steps, self.iterations, self.step_us, self.fallbacks = 0, [], [], 0
 
     def tick(self, tick: int, inputs: np.ndarray) -> np.ndarray:
-        """One stabilizer tick on :func:`firmware_inputs`' numbers; the harness's outputs."""
+        """One stabilizer tick.
+
+        Parameters
+        ----------
+        tick : int
+            The stabilizer's tick (1 kHz).
+        inputs : ndarray, shape (IN_SIZE,)
+            :func:`firmware_inputs`' numbers (its slot 0 is set to ``tick``).
+
+        Returns
+        -------
+        ndarray, shape (OUT_SIZE,)
+            The harness's outputs (thrustSi N, torque N m, mode, steps, ...); reused.
+        """
         inputs[0] = tick
         self._lib.qmpc_cf_sil_tick(inputs, self.out)
         return self.out
 
     def step(self, t, state, rotor_speeds, trajectory) -> ControlCommand:
-        v = firmware_inputs(state, trajectory.sample(t), trajectory.yaw_at(t),
-                            trajectory.yaw_rate_at(t))
+        """One tick of the package's simulator: the plant's state in, control_t out.
+
+        The setpoint is the high-level commander's: the reference sampled on its
+        :data:`HL_COMMANDER_HZ` ticks (its yaw rate :func:`commander_yaw_rate`) and held
+        in between.
+
+        Parameters
+        ----------
+        t : float
+            Time (s); tick ``FIRST_TICK + t / TICK``.
+        state : ndarray, shape (12,)
+            The plant's state (m/s body, rad/s, m, rad).
+        rotor_speeds : ndarray, shape (4,)
+            The plant's rotor speeds (rad/s).
+        trajectory : reference trajectory
+            The scenario's reference.
+
+        Returns
+        -------
+        ControlCommand
+            U1 (N) and U2..U4 (N m) from control_t, and the step's figures.
+        """
+        tick = FIRST_TICK + round(t / TICK)
+        if self._setpoint is None or tick % (MAIN_LOOP_HZ // HL_COMMANDER_HZ) == 0:
+            ref = trajectory.sample(t)
+            self._setpoint = (ref, trajectory.yaw_at(t),
+                              commander_yaw_rate(trajectory.yaw_rate_at(t), ref.acceleration))
+        v = firmware_inputs(state, *self._setpoint)
         v[31:35], v[35] = rotor_speeds, float(self.measured)
-        out = self.tick(FIRST_TICK + round(t / TICK), v)
+        out = self.tick(tick, v)
         if int(out[5]) > self.steps:   # the step ran on this tick
             self.steps = int(out[5])
             self.iterations.append(int(out[6]))
