@@ -136,10 +136,12 @@ make CRAZYFLIE_BASE=/path/to/crazyflie-firmware    # the firmware with this app
 make CRAZYFLIE_BASE=/path/to/crazyflie-firmware cload
 ```
 
-`app-config` enables the app layer and `CONFIG_CONTROLLER_OOT`; select the controller at
-run time with the parameter `stabilizer.controller` = `ControllerTypeOot` (6 in the
-firmware's `controller.h` at 2a18fc2) and fly with position setpoints (the high-level
-commander's take-off, go-to and trajectories). `src/Kbuild` builds
+`app-config` enables the app layer (the adapter defines its `appMain`, empty) and
+`CONFIG_CONTROLLER_OOT`; select the controller at run time with the parameter
+`stabilizer.controller` = `ControllerTypeOot` (6 in the firmware's `controller.h` at
+2a18fc2) and fly with position setpoints (the high-level commander's take-off, go-to and
+trajectories). The adapter needs x and y in `state_t`: use the Kalman estimator (or another
+full-state one) with a positioning system; the complementary estimator gives no x, y. `src/Kbuild` builds
 `qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with `QMPC_CF_FIRMWARE_HEADERS`.
 
 Cortex-M4F (`arm-none-eabi-gcc {' '.join(STRICT_FLAGS + CORTEX_M4F)}`), the three
@@ -159,10 +161,12 @@ at most per step, {budget_sentence(figures['budget_cap'])}; an estimate).
 {frames_table()}
 
 `state->attitude` (Euler, degrees, pitch inverted in the legacy CF2 frame) is not read. A
-setpoint without absolute x, y, z (the null setpoint) gives zero thrust and ends the flight.
-The preset's rotors spin opposite to the firmware's M1..M4 at the same places; force/torque
-mode lets the firmware's own power distribution mix (its arm length and thrust-to-torque
-ratio, not the preset's).
+setpoint with z disabled (the null setpoint) gives zero thrust and ends the flight; in flight
+an axis not absolute (the supervisor's level-out disables x and y) holds its last absolute
+position, and velocity-mode setpoints are not followed. The preset's rotors spin opposite to
+the firmware's M1..M4 at the same places; force/torque mode lets the firmware's own power
+distribution mix (its arm length and thrust-to-torque ratio, not the preset's), but the
+step's gyroscopic term keeps the preset's spins (its sign on the vehicle is not checked).
 
 Checked on the host by `quadmpc sil SCENARIO --exported THIS_FOLDER --target crazyflie`; not
 flown on a vehicle.
