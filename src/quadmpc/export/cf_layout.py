@@ -28,11 +28,23 @@ VARIANTS = {"default": (), "LOG_SEC_IMU": ("-DLOG_SEC_IMU",)}
 
 
 def _symbol(name: str, field: str | None) -> str:
+    """The probe's C symbol for ``name``'s offset of ``field`` (None: its sizeof)."""
     return f"qmpc_probe__{name}__{field or 'sizeof'}"
 
 
 def probe_source(header: str) -> str:
-    """C defining every measured offset and size of :data:`LAYOUT` (``header`` included)."""
+    """C defining every measured offset and size of :data:`LAYOUT`.
+
+    Parameters
+    ----------
+    header : str
+        The header declaring the types (``#include``-d).
+
+    Returns
+    -------
+    str
+        The probe's C source.
+    """
     lines = [f'#include "{header}"', "#include <stddef.h>"]
     for name, fields in LAYOUT.items():
         lines.append(f"const unsigned long {_symbol(name, None)} = sizeof({name});")
@@ -42,8 +54,18 @@ def probe_source(header: str) -> str:
 
 
 def parse_assembly(text: str) -> dict:
-    """``{type: {"sizeof": n, field: offset, ...}}`` from a probe's assembly (a zero is
-    emitted as ``.space``/``.zero``)."""
+    """The layout read off a compiled probe.
+
+    Parameters
+    ----------
+    text : str
+        The probe's assembly (``-S``; a zero is emitted as ``.space``/``.zero``).
+
+    Returns
+    -------
+    dict
+        ``{type: {"sizeof": n, field: offset, ...}}`` in bytes.
+    """
     found = {name: 0 if kind in ("space", "zero") else int(value) for name, kind, value in
              re.findall(r"^(qmpc_probe__\w+):\s*\n\s*\.(word|long|4byte|quad|space|zero)\s+(\d+)",
                         text, flags=re.M)}
@@ -56,8 +78,29 @@ def parse_assembly(text: str) -> dict:
 
 def measure(include_flags: list[str], header: str, compiler: str = ARM_GCC,
             flags: tuple = CORTEX_M4F) -> dict:
-    """Every variant's layout (:data:`VARIANTS`) with ``compiler``; the probe includes
-    ``header`` found through ``include_flags``."""
+    """Every variant's layout (:data:`VARIANTS`).
+
+    Parameters
+    ----------
+    include_flags : list of str
+        ``-I`` flags under which ``header`` is found.
+    header : str
+        The header declaring the types.
+    compiler : str
+        The C compiler (its target's layout is measured).
+    flags : tuple of str
+        Its CPU flags.
+
+    Returns
+    -------
+    dict
+        ``{variant: layout}``, each as :func:`parse_assembly` returns it (bytes).
+
+    Raises
+    ------
+    RuntimeError
+        When the probe does not compile.
+    """
     out = {}
     with tempfile.TemporaryDirectory() as work:
         src = Path(work) / "probe.c"
@@ -74,22 +117,62 @@ def measure(include_flags: list[str], header: str, compiler: str = ARM_GCC,
 
 
 def measure_firmware(firmware: Path) -> dict:
-    """The layout of a firmware checkout's own types (its ``stabilizer_types.h``)."""
+    """The layout of a firmware checkout's own types (its ``stabilizer_types.h``).
+
+    Parameters
+    ----------
+    firmware : Path
+        A crazyflie-firmware checkout.
+
+    Returns
+    -------
+    dict
+        :func:`measure`'s ``{variant: layout}`` (bytes).
+    """
     return measure(firmware_includes(firmware), "stabilizer_types.h")
 
 
 def measure_export(src: Path, compiler: str = ARM_GCC, flags: tuple = CORTEX_M4F) -> dict:
-    """The layout of an export's declarations (``src/qmpc_cf_types.h``)."""
+    """The layout of an export's declarations.
+
+    Parameters
+    ----------
+    src : Path
+        An export's ``src`` folder (holding ``qmpc_cf_types.h``).
+    compiler : str
+        The C compiler.
+    flags : tuple of str
+        Its flags (the host's cc needs ``-fshort-enums`` for the firmware's enums).
+
+    Returns
+    -------
+    dict
+        :func:`measure`'s ``{variant: layout}`` (bytes).
+    """
     return measure([f"-I{src}"], "qmpc_cf_types.h", compiler, flags)
 
 
 def _commit(firmware: Path) -> str:
+    """The checkout's git commit (40 hex digits), or "unknown" when git cannot tell."""
     done = subprocess.run(["git", "-C", str(firmware), "rev-parse", "HEAD"],
                           capture_output=True, text=True, check=False)
     return done.stdout.strip() if done.returncode == 0 else "unknown"
 
 
 def main(argv: list[str]) -> int:
+    """Record a firmware's layout: ``FIRMWARE_DIR [OUT.json [COMMIT]]``.
+
+    Parameters
+    ----------
+    argv : list of str
+        The checkout, optionally the JSON file to write (else stdout) and the commit to
+        record (else the checkout's).
+
+    Returns
+    -------
+    int
+        0 (the exit status).
+    """
     firmware = Path(argv[0])
     version = subprocess.run([ARM_GCC, "--version"], capture_output=True, text=True,
                              check=True).stdout.splitlines()[0]

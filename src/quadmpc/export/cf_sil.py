@@ -46,7 +46,27 @@ GRAV = 9.81
 
 
 def firmware_library(folder: Path, work: Path, compiler: str = "cc") -> Path:
-    """The app's sources and the harness as a host shared library (ctypes)."""
+    """The app's sources and the harness as a host shared library (ctypes).
+
+    Parameters
+    ----------
+    folder : Path
+        A ``--target crazyflie`` export.
+    work : Path
+        A folder for the harness's source and the library.
+    compiler : str
+        The host's C compiler.
+
+    Returns
+    -------
+    Path
+        The library.
+
+    Raises
+    ------
+    ConfigError
+        Without the compiler, or when the folder holds no app.
+    """
     if shutil.which(compiler) is None:
         raise ConfigError(f"--exported: the SIL needs a C compiler ({compiler!r} not found)")
     harness = work / "cf_sil_harness.c"
@@ -59,7 +79,18 @@ def firmware_library(folder: Path, work: Path, compiler: str = "cc") -> Path:
 
 
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R = Rz(psi) Ry(theta) Rx(phi), body to world."""
+    """R = Rz(psi) Ry(theta) Rx(phi), body to world.
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        ZYX Euler angles (rad).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The rotation matrix.
+    """
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
     return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
@@ -68,7 +99,18 @@ def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
 
 
 def quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
-    """(w, x, y, z) of :func:`rotation`."""
+    """The unit quaternion of :func:`rotation`.
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        ZYX Euler angles (rad).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        (w, x, y, z).
+    """
     c = [math.cos(0.5 * a) for a in (phi, theta, psi)]
     s = [math.sin(0.5 * a) for a in (phi, theta, psi)]
     return np.array([c[2] * c[1] * c[0] + s[2] * s[1] * s[0],
@@ -130,8 +172,9 @@ def firmware_inputs(state: np.ndarray, ref, yaw: float, yaw_rate: float) -> np.n
 
 
 class FirmwareController:
-    """The app called every tick; ``measured``: the plant's rotor speeds are handed to
-    ``qmpcCfSetRotorSpeeds`` each tick (else the adapter models them)."""
+    """The app called every tick, as a controller of the package's simulator;
+    ``measured``: the plant's rotor speeds are handed to ``qmpcCfSetRotorSpeeds`` each tick
+    (else the adapter models them)."""
 
     name = "lpv-mpc-of-crazyflie"
     sample_time = TICK
@@ -245,6 +288,7 @@ class FirmwareSilReport:
     fallbacks: int
 
     def lines(self) -> list[str]:
+        """The report as printed: three lines (positions in m, the step's time in µs)."""
         return [
             f"firmware-in-the-loop {self.scenario} ({self.precision}): {self.ticks} ticks at "
             f"1 kHz, {self.steps} steps; app flight {self.status}, package flight "
@@ -257,12 +301,38 @@ class FirmwareSilReport:
 
 
 def at_tick(scenario):
-    """``scenario`` with the plant integrated at the tick (both flights alike)."""
+    """``scenario`` with the plant integrated at the tick (1 ms; both flights alike).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Any scenario.
+
+    Returns
+    -------
+    Scenario
+        A copy with ``plant_step`` = :data:`TICK`.
+    """
     return scenario.with_(plant_step=TICK)
 
 
 def fly_firmware(scenario, folder: Path, measured: bool = True):
-    """(flight, controller): ``scenario`` flown with the app of ``folder`` at 1 kHz ticks."""
+    """``scenario`` flown with the app of ``folder`` at 1 kHz ticks.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the app was exported from.
+    folder : Path
+        A ``--target crazyflie`` export.
+    measured : bool
+        Hand the plant's rotor speeds to the adapter (else it models them).
+
+    Returns
+    -------
+    tuple
+        (the flight's result, the :class:`FirmwareController` that flew it).
+    """
     folder = Path(folder)
     app_sources(folder)
     check_exported_from(scenario, folder / "src")
@@ -274,8 +344,20 @@ def fly_firmware(scenario, folder: Path, measured: bool = True):
 
 
 def compare(result, package, ratio: int) -> tuple[float, float]:
-    """(RMS, largest) position difference (m) of a tick flight against the package's,
-    whose samples are every ``ratio`` ticks."""
+    """The position difference of a tick flight against the package's.
+
+    Parameters
+    ----------
+    result, package : flight results
+        The app's flight (samples every tick) and the package's (every ``ratio`` ticks).
+    ratio : int
+        Ticks per package sample.
+
+    Returns
+    -------
+    tuple of float
+        (RMS, largest) distance between the positions at the package's samples (m).
+    """
     mine = result.log.state[::ratio, 6:9]
     n = min(len(mine), len(package.log.state))
     gap = np.linalg.norm(mine[:n] - package.log.state[:n, 6:9], axis=1)
@@ -283,7 +365,22 @@ def compare(result, package, ratio: int) -> tuple[float, float]:
 
 
 def run_firmware_sil(scenario, folder: Path, measured: bool = True) -> FirmwareSilReport:
-    """Fly the app and the package's own lpv-mpc-of at the same rates, and compare."""
+    """Fly the app and the package's own lpv-mpc-of at the same rates, and compare.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the app was exported from.
+    folder : Path
+        A ``--target crazyflie`` export.
+    measured : bool
+        Hand the plant's rotor speeds to the adapter (else it models them).
+
+    Returns
+    -------
+    FirmwareSilReport
+        Both flights' status and their position difference (m).
+    """
     result, controller = fly_firmware(scenario, folder, measured)
     package = simulate(at_tick(at_folder_cap(scenario, Path(folder) / "src")))
     period = package.log.t[1] - package.log.t[0]

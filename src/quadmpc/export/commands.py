@@ -35,8 +35,34 @@ TARGETS = ("c", "crazyflie")
 
 def export(scenario, out: Path, precision: str | None = None,
            max_iterations: int | None = None, target: str = "c") -> dict:
-    """Write ``scenario``'s lpv-mpc-of step as C into ``out`` (``target`` "crazyflie": as a
-    crazyflie-firmware app, the step in ``out/src``); the sizes and figures reported."""
+    """Write ``scenario``'s lpv-mpc-of step as C into ``out``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose controller is exported.
+    out : Path
+        The folder to write (created; it must be empty or absent).
+    precision : str, optional
+        "float64" or "float32" (default: float64; float32 for ``target`` "crazyflie").
+    max_iterations : int, optional
+        The QP's iteration cap (default: the scenario's).
+    target : str
+        "c" (the step alone) or "crazyflie" (a crazyflie-firmware app, the step in
+        ``out/src``).
+
+    Returns
+    -------
+    dict
+        The sizes, precision, target, worst-case FLOPs, budget cap and memory figures
+        (bytes) reported.
+
+    Raises
+    ------
+    ConfigError
+        On a bad target, precision or rate (before ``out`` is written), or a failing
+        Cortex-M4F build of the app (one line).
+    """
     if target not in TARGETS:
         raise ConfigError(f"--target: {target!r} is not one of {', '.join(TARGETS)}")
     precision = precision or ("float32" if target == "crazyflie" else "float64")
@@ -93,6 +119,7 @@ def _first_error(log: str) -> str:
 
 
 def cmd_export(args) -> int:
+    """``quadmpc export``: write the folder and print its figures; the exit status (0)."""
     scenario = _scenario(args.scenario).with_(controller=args.controller)
     figures = export(scenario, Path(args.out), args.precision, args.max_iterations,
                      args.target)
@@ -116,6 +143,8 @@ def cmd_export(args) -> int:
 
 
 def cmd_sil(args) -> int:
+    """``quadmpc sil``: fly an exported folder in the loop and print the comparison; the
+    exit status (0)."""
     folder = Path(args.exported)
     if not folder.is_dir():
         raise ConfigError(f"--exported: {folder} is not a folder")
@@ -159,7 +188,15 @@ def cmd_sil(args) -> int:
 
 
 def add_export_commands(sub, whole_number) -> None:
-    """The ``export`` and ``sil`` sub-commands."""
+    """Add the ``export`` and ``sil`` sub-commands.
+
+    Parameters
+    ----------
+    sub : argparse subparsers
+        The ``quadmpc`` parser's sub-commands.
+    whole_number : callable
+        ``whole_number(low, high)``: the CLI's bounded integer argument type.
+    """
     p = sub.add_parser("export", help="write a scenario's lpv-mpc-of (or lpv-mpc) step as "
                        "C99 for an MCU")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")

@@ -31,7 +31,8 @@ MAIN_LOOP_HZ = 1000
 FIRMWARE_RATES = (1000, 500, 250, 100, 50, 25)
 """The firmware's RATE_* frequencies (``RATE_DO_EXECUTE`` takes only these)."""
 WRAP_SAMPLES = 1000
-"""The step's time restarts every this many position-loop samples (float32 keeps it exact)."""
+"""The step's time restarts every this many position-loop samples, on one, so that it stays
+small enough for float32 to resolve to ~1e-6 s (not exact: 0.002 s is no float32)."""
 APP_SOURCES = ("qmpc.c", "qmpc_params.c", "qmpc_crazyflie.c")
 """The app's C sources, in ``DIR/src``."""
 
@@ -59,7 +60,23 @@ LAYOUT = {
 
 
 def firmware_includes(firmware: Path) -> list[str]:
-    """The ``-I`` flags for a crazyflie-firmware checkout's headers that controller.h needs."""
+    """The ``-I`` flags for a crazyflie-firmware checkout's headers that controller.h needs.
+
+    Parameters
+    ----------
+    firmware : Path
+        A crazyflie-firmware checkout.
+
+    Returns
+    -------
+    list of str
+        ``-I`` flags, one per header folder.
+
+    Raises
+    ------
+    ConfigError
+        Naming the header folders or files the checkout lacks.
+    """
     dirs = ("src/modules/interface", "src/modules/interface/controller", "src/hal/interface",
             "src/utils/interface/lighthouse")
     missing = [d + "/" for d in dirs if not (firmware / d).is_dir()]
@@ -82,6 +99,8 @@ with -Wextra on top."""
 
 
 def _rate(period: float, what: str) -> int:
+    """``period`` (s) as one of :data:`FIRMWARE_RATES` (Hz); a ConfigError naming ``what``
+    (the inner or outer loop) when it is none."""
     hz = round(1.0 / period)
     if hz not in FIRMWARE_RATES or not math.isclose(hz * period, 1.0, rel_tol=1e-9):
         raise ConfigError(f"--target crazyflie: the {what} period {period:g} s is not one of "
@@ -111,7 +130,14 @@ def check_rates(data: ExportData) -> tuple[int, int]:
 
 
 def firmware_checks() -> str:
-    """The compile-time checks of every declaration against the firmware's headers."""
+    """The compile-time checks of every declaration against the firmware's headers.
+
+    Returns
+    -------
+    str
+        One ``QMPC_CF_SAME`` line per size and offset of :data:`LAYOUT` (C, for the types
+        header's firmware branch).
+    """
     lines = []
     for name, fields in LAYOUT.items():
         lines.append(f"QMPC_CF_SAME({name}_size, sizeof({name}), sizeof({OWN[name]}));")
@@ -121,7 +147,25 @@ def firmware_checks() -> str:
 
 
 def types_header(data: ExportData, scenario) -> str:
-    """qmpc_cf_types.h: the declarations, the rates and the adapter's constants."""
+    """qmpc_cf_types.h: the declarations, the rates and the adapter's constants.
+
+    Parameters
+    ----------
+    data : ExportData
+        The exported controller (periods in s).
+    scenario : Scenario
+        Its scenario (rotor limits and hover speed in rad/s, motor time constant in s).
+
+    Returns
+    -------
+    str
+        The header's text.
+
+    Raises
+    ------
+    ConfigError
+        When a period is not a firmware rate.
+    """
     a, p = data.arrays, scenario.model_params
     step_hz, outer_hz = check_rates(data)
     tau = p.motor_time_constant
@@ -150,7 +194,22 @@ KBUILD_SRC = ("obj-y += qmpc.o qmpc_params.o qmpc_crazyflie.o\n"
 
 
 def write_app(data: ExportData, scenario, out: Path) -> Path:
-    """Write the app's files around the exported step already in ``out / 'src'``."""
+    """Write the app's files around the exported step already in ``out / 'src'``.
+
+    Parameters
+    ----------
+    data : ExportData
+        The exported controller.
+    scenario : Scenario
+        Its scenario.
+    out : Path
+        The app's folder (``Makefile``, ``Kbuild``, ``app-config`` go there).
+
+    Returns
+    -------
+    Path
+        ``out / 'src'``.
+    """
     src = out / "src"
     (src / "qmpc_cf_types.h").write_text(types_header(data, scenario), encoding="utf-8")
     (src / "qmpc_crazyflie.c").write_text(template("qmpc_crazyflie.c"), encoding="utf-8")
@@ -162,7 +221,23 @@ def write_app(data: ExportData, scenario, out: Path) -> Path:
 
 
 def app_sources(folder: Path) -> list[Path]:
-    """The app's C sources in ``folder / 'src'``; a ConfigError when it holds no such app."""
+    """The app's C sources.
+
+    Parameters
+    ----------
+    folder : Path
+        A ``--target crazyflie`` export.
+
+    Returns
+    -------
+    list of Path
+        :data:`APP_SOURCES` in ``folder / 'src'``.
+
+    Raises
+    ------
+    ConfigError
+        When the folder holds no such app.
+    """
     paths = [folder / "src" / name for name in APP_SOURCES]
     missing = [p.name for p in paths + [folder / "src" / "qmpc_cf_types.h"] if not p.is_file()]
     if missing:
@@ -172,9 +247,27 @@ def app_sources(folder: Path) -> list[Path]:
 
 
 def arm_build(folder: Path, firmware: Path | None = None) -> dict | None:
-    """Compile the app for the Cortex-M4F with -Wall -Wextra -Werror: against its own
-    declarations (C99, -pedantic) or, with ``firmware``, against that checkout's headers;
-    text, data, bss summed (bytes). None without ``arm-none-eabi-gcc``."""
+    """Compile the app for the Cortex-M4F with -Wall -Wextra -Werror.
+
+    Parameters
+    ----------
+    folder : Path
+        A ``--target crazyflie`` export.
+    firmware : Path, optional
+        A firmware checkout: build against its headers with :data:`FIRMWARE_FLAGS`
+        (else against quadmpc's declarations, C99 -pedantic).
+
+    Returns
+    -------
+    dict or None
+        ``text``, ``data``, ``bss`` summed over the sources (bytes); None without
+        ``arm-none-eabi-gcc``.
+
+    Raises
+    ------
+    RuntimeError
+        When a source does not compile (the command and the compiler's log).
+    """
     if shutil.which(ARM_GCC) is None or shutil.which(ARM_SIZE) is None:
         return None
     src = folder / "src"
@@ -193,6 +286,12 @@ def arm_build(folder: Path, firmware: Path | None = None) -> dict | None:
 
 
 def firmware_from_environment() -> Path | None:
-    """``QUADMPC_CF_FIRMWARE``: a crazyflie-firmware checkout to also build against."""
+    """``QUADMPC_CF_FIRMWARE``: a crazyflie-firmware checkout to also build against.
+
+    Returns
+    -------
+    Path or None
+        The variable's folder; None when it is unset or empty.
+    """
     value = os.environ.get("QUADMPC_CF_FIRMWARE", "").strip()
     return Path(value) if value else None

@@ -141,8 +141,9 @@ make CRAZYFLIE_BASE=/path/to/crazyflie-firmware cload
 `stabilizer.controller` = `ControllerTypeOot` (6 in the firmware's `controller.h` at
 2a18fc2) and fly with position setpoints (the high-level commander's take-off, go-to and
 trajectories). The adapter needs x and y in `state_t`: use the Kalman estimator (or another
-full-state one) with a positioning system; the complementary estimator gives no x, y. `src/Kbuild` builds
-`qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with `QMPC_CF_FIRMWARE_HEADERS`.
+full-state one) with a positioning system; the complementary estimator gives no x, y.
+`src/Kbuild` builds `qmpc.c`, `qmpc_params.c` and the adapter `qmpc_crazyflie.c` with
+`QMPC_CF_FIRMWARE_HEADERS`.
 
 Cortex-M4F (`arm-none-eabi-gcc {' '.join(STRICT_FLAGS + CORTEX_M4F)}`), the three
 sources against quadmpc's own declarations: {_sizes(figures['app_memory'])}.
