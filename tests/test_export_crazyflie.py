@@ -21,8 +21,8 @@ import pytest
 from quadmpc.cli import main
 from quadmpc.export.build import STRICT_FLAGS, _run
 from quadmpc.export.cf_layout import VARIANTS, measure_export
-from quadmpc.export.cf_sil import (FirmwareController, firmware_inputs, firmware_library,
-                                   quaternion,
+from quadmpc.export.cf_sil import (FirmwareController, commander_yaw_rate, firmware_inputs,
+                                   firmware_library, quaternion,
                                    run_firmware_sil)
 from quadmpc.export.commands import export
 from quadmpc.export.crazyflie import (APP_SOURCES, LAYOUT, OWN, app_sources, arm_build,
@@ -355,6 +355,37 @@ def test_the_steps_time_restarts_across_its_wrap_as_if_it_had_not(tmp_path):
     assert a[-1, 4] == b[-1, 4] == 5200   # stepping on past the wrap
     torque = np.abs(b[:, 1:4]).max()
     assert torque > 1e-3 and np.abs(a[:, 0:4] - b[:, 0:4]).max() <= 1e-4 * torque
+
+
+@needs_cc
+def test_the_sil_samples_the_commanders_setpoint_at_100_hz_and_holds_it(app, tmp_path):
+    s = flight()
+    sampled = []
+
+    class Recorded:
+        def sample(self, t):
+            sampled.append(round(t * 1000))
+            return s.trajectory.sample(t)
+
+        def yaw_at(self, t):
+            return s.trajectory.yaw_at(t)
+
+        def yaw_rate_at(self, t):
+            return s.trajectory.yaw_rate_at(t)
+
+    controller = FirmwareController(firmware_library(app, tmp_path))
+    controller.reset(None, None)
+    hover = np.full(4, s.model_params.hover_rotor_speed)
+    state = np.zeros(12)
+    for n in range(25):
+        controller.step(n * 1e-3, state, hover, Recorded())
+    assert sampled == [0, 10, 20]     # ms: the ticks RATE_DO_EXECUTE(RATE_HL_COMMANDER) takes
+
+
+def test_the_commanders_yaw_rate_is_the_flat_outputs_body_rate():
+    assert commander_yaw_rate(0.5, (0.0, 0.0, 0.0)) == pytest.approx(0.5)
+    # tilted by a horizontal acceleration: the yaw rate times the thrust axis's z
+    assert commander_yaw_rate(0.5, (9.81, 0.0, 0.0)) == pytest.approx(0.5 / np.sqrt(2))
 
 
 @needs_cc
