@@ -4,9 +4,10 @@
 stabilizer's 1 kHz tick. Each tick it writes the plant's state as the firmware's estimator
 gives it (``state_t``: quaternion, world position and velocity, Euler angles in degrees with
 the legacy inverted pitch; ``sensorData_t``: gyro in deg/s), the scenario's reference as the
-high-level commander's position setpoint (m, m/s, m/s², yaw in degrees, its rate in deg/s)
-and calls the app's ``controllerOutOfTree`` through the harness
-(``templates/cf_sil_harness.c``); ``control_t``'s force and torques fly. The adapter itself
+high-level commander's position setpoint (m, m/s, m/s², yaw in degrees, its rate in deg/s;
+written on the commander's 100 Hz ticks and held in between, as the firmware does) and
+calls the app's ``controllerOutOfTree`` through the harness (``templates/cf_sil_harness.c``);
+``control_t``'s force and torques fly. The adapter itself
 decides on which ticks the step and its position loop run. :func:`run_firmware_sil`
 compares the flight with the package's own ``lpv-mpc-of`` flight at the same rates and the
 same plant step (the tick).
