@@ -10,7 +10,8 @@ from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
 from quadmpc.export.data import controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
-from quadmpc.export.crazyflie import arm_build, firmware_from_environment, write_app
+from quadmpc.export.crazyflie import (arm_build, check_rates, firmware_from_environment,
+                                      write_app)
 from quadmpc.export.readme import (budget_sentence, crazyflie_lines, crazyflie_readme,
                                    readme_text)
 from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
@@ -34,14 +35,42 @@ TARGETS = ("c", "crazyflie")
 
 def export(scenario, out: Path, precision: str | None = None,
            max_iterations: int | None = None, target: str = "c") -> dict:
-    """Write ``scenario``'s lpv-mpc-of step as C into ``out`` (``target`` "crazyflie": as a
-    crazyflie-firmware app, the step in ``out/src``); the sizes and figures reported."""
+    """Write ``scenario``'s lpv-mpc-of step as C into ``out``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose controller is exported.
+    out : Path
+        The folder to write (created; it must be empty or absent).
+    precision : str, optional
+        "float64" or "float32" (default: float64; float32 for ``target`` "crazyflie").
+    max_iterations : int, optional
+        The QP's iteration cap (default: the scenario's).
+    target : str
+        "c" (the step alone) or "crazyflie" (a crazyflie-firmware app, the step in
+        ``out/src``).
+
+    Returns
+    -------
+    dict
+        The sizes, precision, target, worst-case FLOPs, budget cap and memory figures
+        (bytes) reported.
+
+    Raises
+    ------
+    ConfigError
+        On a bad target, precision or rate (before ``out`` is written), or a failing
+        Cortex-M4F build of the app (one line).
+    """
     if target not in TARGETS:
         raise ConfigError(f"--target: {target!r} is not one of {', '.join(TARGETS)}")
     precision = precision or ("float32" if target == "crazyflie" else "float64")
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
     data = controller_data(scenario, precision, max_iterations)
+    if target == "crazyflie":
+        check_rates(data)   # before anything is written to ``out``
     out = prepare_out(out)
     step_dir = out
     if target == "crazyflie":
@@ -66,8 +95,12 @@ def _crazyflie(data, scenario, out: Path) -> dict:
     """The app's files, and its Cortex-M4F builds (own declarations; with
     ``QUADMPC_CF_FIRMWARE``, also the checkout's headers)."""
     write_app(data, scenario, out)
-    figures = {"app_memory": arm_build(out), "firmware": firmware_from_environment(),
-               "firmware_memory": None}
+    figures = {"firmware": firmware_from_environment(), "firmware_memory": None}
+    try:
+        figures["app_memory"] = arm_build(out)
+    except RuntimeError as exc:
+        raise ConfigError(f"--target crazyflie: the app does not build for the Cortex-M4F: "
+                          f"{_first_error(str(exc))}") from None
     if figures["firmware"] is not None:
         try:
             figures["firmware_memory"] = arm_build(out, figures["firmware"])
@@ -79,11 +112,15 @@ def _crazyflie(data, scenario, out: Path) -> dict:
 
 
 def _first_error(log: str) -> str:
-    errors = [line.strip() for line in log.splitlines() if "error" in line]
-    return errors[0] if errors else log.splitlines()[-1]
+    """The first line of a compiler's log that reports an error, stripped (else its last
+    line): what a one-line ConfigError quotes of a failed build."""
+    errors = [line.strip() for line in log.splitlines() if "error:" in line]
+    lines = log.strip().splitlines()
+    return errors[0] if errors else (lines[-1].strip() if lines else "no output")
 
 
 def cmd_export(args) -> int:
+    """``quadmpc export``: write the folder and print its figures; the exit status (0)."""
     scenario = _scenario(args.scenario).with_(controller=args.controller)
     figures = export(scenario, Path(args.out), args.precision, args.max_iterations,
                      args.target)
@@ -107,6 +144,8 @@ def cmd_export(args) -> int:
 
 
 def cmd_sil(args) -> int:
+    """``quadmpc sil``: fly an exported folder in the loop and print the comparison; the
+    exit status (0)."""
     folder = Path(args.exported)
     if not folder.is_dir():
         raise ConfigError(f"--exported: {folder} is not a folder")
@@ -150,7 +189,15 @@ def cmd_sil(args) -> int:
 
 
 def add_export_commands(sub, whole_number) -> None:
-    """The ``export`` and ``sil`` sub-commands."""
+    """Add the ``export`` and ``sil`` sub-commands.
+
+    Parameters
+    ----------
+    sub : argparse subparsers
+        The ``quadmpc`` parser's sub-commands.
+    whole_number : callable
+        ``whole_number(low, high)``: the CLI's bounded integer argument type.
+    """
     p = sub.add_parser("export", help="write a scenario's lpv-mpc-of (or lpv-mpc) step as "
                        "C99 for an MCU")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
