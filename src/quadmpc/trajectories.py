@@ -321,3 +321,7 @@ TRAJECTORIES: dict[str, type[Trajectory]] = {
     "circle": Circle, "helix": Helix, "lemniscate": Lemniscate, "hover": Hover,
 }
 """Built-in trajectory kinds by the name a scenario file uses."""
+
+# the user's own paths subclass Trajectory above, so they register here, last
+from .paths.waypoints import Waypoints  # noqa: E402
+TRAJECTORIES["waypoints"] = Waypoints
