@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "quadmpc"
 LAYERS = (
     ("quadmpc.validation", "quadmpc._numba"),
     ("quadmpc.model",),
-    ("quadmpc.trajectories",),
+    ("quadmpc.trajectories", "quadmpc.paths"),
     ("quadmpc.environment",),
     ("quadmpc.plants",),
     ("quadmpc.estimation",),

@@ -1,4 +1,5 @@
-"""Command line: ``quadmpc reproduce | run | compare | margins | sweep | scenarios | export | sil``.
+"""Command line: ``quadmpc reproduce | run | compare | check | margins | sweep | scenarios |
+export | sil``.
 
 Configuration problems print one line ``quadmpc: error: <field>: <problem>``
 and exit with status 2; they never show a traceback. Every option is checked
@@ -57,12 +58,14 @@ def cmd_run(args) -> int:
     if args.controller:
         scenario = scenario.with_(controller=args.controller)
     from .experiments.execution import warm_up
+    from .experiments.feasibility import warn
 
+    feasibility = warn([scenario])[scenario.label].as_json()
     seed = scenario.seed if args.seed is None else args.seed
     out = prepare_out(args.out)
     warm_up(scenario)
     result = simulate(scenario, seed=seed)
-    entry = report.write_flight(out, scenario, result, seed)
+    entry = {**report.write_flight(out, scenario, result, seed), "feasibility": feasibility}
     report.write_summary_json(out, [entry], seed)
     from .outputs.plots import save_paper_figures
 
@@ -146,6 +149,9 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     out = prepare_out(args.out)
+    from .experiments.feasibility import warn
+
+    warn(scenarios)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
     from .outputs.report_html import write_report
@@ -215,6 +221,9 @@ def cmd_sweep(args) -> int:
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
+    from .experiments.feasibility import warn
+
+    warn(job.scenario for job in campaign.jobs)
     result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
                    limit=args.limit, progress=not args.quiet, store=settings,
                    compact=True if args.compact else None)
@@ -294,6 +303,9 @@ def _add_flight_commands(sub) -> None:
     p.add_argument("--out", default="quadmpc-out/compare", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_compare)
+    from .experiments.feasibility import add_check_command
+
+    add_check_command(sub, _scenario)
 
 
 def _add_campaign_and_output_commands(sub) -> None:

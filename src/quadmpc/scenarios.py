@@ -300,7 +300,9 @@ def scenario_from_table(table: dict) -> Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file; every problem is a :class:`ConfigError` naming the field."""
-    return scenario_from_table(config.read_toml(path))
+    from .paths.recorded import resolve_path
+
+    return scenario_from_table(resolve_path(config.read_toml(path), Path(path).parent))
 
 
 def scenario_to_table(s: Scenario) -> dict:

@@ -324,4 +324,6 @@ TRAJECTORIES: dict[str, type[Trajectory]] = {
 
 # the user's own paths subclass Trajectory above, so they register here, last
 from .paths.waypoints import Waypoints  # noqa: E402
-TRAJECTORIES["waypoints"] = Waypoints
+from .paths.recorded import RecordedPath  # noqa: E402
+
+TRAJECTORIES.update(waypoints=Waypoints, file=RecordedPath)

@@ -174,10 +174,12 @@ def flat_state(f: FlatOutputs, gravity: float) -> FlatState:
 
 
 def rotor_inputs_on_path(f: FlatOutputs, mass: float, inertia, rotor_inertia: float = 0.0,
-                         net_rotor_speed: float = 0.0, gravity: float = 9.81) -> np.ndarray:
+                         net_rotor_speed: float = 0.0, gravity: float = 9.81,
+                         state: FlatState | None = None) -> np.ndarray:
     """[U1 (N), U2, U3, U4 (N m)] that fly ``f`` exactly: ``U1 = m c`` and eq 11 solved for
-    the moments, ``U = I w' + w x (I w) + w x h`` (h the rotors' momentum along z_B)."""
-    s = flat_state(f, gravity)
+    the moments, ``U = I w' + w x (I w) + w x h`` (h the rotors' momentum along z_B).
+    ``state``: ``flat_state(f, gravity)`` when the caller has it already."""
+    s = flat_state(f, gravity) if state is None else state
     ixx, iyy, izz = inertia
     p, q, r = s.body_rates
     dp, dq, dr = s.body_accelerations
