@@ -38,8 +38,9 @@ GRID_STEP = 0.01
 """Step (s) of the vectorised demands (acceleration, thrust, tilt)."""
 MAX_GRID = 100_001
 """Most instants of that grid (a longer flight gets a coarser step)."""
-STATE_POINTS = 200
-"""Instants at which the rates and rotor speeds are computed before refining the peaks."""
+STATE_POINTS = (60, 10.0, 200)
+"""Instants at which the rates and rotor speeds are computed before refining the peaks: 10
+a second of flight, at least 60 and at most 200."""
 _SLEW_STEP = 1e-3  # s: the rotor speeds' rate, by a forward difference
 RULE = ("infeasible if a demand exceeds its limit (rotor speeds outside the rotors' range, "
         "thrust-to-weight above the rotors', tilt beyond the envelope, a rotor speed changing "
@@ -173,7 +174,9 @@ def _state_at(s, t: float) -> np.ndarray:
 
 
 def _rotor_demands(s, times: np.ndarray) -> list[Demand]:
-    coarse = np.linspace(times[0], times[-1], min(STATE_POINTS, times.size))
+    low, per_second, high = STATE_POINTS
+    count = int(min(max(low, per_second * (times[-1] - times[0])), high, times.size))
+    coarse = np.linspace(times[0], times[-1], count)
     p = s.params
 
     def series(t):

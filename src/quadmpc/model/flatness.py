@@ -89,6 +89,12 @@ def _rotate_z(angle: float, v: np.ndarray) -> np.ndarray:
     return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
 
 
+def _ez_cross(v: np.ndarray) -> np.ndarray:
+    """``np.cross([0, 0, 1], v)`` by the same products (bit for bit), without its overhead
+    (70 % of :func:`flat_state`'s time, which the feasibility check calls per instant)."""
+    return np.array([0.0 * v[2] - v[1], v[0] - 0.0 * v[2], 0.0 * v[1] - 0.0 * v[0]])
+
+
 def _thrust_axis_derivatives(f: FlatOutputs, gravity: float):
     """c, c', c'' and z_B, z_B', z_B'' from ``c z_B = a + g e_z`` differentiated twice."""
     force = f.acceleration + np.array([0.0, 0.0, gravity])
@@ -160,9 +166,9 @@ def flat_state(f: FlatOutputs, gravity: float) -> FlatState:
     # u = Rz(-psi) z: u' = Rz(-psi) z' - psi' e_z x u, and once more for u''
     u = _rotate_z(-psi, z)
     rz1 = _rotate_z(-psi, z1)
-    u1 = rz1 - d_psi * np.cross([0.0, 0.0, 1.0], u)
-    u2 = (_rotate_z(-psi, z2) - d_psi * np.cross([0.0, 0.0, 1.0], rz1)
-          - dd_psi * np.cross([0.0, 0.0, 1.0], u) - d_psi * np.cross([0.0, 0.0, 1.0], u1))
+    u1 = rz1 - d_psi * _ez_cross(u)
+    u2 = (_rotate_z(-psi, z2) - d_psi * _ez_cross(rz1)
+          - dd_psi * _ez_cross(u) - d_psi * _ez_cross(u1))
     if u[0] ** 2 + u[2] ** 2 < 1e-12:
         raise ValueError("the thrust axis is horizontal: pitch is +-90 deg, ZYX is singular")
     (phi, theta), (d_phi, d_theta), (dd_phi, dd_theta) = _euler_from_axis(u, u1, u2)
