@@ -244,3 +244,30 @@ def test_random_waypoint_sets_are_refused_in_one_line_or_are_finite_and_smooth(
     grid = np.linspace(0.0, path.end_time + 1.0, 50)
     assert all(np.isfinite(v).all() for v in path.kinematics(grid))
     assert all(np.isfinite(v).all() for v in path.higher_derivatives(grid))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("yaw", ["heading", "waypoints"])
+def test_a_compiled_and_a_python_flight_of_a_waypoint_path_agree(yaw, monkeypatch):
+    import quadmpc.simulation.flight as simulator
+    from flight_checks import assert_same_flight
+    from quadmpc.scenarios import simulate
+
+    if not simulator.COMPILE_FLIGHTS:
+        pytest.skip("compiled flights need numba and a POSIX clock")
+    points = [[0, 0, 5], [2, 0, 5.5], [2, 2, 5], [0, 2, 5]]
+    if yaw == "waypoints":
+        points = [p + [0.5 * i] for i, p in enumerate(points)]
+    s = scenario_from_table({"base": "hover", "duration": 4.0, "controller": "lpv-mpc-of",
+                             "trajectory": {"kind": "waypoints", "waypoints": points,
+                                            "speed": 2.0, "yaw": yaw}})
+    calls = []
+    compiled_loop = simulator._fly_compiled
+    monkeypatch.setattr(simulator, "_fly_compiled",
+                        lambda *a: calls.append(1) or compiled_loop(*a))
+    compiled = simulate(s)
+    assert calls, "the waypoint path did not fly compiled"
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
+    by_sample = simulate(s)
+    assert compiled.status == by_sample.status == "ok"
+    assert_same_flight(compiled, by_sample)

@@ -67,10 +67,11 @@ def cmd_run(args) -> int:
     result = simulate(scenario, seed=seed)
     entry = {**report.write_flight(out, scenario, result, seed), "feasibility": feasibility}
     report.write_summary_json(out, [entry], seed)
-    from .outputs.plots import save_paper_figures
+    from .outputs.plots import render, save_paper_figures
 
-    save_paper_figures({report.scenario_key(scenario): result}, out / "figures",
-                       report.scenario_key(scenario))
+    key = report.scenario_key(scenario)
+    save_paper_figures({key: result}, out / "figures", key)
+    render(("speed3d", {key: result}, key, out / "figures" / f"{key}_speed3d.png"))
     print(report.console_table([entry]))
     if result.status != "ok":
         print(f"flight {result.status} at t = {result.failed_at:.1f} s: {result.reason}")

@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 
 from ..model.params import RPM_TO_RAD_S  # noqa: E402
 from . import canvas  # noqa: E402
+from .path_figure import path_speed  # noqa: E402
 
 _STYLES = ("-", "--", ":", "-.")
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
@@ -202,7 +203,7 @@ def estimation(results: dict, title: str = ""):
 PAPER_FIGURES = {"path3d": path_3d, "position": position_velocity, "attitude": attitude,
                  "inputs": inputs, "rotors": rotor_speeds}
 FIGURES = {**PAPER_FIGURES, "error": tracking_error, "disturbance": disturbance_estimate,
-           "estimation": estimation}
+           "estimation": estimation, "speed3d": path_speed}
 
 
 PNG_COMPRESS_LEVEL = 1
