@@ -271,3 +271,20 @@ def test_a_compiled_and_a_python_flight_of_a_waypoint_path_agree(yaw, monkeypatc
     by_sample = simulate(s)
     assert compiled.status == by_sample.status == "ok"
     assert_same_flight(compiled, by_sample)
+
+
+def test_the_docs_examples_load():
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from quadmpc.paths.recorded import resolve_path
+
+    root = Path(__file__).resolve().parents[1]
+    blocks = re.findall(r"```toml\n(.*?)```", (root / "docs" / "trajectories.md").read_text(),
+                        flags=re.S)
+    assert len(blocks) == 2
+    waypoints, recorded = (scenario_from_table(resolve_path(
+        {"base": "hover", **tomllib.loads(b)}, root / "examples")) for b in blocks)
+    assert type(waypoints.trajectory) is Waypoints and waypoints.trajectory.speed == 3.0
+    assert recorded.trajectory.yaw == "file" and recorded.trajectory.sha256
