@@ -123,3 +123,7 @@ def test_run_writes_the_check_into_summary_json(tmp_path, capsys):
     assert entry["feasibility"]["thrust_to_weight"] > 1.0
     config = json.loads(next((tmp_path / "o" / "flights").glob("*.config.json")).read_text())
     assert config["trajectory"]["kind"] == "waypoints"
+    assert main(["report", str(tmp_path / "o")]) == 0  # and the report shows the same check
+    page = (tmp_path / "o" / "report.html").read_text()
+    assert "What the path asks of the vehicle" in page and "rotor_speed_high_rpm" in page
+    assert (tmp_path / "o" / "figures" / "hover-lqr_speed3d.png").is_file()

@@ -128,6 +128,7 @@ def cmd_compare(args) -> int:
     from dataclasses import replace
 
     from .experiments.compare import run_comparison, write_comparison
+    from .experiments.feasibility import warn
     from .estimation import ESTIMATORS
     from .plants import PLANT_KINDS
     from .controllers.registry import CONTROLLERS
@@ -150,8 +151,6 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     out = prepare_out(args.out)
-    from .experiments.feasibility import warn
-
     warn(scenarios)
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
@@ -214,6 +213,7 @@ def cmd_animate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .experiments.campaign import load_campaign
+    from .experiments.feasibility import warn
     from .experiments.store import StoreSettings
     from .experiments.sweep import sweep
 
@@ -222,8 +222,6 @@ def cmd_sweep(args) -> int:
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
-    from .experiments.feasibility import warn
-
     warn(job.scenario for job in campaign.jobs)
     result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
                    limit=args.limit, progress=not args.quiet, store=settings,
@@ -285,6 +283,7 @@ def _add_flight_commands(sub) -> None:
     p.set_defaults(func=cmd_margins)
 
     from .experiments.compare import DEFAULT_CONTROLLERS
+    from .experiments.feasibility import add_check_command
 
     p = sub.add_parser("compare", help="fly several controllers on the same scenarios and seeds")
     p.add_argument("scenario", nargs="*", help="built-in names or .toml files "
@@ -304,8 +303,6 @@ def _add_flight_commands(sub) -> None:
     p.add_argument("--out", default="quadmpc-out/compare", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_compare)
-    from .experiments.feasibility import add_check_command
-
     add_check_command(sub, _scenario)
 
 

@@ -154,6 +154,22 @@ def _margins(out: Path) -> str | None:
     return "\n".join(parts)
 
 
+def _feasibility(entries: list[dict]) -> str:
+    """The ``quadmpc check`` of each flight's path (its ``summary.json`` entry)."""
+    parts = []
+    for e in entries:
+        check = e["feasibility"]
+        rows = [[name, d["peak"], d["at_s"], "" if d["limit"] is None else d["limit"],
+                 "" if d["use"] is None else f"{d['use']:.0%}", d["unit"]]
+                for name, d in check["demands"].items()]
+        why = f": {'; '.join(check['reasons'])}" if check["reasons"] else ""
+        parts.append(f"<h3>{html.escape(check['scenario'])}: {html.escape(check['verdict'])}"
+                     f"{html.escape(why)}</h3>" + _table(
+                         ["demand", "worst", "at (s)", "limit", "use", "unit"], rows)
+                     + f"<p>Rule: {html.escape(check['rule'])}</p>")
+    return "\n".join(parts)
+
+
 def _figures(out: Path) -> str:
     parts = []
     for png in sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []:
@@ -207,6 +223,9 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
         sections.append(("Verdict", _table(["flight", "status", "x (m)", "y (m)", "z (m)",
                                             "yaw (deg)", "QP fallbacks", "beyond limits (s)"],
                                            rows, "verdict")))
+        checked = [e for e in entries if e.get("feasibility")]
+        if checked:
+            sections.append(("What the path asks of the vehicle", _feasibility(checked)))
     margins = _margins(out)
     if margins is not None:
         sections.append(("Stability margins", margins))
