@@ -7,10 +7,12 @@ import hashlib
 import math
 import pickle
 
+import hypothesis
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 import quadmpc.paths.recorded as recorded
 from quadmpc.cli import main
@@ -167,3 +169,36 @@ def test_the_command_line_refuses_a_bad_path_file_in_one_line_writing_nothing(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "trajectory.path" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+_finite = st.floats(-100.0, 100.0)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(steps=st.one_of(st.lists(st.floats(1e-3, 2.0), min_size=0, max_size=5),
+                      st.lists(st.floats(1e-3, 2.0), min_size=6, max_size=30)),
+       backwards=st.sampled_from([False, False, True]),
+       values=st.lists(st.tuples(_finite, _finite, _finite), min_size=30, max_size=30),
+       poison=st.sampled_from([None, None, None, math.nan, math.inf]),
+       smoothing=st.sampled_from([0.0, 1e-5, 1e-2]))
+def test_random_recordings_are_refused_in_one_line_or_fly_finite(tmp_path, steps, backwards,
+                                                                 values, poison, smoothing):
+    t = np.cumsum(steps)
+    if backwards and t.size > 2:
+        t[-1] = t[0]
+    rows = [(float(ti), *v) for ti, v in zip(t, values)]
+    if poison is not None and rows:
+        rows[len(rows) // 2] = (rows[len(rows) // 2][0], poison, 0.0, 0.0)
+    csv = tmp_path / "random.csv"
+    csv.write_text("t,x,y,z\n" + "".join(f"{t!r},{x!r},{y!r},{z!r}\n" for t, x, y, z in rows))
+    try:
+        path = RecordedPath(path=str(csv), smoothing=smoothing)
+    except ConfigError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("trajectory.")
+        hypothesis.event("refused")
+        return
+    hypothesis.event("built")
+    grid = np.linspace(-1.0, path.end_time + 1.0, 40)
+    assert all(np.isfinite(v).all() for v in path.kinematics(grid))
+    assert all(np.isfinite(v).all() for v in path.higher_derivatives(grid))

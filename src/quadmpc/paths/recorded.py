@@ -22,6 +22,7 @@ import csv
 import hashlib
 import io
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,9 +159,13 @@ def smoothing_spline(t: np.ndarray, values: np.ndarray, rms: float) -> Piecewise
     """Degree-5 smoothing splines through each column of ``values`` (n, dim) at ``t`` (s),
     each keeping an RMS distance of at most ``rms`` from its samples, on one set of breaks
     (every column's pieces re-expanded at the union of the knots, by its own derivatives)."""
-    # FITPACK's splrep: compiled, and its knot search is fast even below the noise level
-    splines = [BSpline(*splrep(t, values[:, i], k=SPLINE_DEGREE, s=t.size * rms**2))
-               for i in range(values.shape[1])]
+    # FITPACK's splrep: compiled, and its knot search is fast even below the noise level.
+    # When it stops at its iteration cap ("s too small") the fit is still the closest it
+    # found; its multi-line warning would only break the one-line output.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "The maximal number of iterations", RuntimeWarning)
+        splines = [BSpline(*splrep(t, values[:, i], k=SPLINE_DEGREE, s=t.size * rms**2))
+                   for i in range(values.shape[1])]
     breaks = np.unique(np.concatenate([s.t[SPLINE_DEGREE:-SPLINE_DEGREE] for s in splines]))
     starts = breaks[:-1]
     coefficients = np.stack(
