@@ -106,8 +106,8 @@ class Waypoints(CurvePath):
     waypoints : tuple of (x, y, z) or (x, y, z, yaw)
         Earth frame (m); yaw (rad) per waypoint with ``yaw = "waypoints"``.
     times : tuple of float or None
-        Arrival time (s) at each waypoint, strictly increasing, the first >= 0 (the path
-        holds the first waypoint until then).
+        Arrival time (s) at each waypoint, strictly increasing, the first >= 0 (before it
+        the path moves at ``start_velocity``: it holds the first waypoint when at rest).
     speed : float or None
         Instead of ``times``: the average speed (m/s) over the legs' chords, from t = 0.
     start_velocity, end_velocity : (3,) float
