@@ -222,19 +222,23 @@ def test_bad_waypoints_are_one_line_naming_the_field(name):
 
 
 finite = st.floats(-50.0, 50.0, allow_nan=False)
-waypoint_sets = st.lists(st.tuples(finite, finite, finite), min_size=2, max_size=7)
+waypoint_sets = st.lists(st.tuples(finite, finite, finite, finite), min_size=2, max_size=7)
+velocity = st.tuples(*[st.floats(-5.0, 5.0)] * 3)
 
 
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(points=waypoint_sets, gaps=st.lists(st.floats(1e-3, 30.0), min_size=6, max_size=6),
-       speed=st.one_of(st.none(), st.floats(-1.0, 20.0)))
+       speed=st.one_of(st.none(), st.floats(-1.0, 20.0)), ends=st.tuples(velocity, velocity),
+       yaw=st.sampled_from(["heading", 0.5, "waypoints"]))
 def test_random_waypoint_sets_are_refused_in_one_line_or_are_finite_and_smooth(
-        points, gaps, speed):
+        points, gaps, speed, ends, yaw):
     times = None if speed is not None else \
         np.concatenate([[0.0], np.cumsum(gaps[:len(points) - 1])]).tolist()
+    rows = points if yaw == "waypoints" else [p[:3] for p in points]
     try:
-        path = Waypoints(waypoints=points, times=times, speed=speed)
+        path = Waypoints(waypoints=rows, times=times, speed=speed, start_velocity=ends[0],
+                         end_velocity=ends[1], yaw=yaw)
     except ConfigError as exc:
         assert "\n" not in str(exc)
         hypothesis.event("refused")
@@ -244,6 +248,9 @@ def test_random_waypoint_sets_are_refused_in_one_line_or_are_finite_and_smooth(
     grid = np.linspace(0.0, path.end_time + 1.0, 50)
     assert all(np.isfinite(v).all() for v in path.kinematics(grid))
     assert all(np.isfinite(v).all() for v in path.higher_derivatives(grid))
+    kinematics, yaws, rates = path.table(grid)
+    assert np.isfinite(kinematics).all() and np.isfinite(yaws).all() and np.isfinite(rates).all()
+    assert np.allclose(path.kinematics(float(path.end_time))[1], ends[1], atol=1e-6)
 
 
 @pytest.mark.slow
@@ -288,3 +295,21 @@ def test_the_docs_examples_load():
         {"base": "hover", **tomllib.loads(b)}, root / "examples")) for b in blocks)
     assert type(waypoints.trajectory) is Waypoints and waypoints.trajectory.speed == 3.0
     assert recorded.trajectory.yaw == "file" and recorded.trajectory.sha256
+
+
+@pytest.mark.parametrize("text,field", [
+    ("waypoints = [[0, 0, 1]]\nspeed = 1.0\n", "trajectory.waypoints"),
+    ("waypoints = [[0, 0, 1], [1, 0, nan]]\nspeed = 1.0\n", "trajectory.waypoints[1][2]"),
+    ("waypoints = [[0, 0, 1], [1, 0, 1]]\nspeed = -1.0\n", "trajectory.speed"),
+    ("waypoints = [[0, 0, 1], [1, 0, 1]]\ntimes = [0.0, 0.0]\n", "trajectory.times[1]"),
+])
+def test_the_command_line_refuses_bad_waypoints_in_one_line_writing_nothing(
+        tmp_path, capsys, text, field):
+    from quadmpc.cli import main
+
+    toml = tmp_path / "bad.toml"
+    toml.write_text('base = "hover"\n[trajectory]\nkind = "waypoints"\n' + text)
+    assert main(["run", str(toml), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
