@@ -313,3 +313,19 @@ def test_the_command_line_refuses_bad_waypoints_in_one_line_writing_nothing(
     err = capsys.readouterr().err
     assert field in err and err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
+def test_the_offset_free_cascade_flies_the_gates_on_both_presets_with_their_motors(vehicle):
+    from pathlib import Path
+
+    from quadmpc.model.params import preset
+    from quadmpc.scenarios import load_scenario, simulate
+
+    gates = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "gates.toml")
+    assert gates.controller == "lpv-mpc-of" and gates.plant.motor_dynamics
+    result = simulate(gates.with_(params=preset(vehicle)))
+    assert result.status == "ok", result.reason
+    error = result.log.state[:, 6:9] - result.log.ref_position
+    assert np.abs(error).max() < 0.15  # measured 5.5 cm (Hummingbird), 7.8 cm (Crazyflie)
