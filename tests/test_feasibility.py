@@ -93,6 +93,16 @@ def test_warnings_are_one_line_per_distinct_marginal_or_infeasible_path(capsys):
     assert set(checks) == {"lemniscate"}  # the same label once
 
 
+def test_the_checks_recorded_for_compare_and_sweep_show_in_the_report(tmp_path, capsys):
+    from quadmpc.outputs.report_html import write_report
+
+    warn([figure_8(0.6), builtin("hover").with_(duration=5.0)], tmp_path / "feasibility.json")
+    recorded = json.loads((tmp_path / "feasibility.json").read_text())["paths"]
+    assert [c["verdict"] for c in recorded] == ["infeasible", "feasible"]
+    page = write_report(tmp_path).read_text()
+    assert "What the paths ask of the vehicle" in page and "lemniscate: infeasible" in page
+
+
 def test_check_prints_json_with_the_named_fields_and_exits_1_when_infeasible(tmp_path, capsys):
     toml = tmp_path / "fast.toml"
     toml.write_text('base = "lemniscate"\nduration = 10.0\n[trajectory]\namplitude = 2.0\n'

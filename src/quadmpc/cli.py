@@ -151,7 +151,7 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"scenario: the same scenario named twice ({', '.join(labels)})")
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     out = prepare_out(args.out)
-    warn(scenarios)
+    warn(scenarios, out / "feasibility.json")
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
     from .outputs.report_html import write_report
@@ -222,7 +222,7 @@ def cmd_sweep(args) -> int:
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
-    warn(job.scenario for job in campaign.jobs)
+    warn((job.scenario for job in campaign.jobs), out / "feasibility.json")
     result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
                    limit=args.limit, progress=not args.quiet, store=settings,
                    compact=True if args.compact else None)

@@ -240,9 +240,11 @@ def check(scenario) -> Feasibility:
     return Feasibility(s.label, verdict, tuple(demands), tuple(reasons), s.duration)
 
 
-def warn(scenarios, stream=None) -> dict[str, Feasibility]:
+def warn(scenarios, record=None, stream=None) -> dict[str, Feasibility]:
     """Check each distinct scenario and print one warning line per marginal or infeasible
-    path to ``stream`` (stderr); return the checks by label."""
+    path to ``stream`` (stderr); with ``record`` (a path), write every check there as JSON
+    (``{"paths": [...]}``, which ``report.html`` shows); return the checks by label."""
+    import json
     import sys
 
     checks = {}
@@ -252,6 +254,9 @@ def warn(scenarios, stream=None) -> dict[str, Feasibility]:
             line = checks[s.label].warning()
             if line:
                 print(line, file=stream or sys.stderr)
+    if record is not None:
+        paths = [c.as_json() for c in checks.values()]
+        record.write_text(json.dumps({"paths": paths}, indent=2) + "\n")
     return checks
 
 

@@ -154,11 +154,10 @@ def _margins(out: Path) -> str | None:
     return "\n".join(parts)
 
 
-def _feasibility(entries: list[dict]) -> str:
-    """The ``quadmpc check`` of each flight's path (its ``summary.json`` entry)."""
+def _feasibility(checks: list[dict]) -> str:
+    """Tables of ``quadmpc check --json`` results (``summary.json``, ``feasibility.json``)."""
     parts = []
-    for e in entries:
-        check = e["feasibility"]
+    for check in checks:
         rows = [[name, d["peak"], d["at_s"], "" if d["limit"] is None else d["limit"],
                  "" if d["use"] is None else f"{d['use']:.0%}", d["unit"]]
                 for name, d in check["demands"].items()]
@@ -223,9 +222,12 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
         sections.append(("Verdict", _table(["flight", "status", "x (m)", "y (m)", "z (m)",
                                             "yaw (deg)", "QP fallbacks", "beyond limits (s)"],
                                            rows, "verdict")))
-        checked = [e for e in entries if e.get("feasibility")]
+        checked = [e["feasibility"] for e in entries if e.get("feasibility")]
         if checked:
             sections.append(("What the path asks of the vehicle", _feasibility(checked)))
+    if (out / "feasibility.json").is_file():  # compare and sweep: every scenario's path
+        checks = json.loads((out / "feasibility.json").read_text())["paths"]
+        sections.append(("What the paths ask of the vehicle", _feasibility(checks)))
     margins = _margins(out)
     if margins is not None:
         sections.append(("Stability margins", margins))
