@@ -325,12 +325,13 @@ def test_the_terminal_table_keeps_its_columns_for_long_names():
 
 def test_a_path_the_vehicle_cannot_follow_is_warned_of(tmp_path, capsys):
     from quadmpc.cli import _scenario
+    from quadmpc.experiments.feasibility import warn
 
     fast = tmp_path / "fast.toml"
     fast.write_text('base = "circle"\n[trajectory]\nfrequency = 1.0\n')
-    _scenario(str(fast))
+    warn([_scenario(str(fast))])
     err = capsys.readouterr().err
-    assert "cannot be followed" in err and "thrust acceleration" in err  # 80 m/s^2 > 32
+    assert "infeasible" in err and "thrust" in err  # 80 m/s^2 > 32
     fast.write_text('base = "circle"\n[trajectory]\nfrequency = 0.05\n')  # the paper's twice
-    _scenario(str(fast))
+    warn([_scenario(str(fast))])
     assert capsys.readouterr().err == ""

@@ -1,4 +1,4 @@
-"""Command line: ``quadmpc reproduce | run | compare | margins | sweep | animate | report |
+"""Command line: ``quadmpc reproduce | run | compare | check | margins | sweep | animate | report |
 scenarios | controllers | export | sil``.
 
 The shared flags (``--quiet``, ``--out``, ``--json``, ``--seed``, ``--controller``) are
@@ -37,42 +37,8 @@ def _scenario(arg: str):
     from .scenarios import builtin, load_scenario
 
     if arg.endswith(".toml") or Path(arg).is_file():
-        scenario = load_scenario(arg)
-        warn_if_unflyable(scenario)
-        return scenario
+        return load_scenario(arg)
     return builtin(arg)
-
-
-def warn_if_unflyable(scenario, samples: int = 2001) -> str | None:
-    """Warn on stderr (and return the warning) when the reference asks for more thrust than
-    the rotors give, or for more tilt than the envelope allows: such a flight flies and
-    fails. Checked on the reference's acceleration alone (a bound, not a prediction)."""
-    import numpy as np
-
-    from .model.params import RPM_TO_RAD_S
-
-    if not hasattr(scenario.trajectory, "kinematics"):
-        return None  # a user's trajectory: only sample() is promised
-    p = scenario.plant_params
-    t = np.linspace(0.0, scenario.duration, samples)
-    acc = np.asarray(scenario.trajectory.kinematics(t)[2], float).reshape(3, -1)
-    lift = acc[2] + p.gravity
-    need = float(np.max(np.sqrt(acc[0] ** 2 + acc[1] ** 2 + lift ** 2)))
-    give = 4.0 * p.thrust_factor * (p.rotor_max_rpm * RPM_TO_RAD_S) ** 2 / p.mass
-    tilt = float(np.degrees(np.max(np.arctan2(np.hypot(acc[0], acc[1]), lift))))
-    problems = []
-    if need > give:
-        problems.append(f"{need:.1f} m/s^2 of thrust acceleration where the rotors give at "
-                        f"most {give:.1f}")
-    if tilt > scenario.envelope.max_tilt_deg:
-        problems.append(f"a tilt of {tilt:.0f} deg beyond the envelope's "
-                        f"{scenario.envelope.max_tilt_deg:g} deg")
-    if not problems:
-        return None
-    text = (f"quadmpc: warning: {scenario.label}: the reference asks for "
-            f"{' and '.join(problems)}; it cannot be followed (slow the trajectory down)")
-    print(text, file=sys.stderr)
-    return text
 
 
 def _print_json(data) -> None:
@@ -117,18 +83,21 @@ def cmd_run(args) -> int:
     if args.controller:
         scenario = scenario.with_(controller=args.controller)
     from .experiments.execution import warm_up
+    from .experiments.feasibility import warn
 
+    feasibility = warn([scenario])[scenario.label].as_json()
     seed = scenario.seed if args.seed is None else args.seed
     out = prepare_out(args.out)
     warm_up(scenario)
     result = simulate(scenario, seed=seed)
-    entry = report.write_flight(out, scenario, result, seed)
+    entry = {**report.write_flight(out, scenario, result, seed), "feasibility": feasibility}
     entries = report.merge_summary(out, entry, seed)  # earlier runs into this --out stay
-    from .outputs.plots import save_paper_figures
+    from .outputs.plots import render, save_paper_figures
     from .outputs.report_html import write_report
 
-    save_paper_figures({report.scenario_key(scenario): result}, out / "figures",
-                       report.scenario_key(scenario))
+    key = report.scenario_key(scenario)
+    save_paper_figures({key: result}, out / "figures", key)
+    render(("speed3d", {key: result}, key, out / "figures" / f"{key}_speed3d.png"))
     write_report(out)
     if args.json:
         _print_json(entry)
@@ -195,6 +164,7 @@ def cmd_compare(args) -> int:
     from dataclasses import replace
 
     from .experiments.compare import run_comparison, write_comparison
+    from .experiments.feasibility import warn
     from .estimation import ESTIMATORS
     from .plants import PLANT_KINDS
     from .controllers.registry import CONTROLLERS
@@ -220,6 +190,7 @@ def cmd_compare(args) -> int:
     seeds = {s.label: tuple(range(first, first + args.seeds)) for s in scenarios
              for first in [s.seed if args.seed is None else args.seed]}
     out = prepare_out(args.out)
+    warn(scenarios, out / "feasibility.json")
     rows, results = run_comparison(scenarios, controllers, seeds, args.workers)
     write_comparison(out, rows, results, seeds, scenarios=scenarios)
     from .outputs.report_html import write_report
@@ -286,6 +257,7 @@ def cmd_animate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .experiments.campaign import load_campaign
+    from .experiments.feasibility import warn
     from .experiments.store import StoreSettings
     from .experiments.sweep import sweep
 
@@ -294,6 +266,7 @@ def cmd_sweep(args) -> int:
     out = prepare_out(args.out if args.out is not None
                       else f"quadmpc-out/sweep-{safe_stem(campaign.name, 'campaign')}")
     start = time.perf_counter()
+    warn((job.scenario for job in campaign.jobs), out / "feasibility.json")
     result = sweep(campaign, out, workers=args.workers, scheduler=args.scheduler,
                    limit=args.limit, progress=not args.quiet, store=settings,
                    compact=True if args.compact else None)
@@ -331,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_export_commands(sub, whole_number)
     from .cli_arguments import add_quiet
 
-    for name in ("export", "sil"):  # the export block's commands take the shared flag too
+    for name in ("export", "sil", "check"):  # commands defined elsewhere take it too
         add_quiet(sub.choices[name])
     return parser
 

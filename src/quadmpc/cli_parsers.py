@@ -64,6 +64,10 @@ def add_flight_commands(sub, cli) -> None:
     add_json(p, "the summary per scenario and controller")
     p.set_defaults(func=cli.cmd_compare)
 
+    from .experiments.feasibility import add_check_command
+
+    add_check_command(sub, cli._scenario)
+
 
 def add_campaign_and_output_commands(sub, cli) -> None:
     """sweep, animate, report, scenarios, controllers."""

@@ -218,7 +218,7 @@ FIGURE_WORDS = {
     "error": "tracking error", "disturbance": "estimated disturbance against the applied "
     "one", "estimation": "state estimate minus the truth", "rmse_by_controller":
     "3-D RMSE of every controller over all conditions", "rmse_vs_wind":
-    "3-D RMSE against the wind level"}
+    "3-D RMSE against the wind level", "speed3d": "3-D path coloured by the reference's speed"}
 """Each figure's name (the end of its file name) in words, for its caption."""
 
 
@@ -235,6 +235,21 @@ def caption(stem: str) -> str:
     if head.startswith("compare_"):
         return f"{words} of every controller on {head.removeprefix('compare_')}"
     return f"{words} on {head}"
+
+
+def _feasibility(checks: list[dict]) -> str:
+    """Tables of ``quadmpc check --json`` results (``summary.json``, ``feasibility.json``)."""
+    parts = []
+    for check in checks:
+        rows = [[name, d["peak"], d["at_s"], "" if d["limit"] is None else d["limit"],
+                 "" if d["use"] is None else f"{d['use']:.0%}", d["unit"]]
+                for name, d in check["demands"].items()]
+        why = f": {'; '.join(check['reasons'])}" if check["reasons"] else ""
+        parts.append(f"<h3>{html.escape(check['scenario'])}: {html.escape(check['verdict'])}"
+                     f"{html.escape(why)}</h3>" + _table(
+                         ["demand", "worst", "at (s)", "limit", "use", "unit"], rows)
+                     + f"<p>Rule: {html.escape(check['rule'])}</p>")
+    return "\n".join(parts)
 
 
 def _figures(out: Path) -> str:
@@ -324,6 +339,12 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
         sections.append(("Verdict", _table(["flight", "status", "x (m)", "y (m)", "z (m)",
                                             "yaw (deg)", "QP fallbacks", "beyond limits (s)"],
                                            rows, "verdict")))
+        checked = [e["feasibility"] for e in entries if e.get("feasibility")]
+        if checked:
+            sections.append(("What the path asks of the vehicle", _feasibility(checked)))
+    if (out / "feasibility.json").is_file():  # compare and sweep: every scenario's path
+        checks = json.loads((out / "feasibility.json").read_text())["paths"]
+        sections.append(("What the paths ask of the vehicle", _feasibility(checks)))
     margins = _margins(out)
     if margins is not None:
         sections.append(("Stability margins", margins))
