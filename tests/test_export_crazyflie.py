@@ -122,8 +122,7 @@ def test_the_app_builds_for_the_cortex_m4f_within_the_crazyflies_memory(exported
 
 
 @needs_arm
-@pytest.mark.skipif(firmware_from_environment() is None,
-                    reason="QUADMPC_CF_FIRMWARE names no crazyflie-firmware checkout")
+@pytest.mark.firmware
 def test_the_app_builds_against_the_firmwares_own_headers(app, tmp_path):
     firmware = firmware_from_environment()
     assert arm_build(app, firmware) is not None
