@@ -34,8 +34,15 @@ from ..model.dynamics import rotate_to_earth, rotation_matrix
 from ..plants._rigid_body_kernel import advance_plant_side
 from ..estimation._sensing_kernel import INTS, KIND, NONE, feed, observed, take_disturbances
 
-INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR = range(4)
-"""Verdicts of :func:`outside_envelope`."""
+INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR, LOST = range(5)
+"""Verdicts of :func:`outside_envelope` and :func:`envelope_verdict`."""
+TILT, FAR, TRACKING, TRACKING_SAMPLES = range(4)
+"""Layout of the envelope array (4,): largest tilt (deg), position error (m), tracking error
+(m), and the samples in a row the tracking error may exceed its bound
+(:meth:`quadmpc.simulation.flight.Envelope.as_array`)."""
+SAMPLE, VERDICT, BEYOND = range(3)
+"""Layout of the progress array (3,) int64: the sample reached, its verdict, and the samples in
+a row (up to it) whose position error exceeded the tracking bound."""
 
 STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
     STEP_US, FALLBACK, LIMITED, ESTIMATE, SEEN, BIAS_ESTIMATE, BIAS_TRUE, SIGMA, POSE, NEES, \
@@ -67,6 +74,22 @@ def outside_envelope(state, reference_position, max_tilt_deg, max_position_error
     for i in range(3):
         error += (state[6 + i] - reference_position[i]) ** 2
     return TOO_FAR if math.sqrt(error) > max_position_error else INSIDE
+
+
+@jit
+def envelope_verdict(state, reference_position, envelope, progress):
+    """:func:`outside_envelope` for the bounds of ``envelope`` (4,), then the tracking bound:
+    ``progress[BEYOND]`` counts the samples in a row whose position error exceeds
+    ``envelope[TRACKING]``; more than ``envelope[TRACKING_SAMPLES]`` of them is LOST. Both loops
+    of a flight call this, so they stop at the same sample."""
+    verdict = outside_envelope(state, reference_position, envelope[TILT], envelope[FAR])
+    if verdict != INSIDE:
+        return verdict
+    error = 0.0
+    for i in range(3):
+        error += (state[6 + i] - reference_position[i]) ** 2
+    progress[BEYOND] = progress[BEYOND] + 1 if math.sqrt(error) > envelope[TRACKING] else 0
+    return LOST if progress[BEYOND] > envelope[TRACKING_SAMPLES] else INSIDE
 
 
 @jit(inline=True)
@@ -220,8 +243,9 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         Kinematics (n_steps + N + 1, 9), yaw and yaw rate (n_steps + N + 1,) at every
         sample instant k ts, then N more (the last horizon):
         :meth:`quadmpc.trajectories.Trajectory.table`.
-    envelope : ndarray (2,)
-        Largest tilt (deg) and position error (m).
+    envelope : ndarray (4,)
+        Largest tilt (deg), position error (m), tracking error (m) and samples in a row
+        beyond it (the ``TILT`` .. ``TRACKING_SAMPLES`` layout).
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
     controller : tuple
@@ -241,9 +265,10 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         delay that is not whole samples (:func:`fly_split`; n2 = 0 when it is).
     log : tuple of ndarray
         The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
-    progress : ndarray (2,) int64
+    progress : ndarray (3,) int64
         Receives the sample reached and its envelope verdict (the sample a numerical
-        error stopped at, if one is raised).
+        error stopped at, if one is raised), and counts the samples beyond the tracking
+        bound (the ``SAMPLE`` .. ``BEYOND`` layout).
 
     Returns
     -------
@@ -346,9 +371,9 @@ def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant
 def inside(k, state, kinematics, envelope, progress):
     """Whether sample ``k`` may fly: ``state`` inside the envelope (else ``progress`` holds
     k and the verdict)."""
-    progress[0] = k
-    progress[1] = outside_envelope(state, kinematics[k], envelope[0], envelope[1])
-    return progress[1] == INSIDE
+    progress[SAMPLE] = k
+    progress[VERDICT] = envelope_verdict(state, kinematics[k], envelope, progress)
+    return progress[VERDICT] == INSIDE
 
 
 KERNELS = {"cascade": fly_cascade, "se3": fly_se3, "lqr": fly_lqr}

@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..model import mixer
 from ..controllers.interface import CompiledController, ControlCommand, Controller
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE, PLANT_SENSING,
-                             TOO_TILTED, outside_envelope)
+from ._flight_kernel import INSIDE, KERNELS, LOG_FIELDS, PLANT_SENSING, envelope_verdict
+from .envelope import Envelope, envelope_violation
 from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from ..estimation import DisturbanceEstimator
 from .delay_line import DelayLine
@@ -41,9 +40,8 @@ from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
 from ..estimation._sensing_setup import idle_sensing
 from .sensing import Sensing
-from ..model.state import PHI, THETA, X, Z
 from ..trajectories import TRAJECTORIES, Trajectory
-from ..validation import ConfigError, bounded, validate
+from ..validation import ConfigError
 
 
 FUSE_PLANT_SIDE = _JIT_ENABLED
@@ -62,41 +60,6 @@ sample (the reference twin the equivalence tests and the benchmarks compare with
 
 NUMERICAL_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 """Exceptions a flight turns into ``status = "failed"`` instead of raising."""
-
-
-@dataclass(frozen=True)
-class Envelope:
-    """Divergence guard: a flight outside it stops and is recorded as failed.
-
-    Attributes
-    ----------
-    max_tilt_deg : float
-        Largest |roll| or |pitch| (deg).
-    max_position_error : float
-        Largest distance from the reference (m).
-    """
-
-    max_tilt_deg: float = bounded(80.0, gt=0.0, le=180.0)
-    max_position_error: float = bounded(50.0, gt=0.0, le=1e6)
-
-    def __post_init__(self) -> None:
-        validate(self, "envelope")
-
-
-def envelope_violation(envelope: Envelope, state: np.ndarray,
-                       reference_position: np.ndarray) -> str | None:
-    """Why ``state`` is outside ``envelope``, or None when it is inside."""
-    verdict = outside_envelope(state, reference_position, envelope.max_tilt_deg,
-                               envelope.max_position_error)
-    if verdict == INSIDE:
-        return None
-    if verdict == NOT_FINITE:
-        return "state is not finite"
-    if verdict == TOO_TILTED:
-        tilt = math.degrees(max(abs(state[PHI]), abs(state[THETA])))
-        return f"tilt {tilt:.1f} deg exceeds {envelope.max_tilt_deg:g} deg"
-    error = float(np.linalg.norm(state[X:Z + 1] - reference_position))
-    return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
 
 
 class PlantSide:
@@ -338,7 +301,8 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
                                         rotor_speeds, log)
     if k == n_steps and not reason:
         reason = envelope_violation(envelope, state, trajectory.sample(duration).position) or ""
-    status, failed_at = ("failed", min(k * ts, duration)) if reason else ("ok", math.nan)
+    status = "lost" if reason.startswith("lost") else "failed" if reason else "ok"
+    failed_at = min(k * ts, duration) if reason else math.nan
     return FlightResult(log=log.truncated(k), params=params, status=status, reason=reason,
                         failed_at=failed_at, controller=controller.name,
                         unit_noise=side.disturbance.unit_noise)
@@ -348,12 +312,13 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
     """:func:`fly`'s loop sample by sample, for any blocks: (samples flown, why it stopped
     early or "", the last state)."""
     ts, sensing = controller.sample_time, side.sensing
+    bounds, progress = envelope.as_array(ts), np.zeros(3, np.int64)
     for k in range(log.t.shape[0]):
         t = k * ts
         ref = trajectory.sample(t)
-        reason = envelope_violation(envelope, state, ref.position)
-        if reason:
-            return k, reason, state
+        verdict = envelope_verdict(state, ref.position, bounds, progress)
+        if verdict != INSIDE:
+            return k, envelope_violation(envelope, state, ref.position, verdict), state
         started = time.perf_counter()
         try:
             seen = side.measure(state)
@@ -392,19 +357,19 @@ def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
     n_steps, ts = log.t.shape[0], controller.sample_time
     times = np.arange(n_steps + lookahead + 1) * ts  # the flight's instants, then a horizon
     reference = trajectory.table(times)
-    plant, progress = side.plant, np.zeros(2, np.int64)
+    plant, progress = side.plant, np.zeros(3, np.int64)
     state, spinning = np.array(state, float), np.array(plant.rotor_speeds, float)
     reason = ""
     try:
-        ends = KERNELS[name](n_steps, ts, reference, np.array(
-            [envelope.max_tilt_deg, envelope.max_position_error]), state, spinning, arguments,
-            plant_side, tuple(getattr(log, f) for f in LOG_FIELDS), progress)
+        ends = KERNELS[name](n_steps, ts, reference, envelope.as_array(ts), state, spinning,
+                             arguments, plant_side, tuple(getattr(log, f) for f in LOG_FIELDS),
+                             progress)
         controller.after_compiled_flight(int(progress[0]), *ends)
     except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
         reason = f"numerical failure: {type(exc).__name__}: {exc}"
     k = int(progress[0])
     if progress[1] != INSIDE:
-        reason = envelope_violation(envelope, state, reference[0][k, :3])
+        reason = envelope_violation(envelope, state, reference[0][k, :3], int(progress[1]))
     plant.state, plant.rotor_speeds = state, spinning
     if side.sensing is not None:
         side.sensing.after_compiled_flight(plant_side[PLANT_SENSING], state, spinning)
