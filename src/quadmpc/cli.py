@@ -242,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_flight_commands(sub)
     _add_campaign_and_output_commands(sub)
+    from .experiments.agility_cli import add_agility_command
+    add_agility_command(sub)
     from .export.commands import add_export_commands
 
     add_export_commands(sub, whole_number)

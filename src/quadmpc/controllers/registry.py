@@ -144,7 +144,11 @@ def _tinympc(scenario) -> Controller:
 def _nmpc(scenario) -> Controller:
     from .baselines.nmpc import NonlinearMpc  # imports the optional casadi
 
-    return NonlinearMpc(scenario.model_params, scenario.nmpc)
+    s = scenario.nmpc  # None: the lag and the delay of the scenario's vehicle
+    return NonlinearMpc(scenario.model_params, s, scenario.plant.motor_dynamics
+                        if s.motor_model is None else s.motor_model,
+                        scenario.faults.control_delay if s.control_delay is None
+                        else s.control_delay)
 
 
 PEERS_INSTALL = 'pip install "quadmpc[peers]"'

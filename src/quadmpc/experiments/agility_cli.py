@@ -1,0 +1,105 @@
+"""``quadmpc agility SCENARIO --controllers a,b [--threshold 0.05] [--frequencies ...]
+[--json] [--out DIR]``: its arguments and what it runs (:mod:`quadmpc.experiments.agility`).
+
+Every argument is checked, and every cell's flight sized, before anything flies or the output
+folder is made: a bad one is one line and exit 2 (:class:`~quadmpc.validation.ConfigError`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from .agility import AgilitySettings, agility, agility_markdown, check, within, write_agility
+from ..validation import ConfigError, one_of, repeated
+
+DEFAULT_CONTROLLERS = ("lpv-mpc-of", "nmpc", "se3", "lqr-i")
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def frequency_list(text: str) -> tuple[float, ...]:
+    """An argparse ``type``: comma-separated lap frequencies (Hz), each > 0."""
+    return tuple(positive_float(part) for part in text.split(",") if part.strip()) or (0.0,)
+
+
+def add_agility_command(sub) -> None:
+    """Register ``agility`` on the ``quadmpc`` sub-command parser ``sub``."""
+    default = AgilitySettings()
+    p = sub.add_parser("agility", help="fly a path faster and faster: each tracker's agility "
+                       "envelope (peak speed and acceleration within an RMSE threshold)")
+    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file "
+                   "(a circle, helix or lemniscate path)")
+    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+                   help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--threshold", type=positive_float, default=default.threshold,
+                   help=f"largest per-axis RMSE (m) that counts as tracking "
+                        f"(default: {default.threshold:g})")
+    p.add_argument("--frequencies", type=frequency_list, default=default.frequencies,
+                   help="comma-separated lap frequencies (Hz) of the grid (default: "
+                        f"{','.join(f'{f:g}' for f in default.frequencies)})")
+    p.add_argument("--every-cell", action="store_true",
+                   help="fly the whole grid, also past the first cell outside the threshold")
+    p.add_argument("--json", action="store_true", help="print agility.json instead of the table")
+    p.add_argument("--out", default="quadmpc-out/agility", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_agility)
+
+
+def controller_names(text: str) -> list[str]:
+    """The ``--controllers`` list: known, distinct, at least one."""
+    from ..controllers.registry import CONTROLLERS
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError(f"--controllers: name at least one of {', '.join(CONTROLLERS)}")
+    for name in names:
+        one_of(name, CONTROLLERS, "--controllers")
+    if repeated(names):
+        raise ConfigError(f"--controllers: {', '.join(repeated(names))} named more than once")
+    return names
+
+
+def cmd_agility(args) -> int:
+    from ..outputs.folders import prepare_out
+    from ..outputs.report_html import write_report
+    from ..scenarios import builtin, load_scenario
+    from .execution import progress
+
+    scenario = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
+                or Path(args.scenario).is_file() else builtin(args.scenario))
+    controllers = controller_names(args.controllers)
+    settings = AgilitySettings(frequencies=args.frequencies, threshold=args.threshold,
+                               every_cell=args.every_cell)
+    check(scenario, controllers, settings)
+    out = prepare_out(args.out)
+    n = len(settings.frequencies)
+    with progress(None, len(controllers) * n, "flight", "agility") as bar:
+        done = {c: 0 for c in controllers}
+
+        def advance(controller: str, cell: dict) -> None:
+            done[controller] += 1
+            bar.update(1)
+            last = done[controller] == n or not (settings.every_cell
+                                                 or within(cell, settings.threshold))
+            if last:  # the cells this tracker no longer flies
+                bar.update(n - done[controller])
+                done[controller] = n
+
+        report = agility(scenario, controllers, settings, advance, Path(args.scenario).stem)
+    paths = write_agility(out, report)
+    write_report(out)
+    print(json.dumps(report, indent=2) if args.json else agility_markdown(report))
+    if not args.json:
+        print(f"wrote {', '.join(str(p) for p in paths)}, {out}/report.html")
+    return 0
