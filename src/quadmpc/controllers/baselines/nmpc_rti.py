@@ -100,7 +100,7 @@ class RealTimeIteration:
     """The sensitivities and QP solver of one NMPC, kept across samples.
 
     ``qp_solver``: ``"daqp"`` (the package's QP solver, warm-started from the last
-    active set) or ``"qpoases"`` (through casadi's ``conic``).
+    active set moved on by one step, as the plan is) or ``"qpoases"`` (through casadi's ``conic``).
     """
 
     def __init__(self, linearized, nx: int, nu: int, intervals: int, qp_solver: str):
@@ -116,7 +116,7 @@ class RealTimeIteration:
         else:
             from ..lpv_mpc.qp import DaqpSolver
 
-            self._qp = DaqpSolver(nu * intervals)
+            self._qp = DaqpSolver(nu * intervals, shift=nu)  # the plan moves on by a step
             self._no_rows = np.zeros((0, nu * intervals))
 
     def reset(self) -> None:
@@ -124,7 +124,7 @@ class RealTimeIteration:
         if self.qp_solver == "daqp":
             from ..lpv_mpc.qp import DaqpSolver
 
-            self._qp = DaqpSolver(self.nu * self.n)
+            self._qp = DaqpSolver(self.nu * self.n, shift=self.nu)
 
     def solve_qp(self, H: np.ndarray, h: np.ndarray, low: np.ndarray,
                  high: np.ndarray) -> tuple[np.ndarray, bool]:

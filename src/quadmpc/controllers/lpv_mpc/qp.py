@@ -14,26 +14,49 @@ import numpy as np
 
 SOLVERS = ("compiled", "daqp", "quadprog")
 
+ACTIVE, LOWER = 1, 2
+"""DAQP's constraint-state bits (its ``constants.h``): active, and at the lower bound (an
+active constraint without LOWER is at its upper bound)."""
+
+
+def active_set(multipliers: np.ndarray) -> np.ndarray:
+    """DAQP's ``sense`` flags (int32) from the multipliers of a solution: DAQP's are negative
+    at a lower bound and positive at an upper one, zero when inactive."""
+    lam = np.asarray(multipliers)
+    return np.where(lam < 0.0, ACTIVE | LOWER, np.where(lam > 0.0, ACTIVE, 0)).astype(np.int32)
+
+
+def shifted(sense: np.ndarray, block: int) -> np.ndarray:
+    """The active set moved on by one step of a plan of ``block`` constraints per step, as
+    the plan is (its last step repeated)."""
+    if block <= 0 or block >= sense.shape[0]:
+        return sense
+    return np.concatenate([sense[block:], sense[-block:]])
+
 
 class DaqpSolver:
-    """DAQP dual active-set solver, warm-started from the previous active set."""
+    """DAQP dual active-set solver, warm-started from the previous active set (each active
+    constraint at the bound it was at; moved on by ``shift`` constraints when the problem is
+    a plan that moves on by one step of ``shift`` constraints between solves)."""
 
     name = "daqp"
 
-    def __init__(self, n_constraints: int, warm_start: bool = True):
+    def __init__(self, n_constraints: int, warm_start: bool = True, shift: int = 0):
         import daqp  # imported here so that an optional solver costs nothing unused
 
         self._solve = daqp.solve
-        self._warm_start = warm_start
+        self._warm_start, self._shift = warm_start, shift
         self._sense = np.zeros(n_constraints, dtype=np.int32)
+        self.iterations = 0
+        """DAQP's iterations on the last solve."""
 
     def __call__(self, H, f, A, lower, upper):
         sense = self._sense.copy() if self._warm_start else None
         x, _, exitflag, info = self._solve(H, f, A, upper, lower, sense)
         ok = exitflag == 1
+        self.iterations = int(info["iterations"])
         if ok and self._warm_start:
-            # constraints with non-zero multipliers were active: start from them next time
-            self._sense = (np.abs(info["lam"]) > 0).astype(np.int32)
+            self._sense = shifted(active_set(info["lam"]), self._shift)
         elif not ok:
             self._sense[:] = 0
         return np.asarray(x), ok
