@@ -2,6 +2,7 @@
 envelope is the last cell within it; bad arguments are one line, exit 2, nothing written."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -11,7 +12,7 @@ from quadmpc.experiments.agility import AgilitySettings, envelope, path_demand, 
 from quadmpc.scenarios import builtin, load_scenario
 from quadmpc.validation import ConfigError
 
-FIGURE_8 = "examples/agility-hummingbird.toml"
+FIGURE_8 = str(Path(__file__).resolve().parents[1] / "examples" / "agility-hummingbird.toml")
 
 
 def test_the_path_demand_is_the_figure_8s():

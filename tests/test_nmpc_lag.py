@@ -4,6 +4,7 @@ from the path no longer flips it."""
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from quadmpc.scenarios import builtin, load_scenario, simulate  # noqa: E402
 from quadmpc.simulation.metrics import flight_metrics  # noqa: E402
 
 CRAZYFLIE = preset("crazyflie")
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MOVING = np.array([0.5, -0.3, 0.2, 0.3, -0.2, 0.1, 1.0, 2.0, 5.0, 0.1, -0.15, 0.4])
 
 
@@ -55,7 +57,7 @@ def test_a_lag_far_shorter_than_the_step_is_exact_and_stable():
 def test_the_lag_aware_nmpc_flies_the_real_crazyflie_where_the_blind_one_flips():
     """The issue's real Crazyflie (72 ms motors, rotor aero, 10 ms delay), figure-8 at 0.2 Hz
     from on the path: the lag-blind NMPC flips within a second; the lag-aware one tracks."""
-    base = load_scenario("examples/agility-crazyflie-real.toml")
+    base = load_scenario(EXAMPLES / "agility-crazyflie-real.toml")
     cell = base.with_(controller="nmpc", start="on-path", duration=4.0, steady_from=1.0,
                       trajectory=replace(base.trajectory, frequency=0.2))
     aware = simulate(cell)

@@ -95,7 +95,7 @@ def cmd_margins(args) -> int:
     if args.json:
         print(json.dumps(as_json(result), indent=2))
         return 0
-    multirate = (f", pulses at the outer loop's {ident.outer_period:g} s instants"
+    multirate = (f", worst of {ident.phases} pulse phases in its {ident.outer_period:g} s loop"
                  if ident.outer_period > ident.sample_time * 1.0001 else "")
     print(f"{scenario.controller} at hover trim of {scenario.label} (loop broken at the plant "
           f"input, sampled at {ident.sample_time:g} s{multirate}; response tail "

@@ -8,8 +8,10 @@ insides (MPCs, LQR, SE(3), a user's controller alike):
    holding its start point, constant yaw, with disturbances, wind, noise, faults and delay
    off (:func:`trim_scenario`).
 2. After ``settle`` s, a pulse of +-eps is added to one input channel U_j at the plant
-   input for one controller sample (at an outer-loop sample instant when the controller
-   is multirate); the controller's own outputs are recorded for ``record`` s. Central
+   input for one controller sample; the controller's own outputs are recorded for
+   ``record`` s. A multirate controller's loop is periodic (``lpv-mpc``: four 0.1 s
+   samples in each 0.4 s outer one), so the pulse is given at each phase of the outer
+   period in turn and each margin reported is the worst phase's (:func:`margins`). Central
    differences of the two flights cancel the trim and second-order terms:
    ``h_k[i, j] = (u_i^+ - u_i^-)[k0 + k] / (2 eps_j)``.
 3. That is the closed-loop response T from an input disturbance d to the controller's
@@ -32,7 +34,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from itertools import permutations
 from pathlib import Path
 
@@ -92,13 +94,16 @@ class Identification:
     """The identified closed loop: impulse responses ``h`` (K, 4, 4) from the input
     disturbance (columns) to the controller's outputs (rows) at ``sample_time`` s; the
     pulse sample ``k0`` and the outer period (s) it is aligned to; ``tail``: the largest
-    |h| in the last tenth over the largest |h| (how well the response decayed)."""
+    |h| in the last tenth over the largest |h| (how well the response decayed); ``phase``:
+    the samples after an outer instant the pulse came, of ``phases`` in an outer period."""
 
     h: np.ndarray
     sample_time: float
     k0: int
     outer_period: float
     tail: float
+    phase: int = 0
+    phases: int = 1
 
 
 def trim_scenario(scenario: Scenario, duration: float) -> Scenario:
@@ -162,12 +167,18 @@ class Pulsed:
                               disturbance_estimate=command.disturbance_estimate)
 
 
+def phases(scenario: Scenario) -> int:
+    """Controller samples in an outer period: the phases a pulse may come at."""
+    return max(1, round(outer_period(scenario) / controller_sample_time(scenario)))
+
+
 def identify(scenario: Scenario, settle: float = 2.0, record: float = 15.0,
-             controller_factory=make_controller) -> Identification:
-    """Impulse responses of the trimmed closed loop (module doc, steps 1-3): 8 flights."""
+             controller_factory=make_controller, phase: int = 0) -> Identification:
+    """Impulse responses of the trimmed closed loop (module doc, steps 1-3) to pulses
+    ``phase`` samples after an outer-loop instant: 8 flights."""
     ts, outer = controller_sample_time(scenario), outer_period(scenario)
-    ratio = max(1, round(outer / ts))
-    k0 = ratio * math.ceil(settle / (ratio * ts))
+    ratio = phases(scenario)
+    k0 = ratio * math.ceil(settle / (ratio * ts)) + phase % ratio
     samples = k0 + int(math.ceil(record / ts))
     trim = trim_scenario(scenario, samples * ts)
     eps = pulse_sizes(scenario.params)
@@ -186,7 +197,7 @@ def identify(scenario: Scenario, settle: float = 2.0, record: float = 15.0,
         h[:, :, j] = (runs[0] - runs[1]) / (2.0 * eps[j])
     size = np.abs(h).max()
     tail = float(np.abs(h[-max(1, len(h) // 10):]).max() / size) if size > 0 else 0.0
-    return Identification(h, ts, k0, outer, tail)
+    return Identification(h, ts, k0, outer, tail, phase % ratio, ratio)
 
 
 def frequency_grid(sample_time: float, points: int = 3000) -> np.ndarray:
@@ -290,11 +301,28 @@ def margins_of(ident: Identification, points: int = 3000) -> dict[str, LoopMargi
     return out
 
 
+def worst(per_phase: list[dict[str, LoopMargins]]) -> dict[str, LoopMargins]:
+    """Per loop, each margin's smallest value over the phases (the disk's gain and phase
+    margins grow with its size, so they come from the same phase as the disk margin)."""
+    out = {}
+    for name in per_phase[0]:
+        weakest = min((m[name] for m in per_phase), key=lambda m: m.disk_margin)
+        out[name] = LoopMargins(weakest.disk_margin, weakest.gain_margin_db,
+                                weakest.phase_margin_deg,
+                                min(m[name].delay_margin_s for m in per_phase))
+    return out
+
+
 def margins(scenario: Scenario, **identify_options) -> tuple[dict[str, LoopMargins],
                                                              Identification]:
-    """:func:`identify` then :func:`margins_of`: the margins of ``scenario.controller``."""
-    ident = identify(scenario, **identify_options)
-    return margins_of(ident), ident
+    """:func:`identify` then :func:`margins_of` at every phase of the outer period: the
+    margins of ``scenario.controller``, each the worst phase's, and the identification of
+    the phase with the smallest all-loop disk margin (its ``tail`` the largest of all)."""
+    idents = [identify(scenario, phase=p, **identify_options) for p in range(phases(scenario))]
+    per_phase = [margins_of(ident) for ident in idents]
+    weakest = min(range(len(idents)), key=lambda p: per_phase[p][ALL].disk_margin)
+    ident = replace(idents[weakest], tail=max(i.tail for i in idents))
+    return worst(per_phase), ident
 
 
 def as_json(result: dict[str, LoopMargins]) -> dict:
