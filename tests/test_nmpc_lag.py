@@ -79,6 +79,7 @@ def test_the_take_off_catch_up_is_bounded():
     assert free.status == "failed" and "tilt" in free.reason
 
 
+@pytest.mark.slow
 def test_the_control_delay_is_predicted_over():
     """60 ms of delay (more than a 50 ms sample, so split): compensated, the NMPC tracks the
     circle (its RMSE is the start from rest, 2.8 cm; < 0.1 mm after 3 s of a 10 s flight);
