@@ -67,6 +67,9 @@ def add_flight_commands(sub, cli) -> None:
     from .experiments.feasibility import add_check_command
 
     add_check_command(sub, cli._scenario)
+    from .experiments.agility_cli import add_agility_command
+
+    add_agility_command(sub)
 
 
 def add_campaign_and_output_commands(sub, cli) -> None:
