@@ -225,8 +225,9 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
     controller : tuple
-        ``(ratio, stride, ramp, cascade, use_observer, observer, source)``: inner samples per
-        outer one, inner samples per prediction step, whether references ramp, ``(memory, k1, k2,
+        ``(ratio, stride, mode, cascade, use_observer, observer, source)``: inner samples per
+        outer one, inner samples per prediction step, how the horizon references are made
+        (:func:`cascade_sample`'s ``mode``), ``(memory, k1, k2,
         vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled,
         rows, mixing, tau, max_iterations)`` of
         :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
@@ -250,7 +251,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     (u_prev (3,), number of QP fallbacks)
     """
     kinematics, yaws, _ = reference
-    ratio, stride, ramp, cascade, use_observer, observer, source = controller
+    ratio, stride, mode, cascade, use_observer, observer, source = controller
     memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
         lower_sq, rows, mixing, tau, max_iterations = cascade
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
@@ -270,7 +271,8 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         solve_start = clock_us(clock)
         u1, limited, u, _, status, _ = cascade_sample(
             seen, spinning, k % ratio == 0, t, kinematics[k], yaws[k], horizon_times,
-            yaws[k + stride:k + stride * horizon + 1:stride], ramp, memory,
+            yaws[k + stride:k + stride * horizon + 1:stride],
+            kinematics[k + stride:k + stride * horizon + 1:stride, 6:9], mode, memory,
             k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
             minv_scaled, lower_sq, rows, mixing, tau, max_iterations)
         now = clock_us(clock)

@@ -23,6 +23,8 @@ and the rotors spin inside them now: no further rows are needed (docs/controller
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..._numba.jit import jit
@@ -31,6 +33,12 @@ from ._attitude_mpc_kernel import cost_from_step_responses, lpv_model, mpc_step,
 
 N_LAG_STATES = 9
 """Attitude states and the three moments the rotors give now."""
+LARGE_ANGLE = 6
+"""Index of the flag in the MPC's constants ``c`` (a 7th entry after
+:func:`quadmpc.model.dynamics.plant_constants`' six): nonzero, the lag model maps the body
+angular accelerations to the Euler angles' through eq 3 at the current attitude
+(:func:`euler_rate_matrix`) and adds eq 3's own drift (:func:`euler_drift_moment`);
+absent or zero, the paper's axis-by-axis map."""
 _TAYLOR_TERMS = 14
 _SCALED_NORM = 0.5
 
@@ -50,13 +58,58 @@ def lag_model(c, x, omega_net, tau):
         for col in range(6):
             A[row, col] = A6[row, col]
     inertia = (c[2], c[3], c[4])
+    T = euler_rate_matrix(x[0], x[2]) if large_angle(c) else np.eye(3)
     G = np.zeros((N_LAG_STATES, 6))
     for k in range(3):
-        A[2 * k + 1, 6 + k] = 1.0               # the spinning moments act on the rates
+        for j in range(3):
+            A[2 * k + 1, 6 + j] = T[k, j]                # the spinning moments act on the rates
+            G[2 * k + 1, 3 + j] = T[k, j] / inertia[j]   # the disturbance acts at once
         A[6 + k, 6 + k] = -1.0 / tau
         G[6 + k, k] = 1.0 / (tau * inertia[k])  # the command drives the lag
-        G[2 * k + 1, 3 + k] = 1.0 / inertia[k]  # the disturbance acts at once
     return A, G
+
+
+@jit(inline=True)
+def large_angle(c):
+    """Whether the MPC's constants ask for the large-angle model (:data:`LARGE_ANGLE`)."""
+    return c.shape[0] > LARGE_ANGLE and c[LARGE_ANGLE] != 0.0
+
+
+@jit
+def euler_rate_matrix(phi, theta):
+    """T of eq 3 (3x3): ZYX Euler rates = T(phi, theta) body rates."""
+    sf, cf, ct, tt = math.sin(phi), math.cos(phi), math.cos(theta), math.tan(theta)
+    T = np.zeros((3, 3))
+    T[0, 0], T[0, 1], T[0, 2] = 1.0, sf * tt, cf * tt
+    T[1, 1], T[1, 2] = cf, -sf
+    T[2, 1], T[2, 2] = sf / ct, cf / ct
+    return T
+
+
+@jit
+def euler_drift_moment(c, x):
+    """The moment (N m, body) whose angular acceleration through T gives eq 3's own drift:
+    Euler accelerations are ``T w' + T' w``; the model carries ``T w'``, so ``T' w`` enters
+    as the moment ``J T^-1 T' w`` beside the disturbance estimate. ``x`` is the MPC state
+    (angles and Euler rates); ``w = T^-1`` (Euler rates)."""
+    phi, dphi, theta, dtheta, dpsi = x[0], x[1], x[2], x[3], x[5]
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    # body rates from the Euler rates (eq 3 inverted)
+    q = cf * dtheta + sf * ct * dpsi
+    r = -sf * dtheta + cf * ct * dpsi
+    ct2 = ct * ct
+    drift = np.empty(3)  # T' w
+    drift[0] = (cf * st / ct * dphi + sf / ct2 * dtheta) * q \
+        + (-sf * st / ct * dphi + cf / ct2 * dtheta) * r
+    drift[1] = -sf * dphi * q - cf * dphi * r
+    drift[2] = (cf * ct * dphi + sf * st * dtheta) / ct2 * q \
+        + (-sf * ct * dphi + cf * st * dtheta) / ct2 * r
+    # J T^-1 drift, with T^-1 = [[1, 0, -st], [0, cf, sf ct], [0, -sf, cf ct]]
+    out = np.empty(3)
+    out[0] = c[2] * (drift[0] - st * drift[2])
+    out[1] = c[3] * (cf * drift[1] + sf * ct * drift[2])
+    out[2] = c[4] * (-sf * drift[1] + cf * ct * drift[2])
+    return out
 
 
 @jit
@@ -177,6 +230,8 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
         z[k] = x[k]
     for k in range(3):
         z[6 + k] = spinning_moments[k] / c[2 + k]
+    if large_angle(c):
+        disturbance = disturbance + euler_drift_moment(c, x)
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
     H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)

@@ -5,7 +5,8 @@ The same steps as :meth:`quadmpc.controllers.lpv_mpc.cascade.LpvMpcCascade.step`
 compiled step: every ``ratio``-th sample the position law (eq 18-24,
 :func:`quadmpc.controllers.lpv_mpc.position.position_law`) refreshes U1 and the roll/pitch
 references; U1 is limited to what the rotors give; the MPC state takes the Euler rates of eq 3
-(:func:`quadmpc.model.dynamics.euler_rates`); the horizon references are held or ramped; then the
+(:func:`quadmpc.model.dynamics.euler_rates`); the horizon references are held, ramped or previewed
+from the reference's acceleration (:mod:`._preview_kernel`, ``lpv-mpc-of``); then the
 whole MPC step (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`). The
 trajectory, the yaw branch and the disturbance estimate stay in Python (they are Python objects a
 user can replace); ``tests/test_qp_kernel.py`` flies both paths of both cascades to 1e-9.
@@ -21,12 +22,15 @@ from ..._numba.jit import jit
 from ._actuator_mpc_kernel import attitude_step
 from ...model.dynamics import euler_rates, rotate_to_earth
 from ...model.mixer import net_rotor_speed
+from ._preview_kernel import agile_position_law, preview_references
 from .position import position_law
 
 # memory layout: the cascade's state between samples
 U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
 # vehicle layout: what the kernel needs of the vehicle and the outer loop
-MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING = range(7)
+MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING, MAX_ACCEL = range(8)
+# how the horizon's roll/pitch references are made (MpcSettings.reference)
+HOLD, RAMP, PREVIEW = range(3)
 
 
 @jit
@@ -78,10 +82,10 @@ def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
 
 @jit(inline=True)
 def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
-                   ramp, memory, k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period,
-                   euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau,
-                   max_iterations):
-    """One inner sample; ``memory`` (6,) is updated in place.
+                   horizon_accelerations, mode, memory, k1, k2, force, moment, vehicle, c, u_prev,
+                   w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing,
+                   tau, max_iterations):
+    """One inner sample; ``memory`` (9,) is updated in place.
 
     Parameters
     ----------
@@ -95,12 +99,18 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
         [position, velocity, acceleration] (9,) and ``yaw_now``).
     horizon_times, horizon_yaws : ndarray (N,)
         The horizon instants (s) and the yaw references there (rad).
+    horizon_accelerations : ndarray (N, 3)
+        The reference's acceleration (m/s^2) there (read with ``mode`` PREVIEW only).
+    mode : int
+        HOLD, RAMP (SPEC section 5) or PREVIEW (:mod:`._preview_kernel`: the attitude of the
+        reference's thrust vector at every horizon instant, ``lpv-mpc-of``).
     k1, k2, force, moment
         The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
         disturbance in the prediction (N m); zeros for the paper's cascade.
-    vehicle : ndarray (7,)
+    vehicle : ndarray (8,)
         [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
-        closing speed (m/s, inf for the paper's cascade)].
+        closing speed (m/s, inf for the paper's cascade), largest thrust per mass the
+        preview asks for (m/s^2)].
     c ... max_iterations
         :func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`'s arguments.
 
@@ -111,12 +121,24 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
     if outer:
         velocity = np.empty(3)
         rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
-        u1, phi_ref, theta_ref = position_law(
-            state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now, k1,
-            k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT], vehicle[MAX_CLOSING])
+        if mode == PREVIEW:
+            u1, phi_ref, theta_ref = agile_position_law(
+                state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now,
+                k1, k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT],
+                vehicle[MAX_CLOSING], vehicle[MAX_ACCEL], memory)
+        else:
+            u1, phi_ref, theta_ref = position_law(
+                state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now,
+                k1, k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT],
+                vehicle[MAX_CLOSING])
         record_outer_step(memory, u1, phi_ref, theta_ref, t)
     u1 = min(max(memory[U1], vehicle[THRUST_MIN]), vehicle[THRUST_MAX])
-    refs = horizon_references(memory, horizon_times, horizon_yaws, ramp, vehicle[OUTER_PERIOD])
+    if mode == PREVIEW:
+        refs = preview_references(memory, horizon_accelerations, horizon_yaws,
+                                  vehicle[GRAVITY], vehicle[MAX_ACCEL], vehicle[MAX_TILT])
+    else:
+        refs = horizon_references(memory, horizon_times, horizon_yaws, mode == RAMP,
+                                  vehicle[OUTER_PERIOD])
     u, du, status, iterations = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
                                      net_rotor_speed(spinning), u1, refs.reshape(-1), w_y, w_u,
                                      period, euler, horizon, minv_scaled, lower_sq_scaled, rows,

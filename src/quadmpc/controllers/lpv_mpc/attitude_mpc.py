@@ -59,7 +59,9 @@ class MpcSettings:
         ``"zoh"`` (exact, default) or ``"euler"`` (A_d = I + Ts A).
     reference : str
         ``"hold"``: roll/pitch references held over the horizon; ``"ramp"``:
-        extrapolated from the previous outer sample.
+        extrapolated from the previous outer sample; ``"preview"``: the attitude of the
+        reference's thrust vector at every horizon instant
+        (:mod:`quadmpc.controllers.lpv_mpc._preview_kernel`; ``lpv-mpc-of``'s default).
     solver : str
         QP back-end, one of :data:`quadmpc.controllers.lpv_mpc.qp.SOLVERS`: ``"compiled"``
         (default: the whole step, QP and fallback included, in one compiled call,
@@ -103,7 +105,7 @@ class MpcSettings:
                                   f"of {self.model_period:g} s; 1 to 50 are allowed")
             object.__setattr__(self, "horizon", steps)
         for name, allowed in (("discretization", ("zoh", "euler")),
-                              ("reference", ("hold", "ramp")), ("solver", SOLVERS)):
+                              ("reference", ("hold", "ramp", "preview")), ("solver", SOLVERS)):
             one_of(getattr(self, name), allowed, f"mpc.{name}")
 
     @property
@@ -269,7 +271,7 @@ class AttitudeMpc:
     """The LPV-MPC of eq 25-35; keeps the previous input and the solver's warm start."""
 
     def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings(),
-                 motor_lag: float = 0.0):
+                 motor_lag: float = 0.0, large_angle: bool = False):
         self.params = params
         self.settings = settings
         self.motor_lag = float(motor_lag)  # s; 0: the paper's model (moments act at once)
@@ -277,6 +279,8 @@ class AttitudeMpc:
         self._commanded_speeds = np.full(4, params.hover_rotor_speed)
         self.constraint_rows = rotor_constraint_rows(params, settings.horizon)
         self._constants = plant_constants(params)
+        if large_angle:  # the lag model's eq 3 map (_actuator_mpc_kernel.LARGE_ANGLE)
+            self._constants = np.append(self._constants, 1.0)
         w_y, w_u = weight_matrices(settings)
         self._w_y_diag, self._w_u_diag = np.diag(w_y).copy(), np.diag(w_u).copy()
         self._minv_scaled = np.ascontiguousarray(

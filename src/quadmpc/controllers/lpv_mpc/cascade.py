@@ -20,9 +20,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._cascade_kernel import (MAX_CLOSING, PHI_REF, THETA_REF, U1, cascade_sample,
-                              horizon_references, mpc_state, record_outer_step,
-                              yaw_on_reference_branch)
+from ._cascade_kernel import (HOLD, MAX_ACCEL, MAX_CLOSING, MAX_TILT, PHI_REF, PREVIEW, RAMP,
+                              THETA_REF, U1, cascade_sample, horizon_references, mpc_state,
+                              record_outer_step, yaw_on_reference_branch)
+from ._preview_kernel import MEMORY_SIZE, agile_position_law, preview_references
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from ..interface import ControlCommand
 from ...model.mixer import (limit_thrust, net_rotor_speed, rotor_speeds_from_inputs,
@@ -61,24 +62,26 @@ class LpvMpcCascade:
     name = "lpv-mpc"
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
-                 mpc: MpcSettings = MpcSettings(), motor_lag: float = 0.0):
+                 mpc: MpcSettings = MpcSettings(), motor_lag: float = 0.0,
+                 large_angle: bool = False):
         self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
-        self._ramp = mpc.reference == "ramp"  # horizon references ramped on, else held
+        self._mode = {"hold": HOLD, "ramp": RAMP, "preview": PREVIEW}[mpc.reference]
+        self._ramp = self._mode == RAMP  # horizon references ramped on, else held
         self.sample_time = mpc.period
-        self.mpc = AttitudeMpc(params, mpc, motor_lag)
+        self.mpc = AttitudeMpc(params, mpc, motor_lag, large_angle)
         self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
         self._tick = 0
-        self._memory = np.zeros(6)
+        self._memory = np.zeros(MEMORY_SIZE)
         self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
-                                  *thrust_range(params), position.period, math.inf])
+                                  *thrust_range(params), position.period, math.inf, math.inf])
         self._no_reference = np.zeros(9)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.mpc.reset()
         self._tick = 0
         phi, theta = float(state[PHI]), float(state[THETA])
-        self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0)
+        self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0, 0.0, 0.0, 0.0)
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate | None:
         """The disturbance believed to act now; the paper's cascade estimates none."""
@@ -87,6 +90,15 @@ class LpvMpcCascade:
     def _outer_step(self, t: float, state: np.ndarray, trajectory: Trajectory,
                     estimate: DisturbanceEstimate | None) -> None:
         p = self.params
+        if self._mode == PREVIEW:
+            ref, v = trajectory.sample(t), self._vehicle
+            u1, phi_ref, theta_ref = agile_position_law(
+                np.asarray(state[POSITION], float), earth_velocity(state), ref.position,
+                ref.velocity, ref.acceleration, float(ref.yaw), *self._gains,
+                _ZERO3 if estimate is None else np.asarray(estimate.acceleration, float),
+                p.mass, p.gravity, v[MAX_TILT], v[MAX_CLOSING], v[MAX_ACCEL], self._memory)
+            record_outer_step(self._memory, u1, phi_ref, theta_ref, t)
+            return
         u1, phi_ref, theta_ref = position_control(
             self.position, p.mass, p.gravity, state[POSITION], earth_velocity(state),
             trajectory.sample(t), self._gains,
@@ -104,8 +116,21 @@ class LpvMpcCascade:
     def horizon_references(self, t: float, trajectory: Trajectory) -> np.ndarray:
         """[phi, theta, psi] references (rad) at t + i Ts, i = 1..N (SPEC section 5)."""
         times, yaws = self._horizon(t, trajectory)
+        if self._mode == PREVIEW:
+            v = self._vehicle
+            return preview_references(self._memory,
+                                      self._horizon_accelerations(times, trajectory),
+                                      np.array(yaws), self.params.gravity, v[MAX_ACCEL],
+                                      v[MAX_TILT])
         return horizon_references(self._memory, np.array(times), np.array(yaws),
                                   self._ramp, self.position.period)
+
+    def _horizon_accelerations(self, times: list, trajectory: Trajectory) -> np.ndarray:
+        """The reference's acceleration (N, 3; m/s^2) at ``times`` for the preview, else
+        zeros (unread)."""
+        if self._mode != PREVIEW:
+            return np.zeros((len(times), 3))
+        return np.array([trajectory.sample(ti).acceleration for ti in times], float)
 
     def step(self, t: float, state: np.ndarray, rotor_speeds: np.ndarray,
              trajectory: Trajectory) -> ControlCommand:
@@ -144,7 +169,7 @@ class LpvMpcCascade:
         cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
         stride = self.mpc_settings.stride
         return "cascade", self.mpc_settings.horizon * stride, (
-            self._ratio, stride, self._ramp, cascade, not idle, observer, self._source_scales())
+            self._ratio, stride, self._mode, cascade, not idle, observer, self._source_scales())
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance
@@ -178,12 +203,13 @@ class LpvMpcCascade:
         else:
             reference = self._no_reference
         times, yaws = self._horizon(t, trajectory)
+        accelerations = self._horizon_accelerations(times, trajectory)
         force, moment = (_ZERO3, _ZERO3) if estimate is None else \
             (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
         started = time.perf_counter()
         u1, limited, u, du, status, self.mpc.last_iterations = cascade_sample(
             state, np.asarray(rotor_speeds, float), outer, t, reference,
-            yaw_now, np.array(times), np.array(yaws), self._ramp,
+            yaw_now, np.array(times), np.array(yaws), accelerations, self._mode,
             self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
         solve_us = (time.perf_counter() - started) * 1e6
         self.mpc.commit(u, int(status != 1))
@@ -204,8 +230,9 @@ def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
     horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
     step = settings.prediction_period
     step = None if step is None else period * max(1, round(step / period))  # whole samples
+    reference = "preview" if settings.preview else mpc.reference
     return replace(mpc, period=period, prediction_period=step, horizon_time=horizon,
-                   q=settings.attitude_q, r=r, s=settings.attitude_s)
+                   q=settings.attitude_q, r=r, s=settings.attitude_s, reference=reference)
 
 
 class OffsetFreeCascade(LpvMpcCascade):
@@ -224,13 +251,18 @@ class OffsetFreeCascade(LpvMpcCascade):
                  settings: OffsetFreeSettings = OffsetFreeSettings()):
         outer = replace(position, period=settings.outer_period or position.period)
         super().__init__(params, outer, offset_free_mpc(mpc, settings, params),
-                         params.motor_time_constant if settings.motor_model else 0.0)
+                         params.motor_time_constant if settings.motor_model else 0.0,
+                         settings.large_angle_model)
         self.settings = settings
         k_xy = discrete_error_gains(settings.poles_xy, outer.period)
         k_z = discrete_error_gains(settings.poles_z, outer.period)
         self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
         self.observer = DisturbanceObserver(params, settings, self.sample_time)
         self._vehicle[MAX_CLOSING] = settings.max_closing_speed
+        if settings.preview:  # the tilt and thrust the preview may ask for (SPEC section 13)
+            self._vehicle[MAX_TILT] = math.radians(settings.max_tilt_deg)
+            self._vehicle[MAX_ACCEL] = settings.thrust_margin * thrust_range(params)[1] \
+                / params.mass
         self._source = None
         self._predicted = None
         self._motor_decay = math.exp(-self.sample_time / params.motor_time_constant)

@@ -93,6 +93,23 @@ class OffsetFreeSettings:
         Largest speed (m/s) at which the outer loop closes a position error
         (:func:`quadmpc.controllers.lpv_mpc.position.closing_limited_error`); errors that ask for
         less, as in tracking, see the linear law unchanged.
+    preview : bool
+        Flatness preview (:mod:`quadmpc.controllers.lpv_mpc._preview_kernel`): the roll/pitch
+        references at every horizon instant from the reference's acceleration there, the
+        thrust vector limited by ``thrust_margin`` and ``max_tilt_deg`` (vertical first)
+        instead of each angle by ``position.max_tilt_deg``; off: held over the horizon
+        (``mpc.reference``), as before.
+    thrust_margin : float
+        Fraction of the rotors' largest total thrust the preview may ask for; the rest is
+        left for the moments.
+    max_tilt_deg : float
+        Largest tilt (deg) the preview asks for; below it the tilt is limited by the thrust
+        margin alone.
+    large_angle_model : bool
+        With ``motor_model``: the MPC's prediction maps the body angular accelerations to the
+        Euler angles' through eq 3 at the current attitude, with eq 3's own drift
+        (:data:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.LARGE_ANGLE`), instead of
+        axis by axis (exact at hover only).
     """
 
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
@@ -113,6 +130,10 @@ class OffsetFreeSettings:
     estimate_moment: bool = True
     disturbance_source: str = "auto"
     max_closing_speed: float = bounded(2.0, gt=0.0, le=100.0)
+    preview: bool = True
+    thrust_margin: float = bounded(0.9, gt=0.0, le=1.0)
+    max_tilt_deg: float = bounded(70.0, gt=0.0, lt=90.0)
+    large_angle_model: bool = True
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")

@@ -1,0 +1,96 @@
+"""Issue 31's figure-8 grid: trackers flown at speed, largest per-axis RMSE after 5 s.
+
+    python benchmarks/agile_grid.py [--controllers lpv-mpc-of,se3] [--frequencies 0.1,0.2,0.3]
+                                    [--presets hummingbird,crazyflie] [--plants ideal,real]
+                                    [--duration 30] [--offset-free key=value ...]
+
+The path: ``base = "lemniscate"``, amplitude 2 m, yaw 0, no disturbance, ``start = "on-path"``.
+"real" is ``[plant] motor_dynamics = true, rotor_aero = true`` at the preset's own motor lag
+and ``[faults] control_delay = 0.01``. Each cell prints the largest per-axis position RMSE
+(m) over t >= 5 s, or the flight's status when it did not end "ok". ``--offset-free`` passes
+``[offset_free]`` overrides to ``lpv-mpc-of`` (numbers or true/false, tuples as ``a:b:c``) for
+trying tunings. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+
+from quadmpc.environment.faults import FaultSettings
+from quadmpc.model.params import preset
+from quadmpc.plants import PlantSettings
+from quadmpc.scenarios import builtin, simulate
+from quadmpc.trajectories import Lemniscate
+
+STEADY_FROM = 5.0
+
+
+def cell_scenario(controller: str, vehicle: str, real: bool, frequency: float,
+                  duration: float = 30.0, offset_free: dict | None = None):
+    """The grid's flight of ``controller`` on ``vehicle`` at ``frequency`` (Hz)."""
+    base = builtin("lemniscate")
+    s = base.with_(controller=controller, params=preset(vehicle), duration=duration,
+                   start="on-path",
+                   trajectory=Lemniscate(amplitude=2.0, frequency=frequency,
+                                         altitude=base.trajectory.altitude, yaw=0.0),
+                   disturbance=replace(base.disturbance, enabled=False))
+    if real:
+        s = s.with_(plant=PlantSettings(motor_dynamics=True, rotor_aero=True),
+                    faults=FaultSettings(control_delay=0.01))
+    if offset_free:
+        s = s.with_(offset_free=replace(s.offset_free, **offset_free))
+    return s
+
+
+def fly_cell(scenario) -> tuple[str, float]:
+    """(status, largest per-axis position RMSE after 5 s, m)."""
+    result = simulate(scenario)
+    rmse = result.rmse(STEADY_FROM)
+    return result.status, max(rmse["x"], rmse["y"], rmse["z"])
+
+
+def _value(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    if ":" in text:
+        return tuple(float(v) for v in text.split(":"))
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controllers", default="lpv-mpc-of")
+    ap.add_argument("--frequencies", default="0.1,0.2,0.3")
+    ap.add_argument("--presets", default="hummingbird,crazyflie")
+    ap.add_argument("--plants", default="ideal,real")
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--offset-free", nargs="*", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args(argv)
+    overrides = dict(item.split("=", 1) for item in args.offset_free)
+    overrides = {k: _value(v) for k, v in overrides.items()}
+    freqs = [float(f) for f in args.frequencies.split(",")]
+    controllers = args.controllers.split(",")
+    print(f"| preset, plant | f (Hz) | {' | '.join(controllers)} |")
+    print("|---|---|" + "---|" * len(controllers))
+    for vehicle in args.presets.split(","):
+        for plant in args.plants.split(","):
+            cells = {c: [] for c in controllers}
+            for c in controllers:
+                for f in freqs:
+                    s = cell_scenario(c, vehicle, plant == "real", f, args.duration,
+                                      overrides if c == "lpv-mpc-of" else None)
+                    status, worst = fly_cell(s)
+                    cells[c].append(f"{worst:.3f}" if status == "ok" else status)
+            row = " | ".join(" / ".join(cells[c]) for c in controllers)
+            print(f"| {vehicle} {plant} | {' / '.join(f'{f:g}' for f in freqs)} | {row} |",
+                  flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

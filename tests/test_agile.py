@@ -1,0 +1,109 @@
+"""The agile lpv-mpc-of: flatness preview, thrust-margin tilt limit, the large-angle model.
+
+The preview's references are checked against the flat map (:mod:`quadmpc.model.flatness`),
+the thrust-vector limit where it binds, the large-angle drift against a finite difference of
+eq 3, and the whole at speed: on the fast figure-8 the preview flies several times closer
+than the held references, and the paper's ``lpv-mpc`` ignores every agile setting.
+"""
+
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (euler_drift_moment,
+                                                              euler_rate_matrix)
+from quadmpc.controllers.lpv_mpc._preview_kernel import (CORRECTION, MEMORY_SIZE,
+                                                         limit_thrust_vector,
+                                                         preview_references)
+from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
+from quadmpc.model.flatness import flat_state
+from quadmpc.scenarios import builtin, simulate
+from quadmpc.trajectories import Lemniscate
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from agile_grid import cell_scenario  # noqa: E402
+
+G = 9.81
+
+
+def test_preview_references_are_the_reference_attitude_over_the_horizon():
+    """With no feedback correction, each horizon instant's roll and pitch are the flat map's
+    (the attitude a rigid quadrotor flying the path exactly has there)."""
+    path = Lemniscate(amplitude=2.0, frequency=0.3, yaw=0.0)
+    times = np.linspace(1.0, 1.2, 10)
+    accelerations = np.array([path.sample(t).acceleration for t in times])
+    yaws = np.array([path.yaw_at(t) for t in times])
+    refs = preview_references(np.zeros(MEMORY_SIZE), accelerations, yaws, G, 1e9,
+                              math.radians(89.0))
+    expected = np.array([flat_state(path.flat_outputs(t), G).euler for t in times])
+    assert np.ptp(expected[:, 0]) > 0.2  # the attitude moves over the horizon
+    np.testing.assert_allclose(refs, expected, atol=1e-12)
+
+
+def test_the_feedback_correction_moves_every_horizon_reference():
+    memory = np.zeros(MEMORY_SIZE)
+    memory[CORRECTION + 1] = -2.0  # the position loop asks for 2 m/s^2 towards -y
+    refs = preview_references(memory, np.zeros((3, 3)), np.zeros(3), G, 1e9, 1.0)
+    np.testing.assert_allclose(refs[:, 0], math.atan(2.0 / G))  # roll right, as eq 23
+    np.testing.assert_allclose(refs[:, 1:], 0.0)
+
+
+def test_the_thrust_limit_keeps_the_vertical_and_shortens_the_horizontal():
+    v = np.array([30.0, 0.0, 2.0])
+    limited = limit_thrust_vector(v, G, 20.0, math.radians(80.0))
+    assert limited[2] == v[2]  # vertical first
+    assert math.hypot(limited[0], limited[2] + G) == pytest.approx(20.0)
+    assert limited[0] > 0.0 and limited[1] == 0.0
+    tilted = limit_thrust_vector(v, G, 1e3, math.radians(45.0))
+    assert math.atan2(tilted[0], tilted[2] + G) == pytest.approx(math.radians(45.0))
+    inside = np.array([1.0, -1.0, 0.5])
+    np.testing.assert_array_equal(limit_thrust_vector(inside, G, 20.0, 1.0), inside)
+
+
+def test_the_large_angle_drift_is_eq_3s_own():
+    """T J^-1 (the drift moment) = T' w: the Euler accelerations eq 3 adds to T w'."""
+    c = np.array([1.0, G, 0.01, 0.02, 0.03, 0.0, 1.0])
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        phi, theta, psi = rng.uniform(-1.0, 1.0, 3)
+        w = rng.uniform(-3.0, 3.0, 3)
+        eta_dot = euler_rate_matrix(phi, theta) @ w
+        x = np.array([phi, eta_dot[0], theta, eta_dot[1], psi, eta_dot[2]])
+        h = 1e-6
+        rate = (euler_rate_matrix(phi + h * eta_dot[0], theta + h * eta_dot[1])
+                - euler_rate_matrix(phi - h * eta_dot[0], theta - h * eta_dot[1])) / (2 * h)
+        drift = euler_drift_moment(c, x) / c[2:5]
+        np.testing.assert_allclose(euler_rate_matrix(phi, theta) @ drift, rate @ w,
+                                   atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def fast_figure_eight():
+    """The Crazyflie's 0.3 Hz figure-8 (1.5 g, 82 % of its thrust) for 8 s, with the preview
+    and with the held references of before."""
+    s = cell_scenario("lpv-mpc-of", "crazyflie", False, 0.3, duration=8.0)
+    held = s.with_(offset_free=replace(s.offset_free, preview=False,
+                                       large_angle_model=False))
+    return simulate(s), simulate(held)
+
+
+def test_the_preview_reaches_the_mpc_at_speed(fast_figure_eight):
+    preview, held = fast_figure_eight
+    assert preview.status == "ok" and held.status == "ok"
+    worst = max(preview.rmse(5.0)[a] for a in "xyz")
+    assert worst < 0.05  # measured 0.014 m (docs/controllers.md)
+    assert worst < 0.2 * max(held.rmse(5.0)[a] for a in "xyz")  # held: 0.86 m
+
+
+def test_the_papers_cascade_ignores_the_agile_settings():
+    s = builtin("circle-disturbed").with_(duration=4.0)
+    other = s.with_(offset_free=OffsetFreeSettings(preview=False, thrust_margin=0.5,
+                                                   max_tilt_deg=10.0,
+                                                   large_angle_model=False))
+    a, b = simulate(s).log, simulate(other).log
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.inputs, b.inputs)
