@@ -42,7 +42,8 @@ needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C co
 
 
 def scenario(name: str):
-    """``name``'s lpv-mpc-of at its defaults (the actuator-aware step), or: ``crazyflie``
+    """``name``'s lpv-mpc-of at its defaults (the actuator-aware step) without the agile
+    preview and large-angle model (the export has neither), or: ``crazyflie``
     (its 72 ms motor lag in the plant, its QP cap of 8), ``crazyflie-takeoff`` (the same from
     the ground: steps that need more iterations than the cap fall back), ``crazyflie-500hz``
     (inner period 2 ms, outer 10 ms), ``circle-paper-model`` (``motor_model = false``: the
@@ -51,7 +52,9 @@ def scenario(name: str):
              "crazyflie-takeoff": CRAZYFLIE}
     base = load_scenario(files[name]) if name in files else builtin(
         name.removesuffix("-paper-model"))
-    base = base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None)
+    base = base.with_(controller="lpv-mpc-of", duration=SECONDS, steady_from=None,
+                      offset_free=replace(base.offset_free, preview=False,
+                                          large_angle_model=False))
     if name == "crazyflie-takeoff":
         base = base.with_(start="takeoff", duration=1.0)
     if name.endswith("-paper-model"):

@@ -183,6 +183,11 @@ def _check_exportable(scenario) -> None:
                                       and est.disturbances)):
         raise ConfigError("offset_free.disturbance_source: the export has only its own "
                           "observer; set it to 'observer'")
+    if scenario.controller == "lpv-mpc-of" and (of.preview or (of.large_angle_model
+                                                         and of.motor_model)):
+        raise ConfigError("offset_free.preview: the exported step holds its references and "
+                          "predicts axis by axis; set offset_free.preview = false and "
+                          "offset_free.large_angle_model = false")
     if scenario.controller == "lpv-mpc-of" and of.rotor_speeds != "measured":
         raise ConfigError("offset_free.rotor_speeds: the exported step takes the measured "
                           "rotor speeds; set it to 'measured'")

@@ -85,7 +85,7 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
                    horizon_accelerations, mode, memory, k1, k2, force, moment, vehicle, c, u_prev,
                    w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing,
                    tau, max_iterations):
-    """One inner sample; ``memory`` (9,) is updated in place.
+    """One inner sample; ``memory`` (10,) is updated in place.
 
     Parameters
     ----------
@@ -124,7 +124,7 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
         if mode == PREVIEW:
             u1, phi_ref, theta_ref = agile_position_law(
                 state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now,
-                k1, k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT],
+                state[11], k1, k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT],
                 vehicle[MAX_CLOSING], vehicle[MAX_ACCEL], memory)
         else:
             u1, phi_ref, theta_ref = position_law(

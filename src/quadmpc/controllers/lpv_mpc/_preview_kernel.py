@@ -11,8 +11,15 @@ limited by the vehicle's thrust margin before the angles are taken (:func:`limit
 the tilt limit follows from the thrust the rotors can give, and when that thrust is short
 the vertical acceleration keeps priority over the horizontal one.
 
+The roll and pitch are taken at the *measured* yaw (moved along the reference's yaw over
+the horizon), not at the reference's: a ZYX attitude with the right roll and pitch at the
+wrong yaw points the thrust elsewhere, so a yaw error (which the weak yaw moments close
+slowly, and which the body-rate coupling of eq 3 excites at large tilt) would turn into a
+thrust-direction error. So the thrust axis is tracked first and the yaw as it can.
+
 Memory layout (extends :mod:`._cascade_kernel`'s): index 6..8 hold the feedback part
-``v - a_ref`` (m/s^2, earth) of the last outer sample.
+``v - a_ref`` (m/s^2, earth) of the last outer sample, index 9 the measured yaw minus the
+reference's then (rad).
 """
 
 from __future__ import annotations
@@ -27,7 +34,9 @@ from .position import closing_limited_error, virtual_accelerations
 
 CORRECTION = 6
 """First of the three memory slots of the outer loop's feedback acceleration."""
-MEMORY_SIZE = 9
+YAW_OFFSET = 9
+"""Memory slot of the measured yaw minus the reference's at the last outer sample."""
+MEMORY_SIZE = 10
 
 
 @jit
@@ -53,14 +62,15 @@ def limit_thrust_vector(v, gravity, max_accel, max_tilt):
 
 @jit
 def agile_position_law(position, velocity, ref_position, ref_velocity, ref_acceleration,
-                       yaw_ref, k1, k2, disturbance, mass, gravity, max_tilt,
+                       yaw_ref, yaw, k1, k2, disturbance, mass, gravity, max_tilt,
                        max_closing_speed, max_accel, memory):
     """The outer sample of ``lpv-mpc-of`` with preview: (U1 (N), phi_ref, theta_ref (rad)).
 
     As :func:`quadmpc.controllers.lpv_mpc.position.position_law` (eq 18-24 with the
     feed-forward and the disturbance estimate), but the thrust vector is limited by
     :func:`limit_thrust_vector` instead of clamping each angle, U1 is its exact length
-    ``m ||v + g e_z||`` and the feedback part ``v - a_ref`` goes to ``memory[6:9]`` for
+    ``m ||v + g e_z||``, the angles are taken at the measured ``yaw`` (rad), and the
+    feedback part ``v - a_ref`` and ``yaw - yaw_ref`` go to ``memory[6:10]`` for
     :func:`preview_references`.
     """
     error = closing_limited_error(k1, k2, ref_position - position, max_closing_speed)
@@ -69,8 +79,9 @@ def agile_position_law(position, velocity, ref_position, ref_velocity, ref_accel
     v[2] = max(v[2], -0.9 * gravity)  # never ask for less than 10 % of hover thrust
     for i in range(3):
         memory[CORRECTION + i] = v[i] - ref_acceleration[i]
+    memory[YAW_OFFSET] = yaw - yaw_ref
     v = limit_thrust_vector(v, gravity, max_accel, max_tilt)
-    phi_ref, theta_ref = attitude_references(v, yaw_ref, gravity, max_tilt)
+    phi_ref, theta_ref = attitude_references(v, yaw, gravity, max_tilt)
     return mass * math.sqrt(v[0] ** 2 + v[1] ** 2 + (v[2] + gravity) ** 2), phi_ref, theta_ref
 
 
@@ -79,7 +90,8 @@ def preview_references(memory, horizon_accelerations, horizon_yaws, gravity, max
                        max_tilt):
     """[phi, theta, psi] references (N, 3) at the horizon instants: the attitude whose thrust
     axis points along ``a_ref(t_i) + (v - a_ref)`` of the last outer sample, limited as the
-    outer sample is (:func:`limit_thrust_vector`), at the yaw reference there."""
+    outer sample is (:func:`limit_thrust_vector`), at the yaw reference there moved by the
+    yaw error of the last outer sample; the yaw reference itself is unchanged."""
     n = horizon_yaws.shape[0]
     refs = np.empty((n, 3))
     v = np.empty(3)
@@ -88,7 +100,7 @@ def preview_references(memory, horizon_accelerations, horizon_yaws, gravity, max
             v[k] = horizon_accelerations[i, k] + memory[CORRECTION + k]
         v[2] = max(v[2], -0.9 * gravity)
         limited = limit_thrust_vector(v, gravity, max_accel, max_tilt)
-        refs[i, 0], refs[i, 1] = attitude_references(limited, horizon_yaws[i], gravity,
-                                                     max_tilt)
+        refs[i, 0], refs[i, 1] = attitude_references(
+            limited, horizon_yaws[i] + memory[YAW_OFFSET], gravity, max_tilt)
         refs[i, 2] = horizon_yaws[i]
     return refs

@@ -81,7 +81,8 @@ class LpvMpcCascade:
         self.mpc.reset()
         self._tick = 0
         phi, theta = float(state[PHI]), float(state[THETA])
-        self._memory[:] = (self.params.weight, phi, theta, phi, theta, 0.0, 0.0, 0.0, 0.0)
+        self._memory[:] = 0.0
+        self._memory[:5] = (self.params.weight, phi, theta, phi, theta)
 
     def _estimate(self, state: np.ndarray, rotor_speeds: np.ndarray) -> DisturbanceEstimate | None:
         """The disturbance believed to act now; the paper's cascade estimates none."""
@@ -94,7 +95,7 @@ class LpvMpcCascade:
             ref, v = trajectory.sample(t), self._vehicle
             u1, phi_ref, theta_ref = agile_position_law(
                 np.asarray(state[POSITION], float), earth_velocity(state), ref.position,
-                ref.velocity, ref.acceleration, float(ref.yaw), *self._gains,
+                ref.velocity, ref.acceleration, float(ref.yaw), float(state[11]), *self._gains,
                 _ZERO3 if estimate is None else np.asarray(estimate.acceleration, float),
                 p.mass, p.gravity, v[MAX_TILT], v[MAX_CLOSING], v[MAX_ACCEL], self._memory)
             record_outer_step(self._memory, u1, phi_ref, theta_ref, t)

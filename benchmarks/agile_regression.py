@@ -1,0 +1,79 @@
+"""Issue 31's no-regression check: ``lpv-mpc-of`` with and without its agile preview.
+
+    python benchmarks/agile_regression.py [--seeds 0,1,2] [--duration 100]
+
+Flies the paper's four scenarios, the real vehicles (``examples/hummingbird-real.toml``,
+``examples/crazyflie-real.toml``: motor lag, wind) with each real-vehicle campaign's hardest
+fault (a 60 % rotor, model errors, state noise, 20 ms delay) and ``examples/hard.toml``'s
+case,
+each by ``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
+large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
+status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from quadmpc.environment.faults import FaultSettings
+from quadmpc.environment.wind import WindSettings
+from quadmpc.scenarios import builtin, load_scenario, simulate
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+HARDEST = FaultSettings(rotor_efficiency=(0.6, 1.0, 1.0, 1.0), mass_error_pct=10.0,
+                        inertia_error_pct=15.0, thrust_factor_error_pct=-5.0,
+                        state_noise=(0.005, 0.01, 0.002, 0.01), control_delay=0.02)
+
+
+def scenarios(duration: float) -> dict:
+    """The flights compared, by label."""
+    out = {name: builtin(name) for name in ("circle", "helix", "circle-disturbed",
+                                             "helix-disturbed")}
+    for vehicle in ("hummingbird", "crazyflie"):
+        s = load_scenario(EXAMPLES / f"{vehicle}-real.toml")
+        out[f"{vehicle}-real"] = s
+        out[f"{vehicle}-real, weak rotor, noise, 20 ms"] = s.with_(faults=HARDEST)
+    out["hard (helix, 4 m/s moderate wind, heavy plant)"] = builtin("helix").with_(
+        wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate"),
+        faults=FaultSettings(mass_error_pct=15.0, inertia_error_pct=20.0))
+    return {k: v.with_(controller="lpv-mpc-of", duration=min(duration, v.duration),
+                       steady_from=None) for k, v in out.items()}
+
+
+def held(s):
+    """``s`` flown by lpv-mpc-of without the agile preview and large-angle model."""
+    return s.with_(offset_free=replace(s.offset_free, preview=False, large_angle_model=False))
+
+
+def summary(s, seeds) -> str:
+    rows, statuses = [], set()
+    for seed in seeds:
+        r = simulate(s, seed=seed)
+        statuses.add(r.status)
+        rmse = r.rmse(s.steady_start)
+        rows.append([rmse["x"], rmse["y"], rmse["z"]])
+    if statuses != {"ok"}:
+        return "/".join(sorted(statuses))
+    return " / ".join(f"{v:.4f}" for v in np.mean(rows, axis=0))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--duration", type=float, default=100.0)
+    args = ap.parse_args(argv)
+    seeds = [int(v) for v in args.seeds.split(",")]
+    print("| scenario | agile x / y / z (m) | held x / y / z (m) |")
+    print("|---|---|---|")
+    for label, s in scenarios(args.duration).items():
+        print(f"| {label} | {summary(s, seeds)} | {summary(held(s), seeds)} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
