@@ -144,7 +144,7 @@ def test_ramp_references_extrapolate_the_outer_loop():
 
     scenario = builtin("circle")
     ramp = LpvMpcCascade(scenario.params, scenario.position, MpcSettings(reference="ramp"))
-    ramp._memory[:] = (scenario.params.weight, 0.04, -0.02, 0.0, 0.0, 0.8)  # U1, refs, before
+    ramp._memory[:6] = (scenario.params.weight, 0.04, -0.02, 0.0, 0.0, 0.8)  # U1, refs, before
     refs = ramp.horizon_references(0.8, scenario.trajectory)
     # slope (0.04 - 0) per 0.4 s, continued to t = 0.9 .. 1.2 s
     assert refs[:, 0] == pytest.approx([0.05, 0.06, 0.07, 0.08])

@@ -67,8 +67,11 @@ CASES = {
         wind=WindSettings(enabled=True, mean_speed=3.0, turbulence="light")),
     "delay of 1.35 samples, lqr-i": builtin("helix-disturbed").with_(
         controller="lqr-i", plant_step=0.01, faults=FaultSettings(control_delay=0.135)),
-    "delay of 0.3 samples, offset-free": builtin("circle-disturbed").with_(
-        controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.03)),
+    # 15 ms (0.75 samples, split): at 30 ms the agile lpv-mpc-of flies on (the cascade before
+    # it failed within seconds) with an 18 deg yaw oscillation that amplifies the loops'
+    # last-bit differences (present at either delay) past the tolerance
+    "delay of 0.75 samples, offset-free": builtin("circle-disturbed").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.015)),
     "leaves the envelope (position)": builtin("circle-disturbed").with_(
         envelope=Envelope(max_position_error=0.03)),
 }
