@@ -4,11 +4,11 @@
 
 Flies the paper's four scenarios, the real vehicles (``examples/hummingbird-real.toml``,
 ``examples/crazyflie-real.toml``: motor lag, wind) with each real-vehicle campaign's hardest
-fault (a 60 % rotor, model errors, state noise, 20 ms delay) and ``examples/hard.toml``'s
-case,
-each by ``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
-large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
-status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
+fault (a 60 % / 85 % rotor, model errors, state noise, 20 ms delay) and
+``examples/hard.toml``'s case, each by ``lpv-mpc-of`` at its defaults ("agile") and with
+``[offset_free] preview = false, large_angle_model = false`` ("held", the cascade before
+issue 31). Prints per scenario the status and the steady-window RMSE (x, y, z, m), the mean
+over the seeds. Markdown.
 """
 
 from __future__ import annotations
@@ -25,9 +25,13 @@ from quadmpc.environment.wind import WindSettings
 from quadmpc.scenarios import builtin, load_scenario, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-HARDEST = FaultSettings(rotor_efficiency=(0.6, 1.0, 1.0, 1.0), mass_error_pct=10.0,
-                        inertia_error_pct=15.0, thrust_factor_error_pct=-5.0,
-                        state_noise=(0.005, 0.01, 0.002, 0.01), control_delay=0.02)
+HARDEST = {  # each real-vehicle campaign's hardest fault (examples/real-vehicle*.toml)
+    "hummingbird": FaultSettings(rotor_efficiency=(0.6, 1.0, 1.0, 1.0), mass_error_pct=10.0,
+                                 inertia_error_pct=15.0, thrust_factor_error_pct=-5.0,
+                                 state_noise=(0.005, 0.01, 0.002, 0.01), control_delay=0.02),
+    "crazyflie": FaultSettings(rotor_efficiency=(0.85, 1.0, 1.0, 1.0), mass_error_pct=10.0,
+                               inertia_error_pct=15.0, thrust_factor_error_pct=-5.0,
+                               state_noise=(0.002, 0.005, 0.002, 0.01), control_delay=0.02)}
 
 
 def scenarios(duration: float) -> dict:
@@ -37,7 +41,7 @@ def scenarios(duration: float) -> dict:
     for vehicle in ("hummingbird", "crazyflie"):
         s = load_scenario(EXAMPLES / f"{vehicle}-real.toml")
         out[f"{vehicle}-real"] = s
-        out[f"{vehicle}-real, weak rotor, noise, 20 ms"] = s.with_(faults=HARDEST)
+        out[f"{vehicle}-real, weak rotor, noise, 20 ms"] = s.with_(faults=HARDEST[vehicle])
     out["hard (helix, 4 m/s moderate wind, heavy plant)"] = builtin("helix").with_(
         wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate"),
         faults=FaultSettings(mass_error_pct=15.0, inertia_error_pct=20.0))
