@@ -17,9 +17,11 @@ import pytest
 from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (euler_drift_moment,
                                                               euler_rate_matrix)
 from quadmpc.controllers.lpv_mpc._preview_kernel import (CORRECTION, MEMORY_SIZE,
+                                                         agile_position_law,
                                                          limit_thrust_vector,
                                                          preview_references)
 from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
+from quadmpc.model.dynamics import rotation_matrix
 from quadmpc.model.flatness import flat_state
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.trajectories import Lemniscate
@@ -62,6 +64,28 @@ def test_the_thrust_limit_keeps_the_vertical_and_shortens_the_horizontal():
     assert math.atan2(tilted[0], tilted[2] + G) == pytest.approx(math.radians(45.0))
     inside = np.array([1.0, -1.0, 0.5])
     np.testing.assert_array_equal(limit_thrust_vector(inside, G, 20.0, 1.0), inside)
+    climbing = limit_thrust_vector(np.array([5.0, 0.0, 25.0]), G, 20.0, 1.0)
+    np.testing.assert_array_equal(climbing, [0.0, 0.0, 20.0 - G])  # all of it vertical
+
+
+def test_the_thrust_axis_is_tracked_at_the_measured_yaw():
+    """Yawed 0.5 rad off its reference, the outer sample's roll and pitch still point the
+    thrust axis (with the measured yaw) along the wanted acceleration, and so do the
+    horizon's."""
+    memory = np.zeros(MEMORY_SIZE)
+    k1, k2 = np.full(3, -4.0), np.full(3, -3.0)
+    error = np.array([0.3, -0.2, 0.1])
+    acceleration = np.array([2.0, -1.0, 0.5])
+    yaw_ref, yaw = 0.2, 0.7
+    u1, phi, theta = agile_position_law(np.zeros(3), np.zeros(3), error, np.zeros(3),
+                                        acceleration, yaw_ref, yaw, k1, k2, np.zeros(3), 1.0,
+                                        G, 1.2, math.inf, 1e3, memory)
+    wanted = acceleration - k1 * error + np.array([0.0, 0.0, G])
+    axis = rotation_matrix(phi, theta, yaw)[:, 2]
+    np.testing.assert_allclose(axis * u1, wanted, atol=1e-12)
+    refs = preview_references(memory, acceleration[None, :], np.array([yaw_ref]), G, 1e3, 1.2)
+    np.testing.assert_allclose(rotation_matrix(refs[0, 0], refs[0, 1], yaw)[:, 2],
+                               wanted / np.linalg.norm(wanted), atol=1e-12)
 
 
 def test_the_large_angle_drift_is_eq_3s_own():
@@ -107,3 +131,12 @@ def test_the_papers_cascade_ignores_the_agile_settings():
     a, b = simulate(s).log, simulate(other).log
     np.testing.assert_array_equal(a.state, b.state)
     np.testing.assert_array_equal(a.inputs, b.inputs)
+
+
+def test_the_export_refuses_the_agile_cascade_in_one_line(tmp_path, capsys):
+    from quadmpc.cli import main
+
+    assert main(["export", "circle", "--controller", "lpv-mpc-of", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("quadmpc: error: offset_free.preview:") and "\n" not in err
+    assert not any(tmp_path.iterdir())
