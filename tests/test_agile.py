@@ -7,9 +7,7 @@ than the held references, and the paper's ``lpv-mpc`` ignores every agile settin
 """
 
 import math
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,11 +21,10 @@ from quadmpc.controllers.lpv_mpc._preview_kernel import (CORRECTION, MEMORY_SIZE
 from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
 from quadmpc.model.dynamics import rotation_matrix
 from quadmpc.model.flatness import flat_state
+from quadmpc.model.params import preset
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.trajectories import Lemniscate
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from agile_grid import cell_scenario  # noqa: E402
 
 G = 9.81
 
@@ -109,7 +106,12 @@ def test_the_large_angle_drift_is_eq_3s_own():
 def fast_figure_eight():
     """The Crazyflie's 0.3 Hz figure-8 (1.5 g, 82 % of its thrust) for 8 s, with the preview
     and with the held references of before."""
-    s = cell_scenario("lpv-mpc-of", "crazyflie", False, 0.3, duration=8.0)
+    base = builtin("lemniscate")  # benchmarks/agile_grid.py's ideal Crazyflie cell, shorter
+    s = base.with_(controller="lpv-mpc-of", params=preset("crazyflie"), duration=8.0,
+                   start="on-path", trajectory=Lemniscate(amplitude=2.0, frequency=0.3,
+                                                          altitude=base.trajectory.altitude,
+                                                          yaw=0.0),
+                   disturbance=replace(base.disturbance, enabled=False))
     held = s.with_(offset_free=replace(s.offset_free, preview=False,
                                        large_angle_model=False))
     return simulate(s), simulate(held)
