@@ -225,8 +225,11 @@ def test_sil_refuses_a_folder_without_an_export(tmp_path, capsys):
 
 def test_sil_refuses_a_folder_exported_from_other_settings(tmp_path, capsys):
     s = scenario("circle")
-    exported(s.with_(offset_free=replace(s.offset_free, horizon_time=0.1)), tmp_path)
-    assert main(["sil", "circle", "--exported", str(tmp_path)]) == 2
+    exported(s.with_(offset_free=replace(s.offset_free, horizon_time=0.1)), tmp_path / "c")
+    toml = tmp_path / "circle.toml"  # the circle as scenario() exports it (no agile preview)
+    toml.write_text('base = "circle"\ncontroller = "lpv-mpc-of"\n[offset_free]\n'
+                    'preview = false\nlarge_angle_model = false\n')
+    assert main(["sil", str(toml), "--exported", str(tmp_path / "c")]) == 2
     assert "was not exported from this scenario" in capsys.readouterr().err
 
 
