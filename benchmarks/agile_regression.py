@@ -5,10 +5,11 @@
 Flies the paper's four scenarios, the real vehicles (``examples/hummingbird-real.toml``,
 ``examples/crazyflie-real.toml``: motor lag, wind) with each real-vehicle campaign's hardest
 fault (a 60 % / 85 % rotor, model errors, state noise, 20 ms delay) and
-``examples/hard.toml``'s case, each by ``lpv-mpc-of`` at its defaults ("agile") and with
-``[offset_free] preview = false, large_angle_model = false`` ("held", the cascade before
-issue 31). Prints per scenario the status and the steady-window RMSE (x, y, z, m), the mean
-over the seeds. Markdown.
+``examples/hard.toml``'s case, and the real vehicles with the same faults and their wind on
+the agile grid's 0.2 Hz figure-8 (``agile_grid.py``; RMSE from 5 s), each by
+``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
+large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
+status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.environment.wind import WindSettings
 from quadmpc.scenarios import builtin, load_scenario, simulate
+from quadmpc.trajectories import Lemniscate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HARDEST = {  # each real-vehicle campaign's hardest fault (examples/real-vehicle*.toml)
@@ -42,11 +44,18 @@ def scenarios(duration: float) -> dict:
         s = load_scenario(EXAMPLES / f"{vehicle}-real.toml")
         out[f"{vehicle}-real"] = s
         out[f"{vehicle}-real, weak rotor, noise, 20 ms"] = s.with_(faults=HARDEST[vehicle])
+        fast = builtin("lemniscate").with_(  # at speed: the agile grid's 0.2 Hz cell
+            params=s.params, plant=s.plant, wind=s.wind, faults=HARDEST[vehicle],
+            start="on-path", duration=30.0, steady_from=5.0,
+            trajectory=Lemniscate(amplitude=2.0, frequency=0.2, yaw=0.0,
+                                  altitude=builtin("lemniscate").trajectory.altitude),
+            disturbance=replace(builtin("lemniscate").disturbance, enabled=False))
+        out[f"{vehicle}-real, the same faults, figure-8 0.2 Hz"] = fast
     out["hard (helix, 4 m/s moderate wind, heavy plant)"] = builtin("helix").with_(
         wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate"),
         faults=FaultSettings(mass_error_pct=15.0, inertia_error_pct=20.0))
-    return {k: v.with_(controller="lpv-mpc-of", duration=min(duration, v.duration),
-                       steady_from=None) for k, v in out.items()}
+    return {k: v.with_(controller="lpv-mpc-of", duration=min(duration, v.duration))
+            for k, v in out.items()}
 
 
 def held(s):
