@@ -26,7 +26,8 @@ LAYERS = (
     # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
     ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
-    ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc.cli_parsers", "quadmpc._numba.precompile"),
+    ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc.cli_parsers", "quadmpc.cli_agility",
+     "quadmpc._numba.precompile"),
 )
 """Bottom first. A module belongs to the layer of the longest prefix naming it. Modules of
 one layer may import each other; the package root (``quadmpc``: its version and lazy public

@@ -11,10 +11,10 @@ import json
 import math
 from pathlib import Path
 
-from ..cli_arguments import add_json, add_out, add_quiet
-from .agility import (AgilitySettings, agility, agility_markdown, cell_scenario, check, within,
-                      write_agility)
-from ..validation import ConfigError, one_of, repeated
+from .cli_arguments import add_json, add_out, add_quiet
+from .experiments.agility import (AgilitySettings, agility, agility_markdown, cell_scenario,
+                                  check, within, write_agility)
+from .validation import ConfigError, one_of, repeated
 
 DEFAULT_CONTROLLERS = ("lpv-mpc-of", "nmpc", "se3", "lqr-i")
 
@@ -60,7 +60,7 @@ def add_agility_command(sub) -> None:
 
 def controller_names(text: str) -> list[str]:
     """The ``--controllers`` list: known, distinct, at least one."""
-    from ..controllers.registry import CONTROLLERS
+    from .controllers.registry import CONTROLLERS
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
@@ -73,10 +73,10 @@ def controller_names(text: str) -> list[str]:
 
 
 def cmd_agility(args) -> int:
-    from ..outputs.folders import prepare_out
-    from ..outputs.report_html import write_report
-    from ..scenarios import builtin, load_scenario
-    from .execution import progress
+    from .outputs.folders import prepare_out
+    from .outputs.report_html import write_report
+    from .scenarios import builtin, load_scenario
+    from .experiments.execution import progress
 
     scenario = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
                 or Path(args.scenario).is_file() else builtin(args.scenario))
@@ -84,7 +84,7 @@ def cmd_agility(args) -> int:
     settings = AgilitySettings(frequencies=args.frequencies, threshold=args.threshold,
                                every_cell=args.every_cell)
     check(scenario, controllers, settings)
-    from .feasibility import warn
+    from .experiments.feasibility import warn
 
     warn([cell_scenario(scenario, f, settings).with_(name=f"{scenario.name} at {f:g} Hz")
           for f in settings.frequencies])  # a line per cell beyond the vehicle, still flown
