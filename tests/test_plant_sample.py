@@ -1,4 +1,8 @@
-"""Issue 13: the compiled plant-side sample flies the same numbers as the blocks one by one."""
+"""Issue 13: the compiled plant-side sample flies the same numbers as the blocks one by one.
+
+Every case flies its 30 s ("ok"): two crashes agreeing state by state would say little. The
+delays are inside lpv-mpc-of's margin on these plants (with 0.1 s, and 0.03 s on the lagging
+spin-up/spin-down motors, it flipped within a second)."""
 
 import numpy as np
 import pytest
@@ -20,7 +24,7 @@ CASES = {
                           gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
     "faults and delay": builtin("circle-disturbed").with_(
         controller="lpv-mpc-of", faults=FaultSettings(
-            mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.1)),
+            mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.02)),
     "saturating": builtin("helix-takeoff"),
     "EKF in the loop": builtin("circle-disturbed").with_(
         controller="lpv-mpc-of", estimator=EstimatorSettings(kind="ekf")),
@@ -28,7 +32,7 @@ CASES = {
         "circle-disturbed").with_(controller="lpv-mpc-of", plant=PlantSettings(
             motor_dynamics=True, motor_time_constant_up=0.0125, motor_time_constant_down=0.025,
             motor_rate_limit=2e4, rotor_aero=True), faults=FaultSettings(
-            rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.03)),
+            rotor_efficiency=(0.9, 1.0, 1.0, 0.95), control_delay=0.015)),
 }
 COLUMNS = ("state", "rotor_speeds", "applied_inputs", "force_earth", "wrench_body", "wind",
            "inputs", "estimate")
@@ -41,7 +45,7 @@ def test_the_fused_plant_side_equals_the_blocks(name, monkeypatch):
     fused = simulate(scenario, seed=4)
     monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)  # every block called from Python
     blocks = simulate(scenario, seed=4)
-    assert fused.status == blocks.status
+    assert fused.status == blocks.status == "ok", (fused.reason, blocks.reason)
     for column in COLUMNS:
         a, b = getattr(fused.log, column), getattr(blocks.log, column)
         scale = max(1.0, np.nanmax(np.abs(b), initial=0.0))
