@@ -244,7 +244,8 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     """The engine's rows that see the predicted state (``QMPC_STATE_CONSTRAINTS``, for the
     actuator-aware model's rotor-speed rows): with state rows Ex, its constraint matrix and
     bounds are the package's rotor rows plus ``prediction_matrices(Ad, Bd, N, C=Ex)`` (ZOH by
-    scipy's expm), and H, f stay the package's own ``qp_data``."""
+    scipy's expm), and H, f stay the package's own ``qp_data`` (f on the references and the
+    moment estimate of the package's own first sample from the same state)."""
     s = scenario("helix-paper-model")
     data = controller_data(s)
     sz, n, nu = data.sizes, data.sizes["N"], data.sizes["NU"]
@@ -279,11 +280,17 @@ def test_constraint_rows_on_the_predicted_state_condense_like_the_package(tmp_pa
     np.testing.assert_allclose(lower, lo_pkg - free, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(upper, hi_pkg - free, rtol=1e-9, atol=1e-12)
     arguments = cascade.mpc.kernel_arguments()
-    H_pkg, _, _, _ = qp_data(arguments[0], x, np.zeros(nu), np.zeros(nu), omega, u1,
-                             np.zeros(3 * n), *arguments[2:9])
+    # the package's own first sample: its outer step leaves the references of this sample
+    # (the attitude the position law asks for, over the horizon) and its moment estimate
+    command = cascade.step(0.0, state, rotors, s.trajectory)
+    refs = cascade.horizon_references(0.0, s.trajectory).reshape(-1)
+    moment = np.asarray(command.disturbance_estimate[3:], float)
+    H_pkg, f_pkg, _, _ = qp_data(arguments[0], x, np.zeros(nu), moment, omega, u1, refs,
+                                 *arguments[2:9])
     assert np.max(np.abs(g)) > 1e-3                 # the state rows do enter the rows
     np.testing.assert_allclose(H, H_pkg, rtol=1e-9, atol=1e-12 * np.abs(H_pkg).max())
-    assert np.all(np.isfinite(f))
+    assert np.abs(refs).max() > 1e-3                # the references enter f
+    np.testing.assert_allclose(f, f_pkg, rtol=1e-9, atol=1e-12 * np.abs(f_pkg).max())
 
 
 @needs_cc
