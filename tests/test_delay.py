@@ -96,14 +96,22 @@ def test_a_delay_between_samples_flies_compiled_and_matches_the_python_loop(cont
         assert np.allclose(a, b, rtol=0.0, atol=1e-12 * max(1.0, np.abs(b).max())), name
 
 
-def test_a_delay_longer_than_a_sample_is_felt_at_its_length():
-    """7 ms and 15 ms of delay are different flights for a 0.1 s controller (they were the
-    same, one whole sample, before)."""
-    runs = [simulate(builtin("circle").with_(controller="lqr", duration=2.0,
-                                             faults=FaultSettings(control_delay=d)))
-            for d in (0.007, 0.015, 0.1)]
-    states = [r.log.state[-1] for r in runs]
-    assert not np.allclose(states[0], states[1]) and not np.allclose(states[1], states[2])
+def test_a_delay_within_a_sample_is_felt_in_proportion_to_its_length():
+    """The lqr (20 ms samples) on the circle, 2 s: 3, 7 and 15 ms of delay move the
+    positions off the undelayed flight by the same amount per second of delay (a small delay
+    acts to first order: measured 0.261-0.281 m/s, within 4 % of their mean; bound 10 %), all
+    the same way (cosine of the deviations 0.99; bound 0.98). Rounded to a whole sample, or
+    a plant step late, the small delays would move the flight far more per second."""
+    delays = (0.003, 0.007, 0.015)
+    undelayed, *delayed = [simulate(builtin("circle").with_(
+        controller="lqr", duration=2.0, faults=FaultSettings(control_delay=d)))
+        for d in (0.0, *delays)]
+    assert all(r.status == "ok" for r in (undelayed, *delayed))
+    deviations = [(r.log.state[:, 6:9] - undelayed.log.state[:, 6:9]).ravel() for r in delayed]
+    per_second = np.array([np.linalg.norm(v) / d for v, d in zip(deviations, delays)])
+    assert np.all(np.abs(per_second / per_second.mean() - 1.0) < 0.10), per_second
+    first, last = deviations[0], deviations[-1]
+    assert first @ last / (np.linalg.norm(first) * np.linalg.norm(last)) > 0.98
 
 
 def test_a_delay_between_samples_with_an_estimator_is_refused():

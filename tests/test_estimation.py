@@ -10,7 +10,7 @@ from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import DisturbanceEstimator, EstimatorSettings
 from quadmpc.estimation.ekf import Ekf
 from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
-from quadmpc.controllers.registry import make_controller
+from quadmpc.controllers.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, scenario_from_table, simulate
 from quadmpc.estimation.sensors import SensorSettings
 from quadmpc.validation import ConfigError
@@ -212,14 +212,13 @@ def test_latency_is_fused_at_the_time_of_measurement():
 
 
 @pytest.mark.slow
-def test_every_controller_flies_on_the_estimate():
-    from quadmpc.controllers.registry import CONTROLLERS
-
-    for name in CONTROLLERS:
-        result = simulate(builtin("circle").with_(controller=name, estimator=EKF,
-                                                  duration=30.0))
-        assert result.status == "ok", (name, result.reason)
-        assert max(result.rmse(10.0)[a] for a in "xyz") < 0.02
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_every_controller_flies_on_the_estimate(name):
+    """A case per controller: one that cannot run (a peer without its package) is its own
+    failure or skip and hides none of the others."""
+    result = simulate(builtin("circle").with_(controller=name, estimator=EKF, duration=30.0))
+    assert result.status == "ok", (name, result.reason)
+    assert max(result.rmse(10.0)[a] for a in "xyz") < 0.02
 
 
 class HoldFirst:
