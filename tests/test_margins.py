@@ -5,6 +5,7 @@ agree with a linear loop known in closed form and with python-control."""
 
 import json
 import math
+import re
 
 import control
 import numpy as np
@@ -13,8 +14,8 @@ import pytest
 from quadmpc.cli import main
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.experiments.margins import (ALL, LOOPS, Identification, closed_loop_response,
-                             disk_gain_phase, identify, loop_from_closed, margins, margins_of,
-                             mu_upper_bound)
+                                         disk_gain_phase, frequency_grid, identify,
+                                         loop_from_closed, margins, margins_of, mu_upper_bound)
 from quadmpc.controllers.baselines.lqr import LqrSettings
 from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
@@ -89,24 +90,35 @@ def test_the_identified_lqr_loop_is_the_closed_form_one():
     assert (np.abs(ident.h - exact.h).max(axis=(0, 2)) <= 1e-5 * peak).all()
 
 
+def python_control_margins(scenario, omega) -> dict[str, tuple[float, float, float, float]]:
+    """Per loop (the others closed): python-control's disk, gain (dB) and phase (deg)
+    margins and the delay margin (s, phase margin over crossover) of the LQR's closed-form
+    linear loop (:func:`analytic_lqr_identification`) on the frequencies ``omega``: an
+    identification of quadmpc's own computed the independent way."""
+    exact, (k, ad, bd) = analytic_lqr_identification(scenario, 2)
+    closed = control.ss(ad - bd @ k, bd, -k, np.zeros((4, 4)), exact.sample_time)
+    out = {}
+    for name, i in LOOPS.items():
+        loop = control.feedback(-closed[i, i], -1)  # L_i = -T_ii / (1 + T_ii)
+        dm, dgm, dpm = control.disk_margins(loop, omega)
+        # on the frequency response: python-control 0.10's polynomial crossover search
+        # reports |L| = 1 crossings of this 50 Hz loop that its own response does not have
+        _, pm, _, _, wgc, _ = control.stability_margins(control.frd(loop, omega))
+        out[name] = (float(dm), float(dgm), float(dpm), math.radians(pm) / wgc)
+    return out
+
+
 def test_the_margins_match_python_control_on_the_lqr_loop():
     scenario = builtin("hover").with_(controller="lqr", lqr=STATIC_LQR)
     exact, (k, ad, bd) = analytic_lqr_identification(scenario, 400)
     ours = margins_of(exact, points=6000)
     ts = exact.sample_time
-    closed = control.ss(ad - bd @ k, bd, -k, np.zeros((4, 4)), ts)
-    omega = np.logspace(math.log10(math.pi / ts) - 4, math.log10(math.pi / ts), 6000)
-    for name, i in LOOPS.items():
-        t_ii = closed[i, i]
-        loop = control.feedback(-t_ii, -1)  # L_i = -T_ii / (1 + T_ii)
-        dm, dgm, dpm = control.disk_margins(loop, omega)
+    omega = frequency_grid(ts, 6000)
+    for name, (dm, dgm, dpm, delay) in python_control_margins(scenario, omega).items():
         assert ours[name].disk_margin == pytest.approx(dm, rel=1e-6), name
         assert ours[name].gain_margin_db == pytest.approx(dgm, rel=1e-6), name
         assert ours[name].phase_margin_deg == pytest.approx(dpm, rel=1e-6), name
-        # on the frequency response: python-control 0.10's polynomial crossover search
-        # reports |L| = 1 crossings of this 50 Hz loop that its own response does not have
-        _, pm, _, _, wgc, _ = control.stability_margins(control.frd(loop, omega))
-        assert ours[name].delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-3)
+        assert ours[name].delay_margin_s == pytest.approx(delay, rel=1e-3)
     # all loops at once: the broken-open loop is K (zI - Ad)^-1 Bd, and no simultaneous
     # margin exceeds the weakest single loop's
     loop = control.ss(ad, bd, k, np.zeros((4, 4)), ts)
@@ -132,26 +144,58 @@ def test_the_disk_formulas_and_the_scaled_mu_bound():
     assert mu_upper_bound(full) >= max(abs(np.linalg.eigvals(full))) - 1e-9
 
 
-def test_the_command_prints_json_with_a_key_per_loop(capsys):
-    assert main(["margins", "hover", "--controller", "lqr", "--json"]) == 0
+STATIC_LQR_HOVER = """base = "hover"
+controller = "lqr"
+
+[lqr]
+motor_model = false
+"""
+"""The static LQR at hover as a scenario file (the command's input)."""
+
+
+def test_the_command_prints_json_with_a_key_per_loop(capsys, tmp_path):
+    """``quadmpc margins --json`` on the static LQR at hover: per loop, the four margins
+    python-control gives on its closed-form linear loop (measured: within 1e-6 relative
+    of the identification on the nonlinear flight; bound 1e-5, the delay's 1e-3 as above)."""
+    path = tmp_path / "lqr-hover.toml"
+    path.write_text(STATIC_LQR_HOVER)
+    assert main(["margins", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"roll", "pitch", "yaw", "thrust", "all"}
-    for values in out.values():
-        assert set(values) == {"disk_margin", "gain_margin_db", "phase_margin_deg",
-                               "delay_margin_s"}
-        assert values["disk_margin"] > 0.0
+    scenario = builtin("hover").with_(controller="lqr", lqr=STATIC_LQR)
+    expected = python_control_margins(scenario, frequency_grid(make_lqr(scenario).sample_time))
+    for name, (dm, dgm, dpm, delay) in expected.items():
+        values = out[name]
+        assert values["disk_margin"] == pytest.approx(dm, rel=1e-5), name
+        assert values["gain_margin_db"] == pytest.approx(dgm, rel=1e-5), name
+        assert values["phase_margin_deg"] == pytest.approx(dpm, rel=1e-5), name
+        assert values["delay_margin_s"] == pytest.approx(delay, rel=1e-3), name
+    assert set(out["all"]) == set(out["roll"])
+    assert out["all"]["disk_margin"] <= min(out[n]["disk_margin"] for n in LOOPS) + 1e-9
     assert main(["margins", "hover", "--controller", "nope"]) == 2
     assert "controller" in capsys.readouterr().err
 
 
+def make_lqr(scenario):
+    from quadmpc.controllers.registry import make_controller
+
+    return make_controller(scenario)
+
+
 def test_the_report_shows_each_controllers_margins(tmp_path):
+    """The report's table for the static LQR at hover shows, per loop, python-control's
+    margins of its closed-form linear loop (to the page's four decimals; the delay in ms)."""
     from quadmpc.experiments.margins import margins_job
     from quadmpc.outputs.report_html import write_report
 
-    path = margins_job((tmp_path, builtin("hover").with_(controller="lqr")))
-    entry = json.loads(path.read_text())
-    assert set(entry["margins"]) == {"roll", "pitch", "yaw", "thrust", "all"}
+    scenario = builtin("hover").with_(controller="lqr", lqr=STATIC_LQR)
+    margins_job((tmp_path, scenario))
     page = write_report(tmp_path).read_text()
     assert "Stability margins" in page and "lqr on hover" in page
-    delay_ms = 1e3 * entry["margins"]["all"]["delay_margin_s"]
-    assert f"{delay_ms:.4f}" in page
+    expected = python_control_margins(scenario, frequency_grid(make_lqr(scenario).sample_time))
+    for name, (dm, dgm, dpm, delay) in expected.items():
+        row = re.search(rf"<tr><td>{name}</td>((?:<td>[^<]*</td>){{4}})</tr>", page)
+        assert row is not None, name
+        shown = [float(v) for v in re.findall(r"<td>([^<]*)</td>", row.group(1))]
+        for value, exact in zip(shown, (dm, dgm, dpm, 1e3 * delay)):
+            assert value == pytest.approx(exact, abs=1e-4 + 1e-3 * abs(exact)), name
