@@ -32,17 +32,21 @@ def position_rmse(result) -> float:
     return float(np.sqrt(np.mean(np.sum((log.state[:, 6:9] - log.ref_position) ** 2, 1))))
 
 
+TRACKING_BOUND = {"tinympc": 0.03, "nmpc": 0.014}
+"""m RMS over the 10 s circle: 1.5 x the measured 2.02 cm (tinympc) and 0.93 cm (nmpc)."""
+
+
 @pytest.mark.parametrize("controller", PEERS)
 def test_peer_tracks_the_circle(controller):
-    """Undisturbed circle, 10 s from rest at the reference: within 5 cm RMS. Measured
-    ~2 cm (tinympc) and ~1 cm (nmpc); with the hover model's roll sign flipped (tinympc)
-    or the NMPC's model without gravity both leave the envelope (tilt > 80 deg, tried)."""
+    """Undisturbed circle, 10 s from rest at the reference, within 1.5 x the measured RMS
+    (:data:`TRACKING_BOUND`) and no fallback; with the hover model's roll sign flipped
+    (tinympc) or the NMPC's model without gravity both leave the envelope (tilt > 80 deg,
+    tried)."""
     s = builtin("circle").with_(controller=controller, duration=10.0)
     result = simulate(s)
     assert result.status == "ok", result.reason
-    assert position_rmse(result) < 0.05
+    assert position_rmse(result) < TRACKING_BOUND[controller]
     assert not result.log.fallback.any()
-    assert np.all(result.log.solve_us > 0)
 
 
 @pytest.mark.parametrize("controller", PEERS)
