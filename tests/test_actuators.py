@@ -39,13 +39,26 @@ CASES = [(vehicle, controller, name)
          for controller in ("lpv-mpc-of", "lqr", "lqr-i", "se3") for name in names]
 
 
+TRACKING_BOUND = {  # (controller, disturbed): m, the worst axis's RMSE after 5 s
+    ("lpv-mpc-of", False): 1.2e-6, ("lpv-mpc-of", True): 5e-3,
+    ("lqr", False): 2e-4, ("lqr", True): 0.035,
+    ("lqr-i", False): 1.7e-4, ("lqr-i", True): 7.5e-3,
+    ("se3", False): 5.6e-4, ("se3", True): 0.05,
+}
+"""3x the largest measured over the vehicles and paths (2026-12-24, this module's CASES:
+lpv-mpc-of 4.0e-7 / 1.6e-3 disturbed, lqr 6.5e-5 / 1.1e-2, lqr-i 5.4e-5 / 2.4e-3, se3
+1.8e-4 / 3.8e-2, where 3x would pass 5 cm: kept at 5 cm, 1.3x). One bound for every
+tracker would hide a change of lpv-mpc-of 10^5 times its error."""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("vehicle,controller,name", CASES)
 def test_every_tracker_but_the_papers_flies_its_preset_motor_lag(vehicle, controller, name):
     result = simulate(real_vehicle(name, vehicle, controller))
-    assert result.status == "ok"
+    assert result.status == "ok", result.reason
     worst = max(result.rmse(5.0)[axis] for axis in "xyz")
-    assert worst < 0.05, (vehicle, controller, name, result.rmse(5.0))  # se3: 0.038 disturbed
+    bound = TRACKING_BOUND[controller, name.endswith("-disturbed")]
+    assert worst < bound, (vehicle, controller, name, result.rmse(5.0))
 
 
 @pytest.mark.slow
