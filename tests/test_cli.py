@@ -335,3 +335,22 @@ def test_a_path_the_vehicle_cannot_follow_is_warned_of(tmp_path, capsys):
     fast.write_text('base = "circle"\n[trajectory]\nfrequency = 0.05\n')  # the paper's twice
     warn([_scenario(str(fast))])
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("argv", [["controllers"], ["scenarios", "--json"]])
+def test_a_reader_that_leaves_early_ends_the_command_quietly(argv):
+    """``quadmpc controllers | head -1``: the pipe closes before the command has written;
+    the command ends as a Unix tool killed by SIGPIPE reports it (141), no traceback."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line
+    code = f"import sys; from quadmpc import cli; sys.argv = ['quadmpc', *{argv!r}]; cli.console()"
+    try:
+        done = subprocess.run([sys.executable, "-c", code], stdout=write, stderr=subprocess.PIPE,
+                              text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert done.stderr == "" and done.returncode == 141

@@ -328,14 +328,32 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+EXIT_SIGPIPE = 141
+"""128 + SIGPIPE: the status a shell reports for ``yes | head -1``'s ``yes``."""
+
+
+def _reader_gone() -> int:
+    """stdout's reader closed the pipe: what is still buffered goes to the null device (so
+    the last flush cannot fail again) and the command reports SIGPIPE's status."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return EXIT_SIGPIPE
+
+
 def console() -> None:
     """The ``quadmpc`` command: :func:`main`, then a fast exit.
 
     The exit handlers run and every stream is flushed, Python's and C's; then the process
     ends without freeing each module and numba's compiled code, which took 0.4 s after
-    ``reproduce``.
+    ``reproduce``. A reader that leaves early (``quadmpc scenarios | head -1``) ends the
+    command quietly with status 141, what the shell reports for a tool SIGPIPE stopped.
     """
-    code = main()
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _reader_gone()
     atexit._run_exitfuncs()  # e.g. the nmpc peer's build folder is removed
     for stream in (sys.stdout, sys.stderr):
         try:
