@@ -49,30 +49,27 @@ def _print_json(data) -> None:
     print(json.dumps(_clean(data), indent=2))
 
 
-def cmd_scenarios(args) -> int:
-    from .catalog import scenarios
-
-    listed = scenarios()
-    if args.json:
+def _print_listing(listed: dict[str, str], as_json: bool) -> int:
+    """``{name: line}`` as JSON, or one aligned line per name."""
+    if as_json:
         _print_json(listed)
         return 0
     width = max(map(len, listed)) + 2
     for name, line in listed.items():
         print(f"{name:<{width}}{line}")
     return 0
+
+
+def cmd_scenarios(args) -> int:
+    from .catalog import scenarios
+
+    return _print_listing(scenarios(), args.json)
 
 
 def cmd_controllers(args) -> int:
     from .catalog import controllers
 
-    listed = controllers()
-    if args.json:
-        _print_json(listed)
-        return 0
-    width = max(map(len, listed)) + 2
-    for name, line in listed.items():
-        print(f"{name:<{width}}{line}")
-    return 0
+    return _print_listing(controllers(), args.json)
 
 
 def cmd_run(args) -> int:
@@ -110,8 +107,6 @@ def cmd_run(args) -> int:
 
 
 def cmd_margins(args) -> int:
-    import json
-
     from .experiments.margins import UNDECAYED, TrimFailed, as_json, margins, margins_table
 
     scenario = _scenario(args.scenario)
@@ -127,7 +122,7 @@ def cmd_margins(args) -> int:
               f"peak at the end of the record: (nearly) unstable or slow; these margins are "
               f"only an estimate", file=sys.stderr)
     if args.json:
-        print(json.dumps(as_json(result), indent=2))
+        _print_json(as_json(result))
         return 0
     from .experiments.margins import margins_reading
 
@@ -199,7 +194,7 @@ def cmd_compare(args) -> int:
     if args.json:
         import json
 
-        print(json.dumps(json.loads((out / "compare.json").read_text())["summary"], indent=2))
+        _print_json(json.loads((out / "compare.json").read_text())["summary"])
         return 0
     print((out / "compare.md").read_text())
     print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
