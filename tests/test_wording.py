@@ -83,3 +83,16 @@ def test_the_disturbance_figure_says_when_the_winds_drag_is_not_drawn():
 
     assert "wind's drag, not drawn" in applied_label(windy)
     assert applied_label(calm) == "applied (constant part)"
+
+
+def test_a_small_envelope_names_the_error_in_digits_that_differ():
+    """A 3 cm envelope left at 4.2 cm: the reason must not read '0.0 m exceeds 0.03 m'."""
+    import numpy as np
+
+    from quadmpc.model.state import N_STATES, X
+    from quadmpc.simulation.flight import Envelope, envelope_violation
+
+    state = np.zeros(N_STATES)
+    state[X] = 0.042
+    reason = envelope_violation(Envelope(max_position_error=0.03), state, np.zeros(3))
+    assert reason == "position error 0.042 m exceeds 0.03 m"

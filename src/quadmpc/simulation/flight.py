@@ -96,7 +96,7 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
         tilt = math.degrees(max(abs(state[PHI]), abs(state[THETA])))
         return f"tilt {tilt:.1f} deg exceeds {envelope.max_tilt_deg:g} deg"
     error = float(np.linalg.norm(state[X:Z + 1] - reference_position))
-    return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
+    return f"position error {error:.3g} m exceeds {envelope.max_position_error:g} m"
 
 
 class PlantSide:
