@@ -275,10 +275,14 @@ def test_the_shared_flags_mean_the_same_on_every_command():
             assert flags["--seed"].type is SEED, name
     has = {flag: {n for n, f in commands.items() if flag in f}
            for flag in ("--json", "--seed", "--out")}
-    assert {"run", "compare", "reproduce", "margins", "scenarios", "controllers",
-            "sweep"} <= has["--json"]
-    assert {"run", "compare", "reproduce", "animate"} <= has["--seed"]
-    assert {"run", "compare", "reproduce", "sweep", "animate", "export"} <= has["--out"]
+    # the exceptions docs/outputs.md lists: no --json on animate, report (they write a
+    # file), export and sil (a text report); no --seed where nothing is drawn (margins,
+    # check, scenarios, controllers, report, export) or the seeds are the campaign's (sweep)
+    # or the scenario's own (sil)
+    assert has["--json"] == {"run", "compare", "reproduce", "check", "margins", "scenarios",
+                             "controllers", "sweep"}
+    assert has["--seed"] == {"run", "compare", "reproduce", "animate"}
+    assert has["--out"] == {"run", "compare", "reproduce", "sweep", "animate", "export"}
 
 
 def test_controllers_are_listed_one_line_each(capsys):

@@ -54,7 +54,8 @@ def distinct_names(text: str, option: str, known) -> list[str]:
 
 # The flags every command spells and means alike. A command adds the ones it has with these
 # functions (never its own ``add_argument`` for them), so a new command gets the same name,
-# type and meaning; docs/cli.md lists them.
+# type and meaning; the table "The command line's shared flags" in docs/outputs.md
+# lists them, and which command lacks which flag and why.
 
 def add_quiet(parser: argparse.ArgumentParser) -> None:
     """``--quiet``: no progress bar (results are still printed)."""
