@@ -63,6 +63,15 @@ def test_run_a_toml_scenario(tmp_path, capsys):
                                     "altitude": 5.0, "yaw": "heading"}
     assert config["duration"] == 10.0 and config["disturbance"]["force_earth"] == [0.2, 0.0, 0.0]
     assert "wrote" in capsys.readouterr().out
+    assert main(["run", str(toml), "--out", str(tmp_path / "o"), "--seed", "4"]) == 0
+    assert "summary.json (1 flight)," in capsys.readouterr().out  # the same flight, replaced
+
+
+def test_report_on_a_folder_without_outputs_is_one_config_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds no outputs" in err
+    assert not (tmp_path / "report.html").exists()
 
 
 BAD = [
@@ -173,6 +182,11 @@ def test_compare_with_seeds(tmp_path, capsys):
     disturbed = rows[rows["scenario"] == "circle-disturbed"]
     assert disturbed.groupby("controller")["rmse_x"].nunique().min() == 2  # seeds differ
     assert "±" in (out / "compare.md").read_text()
+    wrote = capsys.readouterr().out.splitlines()[-1]
+    # the last line names every file and folder the command wrote
+    assert wrote.startswith(f"wrote {out}/")
+    for written in out.iterdir():
+        assert written.name in wrote, written.name
     assert main(["compare", "hover", "--controllers", "pid"]) == 2
     assert "--controllers" in capsys.readouterr().err
 

@@ -97,10 +97,13 @@ def test_the_report_names_the_failure_and_what_flew(cases):
     page = (out / "report.html").read_text()
     assert "lqr: " in page and "(1/2 flew)" in page
     assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in page
-    # the report command rewrites it from the folder alone
-    before = page
+    # the report command writes it again from the folder's files alone
+    (out / "report.html").unlink()
     assert main(["report", str(out)]) == 0
-    assert (out / "report.html").read_text() == before
+    again = (out / "report.html").read_text()
+    assert "(1/2 flew)" in again and "lqr: " in again
+    assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in again
+    assert rows[0]["reason"] in again
 
 
 def test_a_sweep_lists_its_failed_flights_with_reason(cases, tmp_path):

@@ -102,7 +102,8 @@ def cmd_run(args) -> int:
     print(report.console_table(entries))
     if result.status != "ok":
         print(f"flight {result.status} at t = {result.failed_at:.1f} s: {result.reason}")
-    print(f"wrote {out}/summary.json ({len(entries)} flights), report.html, flights/, figures/")
+    flights = f"{len(entries)} flight" + ("s" if len(entries) != 1 else "")
+    print(f"wrote {out}/summary.json ({flights}), report.html, flights/, figures/")
     return 0
 
 
@@ -197,8 +198,18 @@ def cmd_compare(args) -> int:
         _print_json(json.loads((out / "compare.json").read_text())["summary"])
         return 0
     print((out / "compare.md").read_text())
-    print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
+    print(f"wrote {out}/{_listing(out)}")
     return 0
+
+
+def _listing(out: Path) -> str:
+    """What ``out`` holds, files first then folders (``name/``), for the "wrote" line."""
+    inside = sorted(out.iterdir(), key=lambda p: (p.is_dir(), p.name))
+    return ", ".join(p.name + ("/" if p.is_dir() else "") for p in inside)
+
+
+REPORTED = ("compare.json", "summary.csv", "summary.json", "table3.csv")
+"""The files a report is written from (compare, sweep, run, reproduce)."""
 
 
 def cmd_report(args) -> int:
@@ -207,6 +218,9 @@ def cmd_report(args) -> int:
     out = Path(args.folder)
     if not out.is_dir():
         raise ConfigError(f"folder: {out} is not a folder")
+    if not any((out / name).is_file() for name in REPORTED):
+        raise ConfigError(f"folder: {out} holds no outputs of reproduce, compare, run or "
+                          f"sweep (none of {', '.join(REPORTED)})")
     print(f"wrote {write_report(out)}")
     return 0
 
