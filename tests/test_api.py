@@ -112,3 +112,13 @@ def test_result_plot_draws_the_usual_figures_and_plots_take_one_result(hover):
         plots.attitude([hover])
     for fig in [*figures.values(), one, many]:
         plots.plt.close(fig)
+
+
+def test_a_misspelled_or_misplaced_scenario_name_gets_a_hint(tmp_path, monkeypatch):
+    import quadmpc
+
+    with pytest.raises(quadmpc.ConfigError, match=r"did you mean circle\?"):
+        quadmpc.builtin("circel")
+    monkeypatch.chdir(tmp_path)  # no file named hover here
+    with pytest.raises(quadmpc.ConfigError, match=r"quadmpc\.builtin\('hover'\)"):
+        quadmpc.load_scenario("hover")

@@ -249,8 +249,12 @@ def builtin(name: str) -> Scenario:
     """The built-in scenario ``name``."""
     try:
         return BUILTINS[name]
-    except KeyError:
-        raise ConfigError(f"scenario: unknown scenario {name!r}; built-ins: "
+    except (KeyError, TypeError):
+        import difflib
+
+        close = difflib.get_close_matches(str(name), list(BUILTINS), n=1, cutoff=0.6)
+        hint = f"did you mean {close[0]}? " if close else ""
+        raise ConfigError(f"scenario: unknown scenario {name!r}; {hint}built-ins: "
                           f"{', '.join(BUILTINS)}") from None
 
 
@@ -348,6 +352,9 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario TOML file; every problem is a :class:`ConfigError` naming the field."""
     from .paths.recorded import resolve_path
 
+    if str(path) in BUILTINS and not Path(path).exists():
+        raise ConfigError(f"{path}: no such file; {path!r} is a built-in scenario: "
+                          f"quadmpc.builtin({str(path)!r})")
     return scenario_from_table(resolve_path(config.read_toml(path), Path(path).parent))
 
 
