@@ -6,6 +6,7 @@ The case: hover with lqr for 3 s, noise on the state the controller sees, an env
 seed 1's 2 cm (it flies); an envelope of 5 mm fails both."""
 
 import json
+import math
 import shutil
 
 import pandas as pd
@@ -179,3 +180,25 @@ def test_the_report_reads_in_a_browser(cases, tmp_path):
         assert '"lqr"' in config and '"mpc"' not in config and '"se3"' not in config
     finally:
         browser.quit()
+
+
+def _row(seed, status, x, controller="lqr", scenario="hover"):
+    from quadmpc.experiments.compare import _MEANS
+
+    flew = status == "ok"
+    return {"scenario": scenario, "plant": "quadmpc", "controller": controller, "seed": seed,
+            "status": status, "reason": "" if flew else "tilt 90 deg exceeds 80 deg",
+            "failed_at": float("nan") if flew else 1.5, "steady_from": 1.0,
+            **{k: (x if flew else float("nan")) for k in _MEANS}}
+
+
+def test_mean_and_spread_are_over_what_flew_and_none_when_nothing_did():
+    from quadmpc.experiments.compare import aggregate
+
+    (two,) = aggregate([_row(0, "ok", 0.1), _row(1, "failed", 0), _row(2, "ok", 0.3)])
+    assert (two["n"], two["flown"], two["failed"]) == (3, 2, 1)
+    assert two["rmse_x"] == pytest.approx(0.2) and two["rmse_x_std"] == pytest.approx(0.1)
+    assert two["failures"] == [{"seed": 1, "status": "failed",
+                                "reason": "tilt 90 deg exceeds 80 deg", "failed_at": 1.5}]
+    (none,) = aggregate([_row(0, "failed", 0), _row(1, "failed", 0)])
+    assert none["flown"] == 0 and math.isnan(none["rmse_x"]) and math.isnan(none["rmse_x_std"])

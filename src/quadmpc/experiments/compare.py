@@ -107,7 +107,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
         for key in _MEANS:
             values = np.array([m[key] for m in flew], float)
             entry[key] = float(np.mean(values)) if values.size else math.nan
-            entry[key + "_std"] = float(np.std(values)) if values.size > 1 else 0.0
+            entry[key + "_std"] = float(np.std(values)) if values.size else math.nan
         out.append(entry)
     return out
 
