@@ -372,3 +372,18 @@ def test_a_reader_that_leaves_early_ends_the_command_quietly(argv):
     finally:
         os.close(write)
     assert done.stderr == "" and done.returncode == 141
+
+
+def test_every_summary_entry_keeps_the_seed_it_flew(tmp_path):
+    from quadmpc.outputs.files import merge_summary, write_summary_json
+
+    def entry(controller):
+        return {"name": "hover", "label": "hover", "disturbed": False, "controller": controller}
+
+    write_summary_json(tmp_path, [entry("se3")], 3)  # written before entries had a seed
+    merge_summary(tmp_path, entry("lqr"), 2)
+    entries = merge_summary(tmp_path, entry("lqr-i"), 5)
+    assert [(e["controller"], e["seed"]) for e in entries] == [("se3", 3), ("lqr", 2),
+                                                               ("lqr-i", 5)]
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["seed"] == 5 and saved["scenarios"] == entries

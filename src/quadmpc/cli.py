@@ -97,7 +97,7 @@ def cmd_run(args) -> int:
     render(("speed3d", {key: result}, key, out / "figures" / f"{key}_speed3d.png"))
     write_report(out)
     if args.json:
-        _print_json(entry)
+        _print_json(entries[-1])  # with its seed
         return 0
     print(report.console_table(entries))
     if result.status != "ok":

@@ -71,17 +71,22 @@ def write_summary_json(out_dir: Path, entries: list[dict], seed: int) -> Path:
 def merge_summary(out_dir: Path, entry: dict, seed: int) -> list[dict]:
     """Add one flight's ``entry`` to ``out_dir/summary.json``, keeping the flights earlier
     runs wrote there (one entry per flight file: the same scenario and controller flown
-    again replaces its entry); returns every entry. ``seed`` is the newest flight's."""
+    again replaces its entry); returns every entry. ``seed`` is the newest flight's: each
+    entry records its own, the file's top-level ``seed`` is the newest one."""
     path = out_dir / "summary.json"
     try:
-        entries = json.loads(path.read_text())["scenarios"] if path.is_file() else []
-    except (ValueError, KeyError, TypeError):  # not one of ours: start afresh
+        saved = json.loads(path.read_text()) if path.is_file() else {"scenarios": []}
+        # an entry written before entries kept their seed flew under the file's seed
+        entries = [{"seed": saved.get("seed"), **e} for e in saved["scenarios"]
+                   if isinstance(e, dict)]
+    except (ValueError, KeyError, TypeError, AttributeError):  # not one of ours: start afresh
         entries = []
+    entry = {**entry, "seed": seed}
 
     def key(e: dict) -> tuple:
         return (e.get("label", e.get("name")), e.get("disturbed"), e.get("controller"))
 
-    entries = [e for e in entries if isinstance(e, dict) and key(e) != key(entry)] + [entry]
+    entries = [e for e in entries if key(e) != key(entry)] + [entry]
     write_summary_json(out_dir, entries, seed)
     return entries
 
