@@ -387,3 +387,38 @@ def test_every_summary_entry_keeps_the_seed_it_flew(tmp_path):
                                                                ("lqr-i", 5)]
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved["seed"] == 5 and saved["scenarios"] == entries
+
+
+@pytest.mark.slow
+def test_quiet_leaves_a_terminals_stderr_empty(tmp_path):
+    """On a terminal (where tqdm would draw), ``run --quiet`` writes nothing on stderr: no
+    bar, no compile notice, no warning on a path the vehicle can follow."""
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    short = tmp_path / "short.toml"
+    short.write_text('base = "hover"\nduration = 1.0\ncontroller = "lqr"\n')
+
+    def stderr_of(*argv):
+        leader, follower = pty.openpty()
+        try:
+            done = subprocess.run([sys.executable, "-m", "quadmpc.cli", *argv],
+                                  stdout=subprocess.DEVNULL, stderr=follower, timeout=300)
+        finally:
+            os.close(follower)
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # every byte read (the terminal is closed)
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        os.close(leader)
+        assert done.returncode == 0
+        return b"".join(chunks).decode(errors="replace")
+
+    assert stderr_of("run", str(short), "--out", str(tmp_path / "c"), "--quiet") == ""
