@@ -202,3 +202,28 @@ def test_mean_and_spread_are_over_what_flew_and_none_when_nothing_did():
                                 "reason": "tilt 90 deg exceeds 80 deg", "failed_at": 1.5}]
     (none,) = aggregate([_row(0, "failed", 0), _row(1, "failed", 0)])
     assert none["flown"] == 0 and math.isnan(none["rmse_x"]) and math.isnan(none["rmse_x_std"])
+
+
+def test_the_ranking_puts_controllers_that_flew_every_seed_first():
+    """Three controllers on three seeds: se3 has the smallest mean but over the one seed it
+    flew; lqr and lqr-i flew all three. The best is lqr, the runner-up lqr-i with its margin;
+    se3 (1/3) ranks after them."""
+    from quadmpc.experiments.compare import aggregate
+    from quadmpc.outputs.report_html import ranking
+
+    def flights(controller, values):
+        return [_row(s, "ok" if v is not None else "failed", v or 0, controller)
+                for s, v in enumerate(values)]
+
+    summary = aggregate(flights("lqr", [0.1, 0.1, 0.1]) + flights("lqr-i", [0.2, 0.1, 0.15])
+                        + flights("se3", [0.05, None, None]))
+    best, runner_up = ranking(summary)
+    root3 = math.sqrt(3)  # the same error on x, y and z
+    assert best == f"lqr: {0.1 * root3:.4f} m (3/3 flew)"
+    assert runner_up == (f"lqr-i: {0.15 * root3:.4f} m (3/3 flew), "
+                         f"+{0.05 * root3:.4f} m, 50 % more")
+    # with se3 gone, nothing changes; with lqr gone, lqr-i is best and se3 is not runner-up
+    assert ranking(summary[:2]) == (best, runner_up)
+    best, runner_up = ranking(summary[1:])
+    assert best.startswith("lqr-i:") and runner_up == (
+        f"se3: {0.05 * root3:.4f} m (1/3 flew), over fewer seeds: no margin")

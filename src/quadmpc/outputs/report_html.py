@@ -59,9 +59,15 @@ def failure_text(e: dict) -> str:
 
 def ranking(entries: list[dict]) -> tuple[str, str]:
     """(best, runner-up) sentences of one scenario's summary entries: 3-D RMSE (mean over
-    the flights that flew, their count beside it) and the margin between the two."""
+    the flights that flew, their count beside it) and the margin between the two.
+
+    The controllers that flew every seed rank first (a mean over fewer seeds is over other
+    flights, often the easier ones), each group by its mean; a runner-up that flew fewer
+    seeds than the best gets no margin.
+    """
     rmse = sorted(((_rmse_3d(e), e) for e in entries if _flown(e) > 0
-                   and math.isfinite(_rmse_3d(e))), key=lambda pair: pair[0])
+                   and math.isfinite(_rmse_3d(e))),
+                  key=lambda pair: (_flown(pair[1]) < pair[1]["n"], pair[0]))
     if not rmse:
         return "none flew", "none"
     (best, e1), rest = rmse[0], rmse[1:]
@@ -69,9 +75,11 @@ def ranking(entries: list[dict]) -> tuple[str, str]:
     if not rest:
         return first, "no other controller flew" if len(entries) > 1 else "no other controller"
     second, e2 = rest[0]
+    flew = f"{e2['controller']}: {second:.4f} m ({_flown(e2)}/{e2['n']} flew)"
+    if _flown(e2) < e2["n"] and _flown(e1) == e1["n"]:
+        return first, f"{flew}, over fewer seeds: no margin"
     more = f", {100 * (second - best) / best:.0f} % more" if best > 0 else ""
-    return first, (f"{e2['controller']}: {second:.4f} m ({_flown(e2)}/{e2['n']} flew), "
-                   f"+{second - best:.4f} m{more}")
+    return first, f"{flew}, +{second - best:.4f} m{more}"
 
 
 def _status(e: dict) -> str:
@@ -100,7 +108,8 @@ def _comparison_verdict(summary: list[dict]) -> tuple[str, str]:
                           for e in entries if math.isfinite(_num(e["step_us_median"])))
         verdict.append([scenario, best, runner_up, failures, saturated, fallbacks,
                         steps or "n/a"])
-    header = ["scenario", "best tracker (mean 3-D RMSE)", "runner-up and its margin",
+    header = ["scenario", "best tracker (mean 3-D RMSE; those that flew every seed first)",
+              "runner-up and its margin",
               "failed flights (seed, time, reason)", "time beyond rotor limits",
               "QP fallbacks (mean per flight)", "median step (µs)"]
     full = [[e["scenario"], e["controller"], *(_num(e[k]) for k in (
