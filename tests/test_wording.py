@@ -96,3 +96,16 @@ def test_a_small_envelope_names_the_error_in_digits_that_differ():
     state[X] = 0.042
     reason = envelope_violation(Envelope(max_position_error=0.03), state, np.zeros(3))
     assert reason == "position error 0.042 m exceeds 0.03 m"
+
+
+def test_the_configuration_shows_the_settings_that_flew():
+    """lqr-i flies the [lqr] section with integral action on, whatever the file says."""
+    from quadmpc.outputs.report_html import flown_sections
+    from quadmpc.scenarios import builtin, scenario_to_table
+
+    config = scenario_to_table(builtin("hover").with_(controller="lqr-i"))
+    assert config["lqr"]["integral"] is False  # what the scenario holds
+    assert flown_sections(config)["lqr"]["integral"] is True  # what flew
+    assert flown_sections({**config, "controller": "lqr"})["lqr"]["integral"] is False
+    assert flown_sections({**config, "controller": "lpv-mpc"}) == own_sections(
+        {**config, "controller": "lpv-mpc"})

@@ -289,15 +289,44 @@ def own_sections(config: dict) -> dict:
     return {k: v for k, v in config.items() if k not in others}
 
 
+BUILT_CHEAPLY = ("lqr", "lqr-i", "se3")
+"""Controllers built (a Riccati solve at most) to read the settings they flew, which may
+differ from the scenario's section: the registry flies ``lqr-i`` with ``integral = true``."""
+
+
+def flown_sections(config: dict) -> dict:
+    """:func:`own_sections`, the controller's section as the registry flew it.
+
+    The controllers of :data:`BUILT_CHEAPLY` are built from the configuration by the registry
+    and their ``settings`` shown; any other keeps the configuration's own section.
+    """
+    config = own_sections(config)
+    name = config.get("controller")
+    if name not in BUILT_CHEAPLY:
+        return config
+    from ..config import as_table
+    from ..controllers.registry import CONTROLLERS
+    from ..scenarios import scenario_from_table
+    from ..validation import ConfigError
+
+    try:
+        scenario = scenario_from_table({k: v for k, v in config.items() if k != "seed"})
+        settings = CONTROLLERS.entry(name).factory(scenario).settings
+    except (ConfigError, KeyError, AttributeError, ValueError, TypeError):  # as written
+        return config
+    (section,) = CONTROLLER_SECTIONS[name]
+    return {**config, section: as_table(settings)}
+
+
 def _configuration(out: Path) -> str:
     configs = sorted((out / "flights").glob("*.config.json")) if (out / "flights").is_dir() \
         else []
     if not configs:
         return "<p>No flight configuration in this folder.</p>"
     parts = [f"<p>{len(configs)} flights; the exact configuration of each, with the "
-             f"settings of its own controller only:</p>"]
+             f"settings of its own controller only, as it flew them:</p>"]
     for path in configs:
-        config = own_sections(json.loads(path.read_text()))
+        config = flown_sections(json.loads(path.read_text()))
         name = path.name.removesuffix(".config.json")
         title = f"{name} ({config.get('controller')}, seed {config.get('seed')})"
         parts.append(f"<details><summary>{html.escape(title)}</summary>"
