@@ -227,3 +227,21 @@ def test_the_ranking_puts_controllers_that_flew_every_seed_first():
     best, runner_up = ranking(summary[1:])
     assert best.startswith("lqr-i:") and runner_up == (
         f"se3: {0.05 * root3:.4f} m (1/3 flew), over fewer seeds: no margin")
+
+
+def test_the_overlay_figures_fly_the_first_seed_every_controller_flew():
+    from types import SimpleNamespace
+
+    from quadmpc.experiments.compare import overlay_seed
+
+    def flew(status):
+        return SimpleNamespace(status=status)
+
+    results = {("hover", "lqr", 0): flew("failed"), ("hover", "se3", 0): flew("ok"),
+               ("hover", "lqr", 1): flew("ok"), ("hover", "se3", 1): flew("failed"),
+               ("hover", "lqr", 2): flew("ok"), ("hover", "se3", 2): flew("ok"),
+               ("circle", "lqr", 0): flew("ok"), ("circle", "se3", 0): flew("ok")}
+    assert overlay_seed(results, "hover", (0, 1, 2)) == 2
+    assert overlay_seed(results, "circle", (0,)) == 0
+    results[("hover", "lqr", 2)] = flew("failed")  # no seed that all flew: the first
+    assert overlay_seed(results, "hover", (0, 1, 2)) == 0

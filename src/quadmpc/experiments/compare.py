@@ -180,6 +180,7 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds,
     ``scenarios``, every controller's stability margins on the first one (``margins/``)
     into ``out``, in this process; returns the tables' and figures' paths.
 
+    The figures and flight logs are of one seed per scenario, :func:`overlay_seed`.
     ``seeds`` is as :func:`run_comparison` took it; ``margins=False`` leaves the margins
     out (they fly pulse experiments of their own). The paper's quoted Table 3 rows are
     written only when every scenario is one of the paper's (:func:`is_paper_scenario`).
@@ -190,8 +191,9 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds,
     paper = bool(scenarios) and all(is_paper_scenario(s) for s in scenarios)
     paths = write_tables(out, rows, seeds, paper=paper)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    for scenario in dict.fromkeys(r["scenario"] for r in rows):
-        first_seed = seeds_of(seeds, scenario)[0]
+    shown = {label: overlay_seed(results, label, seeds_of(seeds, label))
+             for label in dict.fromkeys(r["scenario"] for r in rows)}
+    for scenario, first_seed in shown.items():
         flights = {c: res for (s, c, seed), res in results.items()
                    if s == scenario and seed == first_seed}
         paths += plots.render_batch(figure_jobs(flights, scenario, out / "figures"))
@@ -201,10 +203,20 @@ def write_comparison(out: Path, rows: list[dict], results: dict, seeds,
         for controller in dict.fromkeys(r["controller"] for r in rows):
             margins_job((out, scenarios[0].with_(controller=controller)))
     for (label, controller, seed), result in results.items():  # logs for animate / report
-        if label in scenarios_by_label and seed == seeds_of(seeds, label)[0]:
+        if label in scenarios_by_label and seed == shown.get(label):
             report.write_flight(out, scenarios_by_label[label].with_(controller=controller),
                                 result, seed)
     return paths
+
+
+def overlay_seed(results: dict, scenario: str, seeds) -> int:
+    """The seed whose flights a scenario's overlay figures and logs show: the first one
+    every controller flew (status "ok"), else the first seed."""
+    by_seed: dict[int, list[bool]] = {}
+    for (label, _, seed), result in results.items():
+        if label == scenario:
+            by_seed.setdefault(seed, []).append(result.status == "ok")
+    return next((s for s in seeds if by_seed.get(s) and all(by_seed[s])), seeds[0])
 
 
 def _seeds_json(seeds):
