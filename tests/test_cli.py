@@ -63,6 +63,15 @@ def test_run_a_toml_scenario(tmp_path, capsys):
                                     "altitude": 5.0, "yaw": "heading"}
     assert config["duration"] == 10.0 and config["disturbance"]["force_earth"] == [0.2, 0.0, 0.0]
     assert "wrote" in capsys.readouterr().out
+    assert main(["run", str(toml), "--out", str(tmp_path / "o"), "--seed", "4"]) == 0
+    assert "summary.json (1 flight)," in capsys.readouterr().out  # the same flight, replaced
+
+
+def test_report_on_a_folder_without_outputs_is_one_config_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds no outputs" in err
+    assert not (tmp_path / "report.html").exists()
 
 
 BAD = [
@@ -173,6 +182,11 @@ def test_compare_with_seeds(tmp_path, capsys):
     disturbed = rows[rows["scenario"] == "circle-disturbed"]
     assert disturbed.groupby("controller")["rmse_x"].nunique().min() == 2  # seeds differ
     assert "±" in (out / "compare.md").read_text()
+    wrote = capsys.readouterr().out.splitlines()[-1]
+    # the last line names every file and folder the command wrote
+    assert wrote.startswith(f"wrote {out}/")
+    for written in out.iterdir():
+        assert written.name in wrote, written.name
     assert main(["compare", "hover", "--controllers", "pid"]) == 2
     assert "--controllers" in capsys.readouterr().err
 
@@ -275,10 +289,14 @@ def test_the_shared_flags_mean_the_same_on_every_command():
             assert flags["--seed"].type is SEED, name
     has = {flag: {n for n, f in commands.items() if flag in f}
            for flag in ("--json", "--seed", "--out")}
-    assert {"run", "compare", "reproduce", "margins", "scenarios", "controllers",
-            "sweep"} <= has["--json"]
-    assert {"run", "compare", "reproduce", "animate"} <= has["--seed"]
-    assert {"run", "compare", "reproduce", "sweep", "animate", "export"} <= has["--out"]
+    # the exceptions docs/outputs.md lists: no --json on animate, report (they write a
+    # file), export and sil (a text report); no --seed where nothing is drawn (margins,
+    # check, scenarios, controllers, report, export) or the seeds are the campaign's (sweep)
+    # or the scenario's own (sil)
+    assert has["--json"] == {"run", "compare", "reproduce", "check", "margins", "scenarios",
+                             "controllers", "sweep"}
+    assert has["--seed"] == {"run", "compare", "reproduce", "animate"}
+    assert has["--out"] == {"run", "compare", "reproduce", "sweep", "animate", "export"}
 
 
 def test_controllers_are_listed_one_line_each(capsys):
@@ -335,3 +353,72 @@ def test_a_path_the_vehicle_cannot_follow_is_warned_of(tmp_path, capsys):
     fast.write_text('base = "circle"\n[trajectory]\nfrequency = 0.05\n')  # the paper's twice
     warn([_scenario(str(fast))])
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("argv", [["controllers"], ["scenarios", "--json"]])
+def test_a_reader_that_leaves_early_ends_the_command_quietly(argv):
+    """``quadmpc controllers | head -1``: the pipe closes before the command has written;
+    the command ends as a Unix tool killed by SIGPIPE reports it (141), no traceback."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line
+    code = f"import sys; from quadmpc import cli; sys.argv = ['quadmpc', *{argv!r}]; cli.console()"
+    try:
+        done = subprocess.run([sys.executable, "-c", code], stdout=write, stderr=subprocess.PIPE,
+                              text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert done.stderr == "" and done.returncode == 141
+
+
+def test_every_summary_entry_keeps_the_seed_it_flew(tmp_path):
+    from quadmpc.outputs.files import merge_summary, write_summary_json
+
+    def entry(controller):
+        return {"name": "hover", "label": "hover", "disturbed": False, "controller": controller}
+
+    write_summary_json(tmp_path, [entry("se3")], 3)  # written before entries had a seed
+    merge_summary(tmp_path, entry("lqr"), 2)
+    entries = merge_summary(tmp_path, entry("lqr-i"), 5)
+    assert [(e["controller"], e["seed"]) for e in entries] == [("se3", 3), ("lqr", 2),
+                                                               ("lqr-i", 5)]
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["seed"] == 5 and saved["scenarios"] == entries
+
+
+@pytest.mark.slow
+def test_quiet_leaves_a_terminals_stderr_empty(tmp_path):
+    """On a terminal (where tqdm would draw), ``run --quiet`` writes nothing on stderr: no
+    bar, no compile notice, no warning on a path the vehicle can follow."""
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    short = tmp_path / "short.toml"
+    short.write_text('base = "hover"\nduration = 1.0\ncontroller = "lqr"\n')
+
+    def stderr_of(*argv):
+        leader, follower = pty.openpty()
+        try:
+            done = subprocess.run([sys.executable, "-m", "quadmpc.cli", *argv],
+                                  stdout=subprocess.DEVNULL, stderr=follower, timeout=300)
+        finally:
+            os.close(follower)
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # every byte read (the terminal is closed)
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        os.close(leader)
+        assert done.returncode == 0
+        return b"".join(chunks).decode(errors="replace")
+
+    assert stderr_of("run", str(short), "--out", str(tmp_path / "c"), "--quiet") == ""

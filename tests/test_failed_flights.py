@@ -6,6 +6,7 @@ The case: hover with lqr for 3 s, noise on the state the controller sees, an env
 seed 1's 2 cm (it flies); an envelope of 5 mm fails both."""
 
 import json
+import math
 import shutil
 
 import pandas as pd
@@ -97,10 +98,13 @@ def test_the_report_names_the_failure_and_what_flew(cases):
     page = (out / "report.html").read_text()
     assert "lqr: " in page and "(1/2 flew)" in page
     assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in page
-    # the report command rewrites it from the folder alone
-    before = page
+    # the report command writes it again from the folder's files alone
+    (out / "report.html").unlink()
     assert main(["report", str(out)]) == 0
-    assert (out / "report.html").read_text() == before
+    again = (out / "report.html").read_text()
+    assert "(1/2 flew)" in again and "lqr: " in again
+    assert f"seed 0 failed at t = {rows[0]['failed_at']:.2f} s" in again
+    assert rows[0]["reason"] in again
 
 
 def test_a_sweep_lists_its_failed_flights_with_reason(cases, tmp_path):
@@ -176,3 +180,68 @@ def test_the_report_reads_in_a_browser(cases, tmp_path):
         assert '"lqr"' in config and '"mpc"' not in config and '"se3"' not in config
     finally:
         browser.quit()
+
+
+def _row(seed, status, x, controller="lqr", scenario="hover"):
+    from quadmpc.experiments.compare import _MEANS
+
+    flew = status == "ok"
+    return {"scenario": scenario, "plant": "quadmpc", "controller": controller, "seed": seed,
+            "status": status, "reason": "" if flew else "tilt 90 deg exceeds 80 deg",
+            "failed_at": float("nan") if flew else 1.5, "steady_from": 1.0,
+            **{k: (x if flew else float("nan")) for k in _MEANS}}
+
+
+def test_mean_and_spread_are_over_what_flew_and_none_when_nothing_did():
+    from quadmpc.experiments.compare import aggregate
+
+    (two,) = aggregate([_row(0, "ok", 0.1), _row(1, "failed", 0), _row(2, "ok", 0.3)])
+    assert (two["n"], two["flown"], two["failed"]) == (3, 2, 1)
+    assert two["rmse_x"] == pytest.approx(0.2) and two["rmse_x_std"] == pytest.approx(0.1)
+    assert two["failures"] == [{"seed": 1, "status": "failed",
+                                "reason": "tilt 90 deg exceeds 80 deg", "failed_at": 1.5}]
+    (none,) = aggregate([_row(0, "failed", 0), _row(1, "failed", 0)])
+    assert none["flown"] == 0 and math.isnan(none["rmse_x"]) and math.isnan(none["rmse_x_std"])
+
+
+def test_the_ranking_puts_controllers_that_flew_every_seed_first():
+    """Three controllers on three seeds: se3 has the smallest mean but over the one seed it
+    flew; lqr and lqr-i flew all three. The best is lqr, the runner-up lqr-i with its margin;
+    se3 (1/3) ranks after them."""
+    from quadmpc.experiments.compare import aggregate
+    from quadmpc.outputs.report_html import ranking
+
+    def flights(controller, values):
+        return [_row(s, "ok" if v is not None else "failed", v or 0, controller)
+                for s, v in enumerate(values)]
+
+    summary = aggregate(flights("lqr", [0.1, 0.1, 0.1]) + flights("lqr-i", [0.2, 0.1, 0.15])
+                        + flights("se3", [0.05, None, None]))
+    best, runner_up = ranking(summary)
+    root3 = math.sqrt(3)  # the same error on x, y and z
+    assert best == f"lqr: {0.1 * root3:.4f} m (3/3 flew)"
+    assert runner_up == (f"lqr-i: {0.15 * root3:.4f} m (3/3 flew), "
+                         f"+{0.05 * root3:.4f} m, 50 % more")
+    # with se3 gone, nothing changes; with lqr gone, lqr-i is best and se3 is not runner-up
+    assert ranking(summary[:2]) == (best, runner_up)
+    best, runner_up = ranking(summary[1:])
+    assert best.startswith("lqr-i:") and runner_up == (
+        f"se3: {0.05 * root3:.4f} m (1/3 flew), over fewer seeds: no margin")
+
+
+def test_the_overlay_figures_fly_the_first_seed_every_controller_flew():
+    from types import SimpleNamespace
+
+    from quadmpc.experiments.compare import overlay_seed
+
+    def flew(status):
+        return SimpleNamespace(status=status)
+
+    results = {("hover", "lqr", 0): flew("failed"), ("hover", "se3", 0): flew("ok"),
+               ("hover", "lqr", 1): flew("ok"), ("hover", "se3", 1): flew("failed"),
+               ("hover", "lqr", 2): flew("ok"), ("hover", "se3", 2): flew("ok"),
+               ("circle", "lqr", 0): flew("ok"), ("circle", "se3", 0): flew("ok")}
+    assert overlay_seed(results, "hover", (0, 1, 2)) == 2
+    assert overlay_seed(results, "circle", (0,)) == 0
+    results[("hover", "lqr", 2)] = flew("failed")  # no seed that all flew: the first
+    assert overlay_seed(results, "hover", (0, 1, 2)) == 0

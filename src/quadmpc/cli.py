@@ -49,30 +49,27 @@ def _print_json(data) -> None:
     print(json.dumps(_clean(data), indent=2))
 
 
-def cmd_scenarios(args) -> int:
-    from .catalog import scenarios
-
-    listed = scenarios()
-    if args.json:
+def _print_listing(listed: dict[str, str], as_json: bool) -> int:
+    """``{name: line}`` as JSON, or one aligned line per name."""
+    if as_json:
         _print_json(listed)
         return 0
     width = max(map(len, listed)) + 2
     for name, line in listed.items():
         print(f"{name:<{width}}{line}")
     return 0
+
+
+def cmd_scenarios(args) -> int:
+    from .catalog import scenarios
+
+    return _print_listing(scenarios(), args.json)
 
 
 def cmd_controllers(args) -> int:
     from .catalog import controllers
 
-    listed = controllers()
-    if args.json:
-        _print_json(listed)
-        return 0
-    width = max(map(len, listed)) + 2
-    for name, line in listed.items():
-        print(f"{name:<{width}}{line}")
-    return 0
+    return _print_listing(controllers(), args.json)
 
 
 def cmd_run(args) -> int:
@@ -100,18 +97,17 @@ def cmd_run(args) -> int:
     render(("speed3d", {key: result}, key, out / "figures" / f"{key}_speed3d.png"))
     write_report(out)
     if args.json:
-        _print_json(entry)
+        _print_json(entries[-1])  # with its seed
         return 0
     print(report.console_table(entries))
     if result.status != "ok":
         print(f"flight {result.status} at t = {result.failed_at:.1f} s: {result.reason}")
-    print(f"wrote {out}/summary.json ({len(entries)} flights), report.html, flights/, figures/")
+    flights = f"{len(entries)} flight" + ("s" if len(entries) != 1 else "")
+    print(f"wrote {out}/summary.json ({flights}), report.html, flights/, figures/")
     return 0
 
 
 def cmd_margins(args) -> int:
-    import json
-
     from .experiments.margins import UNDECAYED, TrimFailed, as_json, margins, margins_table
 
     scenario = _scenario(args.scenario)
@@ -127,7 +123,7 @@ def cmd_margins(args) -> int:
               f"peak at the end of the record: (nearly) unstable or slow; these margins are "
               f"only an estimate", file=sys.stderr)
     if args.json:
-        print(json.dumps(as_json(result), indent=2))
+        _print_json(as_json(result))
         return 0
     from .experiments.margins import margins_reading
 
@@ -199,11 +195,21 @@ def cmd_compare(args) -> int:
     if args.json:
         import json
 
-        print(json.dumps(json.loads((out / "compare.json").read_text())["summary"], indent=2))
+        _print_json(json.loads((out / "compare.json").read_text())["summary"])
         return 0
     print((out / "compare.md").read_text())
-    print(f"wrote {out}/compare.json, compare.csv, compare.md, figures/")
+    print(f"wrote {out}/{_listing(out)}")
     return 0
+
+
+def _listing(out: Path) -> str:
+    """What ``out`` holds, files first then folders (``name/``), for the "wrote" line."""
+    inside = sorted(out.iterdir(), key=lambda p: (p.is_dir(), p.name))
+    return ", ".join(p.name + ("/" if p.is_dir() else "") for p in inside)
+
+
+REPORTED = ("compare.json", "summary.csv", "summary.json", "table3.csv")
+"""The files a report is written from (compare, sweep, run, reproduce)."""
 
 
 def cmd_report(args) -> int:
@@ -212,6 +218,9 @@ def cmd_report(args) -> int:
     out = Path(args.folder)
     if not out.is_dir():
         raise ConfigError(f"folder: {out} is not a folder")
+    if not any((out / name).is_file() for name in REPORTED):
+        raise ConfigError(f"folder: {out} holds no outputs of reproduce, compare, run or "
+                          f"sweep (none of {', '.join(REPORTED)})")
     print(f"wrote {write_report(out)}")
     return 0
 
@@ -328,14 +337,32 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+EXIT_SIGPIPE = 141
+"""128 + SIGPIPE: the status a shell reports for ``yes | head -1``'s ``yes``."""
+
+
+def _reader_gone() -> int:
+    """stdout's reader closed the pipe: what is still buffered goes to the null device (so
+    the last flush cannot fail again) and the command reports SIGPIPE's status."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return EXIT_SIGPIPE
+
+
 def console() -> None:
     """The ``quadmpc`` command: :func:`main`, then a fast exit.
 
     The exit handlers run and every stream is flushed, Python's and C's; then the process
     ends without freeing each module and numba's compiled code, which took 0.4 s after
-    ``reproduce``.
+    ``reproduce``. A reader that leaves early (``quadmpc scenarios | head -1``) ends the
+    command quietly with status 141, what the shell reports for a tool SIGPIPE stopped.
     """
-    code = main()
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _reader_gone()
     atexit._run_exitfuncs()  # e.g. the nmpc peer's build folder is removed
     for stream in (sys.stdout, sys.stderr):
         try:

@@ -76,4 +76,4 @@ def envelope_violation(envelope: Envelope, state: np.ndarray,
     if verdict == LOST:
         return (f"lost: position error {error:.2f} m, above {envelope.max_tracking_error:g} m "
                 f"for more than {envelope.max_tracking_time:g} s")
-    return f"position error {error:.1f} m exceeds {envelope.max_position_error:g} m"
+    return f"position error {error:.3g} m exceeds {envelope.max_position_error:g} m"
