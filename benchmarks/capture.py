@@ -15,9 +15,9 @@ def capture_steps(name: str = "circle-disturbed", seed: int = 0) -> list:
     scenario = builtin(name)
     steps, original = [], AttitudeMpc.step
 
-    def recording(self, x, omega_net, u1, references, disturbance=None):
+    def recording(self, x, omega_net, u1, references, disturbance=None, spinning=None):
         steps.append((x.copy(), omega_net, u1, references.copy(), self.u_prev.copy()))
-        return original(self, x, omega_net, u1, references, disturbance)
+        return original(self, x, omega_net, u1, references, disturbance, spinning)
 
     AttitudeMpc.step = recording
     try:

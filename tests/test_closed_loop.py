@@ -152,3 +152,22 @@ def test_ramp_references_extrapolate_the_outer_loop():
     assert refs[3, 2] == pytest.approx(scenario.trajectory.yaw_at(1.2))
     result = simulate(scenario.with_(mpc=MpcSettings(reference="ramp")))
     assert result.status == "ok" and max(result.rmse().values()) < 0.05
+
+
+def test_simulate_flies_a_controller_by_name_as_the_cli_does():
+    from quadmpc.controllers.registry import make_controller
+    from quadmpc.model.params import ConfigError
+
+    s = builtin("circle-disturbed").with_(duration=2.0)
+    by_name = simulate(s, controller="se3")
+    named = simulate(s.with_(controller="se3"))
+    by_object = simulate(s, controller=make_controller(s.with_(controller="se3")))
+    assert by_name.status == named.status == by_object.status == "ok"
+    assert np.array_equal(by_name.log.state, named.log.state)
+    assert np.array_equal(by_name.log.state, by_object.log.state)
+    assert not np.array_equal(by_name.log.state, simulate(s).log.state)  # not lpv-mpc
+    with pytest.raises(ConfigError) as raised:
+        simulate(s, controller="se4")
+    with pytest.raises(ConfigError) as cli:
+        s.with_(controller="se4")
+    assert str(raised.value) == str(cli.value) and "\n" not in str(raised.value)

@@ -306,15 +306,21 @@ def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant
     ----------
     seed : int, optional
         Overrides ``scenario.seed``.
-    controller : Controller, optional
-        Fly this object instead of the one ``scenario.controller`` names.
+    controller : str or Controller, optional
+        A name from :data:`quadmpc.controllers.registry.CONTROLLERS` to fly instead of
+        ``scenario.controller`` (an unknown name is the command line's one-line
+        :class:`ConfigError`), or a controller object to fly as it is.
     plant : Plant, optional
         Fly this plant object instead of the one ``scenario.plant`` names.
     estimator : Estimator, optional
         Fly on this estimator instead of the one ``scenario.estimator`` names.
     """
-    from .controllers.registry import make_controller
+    from .controllers.registry import check_controller_settings, make_controller
 
+    if isinstance(controller, str):  # by name, as on the command line: the same checks
+        scenario = scenario.with_(controller=controller)
+        check_controller_settings(scenario)
+        controller = None
     ctrl = controller if controller is not None else make_controller(scenario)
     return fly(scenario.params, scenario.trajectory, ctrl, scenario.initial_state(),
                scenario.duration, plant_step=scenario.plant_step,
