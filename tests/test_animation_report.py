@@ -103,8 +103,7 @@ def _browser():
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     driver = shutil.which("chromedriver")
     if not (chromium and driver):
-        missing = ("headless Chromium not installed (.ci/run installs Debian's chromium and "
-                   "chromium-driver)")
+        missing = "headless Chromium not installed (apt-get install chromium chromium-driver)"
         if os.environ.get("CI"):  # CI must open the report, never be green without it
             pytest.fail(missing + "; CI is set, so this fails instead of skipping")
         pytest.skip(missing)

@@ -38,7 +38,8 @@ CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
 CRAZYFLIE_500HZ = ROOT / "examples" / "crazyflie-export-fast.toml"
 SECONDS = 5.0
 
-needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no system C compiler 'cc'")
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None,
+                              reason="no C compiler 'cc' (apt-get install gcc)")
 
 
 def scenario(name: str):
@@ -190,13 +191,15 @@ def test_strict_warnings_compile(compiler, precision, tmp_path):
 def test_cortex_m4f_build_meets_the_crazyflie_targets(tmp_path):
     sizes = cortex_m4f_sizes(exported(scenario("crazyflie"), tmp_path, "float32"))
     if sizes is None:
-        pytest.skip("arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)")
+        pytest.skip("arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi "
+                    "libnewlib-arm-none-eabi)")
     assert sizes["data"] + sizes["bss"] <= 32 * 1024
     assert sizes["text"] <= 64 * 1024
 
 
 @needs_cc
-@pytest.mark.skipif(not qemu.available(), reason="no arm-none-eabi-gcc or qemu-system-arm")
+@pytest.mark.skipif(not qemu.available(), reason="no arm-none-eabi-gcc or qemu-system-arm "
+                    "(apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)")
 def test_the_step_replayed_on_an_emulated_stm32f405_gives_the_hosts_commands(tmp_path):
     """The Cortex-M4F float64 build (soft double) on qemu's netduinoplus2, on the inputs of a
     take-off whose QP iterates: the host's rotor commands to 1e-9 relative."""
@@ -227,7 +230,8 @@ def test_sil_refuses_a_folder_exported_from_other_settings(tmp_path, capsys):
     assert "was not exported from this scenario" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc "
+                    "(apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)")
 def test_export_command_writes_the_folder_and_reports_sizes(tmp_path, capsys):
     assert main(["export", str(CRAZYFLIE), "--out", str(tmp_path), "--precision",
                  "float32"]) == 0

@@ -37,18 +37,55 @@ print(hits, misses)
 """
 
 
-@pytest.mark.skipif(not ENABLED, reason="numba is off: nothing is compiled ahead")
-@pytest.mark.slow
-def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
+def _installed_wheel(into: Path) -> Path | None:
+    """The wheel pip installed, unpacked again into ``into``, when the package imported is
+    pip's build of this very checkout (the README's ``pip install ".[test]"``): what the build
+    compiled is then checked where the install already paid for it, instead of compiling
+    every built-in flight a second time. ``None`` otherwise (an editable install, sources
+    edited since the install, numba's cache elsewhere): then the test builds a copy."""
+    import importlib.metadata
+
+    import quadmpc
+    from quadmpc._numba.cache import MANIFEST, source_digest
+
+    package = Path(quadmpc.__file__).resolve().parent
+    manifest = package / "__pycache__" / MANIFEST
+    if package == PROJECT / "src" / "quadmpc" or not manifest.exists():
+        return None
+    if manifest.read_text().split()[:1] != [source_digest(PROJECT / "src" / "quadmpc")]:
+        return None
+    try:
+        dist = importlib.metadata.distribution("quadmpc")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    if Path(dist.locate_file("quadmpc/__init__.py")).resolve() != package / "__init__.py":
+        return None  # another quadmpc is installed than the one imported
+    shipped = [f for f in dist.files or () if f.parts[0] == "quadmpc" and f.suffix != ".pyc"]
+    for file in shipped:  # the wheel's files as listed in its RECORD, nothing written since
+        target = into / file
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(dist.locate_file(file), target)
+    return into
+
+
+def _built_copy(tmp_path: Path, env: dict) -> Path:
+    """``setup.py build_py`` of a copy of the checkout (which stays untouched)."""
     for name in ("setup.py", "pyproject.toml", "README.md"):
-        shutil.copy(PROJECT / name, tmp_path)  # build a copy: the checkout stays untouched
+        shutil.copy(PROJECT / name, tmp_path)
     shutil.copytree(PROJECT / "src", tmp_path / "src",
                     ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("NUMBA_CACHE_DIR", "QUADMPC_PRECOMPILE", "QUADMPC_JIT")}
     built = tmp_path / "built"
     subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(built)],
                    cwd=tmp_path, env=env, check=True, capture_output=True)
+    return built
+
+
+@pytest.mark.skipif(not ENABLED, reason="numba is off: nothing is compiled ahead")
+@pytest.mark.slow
+def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "QUADMPC_PRECOMPILE", "QUADMPC_JIT")}
+    built = _installed_wheel(tmp_path / "wheel") or _built_copy(tmp_path, env)
     shipped = {p.name.split("-")[0] for p in (built / "quadmpc").rglob("*.nbi")}
     assert {"_flight_kernel.fly_cascade", "_flight_kernel.fly_se3",
             "_flight_kernel.fly_lqr"} <= shipped

@@ -166,9 +166,8 @@ CONTROLLERS = ControllerRegistry({
     "lqr": ControllerEntry(_lqr, _lqr_sample_time),
     "lqr-i": ControllerEntry(_lqr_integral, _lqr_sample_time),
     "se3": ControllerEntry(_se3, _se3_sample_time),
-    # tinympc without its dependencies: its metadata pins scipy<1.12, which it never imports
-    "tinympc": ControllerEntry(_tinympc, lambda s: s.tinympc.sample_time, _needs(
-        "tinympc", f'{PEERS_INSTALL} && pip install --no-deps "tinympc>=0.0.8"')),
+    "tinympc": ControllerEntry(_tinympc, lambda s: s.tinympc.sample_time,
+                               _needs("tinympc", PEERS_INSTALL)),
     "nmpc": ControllerEntry(_nmpc, lambda s: s.nmpc.sample_time,
                             _needs("casadi", PEERS_INSTALL)),
 })
