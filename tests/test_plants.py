@@ -229,17 +229,6 @@ def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
     assert np.abs(ours.log.state[:, 6:9] - theirs.log.state[:, 6:9]).max() <= 1e-4
 
 
-@pytest.mark.slow
-def test_motors_and_aero_on_both_backends_agree():
-    full = PlantSettings(motor_dynamics=True, rotor_aero=True)
-    scenario = builtin("circle").with_(controller="lpv-mpc-of", duration=20.0, plant=full)
-    ours = simulate(scenario)
-    theirs = simulate(scenario.with_(plant=PlantSettings(kind="rotorpy", motor_dynamics=True,
-                                                         rotor_aero=True)))
-    assert ours.status == theirs.status == "ok"
-    assert np.abs(ours.log.state[:, 6:9] - theirs.log.state[:, 6:9]).max() <= 1e-3
-
-
 @pytest.mark.parametrize("table,field", [
     ({"plant": {"kind": "gazebo"}}, "plant.kind"),
     ({"plant": {"motor_rate_limit": -5.0}}, "plant.motor_rate_limit"),

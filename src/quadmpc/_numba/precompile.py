@@ -34,6 +34,7 @@ GROUPS = (
     ("plant effects with sensors", ("lqr-i",),
      tuple({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
             "estimator": EstimatorSettings(kind=kind)} for kind in ("ekf", "raw"))),
+    ("sample by sample", ALL_CONTROLLERS, ({},)),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
@@ -43,7 +44,14 @@ compiled flight, whatever the motors' constants, rates or delays); with an estim
 plant's effects together the plant flies from Python (its own RK4 kernel, and the raw
 feedback's ``raw_state``, the same for every controller: one controller flies it). Longest
 first, so that two processes finish together: the groups share few kernels, and each
-process compiles what it needs only once."""
+process compiles what it needs only once. The last group flies sample by sample
+(:data:`SAMPLE_BY_SAMPLE`): each controller's sample and the plant's side of it as compiled
+calls from Python (``simulation.flight.COMPILE_FLIGHTS`` off), the path a user's plant or
+controller takes and the tests comparing the two paths fly (one plant signature covers the
+paper's plant and the extended one)."""
+
+SAMPLE_BY_SAMPLE = frozenset({"sample by sample"})
+"""The groups of :data:`GROUPS` flown with whole-flight compilation off."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""
@@ -63,10 +71,15 @@ def compile_group(group: tuple) -> float:
     """Fly a group of :data:`GROUPS` (compiling, or loading, every kernel its flights use);
     returns the wall time (s)."""
     from ..scenarios import simulate
+    from ..simulation import flight
 
-    start = time.perf_counter()
-    for scenario in variant_scenarios(*group[1:]):
-        simulate(scenario, seed=0)
+    start, whole = time.perf_counter(), flight.COMPILE_FLIGHTS
+    flight.COMPILE_FLIGHTS = whole and group[0] not in SAMPLE_BY_SAMPLE
+    try:
+        for scenario in variant_scenarios(*group[1:]):
+            simulate(scenario, seed=0)
+    finally:
+        flight.COMPILE_FLIGHTS = whole
     return time.perf_counter() - start
 
 
