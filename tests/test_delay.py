@@ -106,12 +106,10 @@ def test_a_delay_longer_than_a_sample_is_felt_at_its_length():
     assert not np.allclose(states[0], states[1]) and not np.allclose(states[1], states[2])
 
 
-def test_a_delay_between_samples_with_an_estimator_is_refused():
+def test_a_delay_between_samples_with_an_estimator_flies():
     from quadmpc.estimation import EstimatorSettings
-    from quadmpc.validation import ConfigError
 
     scenario = builtin("hover").with_(duration=1.0, estimator=EstimatorSettings(kind="ekf"),
                                       faults=FaultSettings(control_delay=0.015))
-    with pytest.raises(ConfigError, match="faults.control_delay: with sensors"):
-        simulate(scenario)
-    simulate(scenario.with_(faults=FaultSettings(control_delay=0.1)))  # whole samples fly
+    assert simulate(scenario).status == "ok"  # tests/test_delay_sensors.py: how it flies
+    assert simulate(scenario.with_(faults=FaultSettings(control_delay=0.1))).status == "ok"

@@ -63,3 +63,21 @@ class DelayLine:
         if self.split_at is None:
             return (0.0, 0.0, 0, 0, *fused_arrays(0)[:2], *fused_arrays(0)[:2])
         return (self.split_at, self.sample_time - self.split_at, *self.steps, *self.work)
+
+
+def sensed_segments(split_at: float, sample_time: float, imu_dt: float) -> list[tuple]:
+    """The pieces a split sample is flown in with sensors in the loop: ``(start, end,
+    second, at_imu)`` (s from the sample's start; whether the command arriving at
+    ``split_at`` flies; whether ``end`` is an IMU instant), cut at every IMU instant and at
+    the switch, so that each IMU sample reads the state at its own instant and the switch
+    falls exactly ``split_at`` into the sample (a switch within 1e-9 of the sample of an IMU
+    instant falls on it)."""
+    n_imu = round(sample_time / imu_dt)
+    marks = [(j * imu_dt if j < n_imu else sample_time, True) for j in range(1, n_imu + 1)]
+    if all(abs(split_at - m) > 1e-9 * sample_time for m, _ in marks):
+        marks = sorted([*marks, (split_at, False)])
+    segments, start = [], 0.0
+    for end, at_imu in marks:
+        segments.append((start, end, start >= split_at - 1e-9 * sample_time, at_imu))
+        start = end
+    return segments

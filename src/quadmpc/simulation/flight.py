@@ -29,7 +29,7 @@ from ._flight_kernel import (INSIDE, KERNELS, LOG_FIELDS, NOT_FINITE, PLANT_SENS
                              TOO_TILTED, outside_envelope)
 from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from ..estimation import DisturbanceEstimator
-from .delay_line import DelayLine
+from .delay_line import DelayLine, sensed_segments
 from ..environment.faults import FaultSettings, plant_params
 from ..model.params import QuadrotorParams
 from ..model.dynamics import earth_velocity, substeps
@@ -43,7 +43,7 @@ from ..estimation._sensing_setup import idle_sensing
 from .sensing import Sensing
 from ..model.state import PHI, THETA, X, Z
 from ..trajectories import TRAJECTORIES, Trajectory
-from ..validation import ConfigError, bounded, validate
+from ..validation import bounded, validate
 
 
 FUSE_PLANT_SIDE = _JIT_ENABLED
@@ -139,10 +139,6 @@ class PlantSide:
             self._fused_setup(params, n_sub)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
-        if self.line.split_at is not None and sensing is not None:  # IMU instants on the grid
-            raise ConfigError(f"faults.control_delay: with sensors and an estimator in the "
-                              f"loop the delay must be a whole number of controller samples "
-                              f"({sample_time:g} s), got {faults.control_delay:g} s")
 
     def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
         plant, d = self.plant, self.disturbance
@@ -196,8 +192,8 @@ class PlantSide:
         measurement noise of every sample drawn now (the same stream :meth:`measure` draws
         from, so the same numbers) and the delay line of command records; None when this
         plant side has Python in it (another plant, a user's estimator)."""
-        if not self.fused:
-            return None
+        if not self.fused or (self.sensing is not None and self.line.split_at is not None):
+            return None  # a split sample with sensors flies segment by segment, from Python
         if self.sensing is None:
             sensing = idle_sensing()
         else:
@@ -232,10 +228,13 @@ class PlantSide:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
         sample and the wind (those three at the sample's start).
         """
-        if self.fused:
+        if self.fused and (then is None or self.sensing is None):
             return self._advance_fused(t, command, then)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
+        if then is not None and self.sensing is not None:
+            return self._fly_sensed_split(t, commanded, mixer.rotor_speeds_from_inputs(
+                self.model, then.inputs), dist)
         if then is None:
             wind_now = self._held(t, self.n_sub, self.sample_time)
             step = self._fly(commanded, wind_now, dist)
@@ -246,6 +245,25 @@ class PlantSide:
             step = self._fly(mixer.rotor_speeds_from_inputs(self.model, then.inputs),
                              self._held(t + a, n2, self.sample_time - a), dist,
                              self.sample_time - a)
+        return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
+
+    def _fly_sensed_split(self, t: float, commanded, then, dist):
+        """A sample split by the delay line with sensors in the loop: flown segment by
+        segment between the IMU's instants and the switch (:func:`sensed_segments`), so the
+        IMU reads the true state at its own instants whatever the delay; the estimator is
+        fed once, as for any sample."""
+        imu_dt = self.steps_per_imu * self._h
+        states, wind_now = [self.plant.state.copy()], None
+        for start, end, second, at_imu in sensed_segments(self.line.split_at,
+                                                          self.sample_time, imu_dt):
+            n = substeps(end - start, self._h)
+            wind = self._held(t + start, n, end - start)
+            wind_now = wind if wind_now is None else wind_now
+            step = self.plant.advance(then if second else commanded, end - start, wind,
+                                      dist.force_earth, dist.wrench_body)
+            if at_imu:
+                states.append(np.array(step.state, float))
+        self.sensing.feed(np.array(states), step.rotor_speeds)
         return step.state, step.rotor_speeds, commanded, step.applied_inputs, dist, wind_now[0]
 
     def _held(self, t: float, n: int, duration: float) -> np.ndarray:
