@@ -1,6 +1,6 @@
 """Issue 13's figures as medians over fresh processes (the host is noisy process to process).
 
-    python benchmarks/fresh.py [--processes 5] [--flights 5]
+    python benchmarks/fresh.py [--processes 5] [--flights 5] [--plain 3]
 
 Each process (single-threaded BLAS, the compile cache warm) flies one 100 s disturbed circle
 to warm up, then, alternating in the same process:
@@ -16,7 +16,8 @@ to warm up, then, alternating in the same process:
 and reports the MPC step alone (``AttitudeMpc.step``, one compiled call, replayed over every
 step of a flight), the controller's timed call (``solve_us``: on the default path the whole
 inner sample), each path's median flight time and the process's peak memory. One more
-process flies the plain-Python path (``QUADMPC_JIT=0``) for scale. Prints Markdown:
+process flies the plain-Python path (``QUADMPC_JIT=0``, ``--plain`` flights; 0 leaves it
+out) for scale. Prints Markdown:
 per-process rows, then the medians.
 """
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -101,6 +103,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--processes", type=int, default=5)
     parser.add_argument("--flights", type=int, default=5)
+    parser.add_argument("--plain", type=int, default=3,
+                        help="plain-Python flights (QUADMPC_JIT=0, ~1 min each); 0: none")
     args = parser.parse_args()
     runs = [child(_CHILD, args.flights) for _ in range(args.processes)]
     print(f"## Issue 13 figures, {args.processes} fresh processes x {args.flights} flights "
@@ -125,7 +129,7 @@ def main() -> int:
     def ratio(path):
         return statistics.median(r[path]["flight_s"] / r["default"]["flight_s"] for r in runs)
 
-    plain = child(_PLAIN, 3, QUADMPC_JIT="0")["flight_s"]
+    plain = child(_PLAIN, args.plain, QUADMPC_JIT="0")["flight_s"] if args.plain else math.nan
     print(f"\nmedians over the processes: MPC step alone {med('mpc_alone', 'median_us'):.1f} us "
           f"(p99 {med('mpc_alone', 'p99_us'):.1f}); the controller's timed call "
           + "; ".join(f"{p} {med(p, 'step_median_us'):.1f} us (p99 {med(p, 'step_p99_us'):.1f})"
@@ -133,7 +137,7 @@ def main() -> int:
           + f"; 100 s flight {med('default', 'flight_s'):.4f} s, sample by sample "
           f"{med('sample', 'flight_s'):.4f} s ({ratio('sample'):.2f}x), blocks "
           f"{med('blocks', 'flight_s'):.4f} s ({ratio('blocks'):.2f}x); "
-          f"plain Python (QUADMPC_JIT=0, one process, median of 3): {plain:.2f} s "
+          f"plain Python (QUADMPC_JIT=0, one process, median of {args.plain}): {plain:.2f} s "
           f"({plain / med('default', 'flight_s'):.0f}x the default); peak memory "
           f"{statistics.median(r['peak_mib'] for r in runs):.0f} MiB\n")
     return 0

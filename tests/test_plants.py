@@ -30,8 +30,12 @@ def test_x_layout_moments_come_from_the_rotor_positions():
     assert u[1] > 0 and u[2] < 0  # lifts the left (+roll) and the front (-pitch)
 
 
+PEERS = ("nmpc", "tinympc")  # flown from Python, sample by sample: slow, as in test_peers.py
+
+
 @pytest.mark.parametrize("name", sorted(PRESETS))
-@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+@pytest.mark.parametrize("controller", [pytest.param(c, marks=pytest.mark.slow) if c in PEERS
+                                        else c for c in sorted(CONTROLLERS)])
 def test_every_controller_flies_the_circle_on_every_preset(name, controller):
     result = simulate(builtin("circle").with_(controller=controller, params=preset(name),
                                               duration=40.0))
