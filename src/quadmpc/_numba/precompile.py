@@ -19,6 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from .cache import write_manifest
 from .jit import ENABLED
+from ..environment.faults import FaultSettings
 from ..estimation import EstimatorSettings
 from ..plants import PlantSettings
 
@@ -35,6 +36,8 @@ GROUPS = (
      tuple({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
             "estimator": EstimatorSettings(kind=kind)} for kind in ("ekf", "raw"))),
     ("sample by sample", ALL_CONTROLLERS, ({},)),
+    ("delay between samples with sensors", ("lqr-i",),
+     ({"estimator": EstimatorSettings(kind="ekf"), "faults": FaultSettings(control_delay=0.015)},)),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
@@ -48,7 +51,8 @@ process compiles what it needs only once. The last group flies sample by sample
 (:data:`SAMPLE_BY_SAMPLE`): each controller's sample and the plant's side of it as compiled
 calls from Python (``simulation.flight.COMPILE_FLIGHTS`` off), the path a user's plant or
 controller takes and the tests comparing the two paths fly (one plant signature covers the
-paper's plant and the extended one)."""
+paper's plant and the extended one). With sensors, a delay between samples flies its
+samples in segments from Python (the plant object's own kernel, called from Python)."""
 
 SAMPLE_BY_SAMPLE = frozenset({"sample by sample"})
 """The groups of :data:`GROUPS` flown with whole-flight compilation off."""
