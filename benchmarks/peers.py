@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
@@ -44,15 +45,16 @@ def main() -> None:
     base = builtin("circle-disturbed")
     for name in CONTROLLERS:
         simulate(base.with_(controller=name, duration=2.0))
+    rows = [measure(name, base.with_(controller=name, duration=args.duration))
+            for name in CONTROLLERS]
+    for label, settings in (("nmpc, RTI + qpOASES", NmpcSettings(qp_solver="qpoases")),
+                            ("nmpc, Ipopt", NmpcSettings(solver="ipopt"))):
+        rows.append(measure(label, base.with_(controller="nmpc", duration=20.0, nmpc=settings)))
+    sys.stdout.flush()  # qpOASES prints a banner from C while it flies: not inside the table
     print("| controller | flight (s) | wall / CPU (s) | solve median / p99 (us) "
           "| step median / p99 (us) | RMSE x / y / z (m) | status |")
     print("|---|---|---|---|---|---|---|")
-    for name in CONTROLLERS:
-        print(measure(name, base.with_(controller=name, duration=args.duration)), flush=True)
-    for label, settings in (("nmpc, RTI + qpOASES", NmpcSettings(qp_solver="qpoases")),
-                            ("nmpc, Ipopt", NmpcSettings(solver="ipopt"))):
-        print(measure(label, base.with_(controller="nmpc", duration=20.0, nmpc=settings)),
-              flush=True)
+    print("\n".join(rows))
     print(f"\nload average: {os.getloadavg()}")
 
 

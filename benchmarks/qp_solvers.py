@@ -164,7 +164,7 @@ def main() -> int:
     narrow = builtin("helix-takeoff").with_(
         params=QuadrotorParams(rotor_min_rpm=4000.0, rotor_max_rpm=5600.0), duration=40.0)
     sets = {"paper circle, disturbed": capture(clean), "take-off, narrow limits": capture(narrow)}
-    print("| problem set | solver | median (us) | p99 (us) | max |first move - DAQP| (N m) "
+    print("| problem set | solver | median (us) | p99 (us) | max abs(first move - DAQP) (N m) "
           "| max violation (fraction of Omega_max^2) |")
     print("|---|---|---|---|---|---|")
     for set_name, problems in sets.items():

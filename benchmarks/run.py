@@ -355,11 +355,16 @@ def section_estimation(args) -> None:
         speeds.append(np.array(rotor_speeds, float))
         return original_inputs(self, params, rotor_speeds)
 
+    import quadmpc.simulation.flight as flight
+
+    # the compiled EKF flight never calls Ekf.step: record on the sample-by-sample loop
     Ekf.step, Ekf.observe_inputs = recording, inputs
+    whole, flight.COMPILE_FLIGHTS = flight.COMPILE_FLIGHTS, False
     try:
         simulate(ekf)
     finally:
         Ekf.step, Ekf.observe_inputs = original, original_inputs
+        flight.COMPILE_FLIGHTS = whole
     from quadmpc.estimation.sensors import Sensors
 
     filters = {"with the disturbance channel": Ekf(),

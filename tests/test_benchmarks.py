@@ -72,6 +72,9 @@ def test_benchmark_runs_at_its_smallest_size(script, tmp_path):
     tables = markdown_tables(done.stdout)
     if script == "export_flops.py":  # prints counts, one per line
         assert re.search(r"worst case at cap \d+: [\d,]+", done.stdout), done.stdout
+    elif script == "store.py":  # prints its figures, one per line
+        assert re.search(r"values equal to the uninterrupted run .*: True", done.stdout), \
+            done.stdout
     else:
         assert tables and any(re.search(r"\d", cell) for t in tables for r in t[1:]
                               for cell in r), done.stdout
