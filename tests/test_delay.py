@@ -114,12 +114,10 @@ def test_a_delay_within_a_sample_is_felt_in_proportion_to_its_length():
     assert first @ last / (np.linalg.norm(first) * np.linalg.norm(last)) > 0.98
 
 
-def test_a_delay_between_samples_with_an_estimator_is_refused():
+def test_a_delay_between_samples_with_an_estimator_flies():
     from quadmpc.estimation import EstimatorSettings
-    from quadmpc.validation import ConfigError
 
     scenario = builtin("hover").with_(duration=1.0, estimator=EstimatorSettings(kind="ekf"),
                                       faults=FaultSettings(control_delay=0.015))
-    with pytest.raises(ConfigError, match="faults.control_delay: with sensors"):
-        simulate(scenario)
-    simulate(scenario.with_(faults=FaultSettings(control_delay=0.1)))  # whole samples fly
+    assert simulate(scenario).status == "ok"  # tests/test_delay_sensors.py: how it flies
+    assert simulate(scenario.with_(faults=FaultSettings(control_delay=0.1))).status == "ok"

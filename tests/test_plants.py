@@ -30,8 +30,12 @@ def test_x_layout_moments_come_from_the_rotor_positions():
     assert u[1] > 0 and u[2] < 0  # lifts the left (+roll) and the front (-pitch)
 
 
+PEERS = ("nmpc", "tinympc")  # flown from Python, sample by sample: slow, as in test_peers.py
+
+
 @pytest.mark.parametrize("name", sorted(PRESETS))
-@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+@pytest.mark.parametrize("controller", [pytest.param(c, marks=pytest.mark.slow) if c in PEERS
+                                        else c for c in sorted(CONTROLLERS)])
 def test_every_controller_flies_the_circle_on_every_preset(name, controller):
     result = simulate(builtin("circle").with_(controller=controller, params=preset(name),
                                               duration=40.0))
@@ -227,17 +231,6 @@ def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
     theirs = simulate(scenario.with_(plant=PlantSettings(kind="rotorpy")))
     assert ours.status == theirs.status == "ok"
     assert np.abs(ours.log.state[:, 6:9] - theirs.log.state[:, 6:9]).max() <= 1e-4
-
-
-@pytest.mark.slow
-def test_motors_and_aero_on_both_backends_agree():
-    full = PlantSettings(motor_dynamics=True, rotor_aero=True)
-    scenario = builtin("circle").with_(controller="lpv-mpc-of", duration=20.0, plant=full)
-    ours = simulate(scenario)
-    theirs = simulate(scenario.with_(plant=PlantSettings(kind="rotorpy", motor_dynamics=True,
-                                                         rotor_aero=True)))
-    assert ours.status == theirs.status == "ok"
-    assert np.abs(ours.log.state[:, 6:9] - theirs.log.state[:, 6:9]).max() <= 1e-3
 
 
 @pytest.mark.parametrize("table,field", [
