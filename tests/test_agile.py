@@ -142,3 +142,64 @@ def test_the_export_refuses_the_agile_cascade_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("quadmpc: error: offset_free.preview:") and "\n" not in err
     assert not any(tmp_path.iterdir())
+
+
+def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
+    from quadmpc.controllers.lpv_mpc._cascade_kernel import THRUST_LEAD, led_thrust
+
+    p, path, t, dt = preset("crazyflie"), Lemniscate(amplitude=2.0, frequency=0.3), 0.4, 0.02
+    vehicle = np.array([p.mass, p.gravity, math.radians(70.0), 0.0, 10.0, 0.02, 2.0, 1e3, 0.0])
+    a_now, a_next = path.sample(t).acceleration, path.sample(t + dt).acceleration
+    memory = np.zeros(MEMORY_SIZE)
+    assert led_thrust(0.3, memory, a_now, a_next, dt, vehicle) == 0.3  # no lag: no lead
+    vehicle[THRUST_LEAD] = p.motor_time_constant
+    lead = led_thrust(0.3, memory, a_now, a_next, dt, vehicle) - 0.3
+    jerk = path.higher_derivatives(t + dt / 2)[0]  # the difference is central at t + dt/2
+    c = path.sample(t + dt / 2).acceleration + [0.0, 0.0, p.gravity]
+    expected = p.mass * p.motor_time_constant * (c @ jerk) / np.linalg.norm(c)
+    assert abs(expected) > 0.01 * p.weight  # the path's thrust moves: the lead is not nil
+    assert lead == pytest.approx(expected, rel=2e-3)
+
+
+def test_the_lag_aware_tuning_flies_the_real_crazyflie_at_0_3_hz():
+    """benchmarks/agile_grid.py's hardest cell (72 ms motors, rotor aerodynamics, 10 ms of
+    delay, 82 % of the largest thrust), 10 s, with the lag-aware tuning of
+    docs/controllers.md; without the thrust lead the same tuning misses the target."""
+    from quadmpc.environment.faults import FaultSettings
+    from quadmpc.plants import PlantSettings
+
+    base = builtin("lemniscate")
+    s = base.with_(controller="lpv-mpc-of", params=preset("crazyflie"), duration=10.0,
+                   start="on-path", trajectory=Lemniscate(amplitude=2.0, frequency=0.3,
+                                                          altitude=base.trajectory.altitude,
+                                                          yaw=0.0),
+                   disturbance=replace(base.disturbance, enabled=False),
+                   plant=PlantSettings(motor_dynamics=True, rotor_aero=True),
+                   faults=FaultSettings(control_delay=0.01))
+    tuned = replace(s.offset_free, poles_xy=(-2.0, -3.0), poles_z=(-4.0, -6.0),
+                    horizon_time=0.3, thrust_lead=True)
+    led = simulate(s.with_(offset_free=tuned))
+    unled = simulate(s.with_(offset_free=replace(tuned, thrust_lead=False)))
+    assert led.status == "ok" and unled.status == "ok"
+    worst = max(led.rmse(5.0)[a] for a in "xyz")
+    assert worst < 0.15  # measured 0.049 m
+    assert worst < 0.5 * max(unled.rmse(5.0)[a] for a in "xyz")  # without the lead: 0.185 m
+
+
+def test_the_thrust_lead_flies_alike_compiled_and_block_by_block():
+    from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
+
+    base = builtin("lemniscate")  # the ideal Crazyflie at 0.3 Hz: U1 moves by 0.2 N a second
+    s = base.with_(controller="lpv-mpc-of", params=preset("crazyflie"), duration=2.0,
+                   start="on-path", trajectory=Lemniscate(amplitude=2.0, frequency=0.3,
+                                                          altitude=base.trajectory.altitude,
+                                                          yaw=0.0),
+                   disturbance=replace(base.disturbance, enabled=False))
+    s = s.with_(offset_free=replace(s.offset_free, thrust_lead=True))
+    compiled = simulate(s)
+    blocks = simulate(s.with_(mpc=MpcSettings(solver="daqp")))
+    unled = simulate(s.with_(offset_free=replace(s.offset_free, thrust_lead=False)))
+    assert compiled.status == blocks.status == unled.status == "ok"
+    assert np.abs(compiled.log.state - blocks.log.state).max() <= 1e-9
+    assert np.abs(compiled.log.inputs - blocks.log.inputs).max() <= 1e-9
+    assert np.abs(compiled.log.inputs[:, 0] - unled.log.inputs[:, 0]).max() > 1e-3  # it leads

@@ -22,13 +22,14 @@ from ..._numba.jit import jit
 from ._actuator_mpc_kernel import attitude_step
 from ...model.dynamics import euler_rates, rotate_to_earth
 from ...model.mixer import net_rotor_speed
-from ._preview_kernel import agile_position_law, preview_references
+from ._preview_kernel import agile_position_law, preview_references, thrust_rate
 from .position import position_law
 
 # memory layout: the cascade's state between samples
 U1, PHI_REF, THETA_REF, PHI_PREV, THETA_PREV, OUTER_TIME = range(6)
 # vehicle layout: what the kernel needs of the vehicle and the outer loop
-MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING, MAX_ACCEL = range(8)
+MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING, MAX_ACCEL, \
+    THRUST_LEAD = range(9)
 # how the horizon's roll/pitch references are made (MpcSettings.reference)
 HOLD, RAMP, PREVIEW = range(3)
 
@@ -80,6 +81,23 @@ def horizon_references(memory, horizon_times, horizon_yaws, ramp, outer_period):
     return refs
 
 
+@jit
+def led_thrust(u1, memory, acceleration_now, acceleration_next, dt, vehicle):
+    """U1 (N) led by the motor lag ``vehicle[THRUST_LEAD]`` (s): ``m (c + tau c')``.
+
+    The rotors give a first-order lag of the commanded thrust; the attitude MPC models that
+    lag on the moments, but the position loop's U1 would reach the rotors ``tau`` late. The
+    rate ``c'`` of the thrust per mass is taken along the reference (its acceleration now and
+    ``dt`` s later, the feedback of this outer sample held: :func:`thrust_rate`), so the lead
+    carries the path's jerk and never differentiates the feedback (no noise amplified).
+    """
+    if vehicle[THRUST_LEAD] <= 0.0:
+        return u1
+    return u1 + vehicle[MASS] * vehicle[THRUST_LEAD] * thrust_rate(
+        memory, acceleration_now, acceleration_next, dt, vehicle[GRAVITY], vehicle[MAX_ACCEL],
+        vehicle[MAX_TILT])
+
+
 @jit(inline=True)
 def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
                    horizon_accelerations, mode, memory, k1, k2, force, moment, vehicle, c, u_prev,
@@ -107,10 +125,10 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
     k1, k2, force, moment
         The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
         disturbance in the prediction (N m); zeros for the paper's cascade.
-    vehicle : ndarray (8,)
+    vehicle : ndarray (9,)
         [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
         closing speed (m/s, inf for the paper's cascade), largest thrust per mass the
-        preview asks for (m/s^2)].
+        preview asks for (m/s^2), the motor lag U1 is led by (s, 0: none; :func:`led_thrust`)].
     c ... max_iterations
         :func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`'s arguments.
 
@@ -126,6 +144,8 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
                 state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now,
                 state[11], k1, k2, force, vehicle[MASS], vehicle[GRAVITY], vehicle[MAX_TILT],
                 vehicle[MAX_CLOSING], vehicle[MAX_ACCEL], memory)
+            u1 = led_thrust(u1, memory, reference[6:9], horizon_accelerations[0],
+                            horizon_times[0] - t, vehicle)
         else:
             u1, phi_ref, theta_ref = position_law(
                 state[6:9], velocity, reference[0:3], reference[3:6], reference[6:9], yaw_now,

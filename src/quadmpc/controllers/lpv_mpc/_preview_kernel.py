@@ -104,3 +104,21 @@ def preview_references(memory, horizon_accelerations, horizon_yaws, gravity, max
             limited, horizon_yaws[i] + memory[YAW_OFFSET], gravity, max_tilt)
         refs[i, 2] = horizon_yaws[i]
     return refs
+
+
+@jit
+def thrust_rate(memory, acceleration_now, acceleration_next, dt, gravity, max_accel, max_tilt):
+    """The rate (m/s^3) of the thrust per mass ``||v + g e_z||`` along the reference: the
+    limited thrust vector of the last outer sample's feedback on the reference's acceleration
+    now and ``dt`` (s) later (the preview's convention: the feedback held, the reference
+    moving), differenced."""
+    v = np.empty(3)
+    length = np.empty(2)
+    for j in range(2):
+        for k in range(3):
+            a = acceleration_now[k] if j == 0 else acceleration_next[k]
+            v[k] = a + memory[CORRECTION + k]
+        v[2] = max(v[2], -0.9 * gravity)
+        lim = limit_thrust_vector(v, gravity, max_accel, max_tilt)
+        length[j] = math.sqrt(lim[0] ** 2 + lim[1] ** 2 + (lim[2] + gravity) ** 2)
+    return (length[1] - length[0]) / dt

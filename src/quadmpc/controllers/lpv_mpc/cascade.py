@@ -21,8 +21,8 @@ from dataclasses import replace
 import numpy as np
 
 from ._cascade_kernel import (HOLD, MAX_ACCEL, MAX_CLOSING, MAX_TILT, PHI_REF, PREVIEW, RAMP,
-                              THETA_REF, U1, cascade_sample, horizon_references, mpc_state,
-                              record_outer_step, yaw_on_reference_branch)
+                              THETA_REF, THRUST_LEAD, U1, cascade_sample, horizon_references,
+                              led_thrust, mpc_state, record_outer_step, yaw_on_reference_branch)
 from ._preview_kernel import MEMORY_SIZE, agile_position_law, preview_references
 from .attitude_mpc import AttitudeMpc, MpcSettings
 from ..interface import ControlCommand
@@ -74,7 +74,7 @@ class LpvMpcCascade:
         self._tick = 0
         self._memory = np.zeros(MEMORY_SIZE)
         self._vehicle = np.array([params.mass, params.gravity, math.radians(position.max_tilt_deg),
-                                  *thrust_range(params), position.period, math.inf, math.inf])
+                                  *thrust_range(params), position.period, math.inf, math.inf, 0.0])
         self._no_reference = np.zeros(9)
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
@@ -98,6 +98,9 @@ class LpvMpcCascade:
                 ref.velocity, ref.acceleration, float(ref.yaw), float(state[11]), *self._gains,
                 _ZERO3 if estimate is None else np.asarray(estimate.acceleration, float),
                 p.mass, p.gravity, v[MAX_TILT], v[MAX_CLOSING], v[MAX_ACCEL], self._memory)
+            step = self.mpc_settings.stride * self.sample_time  # the horizon's first instant
+            u1 = led_thrust(u1, self._memory, ref.acceleration,
+                            trajectory.sample(t + step).acceleration, step, v)
             record_outer_step(self._memory, u1, phi_ref, theta_ref, t)
             return
         u1, phi_ref, theta_ref = position_control(
@@ -264,6 +267,8 @@ class OffsetFreeCascade(LpvMpcCascade):
             self._vehicle[MAX_TILT] = math.radians(settings.max_tilt_deg)
             self._vehicle[MAX_ACCEL] = settings.thrust_margin * thrust_range(params)[1] \
                 / params.mass
+            if settings.thrust_lead and settings.motor_model:  # U1 led by the motor lag
+                self._vehicle[THRUST_LEAD] = params.motor_time_constant
         self._source = None
         self._predicted = None
         self._motor_decay = math.exp(-self.sample_time / params.motor_time_constant)

@@ -110,6 +110,9 @@ class OffsetFreeSettings:
         Euler angles' through eq 3 at the current attitude, with eq 3's own drift
         (:data:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.LARGE_ANGLE`), instead of
         axis by axis (exact at hover only).
+    thrust_lead : bool
+        With ``preview`` and ``motor_model``: U1 is led by the motor lag along the reference,
+        ``m (c + tau c')`` (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.led_thrust`).
     """
 
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
@@ -134,6 +137,7 @@ class OffsetFreeSettings:
     thrust_margin: float = bounded(0.9, gt=0.0, le=1.0)
     max_tilt_deg: float = bounded(70.0, gt=0.0, lt=90.0)
     large_angle_model: bool = True
+    thrust_lead: bool = False
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
