@@ -1,6 +1,7 @@
 """Issue 31's no-regression check: ``lpv-mpc-of`` with and without its agile preview.
 
     python benchmarks/agile_regression.py [--seeds 0,1,2] [--duration 100]
+                                          [--only TEXT] [--offset-free KEY=VALUE ...]
 
 Flies the paper's four scenarios, the real vehicles (``examples/hummingbird-real.toml``,
 ``examples/crazyflie-real.toml``: motor lag, wind) with each real-vehicle campaign's hardest
@@ -10,6 +11,8 @@ the agile grid's 0.2 Hz figure-8 (``agile_grid.py``; RMSE from 5 s), each by
 ``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
 large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
 status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
+``--only`` flies the scenarios whose label contains TEXT; ``--offset-free`` passes
+``[offset_free]`` overrides to the "agile" column (as ``agile_grid.py``'s).
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from quadmpc.environment.faults import FaultSettings
 from quadmpc.environment.wind import WindSettings
 from quadmpc.scenarios import builtin, load_scenario, simulate
 from quadmpc.trajectories import Lemniscate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from agile_grid import _value  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HARDEST = {  # each real-vehicle campaign's hardest fault (examples/real-vehicle*.toml)
@@ -79,12 +85,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--duration", type=float, default=100.0)
+    ap.add_argument("--only", default="")
+    ap.add_argument("--offset-free", nargs="*", default=[], metavar="KEY=VALUE")
     args = ap.parse_args(argv)
     seeds = [int(v) for v in args.seeds.split(",")]
+    overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.offset_free)}
     print("| scenario | agile x / y / z (m) | held x / y / z (m) |")
     print("|---|---|---|")
     for label, s in scenarios(args.duration).items():
-        print(f"| {label} | {summary(s, seeds)} | {summary(held(s), seeds)} |", flush=True)
+        if args.only not in label:
+            continue
+        agile = s.with_(offset_free=replace(s.offset_free, **overrides))
+        print(f"| {label} | {summary(agile, seeds)} | {summary(held(s), seeds)} |", flush=True)
     return 0
 
 
