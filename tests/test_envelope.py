@@ -61,8 +61,10 @@ def test_the_default_lets_the_take_off_catch_up_and_loses_an_unflyable_path():
     counts as a failure in the comparison's summary."""
     assert Envelope().max_tracking_error > BOUND
     assert simulate(TAKEOFF).status == "ok"
+    # tilted at most 35 deg the cascade stays upright and falls behind (at its default
+    # 70 deg, from the thrust margin, it tilts past the 80 deg envelope instead: failed)
     unflyable = builtin("lemniscate").with_(
-        controller="lpv-mpc-of", duration=12.0,
+        controller="lpv-mpc-of", duration=12.0, offset_free={"max_tilt_deg": 35.0},
         trajectory=Lemniscate(amplitude=2.0, frequency=0.6, yaw=0.0))
     lost = simulate(unflyable)
     assert lost.status == "lost", lost.reason

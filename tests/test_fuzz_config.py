@@ -50,15 +50,22 @@ DEFAULTS = {None: {f.name: f.default for f in dataclasses.fields(Scenario)
                   if f.name not in ("seed",)}}
 DEFAULTS.update({name: {f.name: f.default for f in dataclasses.fields(cls)}
                  for name, cls in _SECTIONS.items() if name != "params"})
+BOUNDS = {(None, f.name): f.metadata.get("bounds") for f in dataclasses.fields(Scenario)}
+BOUNDS.update({(name, f.name): f.metadata.get("bounds") for name, cls in _SECTIONS.items()
+               for f in dataclasses.fields(cls)})
 
 
-def _plausible(default, factor: float):
-    """A valid-looking value near a field's default: numbers scaled, the rest kept."""
+def _plausible(default, factor: float, bounds=None):
+    """A valid-looking value near a field's default: numbers scaled (the default kept where
+    the scaled number would leave the field's declared range, e.g. a fraction <= 1), the
+    rest kept."""
     if isinstance(default, bool) or not isinstance(default, (int, float, tuple)):
         return default
     if isinstance(default, tuple):
-        return [x * factor for x in default]
-    return type(default)(default * factor)
+        return [x * factor if bounds is None or bounds.contains(x * factor) else x
+                for x in default]
+    scaled = type(default)(default * factor)
+    return scaled if bounds is None or bounds.contains(scaled) else default
 
 
 @st.composite
@@ -73,7 +80,8 @@ def scenario_documents(draw):
         known_keys = [k for k in keys if _has_number_default(section, k)]
         if plausible_only and known_keys:
             key = draw(st.sampled_from(known_keys))
-            value = _plausible(DEFAULTS[section][key], draw(st.floats(0.5, 2.0)))
+            value = _plausible(DEFAULTS[section][key], draw(st.floats(0.5, 2.0)),
+                               BOUNDS.get((section, key)))
         else:
             key = draw(st.one_of(st.sampled_from(keys), st.text(min_size=1, max_size=8)))
             value = draw(VALUES)

@@ -24,6 +24,7 @@ from quadmpc.controllers.lpv_mpc.position import (closing_limited_error, discret
 from quadmpc.controllers.registry import CONTROLLERS, make_controller
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.model.state import PSI
+from quadmpc.simulation.envelope import Envelope
 
 
 TENTH_SECOND = OffsetFreeSettings(
@@ -231,7 +232,9 @@ def test_the_closing_limit_lets_it_take_off_and_leaves_tracking_alone():
 
 MISMATCH = dict(faults=FaultSettings(mass_error_pct=10.0, rotor_efficiency=(0.8, 1.0, 1.0, 1.0)),
                 wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="none"),
-                duration=60.0)
+                duration=60.0,
+                # the paper's lpv-mpc settles metres off here: measured, not called lost
+                envelope=Envelope(max_tracking_error=10.0))
 
 
 @pytest.mark.parametrize("name", ["hover", "circle"])
