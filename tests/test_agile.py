@@ -121,7 +121,7 @@ def test_the_preview_reaches_the_mpc_at_speed(fast_figure_eight):
     preview, held = fast_figure_eight
     assert preview.status == "ok" and held.status == "ok"
     worst = max(preview.rmse(5.0)[a] for a in "xyz")
-    assert worst < 0.05  # measured 0.014 m (docs/controllers.md)
+    assert worst < 0.05  # measured 0.014 m on this 8 s flight
     assert worst < 0.2 * max(held.rmse(5.0)[a] for a in "xyz")  # held: 0.86 m
 
 

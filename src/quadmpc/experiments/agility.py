@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-import numpy as np
 
 from ..scenarios import Scenario, check_flight_size, simulate
 from ..simulation.metrics import flight_metrics
@@ -86,15 +85,12 @@ def check(scenario: Scenario, controllers, settings: AgilitySettings) -> None:
 
 
 def path_demand(scenario: Scenario) -> tuple[float, float]:
-    """Peak speed (m/s) and peak acceleration (g) of ``scenario``'s reference over its flight
-    (sampled at 100 Hz; the built-in paths repeat within a lap, so this is the lap's peak)."""
-    times = np.arange(0.0, scenario.duration + 1e-9, 0.01)
-    velocity, acceleration = [], []
-    for t in times:
-        ref = scenario.trajectory.sample(float(t))
-        velocity.append(np.linalg.norm(ref.velocity))
-        acceleration.append(np.linalg.norm(ref.acceleration))
-    return float(max(velocity)), float(max(acceleration)) / scenario.params.gravity
+    """Peak speed (m/s) and peak acceleration (g) of ``scenario``'s reference over its flight,
+    as ``quadmpc check`` finds them (:func:`quadmpc.experiments.feasibility.check`)."""
+    from .feasibility import check as check_path
+
+    found = check_path(scenario)
+    return found.demand("peak_speed").peak, found.demand("peak_acceleration_g").peak
 
 
 def fly_cell(scenario: Scenario, controller: str, frequency: float,

@@ -145,7 +145,12 @@ def _kinematic_demands(s, times: np.ndarray) -> list[Demand]:
     def acc(t):
         return np.asarray(s.trajectory.kinematics(t)[2], float).reshape(3, -1)
 
-    quantities = (("peak_acceleration_g", "g", lambda t: np.linalg.norm(acc(t), axis=0) / g,
+    def speed(t):
+        return np.linalg.norm(np.asarray(s.trajectory.kinematics(t)[1], float).reshape(3, -1),
+                              axis=0)
+
+    quantities = (("peak_speed", "m/s", speed, None),
+                  ("peak_acceleration_g", "g", lambda t: np.linalg.norm(acc(t), axis=0) / g,
                    None),
                   ("thrust_to_weight", "", lambda t: thrust_per_mass(acc(t), g) / g,
                    thrust_range(s.params)[1] / s.params.weight),

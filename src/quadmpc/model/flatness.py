@@ -13,7 +13,7 @@ accelerations of a rigid quadrotor that follows them exactly, without drag or di
 - body rates and angular accelerations from the Euler rates (eq 3's inverse).
 
 Everything is closed form (no finite differences), so each quantity is exact to rounding;
-``tests/model/test_flatness.py`` checks them against finite differences of the lower ones
+``tests/test_flatness.py`` checks them against finite differences of the lower ones
 and against the plant's own equations.
 """
 
