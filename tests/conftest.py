@@ -38,12 +38,31 @@ def pytest_report_header(config):
     return None
 
 
+def _missing_tinympc(call) -> bool:
+    """Whether the test stopped because TinyMPC is not installed: its import, or the
+    registry's one-line refusal of the ``tinympc`` controller (the extras leave it out below
+    Python 3.13; README "Set-up")."""
+    import importlib.util
+
+    if call.excinfo is None or importlib.util.find_spec("tinympc") is not None:
+        return False
+    exc = call.excinfo.value
+    return (isinstance(exc, ModuleNotFoundError) and exc.name == "tinympc") or (
+        "needs the 'peers' extra and the tinympc package" in str(exc))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    """Under CI every skip (a ``skipif`` that held, ``pytest.skip``, ``importorskip``) fails
+    """A test that needs TinyMPC where it is not installed is skipped with the cure; under
+    CI every skip (a ``skipif`` that held, ``pytest.skip``, ``importorskip``, that one) fails
     the test, with the reason: CI must never be green without having run a test."""
     outcome = yield
     report = outcome.get_result()
+    if report.failed and _missing_tinympc(call):
+        report.outcome = "skipped"
+        report.longrepr = (str(item.path), item.location[1] or 0,
+                           'TinyMPC is not installed: pip install --no-deps "tinympc>=0.0.8" '
+                           "(Python < 3.13; README \"Set-up\")")
     if IN_CI and report.skipped and not hasattr(report, "wasxfail"):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
         report.outcome = "failed"

@@ -152,6 +152,8 @@ def _nmpc(scenario) -> Controller:
 
 
 PEERS_INSTALL = 'pip install "quadmpc[peers]"'
+TINYMPC_INSTALL = (PEERS_INSTALL + ', and on Python < 3.13 then pip install --no-deps '
+                   '"tinympc>=0.0.8" (its scipy<1.12 pin would break pyarrow)')
 
 
 def _needs(package: str, command: str) -> Callable[..., None]:
@@ -171,7 +173,7 @@ CONTROLLERS = ControllerRegistry({
     "lqr-i": ControllerEntry(_lqr_integral, _lqr_sample_time),
     "se3": ControllerEntry(_se3, _se3_sample_time),
     "tinympc": ControllerEntry(_tinympc, lambda s: s.tinympc.sample_time,
-                               _needs("tinympc", PEERS_INSTALL)),
+                               _needs("tinympc", TINYMPC_INSTALL)),
     "nmpc": ControllerEntry(_nmpc, lambda s: s.nmpc.sample_time,
                             _needs("casadi", PEERS_INSTALL)),
 })
