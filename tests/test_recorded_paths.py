@@ -134,7 +134,9 @@ def bad_files(tmp_path):
         "binary": (tmp_path / "bin.csv", "neither Parquet nor UTF-8"),
         "broken parquet": (tmp_path / "broken.parquet", "not a readable Parquet"),
         "ragged": (tmp_path / "ragged.csv", "values for 4 columns"),
+        "a column twice": (tmp_path / "twice.csv", "a column is named twice"),
     }
+    (tmp_path / "twice.csv").write_text("t,x,y,z,z\n0,1,2,3,4\n1,1,2,3,4\n")
     (tmp_path / "empty.csv").write_text("")
     (tmp_path / "words.csv").write_text("t,x,y,z\n0,1,2,three\n")
     (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00garbage")

@@ -237,9 +237,9 @@ def check(scenario) -> Feasibility:
         for d in demands:
             if d.limit is not None and d.use > MARGINAL:
                 reasons.append(f"{d.name} at {d.use:.0%} of its limit")
-        clamp = s.position.max_tilt_deg
-        if demands[2].peak > clamp:
-            reasons.append(f"tilt {demands[2].peak:.1f} deg above the position loop's "
+        clamp, tilted = s.position.max_tilt_deg, next(d for d in demands if d.name == "tilt_deg")
+        if tilted.peak > clamp:
+            reasons.append(f"tilt {tilted.peak:.1f} deg above the position loop's "
                            f"max_tilt_deg {clamp:g}")
         verdict = "marginal" if reasons else "feasible"
     return Feasibility(s.label, verdict, tuple(demands), tuple(reasons), s.duration)

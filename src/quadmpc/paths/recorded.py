@@ -118,6 +118,9 @@ def _csv(content: bytes, p: Path) -> dict:
         except ValueError:
             raise ConfigError(f"trajectory.path: {p} line {line}: not numbers: "
                               f"{','.join(row)[:60]!r}") from None
+    if len(set(header)) < len(header):
+        raise ConfigError(f"trajectory.path: {p}: columns {', '.join(header)}: a column is "
+                          f"named twice; expected t, x, y, z and optionally yaw")
     data = np.array(values, float).reshape(-1, len(header))
     return {name: data[:, i] for i, name in enumerate(header)}
 
