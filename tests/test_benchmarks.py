@@ -23,6 +23,9 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 SMALLEST = {
     "actuators.py": ["--flights", "1", "--qps", "0"],
+    "agile_grid.py": ["--controllers", "lpv-mpc-of", "--frequencies", "0.1", "--presets",
+                      "crazyflie", "--plants", "ideal", "--duration", "6"],
+    "agile_regression.py": ["--seeds", "1", "--duration", "6", "--only", "crazyflie-real"],
     "ekf.py": ["--processes", "1", "--repeats", "1"],
     "export_flops.py": ["--scale", "0.05"],
     "figures.py": ["--rounds", "1"],

@@ -292,11 +292,12 @@ def test_the_shared_flags_mean_the_same_on_every_command():
     # the exceptions docs/outputs.md lists: no --json on animate, report (they write a
     # file), export and sil (a text report); no --seed where nothing is drawn (margins,
     # check, scenarios, controllers, report, export) or the seeds are the campaign's (sweep)
-    # or the scenario's own (sil)
-    assert has["--json"] == {"run", "compare", "reproduce", "check", "margins", "scenarios",
-                             "controllers", "sweep"}
+    # or the scenario's own (sil, agility)
+    assert has["--json"] == {"run", "compare", "reproduce", "check", "agility", "margins",
+                             "scenarios", "controllers", "sweep"}
     assert has["--seed"] == {"run", "compare", "reproduce", "animate"}
-    assert has["--out"] == {"run", "compare", "reproduce", "sweep", "animate", "export"}
+    assert has["--out"] == {"run", "compare", "reproduce", "agility", "sweep", "animate",
+                            "export"}
 
 
 def test_controllers_are_listed_one_line_each(capsys):

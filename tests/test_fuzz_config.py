@@ -269,6 +269,10 @@ def valid_documents(draw):
             value = max(1, int(round(default * factor)))
         else:
             value = default * factor
+        bounds = BOUNDS.get((section, key))
+        if bounds is not None and not all(map(bounds.contains, value if isinstance(value, list)
+                                                   else [value])):
+            continue  # a fraction <= 1 scaled past 1 is no document a user could write
         (doc if section is None else doc.setdefault(section, {}))[key] = value
         expected[(section, key)] = value
     if draw(st.booleans()):
