@@ -329,9 +329,10 @@ def section_plants(args) -> None:
         print("\nRotorPy not installed: its flight is not timed\n")
         return
     t0 = time.perf_counter()
-    simulate(scenario.with_(plant=PlantSettings(kind="rotorpy")))
-    print(f"\nRotorPy backend, the same 100 s flight: {time.perf_counter() - t0:.1f} s "
-          f"(one flight)\n")
+    seconds = args.rotorpy_seconds
+    simulate(scenario.with_(plant=PlantSettings(kind="rotorpy"), duration=seconds))
+    print(f"\nRotorPy backend, the same flight's first {seconds:g} s: "
+          f"{time.perf_counter() - t0:.1f} s (one flight)\n")
 
 
 BASELINE = "truth feedback, plant side block by block (the issue's baseline)"
@@ -460,6 +461,8 @@ def main() -> int:
     parser.add_argument("--campaign-workers", default="1,2",
                         type=lambda v: [int(w) for w in v.split(",")])
     parser.add_argument("--only", choices=sorted(SECTIONS), action="append")
+    parser.add_argument("--rotorpy-seconds", type=float, default=100.0,
+                        help="length of the RotorPy backend's flight (s; default 100)")
     args = parser.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}, "
