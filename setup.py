@@ -1,4 +1,4 @@
-"""Build hook: compile the built-in flights into the wheel (see src/quadmpc/_precompile.py).
+"""Build hook: compile the built-in flights into the wheel (see src/quadmpc/precompile.py).
 
 Everything else about the package is declared in pyproject.toml.
 """
@@ -12,7 +12,7 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 _RUN_PRECOMPILE = ("import sys; sys.path.insert(0, sys.argv[1]); "
-                   "from quadmpc._numba.precompile import main; sys.exit(main())")
+                   "from quadmpc.precompile import main; sys.exit(main())")
 
 
 class BuildPyPrecompiled(build_py):

@@ -27,7 +27,7 @@ LAYERS = (
     ("quadmpc.experiments", "quadmpc.export"),
     # the build-time compile flies the built-in scenarios: it sits on top, beside the CLI
     ("quadmpc.cli", "quadmpc.cli_arguments", "quadmpc.cli_parsers", "quadmpc.cli_agility",
-     "quadmpc._numba.precompile"),
+     "quadmpc.precompile"),
 )
 """Bottom first. A module belongs to the layer of the longest prefix naming it. Modules of
 one layer may import each other; the package root (``quadmpc``: its version and lazy public
@@ -148,3 +148,57 @@ def test_what_the_cache_digest_leaves_out_no_kernel_can_reach():
             compiles |= set(re.findall(r"^\s*(?:import|from)\s+(numba)\b", path.read_text(),
                                        re.M))
             assert not compiles, f"{path.relative_to(PACKAGE)} uses {sorted(compiles)}"
+
+
+def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
+    """Each module of the package -> the package's modules it imports (anywhere in it);
+    the package root is left out (its lazy names import nothing on import)."""
+    graph = {module_name(path): imports(path) for path in sorted(root.rglob("*.py"))}
+    return {module: {t for t in found if t in graph and t != "quadmpc" and t != module}
+            for module, found in graph.items() if module != "quadmpc"}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted:
+    every one is a set of modules that import each other, directly or around a loop."""
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(node: str) -> None:  # recursion depth: the longest import chain, ~20
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in sorted(graph.get(node, ())):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(cycles)
+
+
+def test_no_import_cycles():
+    assert import_cycles(import_graph()) == []
+
+
+def test_an_import_cycle_is_caught():
+    # the check itself can fail: a loop of three, a pair and a module alone
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"e"}, "e": {"d", "a"}, "f": set()}
+    assert import_cycles(graph) == [["a", "b", "c"], ["d", "e"]]
+    real = import_graph()
+    real["quadmpc.model.params"] = real["quadmpc.model.params"] | {"quadmpc.model.dynamics"}
+    assert any({"quadmpc.model.params", "quadmpc.model.dynamics"} <= set(cycle)
+               for cycle in import_cycles(real))

@@ -154,7 +154,7 @@ def test_one_compiled_flight_serves_every_plant():
     """The plant's options change values, not types: after a flight on the paper's plant,
     flights with either motor model, a rate limit, rotor aerodynamics, at 50 and 500 Hz,
     with and without a split delay, compile no new flight (so the one the build precompiles,
-    quadmpc._numba.precompile, serves them all)."""
+    quadmpc.precompile, serves them all)."""
     kernel = simulator.KERNELS["cascade"]
     simulate(builtin("circle").with_(controller="lpv-mpc-of", duration=0.2))
     before = kernel.signatures[:]

@@ -23,7 +23,7 @@ sys.path.insert(0, sys.argv[1])
 import quadmpc
 assert quadmpc.__file__.startswith(sys.argv[1]), quadmpc.__file__
 from numba.core.registry import CPUDispatcher
-from quadmpc._numba.precompile import GROUPS, compile_group
+from quadmpc.precompile import GROUPS, compile_group
 for group in GROUPS:
     compile_group(group)
 hits = misses = 0

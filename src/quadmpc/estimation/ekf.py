@@ -15,7 +15,7 @@ from collections import deque
 
 import numpy as np
 
-from . import EstimatorSettings
+from .interface import EstimatorSettings
 from ..model.dynamics import earth_velocity
 from ..model.rotations import quat_from_euler
 from .disturbance_channel import DisturbanceChannel

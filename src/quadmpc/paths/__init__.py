@@ -4,4 +4,3 @@ Each kind is a :class:`~quadmpc.trajectories.Trajectory` registered in
 :data:`quadmpc.trajectories.TRAJECTORIES` (``[trajectory] kind = "waypoints"`` or ``"file"``).
 """
 
-from .. import trajectories  # noqa: F401  (the kinds subclass Trajectory and register there)

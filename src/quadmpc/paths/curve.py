@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from ..model.flatness import FlatOutputs
-from ..trajectories import Trajectory
+from .reference import Trajectory
 from ..validation import ConfigError, validate
 from .piecewise import PiecewisePolynomial
 

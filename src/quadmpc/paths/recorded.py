@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import BSpline, splrep
 
-from ..trajectories import MAX_EXTENT, MAX_YAW
+from .reference import MAX_EXTENT, MAX_YAW
 from ..validation import ConfigError, bounded
 from .curve import CurvePath
 from .piecewise import PiecewisePolynomial

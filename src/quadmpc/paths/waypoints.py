@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..trajectories import MAX_EXTENT, MAX_YAW
+from .reference import MAX_EXTENT, MAX_YAW
 from ..validation import ConfigError, bounded
 from .curve import CurvePath
 from .minimum_snap import arrival_times, minimum_snap, yaw_spline

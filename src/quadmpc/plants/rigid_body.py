@@ -34,7 +34,7 @@ from ..model.mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometr
 from ..model.mixer import SPIN, rotor_inputs, saturate_rotor_speeds
 from ..model.params import QuadrotorParams
 from ..model.dynamics import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
-from . import PlantSettings, PlantStep
+from .interface import PlantSettings, PlantStep
 
 
 @jit(inline=True)

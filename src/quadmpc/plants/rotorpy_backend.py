@@ -19,7 +19,6 @@ spin-down time constants that differ (RotorPy's motors have one).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from dataclasses import replace
 
@@ -28,16 +27,10 @@ import numpy as np
 from ..model.mixer import SPIN, inputs_from_rotor_speeds, rotor_geometry, saturate_rotor_speeds
 from ..model.params import QuadrotorParams
 from ..validation import ConfigError
-from . import PlantSettings, PlantStep
+from .interface import PlantSettings, PlantStep, require_rotorpy
 
 INTEGRATOR = {"method": "RK45", "rtol": 1e-10, "atol": 1e-12}
 """solve_ivp settings: tight enough that the integrator adds < 1e-6 m over 100 s."""
-
-
-def require_rotorpy() -> None:
-    """A ConfigError naming ``plant.kind`` unless RotorPy can be imported."""
-    if importlib.util.find_spec("rotorpy") is None:
-        raise ConfigError("plant.kind: 'rotorpy' needs RotorPy: pip install 'quadmpc[rotorpy]'")
 
 
 def rotorpy_params(p: QuadrotorParams) -> dict:

@@ -28,7 +28,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .nmpc_rti import RealTimeIteration, linearized_intervals
+from .nmpc_rti import RealTimeIteration, holds_builds, linearized_intervals
 from .peer_reference import horizon_references, nearest_turn
 from ..interface import ControlCommand
 from ...model.mixer import SPIN, mixing_matrix
@@ -157,6 +157,7 @@ def shooting_function(p: QuadrotorParams, interval: float, rk4_steps: int, tau: 
     return ca.Function("F", [x, u], [s if tau <= 0.0 else ca.vertcat(s, w)])
 
 
+@holds_builds
 @lru_cache(maxsize=8)
 def _linearized(p: QuadrotorParams, interval: float, rk4_steps: int, intervals: int,
                 compile_c: bool, tau: float = 0.0):

@@ -59,6 +59,19 @@ def condensed_qp(c: np.ndarray, G: np.ndarray, state_error: np.ndarray, q: np.nd
     return 0.5 * (H + H.T), h
 
 
+_HOLDING_BUILDS: list = []
+"""``lru_cache``-d functions whose results hold casadi's libraries in the build folder
+(:func:`holds_builds`), cleared before the folder is removed."""
+
+
+def holds_builds(cached):
+    """Register ``cached`` (an ``lru_cache``-d function whose results hold compiled casadi
+    functions) to be cleared at exit before the build folder is removed; returns it, so it
+    reads as a decorator."""
+    _HOLDING_BUILDS.append(cached)
+    return cached
+
+
 @lru_cache(maxsize=1)
 def _build_folder() -> str:
     """A private temporary folder for casadi's C source and libraries, removed at exit
@@ -71,9 +84,8 @@ def _build_folder() -> str:
 def _remove_build_folder(folder: str) -> None:
     """Drop the cached builds first, so casadi removes its own libraries (it warns about
     files removed under it), then what it leaves: the C source and the folder."""
-    from . import nmpc
-
-    nmpc._linearized.cache_clear()
+    for cached in _HOLDING_BUILDS:
+        cached.cache_clear()
     gc.collect()
     for name in os.listdir(folder):
         if name.endswith(".c"):

@@ -7,7 +7,7 @@ entry on the source file's contents, the function's bytecode, the numba version,
 version and the CPU it was compiled for; where any of those differ from the machine that
 built the wheel, numba compiles on first use as it would without this step.
 
-``python -m quadmpc._numba.precompile`` runs it by hand (e.g. after installing a wheel built on
+``python -m quadmpc.precompile`` runs it by hand (e.g. after installing a wheel built on
 another machine); ``QUADMPC_PRECOMPILE=0`` skips it at build time.
 """
 
@@ -17,11 +17,11 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from .cache import write_manifest
-from .jit import ENABLED
-from ..environment.faults import FaultSettings
-from ..estimation import EstimatorSettings
-from ..plants import PlantSettings
+from ._numba.cache import write_manifest
+from ._numba.jit import ENABLED
+from .environment.faults import FaultSettings
+from .estimation import EstimatorSettings
+from .plants import PlantSettings
 
 ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
 
@@ -64,7 +64,7 @@ SECONDS = 1.0
 def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) -> list:
     """The compiling flights: ``SECONDS`` of each paper scenario, per controller and
     variant."""
-    from ..scenarios import PAPER_SCENARIOS, builtin
+    from .scenarios import PAPER_SCENARIOS, builtin
 
     return [builtin(name).with_(controller=controller, duration=SECONDS, steady_from=None,
                                 **variant)
@@ -74,8 +74,8 @@ def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) 
 def compile_group(group: tuple) -> float:
     """Fly a group of :data:`GROUPS` (compiling, or loading, every kernel its flights use);
     returns the wall time (s)."""
-    from ..scenarios import simulate
-    from ..simulation import flight
+    from .scenarios import simulate
+    from .simulation import flight
 
     start, whole = time.perf_counter(), flight.COMPILE_FLIGHTS
     flight.COMPILE_FLIGHTS = whole and group[0] not in SAMPLE_BY_SAMPLE
@@ -99,7 +99,7 @@ def precompile(workers: int = 2) -> list[float]:
 
 
 def main() -> int:
-    """Entry point of ``python -m quadmpc._numba.precompile``: compile, print the times."""
+    """Entry point of ``python -m quadmpc.precompile``: compile, print the times."""
     start = time.perf_counter()
     times = precompile()
     if not times:
