@@ -67,6 +67,18 @@ class Controller(Protocol):
 
 
 @runtime_checkable
+class TakesDisturbances(Protocol):
+    """A controller that can fly on an estimator's disturbance estimate instead of an
+    observer of its own (``lpv-mpc-of``): the simulator hands it the flight's estimator
+    before the flight starts."""
+
+    def take_disturbances_from(self, estimator) -> None:
+        """Fly on ``estimator``'s estimate (a
+        :class:`~quadmpc.estimation.DisturbanceEstimator`), or on the controller's own
+        observer when ``estimator`` is None (no estimator, or one that estimates none)."""
+
+
+@runtime_checkable
 class CompiledController(Controller, Protocol):
     """A :class:`Controller` with a compiled twin of its whole step: what the simulator
     asks before flying a flight as one compiled call (it flies the Python loop when the

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from quadmpc.controllers.interface import ControlCommand
+from quadmpc.controllers.interface import ControlCommand, TakesDisturbances
 from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.environment.faults import FaultSettings
@@ -145,9 +145,8 @@ class Pulsed:
         self.inner, self.k0, self.pulse = inner, k0, pulse
         self.name, self.sample_time = inner.name, inner.sample_time
         self.outputs, self._k = np.full((samples, 4), np.nan), 0
-        connect = getattr(inner, "take_disturbances_from", None)
-        if connect is not None:
-            self.take_disturbances_from = connect
+        if isinstance(inner, TakesDisturbances):  # the wrapper offers what the inner one does
+            self.take_disturbances_from = inner.take_disturbances_from
 
     def reset(self, state, rotor_speeds):
         self._k = 0

@@ -108,3 +108,34 @@ class Plant(Protocol):
         ``wind`` (n, 3) is the earth-frame wind (m/s) held over n equal parts of the
         sample; ``force_earth`` (3,) and ``wrench_body`` (6,) the eq 15-16 disturbance.
         """
+
+
+@runtime_checkable
+class RecordingPlant(Plant, Protocol):
+    """A :class:`Plant` that can hand back the states inside a sample
+    (:attr:`PlantStep.trajectory`), so the simulator samples the IMU from them instead of
+    flying the sample one IMU period at a time."""
+
+    can_record: bool
+    """Whether :meth:`~Plant.advance` can return the sub-step states (now, with its options)."""
+    record: bool
+    """Set by the simulator: return them (False: do not spend the memory)."""
+
+
+@runtime_checkable
+class CompiledPlant(Plant, Protocol):
+    """A :class:`Plant` whose whole sample the compiled plant side flies
+    (:func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the built-in rigid body):
+    it hands over its arrays, and the simulator keeps its ``state`` (12,) and
+    ``rotor_speeds`` (4,, rad/s) current between the compiled calls."""
+
+    extended: bool
+    """Motor dynamics or rotor aerodynamics on (the extended plant's kernel)."""
+    state: np.ndarray
+    rotor_speeds: np.ndarray
+
+    def compiled_arrays(self) -> tuple:
+        """``(mixing, rotor_limits, constants, motors, drag)`` as
+        :func:`~quadmpc.plants._rigid_body_kernel.advance_plant_side` takes them: the eq
+        13-14 mixer (4, 4) with each rotor's efficiency, the rotor speed limits (2,) (rad/s),
+        the rigid body's constants, the motors' options and the body drag gains (3,)."""

@@ -243,6 +243,11 @@ class RigidBodyPlant:
         return (bool(self.extended), bool(self.settings.motor_dynamics), float(self._tau_up),
                 float(self._tau_down), float(self._rate_limit), self._geometry, self._aero)
 
+    def compiled_arrays(self) -> tuple:
+        """:meth:`quadmpc.plants.CompiledPlant.compiled_arrays`: the arrays the compiled
+        plant side flies this plant with."""
+        return self.rotor_mixing, self.rotor_limits, self.constants, self.kernel_motors, self.drag
+
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.state = np.array(state, float)
         self.rotor_speeds = saturate_rotor_speeds(self.params, np.array(rotor_speeds, float))

@@ -22,7 +22,8 @@ import time
 import numpy as np
 
 from ..model import mixer
-from ..controllers.interface import CompiledController, ControlCommand, Controller
+from ..controllers.interface import (CompiledController, ControlCommand, Controller,
+                                     TakesDisturbances)
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
 from ._flight_kernel import INSIDE, KERNELS, LOG_FIELDS, PLANT_SENSING, envelope_verdict
 from .envelope import Envelope, envelope_violation
@@ -33,8 +34,7 @@ from ..environment.faults import FaultSettings, plant_params
 from ..model.params import QuadrotorParams
 from ..model.dynamics import earth_velocity, substeps
 from ..plants._rigid_body_kernel import fused_arrays, advance_plant_side
-from ..plants import Plant, PlantSettings, make_plant
-from ..plants.rigid_body import RigidBodyPlant
+from ..plants import CompiledPlant, Plant, PlantSettings, RecordingPlant, make_plant
 from ..environment.wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
@@ -91,10 +91,11 @@ class PlantSide:
         self.plant = plant if plant is not None else make_plant(
             plant_settings, plant_params(params, faults), plant_step, faults.efficiency,
             wind.drag_gains)
-        self.records = sensing is not None and getattr(self.plant, "can_record", False)
+        self.records = (sensing is not None and isinstance(self.plant, RecordingPlant)
+                        and self.plant.can_record)
         if self.records:
             self.plant.record = True
-        self.fused = (FUSE_PLANT_SIDE and plant is None and isinstance(self.plant, RigidBodyPlant)
+        self.fused = (FUSE_PLANT_SIDE and plant is None and isinstance(self.plant, CompiledPlant)
                       and not (self.plant.extended and sensing is not None))
         if self.fused:  # the built-in plant: the whole sample in one compiled call (with
             # sensors only the paper's: the extended one flies an IMU period at a time)
@@ -103,12 +104,12 @@ class PlantSide:
         self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
 
     def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
-        plant, d = self.plant, self.disturbance
+        d = self.disturbance
         self._wind, self._path, self._out = fused_arrays(n_sub)
-        self._fused_static = (
-            np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), plant.rotor_mixing,
-            plant.rotor_limits, plant.constants, plant.kernel_motors)
-        self._fused_env = (plant.drag, self.air.velocity, self.air.settings.sample_time,
+        mixing, limits, constants, motors, drag = self.plant.compiled_arrays()
+        self._fused_static = (np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), mixing,
+                              limits, constants, motors)
+        self._fused_env = (drag, self.air.velocity, self.air.settings.sample_time,
                            self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
                            d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
                            d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
@@ -299,9 +300,9 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
     state = np.array(initial_state, float)
     sensing = None if estimator is None else Sensing(
         Sensors(sensors, params.gravity, seed), estimator, state, params)
-    connect = getattr(controller, "take_disturbances_from", None)
-    if connect is not None:  # one estimator, not two (lpv-mpc-of and the EKF)
-        connect(estimator if isinstance(estimator, DisturbanceEstimator) else None)
+    if isinstance(controller, TakesDisturbances):  # one estimator, not two (lpv-mpc-of, EKF)
+        controller.take_disturbances_from(
+            estimator if isinstance(estimator, DisturbanceEstimator) else None)
     side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
                      plant, plant_settings, sensing)
     rotor_speeds = (np.full(4, params.hover_rotor_speed) if rotor_speeds is None
