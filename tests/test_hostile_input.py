@@ -101,9 +101,9 @@ def test_4_negative_seeds_are_refused(tmp_path, capsys):
 @pytest.mark.parametrize("command", [["run", "hover"], ["reproduce"], ["sweep", "CAMPAIGN"]])
 @pytest.mark.parametrize("kind", ["file", "below-a-file", "unwritable"])
 def test_5_bad_out_is_refused_first(tmp_path, capsys, monkeypatch, command, kind):
-    import quadmpc.scenarios as scenarios
+    import quadmpc.simulation.simulate as simulating
 
-    monkeypatch.setattr(scenarios, "fly", lambda *a, **k: pytest.fail("flew before --out"))
+    monkeypatch.setattr(simulating, "fly", lambda *a, **k: pytest.fail("flew before --out"))
     afile = tmp_path / "afile"
     afile.write_text("x")
     out = {"file": afile, "below-a-file": afile / "sub",

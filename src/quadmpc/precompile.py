@@ -19,17 +19,25 @@ from concurrent.futures import ProcessPoolExecutor
 
 from ._numba.cache import write_manifest
 from ._numba.jit import ENABLED
+from .controllers.registry import CONTROLLERS, controllers_in
 from .environment.faults import FaultSettings
 from .estimation import EstimatorSettings
 from .plants import PlantSettings
 
-ALL_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+ALL_CONTROLLERS = controllers_in("precompile")
+"""The controllers with a compiled flight the build compiles: the registry's ``precompile``
+list."""
+
+
+def _kernel(controller: str) -> str | None:
+    return CONTROLLERS.entry(controller).flight_kernel
+
 
 GROUPS = (
     ("estimators", ALL_CONTROLLERS, ({"estimator": EstimatorSettings(kind="ekf")},
                                      {"estimator": EstimatorSettings(kind="raw")})),
-    ("cascades", ("lpv-mpc", "lpv-mpc-of"), ({},)),
-    ("baselines", ("lqr", "lqr-i", "se3"), ({},)),
+    ("cascades", tuple(c for c in ALL_CONTROLLERS if _kernel(c) == "cascade"), ({},)),
+    ("baselines", tuple(c for c in ALL_CONTROLLERS if _kernel(c) != "cascade"), ({},)),
     ("plant effects", ALL_CONTROLLERS,
      ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
     ("plant effects with sensors", ("lqr-i",),

@@ -23,18 +23,15 @@ import numpy as np
 
 from . import config
 from .controllers.lpv_mpc.attitude_mpc import MpcSettings
-from .controllers.baselines import LqrSettings, Se3Settings
-from .controllers.baselines.nmpc import NmpcSettings
-from .controllers.baselines.tinympc_peer import TinyMpcSettings
+from .controllers.registry import settings_sections
 from .environment.paper_disturbance import DisturbanceSettings
 from .environment.faults import FaultSettings, delay_steps, plant_params
-from .controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
-from .estimation import EstimatorSettings, make_estimator
+from .estimation import EstimatorSettings
 from .plants import PlantSettings
 from .estimation.sensors import SensorSettings
 from .model.params import ConfigError, QuadrotorParams, preset
-from .controllers.lpv_mpc.position import PositionSettings
-from .simulation.flight import Envelope, fly
+from .simulation.envelope import Envelope
+from .simulation.simulate import simulate  # noqa: F401 (quadmpc.scenarios.simulate: public)
 from .model.flatness import rotor_inputs_on_path, state_on_path
 from .model.mixer import net_rotor_speed, rotor_speeds_from_inputs
 from .model.state import state_at_rest
@@ -54,6 +51,22 @@ MAX_DURATION = 1e6
 """Longest flight (s) before the sample limits above are even considered."""
 DEFAULT_STEADY_FROM = 20.0
 """Default start (s) of the steady window (SPEC section 7)."""
+
+
+def _controller_fields(annotations: dict) -> dict:
+    """The controllers' settings sections (:func:`~quadmpc.controllers.registry.settings_sections`)
+    not yet among ``annotations`` as dataclass fields, their classes added to ``annotations``:
+    :class:`Scenario`'s fields after the shared ones."""
+    fields = {}
+    for section, cls in settings_sections().items():
+        if section in annotations:  # a shared section (mpc): the same class, declared above
+            if annotations[section] not in (cls, cls.__name__):
+                raise TypeError(f"section [{section}]: the registry reads it as "
+                                f"{cls.__name__}, Scenario as {annotations[section]}")
+            continue
+        annotations[section] = cls
+        fields[section] = field(default_factory=cls)
+    return fields
 
 
 @dataclass(frozen=True)
@@ -80,6 +93,10 @@ class Scenario:
         Seeds every random draw (0 <= seed < 2**63).
     steady_from : float or None
         Start (s) of the "steady" RMSE window; None: see :attr:`steady_start`.
+
+    The sections follow (``params``, ``mpc``, ``disturbance``, ...), then one per settings
+    section a controller's registry entry reads (``position``, ``offset_free``, ``lqr``,
+    ``se3``, ``tinympc``, ``nmpc``: :data:`quadmpc.controllers.registry.CONTROLLERS`).
     """
 
     name: str
@@ -93,20 +110,16 @@ class Scenario:
     seed: int = bounded(0, ge=0, lt=2**63)
     steady_from: float | None = bounded(None, ge=0.0)
     params: QuadrotorParams = field(default_factory=QuadrotorParams)
-    position: PositionSettings = field(default_factory=PositionSettings)
-    mpc: MpcSettings = field(default_factory=MpcSettings)
+    mpc: MpcSettings = field(default_factory=MpcSettings)  # mpc.period: the default rate
     disturbance: DisturbanceSettings = field(default_factory=DisturbanceSettings)
     envelope: Envelope = field(default_factory=Envelope)
-    lqr: LqrSettings = field(default_factory=LqrSettings)
-    se3: Se3Settings = field(default_factory=Se3Settings)
     wind: WindSettings = field(default_factory=WindSettings)
     faults: FaultSettings = field(default_factory=FaultSettings)
-    offset_free: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
     sensors: SensorSettings = field(default_factory=SensorSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
-    tinympc: TinyMpcSettings = field(default_factory=TinyMpcSettings)
-    nmpc: NmpcSettings = field(default_factory=NmpcSettings)
+    # the controllers' sections, from their registry entries: a class body's namespace
+    locals().update(_controller_fields(__annotations__))  # is a dict, and fields come from it
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -215,10 +228,6 @@ def check_flight_size(s: Scenario) -> None:
                               f"duration or a coarser step")
     if s.estimator.kind != "truth":
         s.sensors.check_sample_time(ts, s.duration)
-    if (s.controller == "lpv-mpc-of" and s.offset_free.disturbance_source == "estimator"
-            and not (s.estimator.kind == "ekf" and s.estimator.disturbances)):
-        raise ConfigError("offset_free.disturbance_source: 'estimator' needs estimator.kind = "
-                          "'ekf' with estimator.disturbances = true")
     delay = delay_steps(s.faults.control_delay, ts)
     if delay * ts > s.duration:
         raise ConfigError(f"faults.control_delay: {s.faults.control_delay:g} s is longer than "
@@ -271,12 +280,12 @@ def _trajectory_from_table(table: dict, base: Trajectory) -> Trajectory:
     return config.build(cls, {**start, **table}, "trajectory")
 
 
-_SECTIONS = {"params": QuadrotorParams, "position": PositionSettings, "mpc": MpcSettings,
-             "disturbance": DisturbanceSettings, "envelope": Envelope,
-             "lqr": LqrSettings, "se3": Se3Settings, "wind": WindSettings,
-             "faults": FaultSettings, "offset_free": OffsetFreeSettings, "plant": PlantSettings,
-             "sensors": SensorSettings, "estimator": EstimatorSettings,
-             "tinympc": TinyMpcSettings, "nmpc": NmpcSettings}
+_SECTIONS = {"params": QuadrotorParams, "mpc": MpcSettings,
+             "disturbance": DisturbanceSettings, "envelope": Envelope, "wind": WindSettings,
+             "faults": FaultSettings, "plant": PlantSettings, "sensors": SensorSettings,
+             "estimator": EstimatorSettings, **settings_sections()}
+"""Every section of a scenario (its fields and TOML tables) -> its settings class: the shared
+ones, then the controllers' (:func:`~quadmpc.controllers.registry.settings_sections`)."""
 
 
 def _elsewhere(but: str = "") -> dict[str, set[str]]:
@@ -372,40 +381,6 @@ def scenario_to_table(s: Scenario) -> dict:
     for section in _SECTIONS:
         out[section] = config.as_table(getattr(s, section))
     return out
-
-
-def simulate(scenario: Scenario, seed: int | None = None, controller=None, plant=None,
-             estimator=None):
-    """Fly ``scenario`` and return its :class:`~quadmpc.simulation.results.FlightResult`.
-
-    Parameters
-    ----------
-    seed : int, optional
-        Overrides ``scenario.seed``.
-    controller : str or Controller, optional
-        A name from :data:`quadmpc.controllers.registry.CONTROLLERS` to fly instead of
-        ``scenario.controller`` (an unknown name is the command line's one-line
-        :class:`ConfigError`), or a controller object to fly as it is.
-    plant : Plant, optional
-        Fly this plant object instead of the one ``scenario.plant`` names.
-    estimator : Estimator, optional
-        Fly on this estimator instead of the one ``scenario.estimator`` names.
-    """
-    from .controllers.registry import check_controller_settings, make_controller
-
-    if isinstance(controller, str):  # by name, as on the command line: the same checks
-        scenario = scenario.with_(controller=controller)
-        check_controller_settings(scenario)
-        controller = None
-    ctrl = controller if controller is not None else make_controller(scenario)
-    return fly(scenario.params, scenario.trajectory, ctrl, scenario.initial_state(),
-               scenario.duration, plant_step=scenario.plant_step,
-               rotor_speeds=scenario.initial_rotor_speeds(),
-               disturbance=scenario.disturbance, wind=scenario.wind, faults=scenario.faults,
-               seed=scenario.seed if seed is None else seed, envelope=scenario.envelope,
-               plant=plant, plant_settings=scenario.plant, sensors=scenario.sensors,
-               estimator=estimator if estimator is not None
-               else make_estimator(scenario.estimator))
 
 
 from ._callable import make_callable  # noqa: E402 (the module's last act)

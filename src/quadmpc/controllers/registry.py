@@ -1,28 +1,44 @@
 """Controllers by the name a scenario or the CLI uses: one entry per controller.
 
-Each entry holds the controller's factory, its sample time and its settings check, all
-read from a :class:`~quadmpc.scenarios.Scenario`; a controller's module is imported only
-when its entry is used, so naming one controller does not load the others. A user's law
+Each entry holds everything the rest of the package needs to know about a controller:
+its factory, its sample time rule, its settings check, its settings sections (the
+:class:`~quadmpc.scenarios.Scenario` fields and TOML sections it reads, built from the
+entries), the compiled flight that flies it whole, if any, and the built-in lists it is in
+(the ``compare``/``reproduce`` defaults, the build's ``precompile``). A controller's module
+is imported only when its entry is used, so naming one controller does not load the others:
+a settings class is named ``"module:Class"`` until a scenario needs it. A user's law
 registers with its factory alone (``CONTROLLERS["my-law"] = factory``, docs/controllers.md)
-and samples at ``mpc.period``.
+and samples at ``mpc.period``; adding a built-in controller is its module and one entry
+here (docs/architecture.md, "Adding a block").
 """
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass, replace
+from functools import reduce
 
 from .interface import Controller
 from ..validation import ConfigError
 
-
-def _mpc_period(scenario) -> float:
-    return scenario.mpc.period
+LISTS = ("compare", "reproduce", "precompile")
+"""The built-in lists an entry may be in: ``compare``'s and ``reproduce``'s default
+controllers (:func:`controllers_in`), and those the build compiles ahead
+(:mod:`quadmpc.precompile`, entries with a ``flight_kernel``)."""
 
 
 def _no_check(scenario) -> None:
     return None
+
+
+def resolve(reference):
+    """``reference`` itself, or for a ``"package.module:name"`` string that name, imported."""
+    if not isinstance(reference, str):
+        return reference
+    module, _, name = reference.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 @dataclass(frozen=True)
@@ -33,22 +49,51 @@ class ControllerEntry:
     ----------
     factory : callable
         ``factory(scenario)``: a fresh :class:`~quadmpc.controllers.interface.Controller`.
-    sample_time : callable
-        ``sample_time(scenario)``: its sample time (s), known before it is built.
+    sample_time : str or callable
+        Its sample time (s), known before it is built: a scenario field's dotted name
+        (``"lqr.sample_time"``) or ``sample_time(scenario)``.
     check : callable
         ``check(scenario)``: raises :class:`~quadmpc.validation.ConfigError` for settings it
         cannot be built with (before anything flies).
+    sections : tuple of (str, type or str)
+        The settings sections it reads, ``(name, settings class)``: each is a field of
+        :class:`~quadmpc.scenarios.Scenario` and a TOML section (``[lqr]``), shared by the
+        entries naming it with the same class; the class may be a ``"module:Class"`` string.
+    flight_kernel : str or None
+        The name, in :data:`quadmpc.simulation.flight.KERNELS`, of the compiled flight its
+        ``flight_kernel_arguments()`` asks for; None: it flies sample by sample only.
+    lists : frozenset of str
+        The built-in lists of :data:`LISTS` it belongs to.
     """
 
     factory: Callable[..., Controller]
-    sample_time: Callable[..., float] = _mpc_period
+    sample_time: str | Callable[..., float] = "mpc.period"
     check: Callable[..., None] = _no_check
+    sections: tuple[tuple[str, type | str], ...] = ()
+    flight_kernel: str | None = None
+    lists: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        unknown = set(self.lists) - set(LISTS)
+        if unknown:
+            raise ValueError(f"lists: {sorted(unknown)} are not among {LISTS}")
+
+    def sample_time_of(self, scenario) -> float:
+        """The sample time (s) this controller flies ``scenario`` at."""
+        if callable(self.sample_time):
+            return self.sample_time(scenario)
+        return reduce(getattr, self.sample_time.split("."), scenario)
+
+    @property
+    def section_names(self) -> tuple[str, ...]:
+        """The names of :attr:`sections`, in order."""
+        return tuple(name for name, _ in self.sections)
 
 
 class ControllerRegistry(MutableMapping):
     """Names -> factories, as a dict reads; each name keeps its whole
     :class:`ControllerEntry` (:meth:`entry`). Assigning a bare factory registers it with
-    the default sample time (``mpc.period``) and no check; assigning an entry, all three."""
+    the default sample time (``mpc.period``) and nothing else; assigning an entry, all of it."""
 
     def __init__(self, entries: dict[str, ControllerEntry]) -> None:
         self._entries = dict(entries)
@@ -103,6 +148,10 @@ def _check_lpv_mpc_offset_free(scenario) -> None:
     outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
                       offset_free_mpc(scenario.mpc, scenario.offset_free, scenario.params),
                       "offset_free.outer_period" if own else "position.period")
+    if (scenario.offset_free.disturbance_source == "estimator"
+            and not (scenario.estimator.kind == "ekf" and scenario.estimator.disturbances)):
+        raise ConfigError("offset_free.disturbance_source: 'estimator' needs estimator.kind = "
+                          "'ekf' with estimator.disturbances = true")
 
 
 def _lpv_mpc_offset_free_sample_time(scenario) -> float:
@@ -121,18 +170,10 @@ def _lqr_integral(scenario) -> Controller:
     return LqrTracker(scenario.model_params, replace(scenario.lqr, integral=True))
 
 
-def _lqr_sample_time(scenario) -> float:
-    return scenario.lqr.sample_time
-
-
 def _se3(scenario) -> Controller:
     from .baselines.se3 import Se3Tracker
 
     return Se3Tracker(scenario.model_params, scenario.se3)
-
-
-def _se3_sample_time(scenario) -> float:
-    return scenario.se3.sample_time
 
 
 def _tinympc(scenario) -> Controller:
@@ -165,32 +206,74 @@ def _needs(package: str, command: str) -> Callable[..., None]:
     return check
 
 
+_LPV = "quadmpc.controllers.lpv_mpc."
+_BASELINES = "quadmpc.controllers.baselines."
+_CASCADE_SECTIONS = (("position", _LPV + "position:PositionSettings"),
+                     ("mpc", _LPV + "attitude_mpc:MpcSettings"))
+_LQR_SECTIONS = (("lqr", _BASELINES + "lqr:LqrSettings"),)
+_EVERY_LIST = frozenset(LISTS)
+
 CONTROLLERS = ControllerRegistry({
-    "lpv-mpc": ControllerEntry(_lpv_mpc, check=_check_lpv_mpc),
-    "lpv-mpc-of": ControllerEntry(_lpv_mpc_offset_free, _lpv_mpc_offset_free_sample_time,
-                                  _check_lpv_mpc_offset_free),
-    "lqr": ControllerEntry(_lqr, _lqr_sample_time),
-    "lqr-i": ControllerEntry(_lqr_integral, _lqr_sample_time),
-    "se3": ControllerEntry(_se3, _se3_sample_time),
-    "tinympc": ControllerEntry(_tinympc, lambda s: s.tinympc.sample_time,
-                               _needs("tinympc", TINYMPC_INSTALL)),
-    "nmpc": ControllerEntry(_nmpc, lambda s: s.nmpc.sample_time,
-                            _needs("casadi", PEERS_INSTALL)),
+    "lpv-mpc": ControllerEntry(_lpv_mpc, check=_check_lpv_mpc, sections=_CASCADE_SECTIONS,
+                               flight_kernel="cascade", lists=_EVERY_LIST),
+    "lpv-mpc-of": ControllerEntry(
+        _lpv_mpc_offset_free, _lpv_mpc_offset_free_sample_time, _check_lpv_mpc_offset_free,
+        _CASCADE_SECTIONS + (("offset_free", _LPV + "disturbance_observer:OffsetFreeSettings"),),
+        "cascade", _EVERY_LIST),
+    "lqr": ControllerEntry(_lqr, "lqr.sample_time", sections=_LQR_SECTIONS,
+                           flight_kernel="lqr", lists=_EVERY_LIST),
+    "lqr-i": ControllerEntry(_lqr_integral, "lqr.sample_time", sections=_LQR_SECTIONS,
+                             flight_kernel="lqr", lists=_EVERY_LIST),
+    "se3": ControllerEntry(_se3, "se3.sample_time",
+                           sections=(("se3", _BASELINES + "se3:Se3Settings"),),
+                           flight_kernel="se3", lists=_EVERY_LIST),
+    "tinympc": ControllerEntry(_tinympc, "tinympc.sample_time", _needs("tinympc", TINYMPC_INSTALL),
+                               (("tinympc", _BASELINES + "tinympc_peer:TinyMpcSettings"),)),
+    "nmpc": ControllerEntry(_nmpc, "nmpc.sample_time", _needs("casadi", PEERS_INSTALL),
+                            (("nmpc", _BASELINES + "nmpc:NmpcSettings"),)),
 })
 """Every controller by name; add yours here to fly it by name (a factory taking a
 :class:`~quadmpc.scenarios.Scenario`, or a whole :class:`ControllerEntry`)."""
 
 
+def controllers_in(name: str) -> tuple[str, ...]:
+    """The controllers of the built-in list ``name`` (:data:`LISTS`), in registry order."""
+    if name not in LISTS:
+        raise KeyError(f"{name!r} is not among {LISTS}")
+    return tuple(c for c in CONTROLLERS if name in CONTROLLERS.entry(c).lists)
+
+
+def settings_sections() -> dict[str, type]:
+    """Every section an entry reads -> its settings class (imported now), in registry
+    order; a ValueError when two entries give one section different classes."""
+    out: dict[str, type] = {}
+    for controller in CONTROLLERS:
+        for section, cls in CONTROLLERS.entry(controller).sections:
+            cls = resolve(cls)
+            if out.setdefault(section, cls) is not cls:
+                raise ValueError(f"section [{section}]: {controller} reads it as "
+                                 f"{cls.__name__}, another controller as "
+                                 f"{out[section].__name__}")
+    return out
+
+
 def check_controller_settings(scenario) -> None:
     """Refuse settings the named controller cannot be built with (before anything flies)."""
     if scenario.controller in CONTROLLERS:
-        CONTROLLERS.entry(scenario.controller).check(scenario)
+        entry = CONTROLLERS.entry(scenario.controller)
+        missing = [name for name in entry.section_names if not hasattr(scenario, name)]
+        if missing:  # the sections are the Scenario's fields, made when it is first imported
+            raise ConfigError(f"controller: {scenario.controller} reads section(s) "
+                              f"{', '.join(missing)}, which a scenario does not have: register "
+                              f"it before quadmpc.scenarios is first imported")
+        entry.check(scenario)
 
 
 def controller_sample_time(scenario) -> float:
     """The sample time (s) of ``scenario.controller``; a user's controller: ``mpc.period``."""
     name = scenario.controller
-    return (CONTROLLERS.entry(name).sample_time if name in CONTROLLERS else _mpc_period)(scenario)
+    entry = CONTROLLERS.entry(name) if name in CONTROLLERS else ControllerEntry(make_controller)
+    return entry.sample_time_of(scenario)
 
 
 def make_controller(scenario) -> Controller:

@@ -20,9 +20,11 @@ from ..outputs import files as report
 from ..simulation.metrics import flat_metrics
 from .execution import fly_all
 from ..outputs.folders import safe_stem
+from ..controllers.registry import controllers_in
 from ..scenarios import Scenario
 
-DEFAULT_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+DEFAULT_CONTROLLERS = controllers_in("compare")
+"""The controllers a comparison flies by default: the registry's ``compare`` list."""
 
 _CSV_FIELDS = ("scenario", "plant", "estimator", "controller", "seed", "status", "reason",
                "failed_at", "steady_from",

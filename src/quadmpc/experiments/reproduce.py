@@ -15,12 +15,14 @@ from pathlib import Path
 
 from ..outputs import files as report
 from ..outputs.report_html import interactive_logs, interactive_paths, write_report
+from ..controllers.registry import controllers_in
 from ..scenarios import PAPER_SCENARIOS, Scenario, builtin
 from ..validation import repeated
 from . import compare
 from .execution import background_map, fly_job, progress, workers_pool
 
-REPRODUCE_CONTROLLERS = ("lpv-mpc", "lpv-mpc-of", "lqr", "lqr-i", "se3")
+REPRODUCE_CONTROLLERS = controllers_in("reproduce")
+"""The controllers ``reproduce`` flies by default: the registry's ``reproduce`` list."""
 WARM_UP = {"path3d": 1, "error": 1, "disturbance": 1, "position": 1, "attitude": 2,
            "inputs": 1}
 """The figures (and their number of flights) whose canvases reproduce draws on: the

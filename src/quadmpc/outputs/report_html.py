@@ -272,20 +272,22 @@ def _figures(out: Path) -> str:
     return "\n".join(parts) or "<p>No figures in this folder.</p>"
 
 
-CONTROLLER_SECTIONS = {"lpv-mpc": ("position", "mpc"),
-                       "lpv-mpc-of": ("position", "mpc", "offset_free"),
-                       "lqr": ("lqr",), "lqr-i": ("lqr",), "se3": ("se3",),
-                       "tinympc": ("tinympc",), "nmpc": ("nmpc",)}
-"""The settings sections each built-in controller reads; another controller's are left
-out of its configuration (a user's own controller keeps every section)."""
+def controller_sections() -> dict[str, tuple[str, ...]]:
+    """The settings sections each registered controller reads (its registry entry's);
+    another controller's are left out of its configuration (a controller that names none
+    keeps every section)."""
+    from ..controllers.registry import CONTROLLERS
+
+    return {name: CONTROLLERS.entry(name).section_names for name in CONTROLLERS}
 
 
 def own_sections(config: dict) -> dict:
     """A flight's configuration without the sections of controllers it did not fly."""
-    mine = CONTROLLER_SECTIONS.get(config.get("controller"))
+    sections = controller_sections()
+    mine = sections.get(config.get("controller")) or None
     if mine is None:
         return config
-    others = {s for sections in CONTROLLER_SECTIONS.values() for s in sections} - set(mine)
+    others = {s for names in sections.values() for s in names} - set(mine)
     return {k: v for k, v in config.items() if k not in others}
 
 
@@ -314,7 +316,7 @@ def flown_sections(config: dict) -> dict:
         settings = CONTROLLERS.entry(name).factory(scenario).settings
     except (ConfigError, KeyError, AttributeError, ValueError, TypeError):  # as written
         return config
-    (section,) = CONTROLLER_SECTIONS[name]
+    (section,) = controller_sections()[name]
     return {**config, section: as_table(settings)}
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from ..model import mixer
 from ..controllers.interface import (CompiledController, ControlCommand, Controller,
                                      TakesDisturbances)
+from ..controllers.registry import resolve
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
 from ._flight_kernel import INSIDE, KERNELS, LOG_FIELDS, PLANT_SENSING, envelope_verdict
 from .envelope import Envelope, envelope_violation
@@ -379,9 +380,10 @@ def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
     state, spinning = np.array(state, float), np.array(plant.rotor_speeds, float)
     reason = ""
     try:
-        ends = KERNELS[name](n_steps, ts, reference, envelope.as_array(ts), state, spinning,
-                             arguments, plant_side, tuple(getattr(log, f) for f in LOG_FIELDS),
-                             progress)
+        fly_whole = KERNELS[name] if name in KERNELS else resolve(name)  # "module:function"
+        ends = fly_whole(n_steps, ts, reference, envelope.as_array(ts), state, spinning,
+                         arguments, plant_side, tuple(getattr(log, f) for f in LOG_FIELDS),
+                         progress)
         controller.after_compiled_flight(int(progress[0]), *ends)
     except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
         reason = f"numerical failure: {type(exc).__name__}: {exc}"
