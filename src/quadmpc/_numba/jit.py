@@ -51,7 +51,7 @@ def plain(func):
     """The plain-Python function behind a :func:`jit` kernel, its jitted callees plain too.
 
     A symbolic backend (casadi's SX/MX scalars) can then evaluate the very source the
-    compiled kernels run: :func:`quadmpc.plant.model_derivative` builds the nonlinear
+    compiled kernels run: :func:`quadmpc.model.dynamics.model_derivative` builds the nonlinear
     MPC's model this way, so the plant's equations are written once.
     """
     f = getattr(func, "py_func", func)

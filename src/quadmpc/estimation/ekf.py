@@ -25,7 +25,7 @@ from ._ekf_kernel import (BA_, BG_, N_ERROR, N_NOMINAL, P_, Q_, V_, controller_s
 
 class Ekf:
     """``[estimator] kind = "ekf"``; with ``disturbances`` on it is also a
-    :class:`~quadmpc.estimation.DisturbanceEstimator` (:mod:`.disturbance`)."""
+    :class:`~quadmpc.estimation.DisturbanceEstimator` (:mod:`.disturbance_channel`)."""
 
     name = "ekf"
 

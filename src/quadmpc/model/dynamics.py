@@ -180,7 +180,7 @@ def model_derivative(c, s, inputs, omega_net, cos, sin) -> list:
     """eq 1, 3 and 11 in still air without disturbance, for any scalar backend.
 
     The source of the compiled kernel (:func:`derivative_at_attitude`) run as plain
-    Python (:func:`quadmpc._jit.plain`), so scalars that only know + - * / and ``abs``
+    Python (:func:`quadmpc._numba.jit.plain`), so scalars that only know + - * / and ``abs``
     (casadi SX/MX) evaluate the very equations the plant flies: the nonlinear MPC's model.
 
     Parameters

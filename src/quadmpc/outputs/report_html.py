@@ -192,8 +192,8 @@ MARGIN_KEYS = ("disk_margin", "gain_margin_db", "phase_margin_deg", "delay_margi
 
 
 def _margins(out: Path) -> str | None:
-    """A table per controller of ``out/margins/*.json`` (:func:`quadmpc.margins.margins_job`),
-    or None when the folder has none."""
+    """A table per controller of ``out/margins/*.json``
+    (:func:`quadmpc.experiments.margins.margins_job`), or None when the folder has none."""
     files = sorted((out / "margins").glob("*.json")) if (out / "margins").is_dir() else []
     if not files:
         return None

@@ -194,7 +194,7 @@ def fly_split(k, t, first, then, state, spinning, plant, log):
     """:func:`fly_sample` for a sample split by the delay: ``first`` inputs until the
     switch (``split[0]`` s in), ``then`` after it, each part on its own RK4 steps; one
     disturbance draw; the log takes the first part's commanded speeds and wind (as
-    :meth:`quadmpc.simulator.PlantSide.advance` does)."""
+    :meth:`quadmpc.simulation.flight.PlantSide.advance` does)."""
     (minv, mix, rotor_limits, c, motors), env = plant[PLANT_STATIC], plant[PLANT_ENVIRONMENT]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, _, _, out = env

@@ -56,7 +56,7 @@ class OffsetFreeSettings:
         inner period.
     motor_model : bool
         Model the motor lag ``params.motor_time_constant`` in the attitude MPC's prediction
-        (:mod:`quadmpc._actuator_mpc_kernel`); off: the paper's model.
+        (:mod:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel`); off: the paper's model.
     rotor_speeds : str
         Where the observer's known part and the MPC's spinning moments come from:
         ``measured`` (the rotor speeds the plant reports, as ESC telemetry gives them) or
@@ -74,10 +74,10 @@ class OffsetFreeSettings:
         directly, x and y through the attitude loop, hence the stiffer z poles.
     attitude_q, attitude_r, attitude_s : tuple of float
         The attitude MPC's weights Q (1/rad^2), R and S for this cascade, per sample of
-        0.1 s (:func:`quadmpc.attitude_mpc.weight_matrices`); R weighs the change of the
-        commanded angular acceleration, (rad/s^2)^-2, i.e. ``R_k / I_k^2`` on Delta u (the
-        paper's Table 2 values stay with ``lpv-mpc``); solver and discretization come
-        from ``[mpc]``.
+        0.1 s (:func:`quadmpc.controllers.lpv_mpc.attitude_mpc.weight_matrices`); R weighs
+        the change of the commanded angular acceleration, (rad/s^2)^-2, i.e.
+        ``R_k / I_k^2`` on Delta u (the paper's Table 2 values stay with ``lpv-mpc``);
+        solver and discretization come from ``[mpc]``.
     force_time_constant, moment_time_constant : float
         Time constants (s) of the disturbance estimates' error (observer eigenvalue
         exp(-T / tau)).
