@@ -27,12 +27,12 @@ def _toml_blocks(path: Path) -> list[str]:
     return re.findall(r"```toml\n(.*?)```", path.read_text(), flags=re.S)
 
 
-def test_readme_scenario_example_loads():
+def test_scenarios_md_example_loads():
     import tomllib
 
     from quadmpc.scenarios import scenario_from_table
 
-    (block,) = _toml_blocks(DOCS.parent / "README.md")
+    (block,) = _toml_blocks(DOCS / "scenarios.md")
     scenario = scenario_from_table(tomllib.loads(block))
     assert scenario.name == "wide-circle" and scenario.trajectory.radius == 3.0
     assert scenario.params.mass == 0.75 and scenario.disturbance.enabled

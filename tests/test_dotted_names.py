@@ -94,7 +94,7 @@ def test_a_stale_name_is_caught():
     assert not resolves("quadmpc.simulation.flight.PlantSide.advance_all")
 
 
-HISTORY = re.compile(r"\b(?:[Ii]ssue|[Rr]ound) \d+\b|\bsince issue\b|\bbefore this release\b")
+HISTORY = re.compile(r"\b(?:[Ii]ssue|[Rr]ound)\s+\d+\b|\bbefore\s+this\s+release\b")
 HISTORY_LEFT = {"src/quadmpc/controllers/lpv_mpc/_qp_kernel.py":
                 "a kernel another change edits at the same time; its line goes at the merge"}
 """Files where a history reference is still allowed, with the reason."""
@@ -102,10 +102,9 @@ HISTORY_LEFT = {"src/quadmpc/controllers/lpv_mpc/_qp_kernel.py":
 
 def test_the_docs_and_the_code_describe_what_is():
     # history (issue numbers, "since ...") belongs in CHANGELOG.md
-    found = [f"{path.relative_to(PROJECT)}:{number}: {line.strip()[:80]}"
+    found = [f"{path.relative_to(PROJECT)}:{text.count(chr(10), 0, m.start()) + 1}: {m[0]}"
              for path in SOURCES + TEXTS
              if str(path.relative_to(PROJECT)) not in HISTORY_LEFT
-             for number, line in enumerate(path.read_text().splitlines(), 1)
-             if HISTORY.search(line)]
+             for text in [path.read_text()] for m in HISTORY.finditer(text)]
     assert found == []
-    assert HISTORY.search("the default since issue 13") and not HISTORY.search("13 issues")
+    assert HISTORY.search("the default since issue\n13") and not HISTORY.search("13 issues")
