@@ -19,6 +19,8 @@ import math
 from pathlib import Path
 
 from .. import __version__
+from .flight_config import configuration_html, flown_sections, own_sections  # noqa: F401 (its
+# public names stay importable from here)
 
 
 def _table(header: list[str], rows: list[list], cls: str = "") -> str:
@@ -272,70 +274,6 @@ def _figures(out: Path) -> str:
     return "\n".join(parts) or "<p>No figures in this folder.</p>"
 
 
-def controller_sections() -> dict[str, tuple[str, ...]]:
-    """The settings sections each registered controller reads (its registry entry's);
-    another controller's are left out of its configuration (a controller that names none
-    keeps every section)."""
-    from ..controllers.registry import CONTROLLERS
-
-    return {name: CONTROLLERS.entry(name).section_names for name in CONTROLLERS}
-
-
-def own_sections(config: dict) -> dict:
-    """A flight's configuration without the sections of controllers it did not fly."""
-    sections = controller_sections()
-    mine = sections.get(config.get("controller")) or None
-    if mine is None:
-        return config
-    others = {s for names in sections.values() for s in names} - set(mine)
-    return {k: v for k, v in config.items() if k not in others}
-
-
-BUILT_CHEAPLY = ("lqr", "lqr-i", "se3")
-"""Controllers built (a Riccati solve at most) to read the settings they flew, which may
-differ from the scenario's section: the registry flies ``lqr-i`` with ``integral = true``."""
-
-
-def flown_sections(config: dict) -> dict:
-    """:func:`own_sections`, the controller's section as the registry flew it.
-
-    The controllers of :data:`BUILT_CHEAPLY` are built from the configuration by the registry
-    and their ``settings`` shown; any other keeps the configuration's own section.
-    """
-    config = own_sections(config)
-    name = config.get("controller")
-    if name not in BUILT_CHEAPLY:
-        return config
-    from ..config import as_table
-    from ..controllers.registry import CONTROLLERS
-    from ..scenarios import scenario_from_table
-    from ..validation import ConfigError
-
-    try:
-        scenario = scenario_from_table({k: v for k, v in config.items() if k != "seed"})
-        settings = CONTROLLERS.entry(name).factory(scenario).settings
-    except (ConfigError, KeyError, AttributeError, ValueError, TypeError):  # as written
-        return config
-    (section,) = controller_sections()[name]
-    return {**config, section: as_table(settings)}
-
-
-def _configuration(out: Path) -> str:
-    configs = sorted((out / "flights").glob("*.config.json")) if (out / "flights").is_dir() \
-        else []
-    if not configs:
-        return "<p>No flight configuration in this folder.</p>"
-    parts = [f"<p>{len(configs)} flights; the exact configuration of each, with the "
-             f"settings of its own controller only, as it flew them:</p>"]
-    for path in configs:
-        config = flown_sections(json.loads(path.read_text()))
-        name = path.name.removesuffix(".config.json")
-        title = f"{name} ({config.get('controller')}, seed {config.get('seed')})"
-        parts.append(f"<details><summary>{html.escape(title)}</summary>"
-                     f"<pre>{html.escape(json.dumps(config, indent=2))}</pre></details>")
-    return "\n".join(parts)
-
-
 def _table3(out: Path) -> str:
     """table3.csv as an HTML table (quoted rows and measured ones), with table3.md's note."""
     import csv
@@ -394,7 +332,7 @@ def write_report(out: Path, interactive: str | None = None) -> Path:
                   _interactive_paths(out) if interactive is None else interactive),
                  ("Figures", _figures(out)),
                  ("Configuration and version",
-                  _configuration(out) + f"<p>quadmpc {html.escape(__version__)}</p>")]
+                  configuration_html(out) + f"<p>quadmpc {html.escape(__version__)}</p>")]
     body = "\n".join(f"<section><h2>{html.escape(title)}</h2>{content}</section>"
                      for title, content in sections)
     page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
