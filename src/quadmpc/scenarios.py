@@ -1,7 +1,7 @@
 """Scenarios: everything that defines one flight, the built-ins, and TOML files.
 
 A scenario file is TOML; every key is optional and ``base`` starts from a
-built-in (see README "Writing a scenario")::
+built-in (see docs/scenarios.md, "Writing a scenario")::
 
     base = "circle"
     duration = 60.0
