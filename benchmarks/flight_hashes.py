@@ -1,7 +1,7 @@
 """Hash every log column of a fixed set of short flights, to show a refactoring leaves the
 flights bit for bit unchanged.
 
-    python benchmarks/flight_hashes.py [--out hashes.json] [--check hashes.json]
+    python benchmarks/flight_hashes.py [--out hashes.json] [--check hashes.json] [--only TEXT]
 
 Every built-in scenario with each compiled controller (lpv-mpc, lpv-mpc-of, lqr, lqr-i, se3),
 then the paper's disturbed circle sample by sample (whole-flight compilation off), on the
@@ -9,7 +9,8 @@ built-in sensors with the EKF and with raw feedback, with motors and rotor aerod
 a control delay, with wind, with the estimator's disturbance channel, and the optional peers
 (tinympc, nmpc) when installed: 5 s each (2 s for the peers), seed 0. The timing columns
 (``solve_us``, ``step_us``) are left out: they are wall time. ``--check`` compares with a
-file written by ``--out`` and exits 1 naming every flight and column that differs.
+file written by ``--out`` and exits 1 naming every flight and column that differs. Prints a
+Markdown table: each flight, its status, samples, columns hashed and a digest of them all.
 """
 
 from __future__ import annotations
@@ -89,6 +90,7 @@ def main(argv=None) -> int:
     from quadmpc.simulation import flight
 
     hashes = {}
+    print("| flight | status | samples | columns | digest |\n|---|---|---|---|---|")
     for label, scenario, compiled in flights():
         if args.only and args.only not in label:
             continue
@@ -98,8 +100,10 @@ def main(argv=None) -> int:
         finally:
             flight.COMPILE_FLIGHTS = whole
         hashes[label] = column_hashes(result)
-        print(f"{label}: {result.status}", flush=True)
-    print(f"{len(hashes)} flights")
+        digest = hashlib.sha256(json.dumps(hashes[label], sort_keys=True).encode()).hexdigest()
+        print(f"| {label} | {result.status} | {len(result.log.t)} | {len(hashes[label])} | "
+              f"{digest[:16]} |", flush=True)
+    print(f"\n{len(hashes)} flights")
     if args.out:
         with open(args.out, "w") as f:
             json.dump(hashes, f, indent=1, sort_keys=True)

@@ -29,6 +29,7 @@ SMALLEST = {
     "ekf.py": ["--processes", "1", "--repeats", "1"],
     "export_flops.py": ["--scale", "0.05"],
     "figures.py": ["--rounds", "1"],
+    "flight_hashes.py": ["--only", "hover/lqr"],
     "fresh.py": ["--processes", "1", "--flights", "1", "--plain", "0"],
     "peers.py": ["--duration", "1"],
     "qp_solvers.py": [],
