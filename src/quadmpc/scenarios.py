@@ -55,26 +55,20 @@ DEFAULT_STEADY_FROM = 20.0
 
 SECTION_ORDER = ("params", "position", "mpc", "disturbance", "envelope", "lqr", "se3", "wind",
                  "faults", "offset_free", "plant", "sensors", "estimator", "tinympc", "nmpc")
-"""The order of a scenario's sections, wherever they come from (shared, or a controller's
-registry entry): its fields, the tables it writes, and the search for a misplaced or
-misspelled key's home (the first section having it is named), so that those read the same
-whichever order the registry lists its entries in. A section not named here (a controller
-added since) follows these, in registry order; adding one needs no change here."""
+"""Sections' order (fields, written tables, the search for a misplaced key's home) whatever the
+registry's; one not named here (a new controller's) comes last, in registry order."""
 
 
-def _in_section_order(names, sections) -> list:
-    """``names`` with those of ``sections`` after the others (the top-level fields keep their
-    places, first), those of :data:`SECTION_ORDER` in that order, then the rest."""
-    names = list(names)
-    rank = {name: i for i, name in enumerate(SECTION_ORDER)}
-    return sorted(names, key=lambda n: (n in sections, rank.get(n, len(rank)),
-                                        names.index(n)))
+def _in_section_order(names) -> list:
+    """``names``, the sections (:data:`SECTION_ORDER`'s, the registry's) last, in that order."""
+    rank, sections = {n: i for i, n in enumerate(SECTION_ORDER)}, set(settings_sections())
+    sections.update(SECTION_ORDER)
+    return sorted(names, key=lambda n: (n in sections, rank.get(n, len(rank))))  # stable
 
 
 def _controller_fields(annotations: dict) -> dict:
     """The controllers' settings sections (:func:`~quadmpc.controllers.registry.settings_sections`)
-    not yet among ``annotations`` as dataclass fields, their classes added to ``annotations``
-    and the sections put in :data:`SECTION_ORDER`: :class:`Scenario`'s fields."""
+    not yet among ``annotations`` as fields, their classes added, in :data:`SECTION_ORDER`."""
     fields = {}
     for section, cls in settings_sections().items():
         if section in annotations:  # a shared section (mpc): the same class, declared above
@@ -84,10 +78,7 @@ def _controller_fields(annotations: dict) -> dict:
             continue
         annotations[section] = cls
         fields[section] = field(default_factory=cls)
-    sections = set(SECTION_ORDER) | set(settings_sections())
-    ordered = {name: annotations[name] for name in _in_section_order(annotations, sections)}
-    annotations.clear()  # the dataclass's fields follow its annotations' order
-    annotations.update(ordered)
+    annotations.update({n: annotations.pop(n) for n in _in_section_order(annotations)})
     return fields
 
 
@@ -116,10 +107,8 @@ class Scenario:
     steady_from : float or None
         Start (s) of the "steady" RMSE window; None: see :attr:`steady_start`.
 
-    The sections follow, in :data:`SECTION_ORDER`: the shared ones (``params``, ``mpc``,
-    ``disturbance``, ...) and one per settings section a controller's registry entry reads
-    (``position``, ``offset_free``, ``lqr``, ``se3``, ``tinympc``, ``nmpc``:
-    :data:`quadmpc.controllers.registry.CONTROLLERS`).
+    The sections follow in :data:`SECTION_ORDER`: the shared ones and those the controllers'
+    entries read (:data:`quadmpc.controllers.registry.CONTROLLERS`).
     """
 
     name: str
@@ -307,10 +296,9 @@ _SECTIONS = {"params": QuadrotorParams, "mpc": MpcSettings,
              "disturbance": DisturbanceSettings, "envelope": Envelope, "wind": WindSettings,
              "faults": FaultSettings, "plant": PlantSettings, "sensors": SensorSettings,
              "estimator": EstimatorSettings, **settings_sections()}
-_SECTIONS = {name: _SECTIONS[name] for name in _in_section_order(_SECTIONS, _SECTIONS)}
+_SECTIONS = {name: _SECTIONS[name] for name in _in_section_order(_SECTIONS)}
 """Every section of a scenario (its fields and TOML tables) -> its settings class: the shared
-ones and the controllers' (:func:`~quadmpc.controllers.registry.settings_sections`), in
-:data:`SECTION_ORDER`."""
+ones and the controllers' (:func:`~quadmpc.controllers.registry.settings_sections`), ordered."""
 
 
 def _elsewhere(but: str = "") -> dict[str, set[str]]:
