@@ -7,7 +7,8 @@ import dataclasses
 
 import pytest
 
-from quadmpc.scenarios import _SECTIONS, Scenario, builtin, scenario_from_table
+from quadmpc.scenarios import (_SECTIONS, Scenario, builtin, scenario_from_table,
+                               scenario_to_table)
 from quadmpc.validation import ConfigError
 
 ORDER = ("params", "position", "mpc", "disturbance", "envelope", "lqr", "se3", "wind",
@@ -16,9 +17,9 @@ ORDER = ("params", "position", "mpc", "disturbance", "envelope", "lqr", "se3", "
 
 def test_the_sections_the_fields_and_a_written_table_share_one_order():
     fields = [f.name for f in dataclasses.fields(Scenario) if f.name in _SECTIONS]
-    table = [k for k in __import__("quadmpc.scenarios", fromlist=["x"]).scenario_to_table(
-        builtin("circle")) if k in _SECTIONS]
-    assert tuple(_SECTIONS) == tuple(fields) == tuple(table) == ORDER
+    table = [k for k in scenario_to_table(builtin("circle")) if k in _SECTIONS]
+    assert tuple(_SECTIONS) == tuple(fields) == tuple(table)
+    assert tuple(_SECTIONS)[:len(ORDER)] == ORDER  # a controller added since: after them
 
 
 @pytest.mark.parametrize("table, message", [
