@@ -2,6 +2,7 @@
 from wherever the package is installed, with other file times, without compiling again;
 on import, cache files that may not match the package's sources are dropped."""
 
+import ast
 import os
 import shutil
 import subprocess
@@ -42,7 +43,8 @@ def _installed_wheel(into: Path) -> Path | None:
     pip's build of this very checkout (the README's ``pip install ".[test]"``): what the build
     compiled is then checked where the install already paid for it, instead of compiling
     every built-in flight a second time. ``None`` otherwise (an editable install, sources
-    edited since the install, numba's cache elsewhere): then the test builds a copy."""
+    edited since the install, numba's cache elsewhere): then the test builds a copy
+    (:func:`_seeded_build`)."""
     import importlib.metadata
 
     import quadmpc
@@ -68,15 +70,29 @@ def _installed_wheel(into: Path) -> Path | None:
     return into
 
 
-def _built_copy(tmp_path: Path, env: dict) -> Path:
-    """``setup.py build_py`` of a copy of the checkout (which stays untouched)."""
-    for name in ("setup.py", "pyproject.toml", "README.md"):
-        shutil.copy(PROJECT / name, tmp_path)
-    shutil.copytree(PROJECT / "src", tmp_path / "src",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+def _hook_command() -> str:
+    """The code ``setup.py``'s build hook runs on the build tree (its ``_RUN_PRECOMPILE``)."""
+    tree = ast.parse((PROJECT / "setup.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == \
+                "_RUN_PRECOMPILE":
+            return ast.literal_eval(node.value)
+    raise AssertionError("setup.py has no _RUN_PRECOMPILE")
+
+
+def _seeded_build(tmp_path: Path, env: dict) -> Path:
+    """What the build hook does (``setup.py``: fly the built-in flights in the build tree,
+    then write the manifest), on a copy of the checkout's package seeded with the
+    checkout's own compile cache: where that cache was written for these very sources
+    (``_numba/cache.py`` checks the digest on import, and drops every file otherwise),
+    the build loads what earlier runs here compiled instead of compiling every built-in
+    flight again (2-3 min on 2 cores); whatever is missing, it compiles. The checkout
+    stays untouched."""
     built = tmp_path / "built"
-    subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(built)],
-                   cwd=tmp_path, env=env, check=True, capture_output=True)
+    shutil.copytree(PROJECT / "src" / "quadmpc", built / "quadmpc",
+                    ignore=shutil.ignore_patterns("*.pyc", "*.egg-info"))
+    subprocess.run([sys.executable, "-c", _hook_command(), str(built)],
+                   env=dict(env, PYTHONDONTWRITEBYTECODE="1"), check=True, capture_output=True)
     return built
 
 
@@ -85,7 +101,7 @@ def _built_copy(tmp_path: Path, env: dict) -> Path:
 def test_build_ships_machine_code_that_loads_after_a_move(tmp_path):
     env = {k: v for k, v in os.environ.items()
            if k not in ("NUMBA_CACHE_DIR", "QUADMPC_PRECOMPILE", "QUADMPC_JIT")}
-    built = _installed_wheel(tmp_path / "wheel") or _built_copy(tmp_path, env)
+    built = _installed_wheel(tmp_path / "wheel") or _seeded_build(tmp_path, env)
     shipped = {p.name.split("-")[0] for p in (built / "quadmpc").rglob("*.nbi")}
     assert {"_flight_kernel.fly_cascade", "_flight_kernel.fly_se3",
             "_flight_kernel.fly_lqr"} <= shipped
