@@ -206,10 +206,17 @@ def test_example_campaign_parses():
 
 
 @pytest.mark.slow
-def test_unreachable_scheduler_is_a_config_error(tmp_path, capsys):
+def test_unreachable_scheduler_is_a_config_error(tmp_path, capsys, monkeypatch):
     f = tmp_path / "c.toml"
     f.write_text('seeds = 1\nduration = 1.0\n')
-    import distributed  # noqa: F401  (a [test] extra: fails, not skips, without it)
+    import distributed  # (a [test] extra: fails, not skips, without it)
+
+    client = distributed.Client  # the sweep waits 10 s for the scheduler; 1 s tells the same
+
+    def impatient(*args, **kwargs):
+        return client(*args, **{**kwargs, "timeout": 1})
+
+    monkeypatch.setattr(distributed, "Client", impatient)
     assert main(["sweep", str(f), "--out", str(tmp_path / "o"),
                  "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
