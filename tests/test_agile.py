@@ -3,9 +3,11 @@
 The preview's references are checked against the flat map (:mod:`quadmpc.model.flatness`),
 the thrust-vector limit where it binds, the large-angle drift against a finite difference of
 eq 3, and the whole at speed: on the fast figure-8 the preview flies several times closer
-than the held references, and the paper's ``lpv-mpc`` ignores every agile setting.
+than the held references, and the paper's ``lpv-mpc`` flies its pinned bits
+(tests/paper_pins.py) whatever the agile settings.
 """
 
+import json
 import math
 from dataclasses import replace
 
@@ -24,6 +26,8 @@ from quadmpc.model.flatness import flat_state
 from quadmpc.model.params import preset
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.trajectories import Lemniscate
+import quadmpc.simulation.flight as simulator
+from paper_pins import NAMES, PINS, SEED, column_hashes, pinned_flights
 
 
 G = 9.81
@@ -125,14 +129,23 @@ def test_the_preview_reaches_the_mpc_at_speed(fast_figure_eight):
     assert worst < 0.2 * max(held.rmse(5.0)[a] for a in "xyz")  # held: 0.86 m
 
 
-def test_the_papers_cascade_ignores_the_agile_settings():
-    s = builtin("circle-disturbed").with_(duration=4.0)
-    other = s.with_(offset_free=OffsetFreeSettings(preview=False, thrust_margin=0.5,
-                                                   max_tilt_deg=10.0,
-                                                   large_angle_model=False))
-    a, b = simulate(s).log, simulate(other).log
-    np.testing.assert_array_equal(a.state, b.state)
-    np.testing.assert_array_equal(a.inputs, b.inputs)
+@pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
+                    reason="pinned on the compiled flight (numba and a POSIX clock)")
+@pytest.mark.parametrize("name", NAMES)
+def test_the_papers_cascade_flies_its_pinned_bits_whatever_the_agile_settings(name):
+    """Every log column of the paper's lpv-mpc, 10 s, hashed against tests/data (written by
+    tests/paper_pins.py): any change of the paper's numbers fails here, and so does an agile
+    setting reaching the paper's cascade."""
+    pinned = json.loads(PINS.read_text())[name]
+    scenario = pinned_flights()[name]
+    agile = scenario.with_(offset_free=OffsetFreeSettings(preview=False, thrust_margin=0.5,
+                                                          max_tilt_deg=10.0,
+                                                          large_angle_model=False))
+    for flown in (scenario, agile):
+        result = simulate(flown, seed=SEED)
+        assert result.status == "ok", result.reason
+        hashes = column_hashes(result)
+        assert [c for c in pinned if hashes.get(c) != pinned[c]] == [] and hashes == pinned
 
 
 def test_the_export_refuses_the_agile_cascade_in_one_line(tmp_path, capsys):
