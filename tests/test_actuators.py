@@ -2,18 +2,17 @@
 
 Each tracker but the paper's flies both presets with motor dynamics on at the preset's own
 lag (the Crazyflie's 72 ms among them); the lag model is what makes the difference (with it
-off the same flights fail); the compiled actuator-aware step equals its readable twin; the
-rotor limits hold where narrowed limits make them bind.
+off the same flights fail); the rotor limits hold where narrowed limits make them bind (the
+compiled lag model against its readable twin: tests/test_twins.py).
 """
 
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from quadmpc import builtin, simulate
-from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_model, lag_qp_data, zoh_block
+from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_qp_data
 from quadmpc.controllers.lpv_mpc.actuator_mpc import lag_model_matrices
 from quadmpc.model.linearization import discretize
 from quadmpc.model.mixer import inverse_mixing_matrix
@@ -77,24 +76,6 @@ def test_lpv_mpc_of_flies_a_20_ms_delay_at_its_presets_lag(vehicle):
     result = simulate(real_vehicle("circle", vehicle, "lpv-mpc-of", control_delay=0.02))
     assert result.status == "ok"
     assert max(result.rmse(10.0)[axis] for axis in "xyz") < 0.01
-
-
-def test_compiled_zoh_equals_the_matrix_exponential():
-    p = preset("crazyflie")
-    c = plant_constants(p)
-    for period, tau in ((0.002, 0.072), (0.02, 0.005), (0.1, 0.005), (0.1, 0.3)):
-        x = RNG.normal(size=6)
-        A, G = lag_model(c, x, 300.0, tau)
-        A_ref, G_ref = lag_model_matrices(p, x[1], x[3], 300.0, tau)
-        np.testing.assert_array_equal(A, A_ref)
-        np.testing.assert_allclose(G, G_ref, rtol=1e-15)
-        Phi, Gamma = zoh_block(A, G, period)
-        Phi_ref, Gamma_ref = discretize(A_ref, G_ref, period)
-        np.testing.assert_allclose(Phi, Phi_ref, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(Gamma, Gamma_ref, rtol=1e-10, atol=1e-12 * abs(Gamma).max())
-        block = np.zeros((15, 15))
-        block[:9, :9], block[:9, 9:] = A, G
-        np.testing.assert_allclose(Phi, expm(block * period)[:9, :9], rtol=1e-10, atol=1e-12)
 
 
 def test_condensed_cost_predicts_what_the_model_flies():

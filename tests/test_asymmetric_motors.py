@@ -1,6 +1,7 @@
 """Issue 19: RotorS-style motors in quadmpc's plant -- a spin-up and a spin-down time constant
--- solved exactly (checked against scipy's ODE solver of the per-rotor equation), the compiled
-kernel equal to its Python twin on a flight, symmetric motors unchanged, RotorPy refusing."""
+-- solved exactly (checked against scipy's ODE solver of the per-rotor equation), symmetric
+motors unchanged, RotorPy refusing (the compiled kernel against its Python twin on flights:
+tests/test_twins.py)."""
 
 import math
 
@@ -8,8 +9,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import quadmpc.plants.rigid_body as rigid_body
-import quadmpc.simulation.flight as simulator
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.plants import PlantSettings
 from quadmpc.plants.rigid_body import RigidBodyPlant, motor_speeds
@@ -55,29 +54,15 @@ def asymmetric(controller="se3", **plant):
             **plant))
 
 
-@pytest.mark.parametrize("plant", [{}, {"motor_rate_limit": 3e4}, {"rotor_aero": True}])
-def test_the_compiled_plant_equals_its_python_twin_on_a_flight(plant, monkeypatch):
-    scenario = asymmetric(**plant)
-    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)  # the plant called from Python,
-    monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)  # where the py_func swap acts
-    compiled = simulate(scenario, seed=2)
-    for name in ("_rk4_extended", "motor_speeds", "_stage", "_aero_wrench"):
-        monkeypatch.setattr(rigid_body, name, getattr(rigid_body, name).py_func)
-    python = simulate(scenario, seed=2)
-    assert compiled.status == python.status == "ok"
-    for field in ("state", "rotor_speeds", "applied_inputs"):
-        a, b = getattr(compiled.log, field), getattr(python.log, field)
-        assert np.allclose(a, b, rtol=0.0, atol=1e-12 * max(1.0, np.abs(b).max())), field
-
-
 def test_the_symmetric_case_is_the_single_time_constant():
     params = QuadrotorParams()
     tau = params.motor_time_constant
     same = simulate(asymmetric().with_(plant=PlantSettings(
         motor_dynamics=True, motor_time_constant_up=tau, motor_time_constant_down=tau)))
     single = simulate(asymmetric().with_(plant=PlantSettings(motor_dynamics=True)))
-    assert np.array_equal(same.log.state, single.log.state)
     slow_down = simulate(asymmetric())
+    assert same.status == single.status == slow_down.status == "ok"
+    assert np.array_equal(same.log.state, single.log.state)
     assert not np.allclose(slow_down.log.rotor_speeds, single.log.rotor_speeds)
 
 

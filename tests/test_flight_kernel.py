@@ -1,6 +1,6 @@
-"""Issue 13: a flight of built-in blocks (the cascades, the SE(3) and LQR trackers) as one compiled
-call flies the numbers of the sample-by-sample loop, stops where it stops, and is taken only
-when every block has a compiled twin."""
+"""A flight of built-in blocks (the cascades, the SE(3) and LQR trackers) as one compiled call:
+taken only when every block has a compiled twin, carrying the controller on, timed, failing
+where it fails. That it flies the sample-by-sample loop's numbers: tests/test_twins.py."""
 
 import dataclasses
 
@@ -10,104 +10,18 @@ import pytest
 import quadmpc.simulation.flight as simulator
 from quadmpc.controllers.lpv_mpc.attitude_mpc import MpcSettings
 from quadmpc.controllers.lpv_mpc.cascade import LpvMpcCascade
-from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.environment.faults import FaultSettings
-from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
-from quadmpc.simulation.flight import Envelope
 from quadmpc.trajectories import Circle
-from quadmpc.environment.wind import WindSettings
-from flight_checks import assert_same_flight
 
 pytestmark = pytest.mark.skipif(not simulator.COMPILE_FLIGHTS,
                                 reason="compiled flights need numba and a POSIX clock")
 
 NOISE = (0.01, 0.02, 0.002, 0.01)
 NARROW = QuadrotorParams(rotor_min_rpm=4650.0, rotor_max_rpm=4850.0)
-CASES = {
-    "paper, SNR noise": builtin("circle-disturbed"),
-    "helix, offset-free": builtin("helix-disturbed").with_(controller="lpv-mpc-of"),
-    "lemniscate, ramped references": builtin("lemniscate-disturbed").with_(
-        mpc=MpcSettings(reference="ramp")),
-    "hover, fixed noise": builtin("hover").with_(
-        disturbance=DisturbanceSettings(enabled=True, noise_sigma=(0.2, 2e-3, 2e-3, 1e-3))),
-    "gusty wind with drag, faults": builtin("helix").with_(
-        controller="lpv-mpc-of", faults=FaultSettings(
-            mass_error_pct=10.0, rotor_efficiency=(0.9, 1.0, 1.0, 0.95)),
-        wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate",
-                          gust_amplitude=2.0, gust_start=5.0, gust_duration=2.0)),
-    "rotor limits bind": builtin("circle-disturbed").with_(params=NARROW),
-    "se3, disturbed lemniscate": builtin("lemniscate-disturbed").with_(controller="se3"),
-    "lqr, disturbed helix": builtin("helix-disturbed").with_(controller="lqr"),
-    "lqr-i, take-off in gusty wind": builtin("helix-takeoff").with_(
-        controller="lqr-i", wind=WindSettings(enabled=True, mean_speed=3.0,
-                                              turbulence="light")),
-    "se3, limits bind until it tilts over, constant yaw": builtin("helix-takeoff").with_(
-        controller="se3", params=NARROW, trajectory=builtin("helix").trajectory.__class__(
-            yaw=0.5)),
-    "diverges (tilt)": builtin("helix-takeoff").with_(  # the 0.1 s law, no closing limit
-        controller="lpv-mpc-of", offset_free=OffsetFreeSettings(
-            inner_period=None, horizon_time=None, motor_model=False, outer_period=0.1,
-            poles_xy=(-4.0, -6.0), poles_z=(-12.0, -18.0), attitude_q=(100.0, 100.0, 10.0),
-            attitude_r=(1.156e-5, 1.156e-5, 3.6e-5), attitude_s=(200.0, 200.0, 20.0),
-            max_closing_speed=100.0)),
-    "state noise, offset-free": builtin("helix-disturbed").with_(
-        controller="lpv-mpc-of", faults=FaultSettings(state_noise=NOISE)),
-    "state noise, lqr-i": builtin("circle-disturbed").with_(
-        controller="lqr-i", faults=FaultSettings(state_noise=NOISE)),
-    "delay of 3 samples, se3": builtin("lemniscate-disturbed").with_(
-        controller="se3", faults=FaultSettings(control_delay=0.03)),
-    "delay and noise, lpv-mpc, tilts over": builtin("circle-disturbed").with_(
-        faults=FaultSettings(control_delay=0.1, state_noise=NOISE)),
-    "delay of 15 ms (samples split), se3, wind": builtin("circle-disturbed").with_(
-        controller="se3", faults=FaultSettings(control_delay=0.015),
-        wind=WindSettings(enabled=True, mean_speed=3.0, turbulence="light")),
-    "delay of 1.35 samples, lqr-i": builtin("helix-disturbed").with_(
-        controller="lqr-i", plant_step=0.01, faults=FaultSettings(control_delay=0.135)),
-    # 15 ms (0.75 samples, split): at 30 ms the agile lpv-mpc-of flies on (the cascade before
-    # it failed within seconds) with an 18 deg yaw oscillation that amplifies the loops'
-    # last-bit differences (present at either delay) past the tolerance
-    "delay of 0.75 samples, offset-free": builtin("circle-disturbed").with_(
-        controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.015)),
-    "leaves the envelope (position)": builtin("circle-disturbed").with_(
-        envelope=Envelope(max_position_error=0.03)),
-}
-
-
-def both_loops(scenario, monkeypatch, seed=4):
-    compiled = simulate(scenario, seed=seed)
-    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
-    by_sample = simulate(scenario, seed=seed)
-    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", True)
-    return compiled, by_sample
-
-
-@pytest.mark.parametrize("name", list(CASES))
-def test_the_compiled_flight_equals_the_sample_by_sample_loop(name, monkeypatch):
-    compiled, by_sample = both_loops(CASES[name].with_(duration=40.0), monkeypatch)
-    assert_same_flight(compiled, by_sample)
-    assert np.array_equal(compiled.unit_noise, by_sample.unit_noise)
-
-
-def test_the_cases_reach_what_they_are_named_for(monkeypatch):
-    """The equivalence above covers binding limits, the offset-free estimate and both stops."""
-    bound = simulate(CASES["rotor limits bind"].with_(duration=40.0), seed=4).log
-    speeds = bound.rotor_speeds
-    at_limit = (speeds <= NARROW.rotor_min + 0.01) | (speeds >= NARROW.rotor_max - 0.01)
-    assert at_limit.mean() > 0.01 and bound.u1_limited.any()
-    of = simulate(CASES["helix, offset-free"].with_(duration=40.0), seed=4).log
-    assert np.isfinite(of.disturbance_estimate).all()
-    assert np.abs(of.disturbance_estimate).max() > 0.0
-    assert "tilt" in simulate(CASES["diverges (tilt)"], seed=4).reason
-    assert "position error" in simulate(CASES["leaves the envelope (position)"], seed=4).reason
-    delayed = simulate(CASES["delay of 3 samples, se3"].with_(duration=1.0), seed=4).log
-    weight = CASES["delay of 3 samples, se3"].params.weight
-    assert np.allclose(delayed.inputs[:3], [weight, 0.0, 0.0, 0.0])  # hover until it arrives
-    assert not np.allclose(delayed.inputs[3], [weight, 0.0, 0.0, 0.0])
-    assert np.isnan(delayed.attitude_ref[:3]).all() and np.isfinite(delayed.attitude_ref[3:]).all()
 
 
 def test_the_controller_carries_on_from_a_compiled_flight(monkeypatch):

@@ -1,4 +1,6 @@
-"""The compiled kernels give the plain path's numbers (issue 4: speed changes no result)."""
+"""The compiled kernels give the plain path's numbers (speed changes no result): compiled
+against the same source as plain Python, the ZOH series against scipy, a pinned flight (each
+kernel against its readable twin: tests/test_twins.py)."""
 
 import json
 import os
@@ -11,51 +13,11 @@ import pytest
 from quadmpc._numba import jit as _jit
 from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K
 from quadmpc.model.linearization import discretize
-from quadmpc.controllers.lpv_mpc.attitude_mpc import (MpcSettings, condensed_cost, lpv_matrices,
-                                                      prediction_matrices, rotor_constraint_bounds,
-                                                      rotor_constraint_rows, weight_matrices)
-from quadmpc.model.mixer import inverse_mixing_matrix
+from quadmpc.controllers.lpv_mpc.attitude_mpc import (lpv_matrices,
+                                                      rotor_constraint_rows)
 from quadmpc.model.dynamics import _rk4, plant_constants
 from quadmpc.scenarios import builtin, simulate
-
-N = 4
-
-
-def _random_case(params, rng):
-    x = rng.normal(size=6) * [0.1, 0.5, 0.1, 0.5, 1.0, 0.3]
-    u_prev = rng.normal(size=3) * 1e-3
-    refs = rng.normal(size=3 * N) * 0.1
-    return x, u_prev, refs, float(rng.uniform(-200, 200)), float(rng.uniform(5.0, 9.0))
-
-
-def _kernel_args(params, x, u_prev, omega, u1, refs, euler=False, u_free=None):
-    w_y, w_u = weight_matrices(MpcSettings())
-    u_free = u_prev if u_free is None else u_free
-    return (plant_constants(params), x, u_prev, u_free, omega, u1, refs, np.diag(w_y).copy(),
-            np.diag(w_u).copy(), 0.1, euler, N,
-            np.ascontiguousarray(inverse_mixing_matrix(params) / params.rotor_max**2),
-            params.rotor_min**2 / params.rotor_max**2)
-
-
-@pytest.mark.parametrize("euler", [False, True])
-def test_kernel_equals_the_readable_functions(params, rng, euler):
-    for _ in range(20):
-        x, u_prev, refs, omega, u1 = _random_case(params, rng)
-        moment_disturbance = rng.normal(size=3) * 1e-3  # offset-free: in the prediction only
-        H, f, lower, upper = K.qp_data(*_kernel_args(params, x, u_prev, omega, u1, refs, euler,
-                                                     u_prev + moment_disturbance))
-        A, B = lpv_matrices(params, x[1], x[3], omega)
-        Ad, Bd = discretize(A, B, 0.1, "euler" if euler else "zoh")  # scipy expm for ZOH
-        Px, Pu, G = prediction_matrices(Ad, Bd, N)
-        weights = weight_matrices(MpcSettings())
-        free = Px @ x + Pu @ (u_prev + moment_disturbance)
-        H_ref, f_ref = condensed_cost(G, free, refs, *weights)
-        lo_ref, hi_ref = rotor_constraint_bounds(params, u1, u_prev, N)
-        assert np.allclose(H, H_ref, rtol=1e-12, atol=1e-10)
-        assert np.allclose(f, f_ref, rtol=1e-11, atol=1e-12)
-        assert np.allclose(lower, lo_ref, rtol=1e-13, atol=1e-15)
-        assert np.allclose(upper, hi_ref, rtol=1e-13, atol=1e-15)
-
+from flight_checks import HORIZON, attitude_kernel_args, random_attitude_case
 
 def test_zoh_series_matches_expm_for_fast_rates(params):
     A, B = lpv_matrices(params, 8.0, -6.0, 900.0)  # far beyond any flight
@@ -69,13 +31,13 @@ def test_compiled_kernels_equal_plain_python(params, rng):
     if not hasattr(K.qp_data, "py_func") or K.qp_data.py_func is K.qp_data:
         pytest.skip("numba not active: the plain path is the only path")
     for _ in range(5):
-        x, u_prev, refs, omega, u1 = _random_case(params, rng)
-        args = _kernel_args(params, x, u_prev, omega, u1, refs)
+        x, u_prev, refs, omega, u1 = random_attitude_case(rng)
+        args = attitude_kernel_args(params, x, u_prev, omega, u1, refs)
         for got, want in zip(K.qp_data(*args), K.qp_data.py_func(*args)):
             assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
-        rows = np.ascontiguousarray(rotor_constraint_rows(params, N))
+        rows = np.ascontiguousarray(rotor_constraint_rows(params, HORIZON))
         for thrust in (u1, 1.2 * 4 * params.thrust_factor * params.rotor_max**2):  # ok, fallback
-            step_args = (*_kernel_args(params, x, u_prev, omega, thrust, refs), rows)
+            step_args = (*attitude_kernel_args(params, x, u_prev, omega, thrust, refs), rows)
             for got, want in zip(K.mpc_step(*step_args), K.mpc_step.py_func(*step_args)):
                 assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
     state = rng.normal(size=12) * 0.1

@@ -1,4 +1,5 @@
-"""Issue 13 (first part): the compiled dual active-set QP against DAQP on >= 100,000 QPs."""
+"""The compiled dual active-set QP against DAQP on >= 100,000 QPs, and an infeasible step
+(flights with either solver: tests/test_twins.py)."""
 
 import daqp
 import numpy as np
@@ -132,57 +133,3 @@ def test_an_infeasible_step_falls_back_alike_with_the_compiled_solver_and_daqp(p
     assert np.abs(a.moments - b.moments).max() <= 1e-9 * np.abs(b.moments).max()
 
 
-@pytest.mark.parametrize("name", ["circle-disturbed", "helix-disturbed"])
-@pytest.mark.parametrize("controller", ["lpv-mpc", "lpv-mpc-of"])
-def test_a_flight_with_the_compiled_step_equals_daqp(name, controller):
-    """The default (each inner sample one compiled call: the cascade's blocks and the MPC
-    step with its QP) against the blocks called one by one with DAQP from Python."""
-    scenario = builtin(name).with_(controller=controller)
-    reference = simulate(scenario.with_(mpc=MpcSettings(solver="daqp"))).log
-    compiled = simulate(scenario).log
-    assert scenario.mpc.solver == "compiled"
-    assert np.abs(compiled.state - reference.state).max() <= 1e-9
-    for column in ("inputs", "attitude_ref", "u1_limited", "fallback"):
-        assert np.abs(getattr(compiled, column).astype(float)
-                      - getattr(reference, column).astype(float)).max() <= 1e-9, column
-
-
-def test_the_compiled_cascade_equals_the_blocks_where_limits_bind_and_references_ramp():
-    """A take-off in wind with narrowed rotor limits (U1 limited) and ramped horizon
-    references, and the offset-free cascade on narrow rotors: at every sample the one-call
-    cascade and the blocks (with DAQP from Python) get the same state and command the same
-    inputs."""
-    from quadmpc.controllers.registry import make_controller
-    from quadmpc.environment.wind import WindSettings
-
-    gusty = WindSettings(enabled=True, mean_speed=3.0, turbulence="moderate")
-    cases = (("lpv-mpc", "ramp", "helix-takeoff", (3500.0, 5600.0), gusty),
-             ("lpv-mpc-of", "hold", "circle-disturbed", (4200.0, 5300.0), WindSettings()))
-    for controller, reference, name, (low, high), wind in cases:
-        scenario = builtin(name).with_(
-            controller=controller, duration=30.0, mpc=MpcSettings(reference=reference),
-            params=QuadrotorParams(rotor_min_rpm=low, rotor_max_rpm=high), wind=wind)
-        fast = make_controller(scenario)
-        slow = make_controller(scenario.with_(mpc=MpcSettings(reference=reference,
-                                                             solver="daqp")))
-        commands = []
-
-        class Twin:
-            name, sample_time = fast.name, fast.sample_time
-
-            def reset(self, state, rotor_speeds):
-                fast.reset(state, rotor_speeds)
-                slow.reset(state, rotor_speeds)
-
-            def step(self, t, state, rotor_speeds, trajectory):
-                commands.append((fast.step(t, state, rotor_speeds, trajectory),
-                                 slow.step(t, state, rotor_speeds, trajectory)))
-                return commands[-1][0]
-
-        assert simulate(scenario, controller=Twin(), seed=2).status == "ok"
-        a = np.array([c[0].inputs for c in commands])
-        b = np.array([c[1].inputs for c in commands])
-        assert np.all(np.abs(a - b) <= 1e-9 * np.abs(b).max(axis=0))
-        assert [c[0].u1_limited for c in commands] == [c[1].u1_limited for c in commands]
-        assert [c[0].fallback for c in commands] == [c[1].fallback for c in commands]
-        assert any(c[0].u1_limited for c in commands) or controller == "lpv-mpc-of"
