@@ -90,8 +90,10 @@ def test_every_controller_meets_the_same_disturbance():
 @pytest.mark.parametrize("controller", ["lqr", "se3"])
 def test_baselines_reproducible_per_seed(controller):
     s = builtin("circle-disturbed").with_(controller=controller, duration=5.0)
-    assert np.array_equal(simulate(s, seed=4).log.state, simulate(s, seed=4).log.state)
-    assert not np.array_equal(simulate(s, seed=4).log.state, simulate(s, seed=5).log.state)
+    a, b, other = simulate(s, seed=4), simulate(s, seed=4), simulate(s, seed=5)
+    assert a.status == b.status == other.status == "ok"
+    assert np.array_equal(a.log.state, b.log.state)
+    assert not np.array_equal(a.log.state, other.log.state)
 
 
 def test_lqr_name_tells_integral(params):

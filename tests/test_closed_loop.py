@@ -76,6 +76,7 @@ def test_halving_the_plant_step_changes_rmse_by_under_one_percent():
 def test_same_seed_same_numbers_different_seed_different_noise():
     s = builtin("circle-disturbed").with_(duration=20.0)
     a, b, c = simulate(s, seed=11), simulate(s, seed=11), simulate(s, seed=12)
+    assert a.status == b.status == c.status == "ok"
     assert np.array_equal(a.log.state, b.log.state)
     assert np.array_equal(a.log.wrench_body, b.log.wrench_body)
     assert not np.allclose(a.log.wrench_body, c.log.wrench_body)

@@ -90,7 +90,7 @@ def test_a_delay_between_samples_flies_compiled_and_matches_the_python_loop(cont
     assert taken
     monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
     by_sample = simulate(scenario, seed=1)
-    assert compiled.status == by_sample.status
+    assert compiled.status == by_sample.status == "ok", compiled.reason
     for name in ("state", "inputs", "rotor_speeds", "applied_inputs", "wrench_body"):
         a, b = getattr(compiled.log, name), getattr(by_sample.log, name)
         assert np.allclose(a, b, rtol=0.0, atol=1e-12 * max(1.0, np.abs(b).max())), name
