@@ -225,8 +225,10 @@ def test_the_plant_ramps_then_approaches_the_command_exponentially(params):
 
 
 @pytest.mark.slow
-def test_rotorpy_backend_agrees_with_quadmpc_over_a_100_s_circle():
-    scenario = builtin("circle-disturbed").with_(controller="lqr-i")
+def test_rotorpy_backend_agrees_with_quadmpc_over_a_10_s_circle():
+    """10 s of the paper's 100 s: the largest gap over the whole 100 s flight, 1.8e-7 m, is
+    at 0.18 s, and the first 10 s hold it (measured 2026-12-24)."""
+    scenario = builtin("circle-disturbed").with_(controller="lqr-i", duration=10.0)
     ours = simulate(scenario)
     theirs = simulate(scenario.with_(plant=PlantSettings(kind="rotorpy")))
     assert ours.status == theirs.status == "ok"
