@@ -8,11 +8,13 @@ from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
 from quadmpc.scenarios import builtin, simulate
 
 
-def capture_steps(name: str = "circle-disturbed", seed: int = 0) -> list:
-    """Every inner step's MPC inputs (x, Omega, U1, references, previous moments) of a 100 s
-    flight of the built-in ``name``. It flies the blocks path (DAQP), the one that calls
-    :meth:`AttitudeMpc.step`; the default path calls the step's kernel from compiled code."""
-    scenario = builtin(name)
+def capture_steps(name: str = "circle-disturbed", seed: int = 0,
+                  duration: float | None = None) -> list:
+    """Every inner step's MPC inputs (x, Omega, U1, references, previous moments) of a flight
+    of the built-in ``name`` (its own length, 100 s, or ``duration`` s). It flies the blocks
+    path (DAQP), the one that calls :meth:`AttitudeMpc.step`; the default path calls the
+    step's kernel from compiled code."""
+    scenario = builtin(name) if duration is None else builtin(name).with_(duration=duration)
     steps, original = [], AttitudeMpc.step
 
     def recording(self, x, omega_net, u1, references, disturbance=None, spinning=None):

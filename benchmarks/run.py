@@ -2,6 +2,7 @@
 
     python benchmarks/run.py [--repeats 5] [--campaign-flights 200] [--campaign-workers 1,2]
                              [--only mpc|flight|reproduce|campaign|compiled|...]
+                             [--seconds 100] [--no-cold] [--reproduce-runs 3]
 
 The 1000-flight target:  python benchmarks/run.py --only campaign --campaign-flights 1000 \
                              --campaign-workers 2
@@ -23,6 +24,10 @@ Prints, as Markdown:
    + rotor aerodynamics), a 100 s flight on each, and one on the RotorPy backend;
 8. estimation: the EKF's cost per IMU sample and a 100 s flight with it;
 9. each controller's compiled flight against its sample-by-sample loop (``--only compiled``).
+
+Every flight is 100 s unless ``--seconds`` says otherwise (the smoke test in
+tests/test_benchmarks.py flies 2 s and leaves out the cold-cache reproduce, which compiles
+every kernel: minutes).
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -58,6 +63,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 from capture import capture_steps  # noqa: E402
 
 US = 1e6
+SECONDS = 100.0
+"""Length of every timed flight (s; ``--seconds``): 100, the paper's; the smoke test flies 2."""
+
+
+def paper(name: str = "circle-disturbed"):
+    """The built-in ``name`` at :data:`SECONDS` s."""
+    return builtin(name).with_(duration=SECONDS)
 
 
 def stats(samples_us) -> str:
@@ -131,7 +143,7 @@ def time_straightforward(steps, n: int = 200) -> np.ndarray:
 
 
 def flight_time(repeats: int) -> list[float]:
-    scenario = builtin("circle-disturbed")
+    scenario = paper()
     simulate(scenario)
     times = []
     for _ in range(repeats):
@@ -167,7 +179,7 @@ from pathlib import Path
 from quadmpc.experiments.campaign import campaign_from_table
 from quadmpc.experiments.sweep import sweep
 n, workers, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
-table = {"name": "bench", "seeds": n, "duration": 100.0,
+table = {"name": "bench", "seeds": n, "duration": float(sys.argv[4]),
          "grid": {"controller": ["lpv-mpc"], "scenario": ["circle-disturbed"]}}
 t0 = time.perf_counter()
 result = sweep(campaign_from_table(table), out, workers=workers, progress=False)
@@ -181,15 +193,16 @@ print(json.dumps({"flights": result.stored, "wall": wall, "parent_mib": parent,
 
 def campaign(n: int, workers: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run([sys.executable, "-c", _CAMPAIGN_CODE, str(n), str(workers), tmp],
+        out = subprocess.run([sys.executable, "-c", _CAMPAIGN_CODE, str(n), str(workers), tmp,
+                              str(SECONDS)],
                              check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
 def section_mpc(args) -> None:
-    steps = capture_steps()
+    steps = capture_steps(duration=SECONDS)
     parts = time_parts(steps, args.repeats)
-    print(f"## MPC inner step, {len(steps)} steps of the 100 s disturbed circle "
+    print(f"## MPC inner step, {len(steps)} steps of the {SECONDS:g} s disturbed circle "
           f"(median of {args.repeats} passes per step)\n")
     print("| part | median (us) | p99 (us) | max (us) |\n|---|---|---|---|")
     for name, samples in parts.items():
@@ -204,27 +217,29 @@ def section_mpc(args) -> None:
 def section_flight(args) -> None:
     times = flight_time(max(args.repeats, 9))
     med = statistics.median(times)
-    print(f"## One 100 s flight (circle, disturbed, lpv-mpc)\n\nmedian {med:.3f} s over "
+    print(f"## One {SECONDS:g} s flight (circle, disturbed, lpv-mpc)\n\nmedian {med:.3f} s over "
           f"{len(times)} (min {min(times):.3f}, max {max(times):.3f}): "
-          f"real-time factor {100.0 / med:.0f}x\n")
+          f"real-time factor {SECONDS / med:.0f}x\n")
 
 
 def section_reproduce(args) -> None:
     exe = [sys.executable, "-m", "quadmpc.cli", "reproduce"]
     with tempfile.TemporaryDirectory() as tmp:
         cold_env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
-        cold = command_time(exe + ["--out", str(Path(tmp) / "cold")], cold_env)
-        warm = [command_time(exe + ["--out", str(Path(tmp) / f"w{i}")]) for i in range(3)]
+        cold = command_time(exe + ["--out", str(Path(tmp) / "cold")], cold_env) if args.cold \
+            else None
+        warm = [command_time(exe + ["--out", str(Path(tmp) / f"w{i}")])
+                for i in range(args.reproduce_runs)]
     print(f"## quadmpc reproduce (4 paper flights + 12 baseline flights, 18 figures)\n\n"
-          f"warm compile cache: median {statistics.median(warm):.1f} s over 3 "
+          f"warm compile cache: median {statistics.median(warm):.1f} s over {len(warm)} "
           f"({', '.join(f'{w:.1f}' for w in warm)}); cold cache (first run ever): "
-          f"{cold:.1f} s\n")
+          + (f"{cold:.1f} s\n" if cold is not None else "not timed (--no-cold)\n"))
 
 
 def section_campaign(args) -> None:
     n = args.campaign_flights
     results = {w: campaign(n, w) for w in args.campaign_workers}
-    print(f"## Campaign of {n} flights (100 s, circle disturbed, lpv-mpc)\n")
+    print(f"## Campaign of {n} flights ({SECONDS:g} s, circle disturbed, lpv-mpc)\n")
     print("| workers | wall (s) | flights/s | peak memory (MiB): parent / largest worker |\n"
           "|---|---|---|---|")
     for w, r in results.items():
@@ -240,7 +255,7 @@ def section_campaign(args) -> None:
 def section_offset_free(args) -> None:
     """lpv-mpc-of against lpv-mpc on the disturbed circle, alternating, same process."""
     medians = {"lpv-mpc": {"mpc": [], "step": []}, "lpv-mpc-of": {"mpc": [], "step": []}}
-    scenario = builtin("circle-disturbed")
+    scenario = paper()
     for name in medians:  # warm: compile and cache
         simulate(scenario.with_(controller=name))
     for _ in range(max(args.repeats, 5)):
@@ -249,8 +264,8 @@ def section_offset_free(args) -> None:
             m["mpc"].append(float(np.median(log.solve_us)))
             m["step"].append(float(np.median(log.step_us)))
     flights = len(medians["lpv-mpc"]["mpc"])
-    print(f"## Offset-free cascade, 100 s disturbed circle, medians of per-flight medians over "
-          f"{flights} alternating flights\n")
+    print(f"## Offset-free cascade, {SECONDS:g} s disturbed circle, medians of per-flight "
+          f"medians over {flights} alternating flights\n")
     print("| controller | solve_us: the compiled inner sample (us) | controller step, observer "
           "included (us) |\n|---|---|---|")
     for name, m in medians.items():
@@ -271,7 +286,7 @@ def section_plants(args) -> None:
     from quadmpc.plants import PlantSettings
     from quadmpc.plants.rigid_body import _rk4_extended
 
-    scenario = builtin("circle-disturbed")
+    scenario = paper()
     p = scenario.params
     c, s = plant_constants(p), simulate(scenario.with_(duration=10.0)).log.state[-1].copy()
     fe, wb, drag = np.array([0.1, 0.1, 0.0]), np.zeros(6), np.zeros(3)
@@ -318,7 +333,7 @@ def section_plants(args) -> None:
     effects = PlantSettings(motor_dynamics=True, rotor_aero=True)
     flights = {"paper plant": scenario, "motors + aero": scenario.with_(plant=effects)}
     med = alternating_flight_times(flights, max(args.repeats, 5))
-    print("| 100 s flight, lpv-mpc, circle disturbed | median (s) |\n|---|---|")
+    print(f"| {SECONDS:g} s flight, lpv-mpc, circle disturbed | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
     print(f"\nmotors + aero / paper plant, whole flight: "
@@ -343,7 +358,7 @@ def section_estimation(args) -> None:
     from quadmpc.estimation import EstimatorSettings
     from quadmpc.estimation.ekf import Ekf
 
-    scenario = builtin("circle-disturbed").with_(controller="lqr-i")
+    scenario = paper().with_(controller="lqr-i")
     ekf = scenario.with_(estimator=EstimatorSettings(kind="ekf"))
     captured, speeds = [], [np.full(4, scenario.params.hover_rotor_speed)]
     original, original_inputs = Ekf.step, Ekf.observe_inputs
@@ -411,7 +426,7 @@ def section_estimation(args) -> None:
     for name, v in per_sample.items():
         print(f"- {name}: {statistics.median(v):.2f} us")
     print()
-    print("| 100 s flight | median (s) |\n|---|---|")
+    print(f"| {SECONDS:g} s flight | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
     print(f"\nEKF / truth feedback on the same loop: {med[EKF_FLIGHT] / med[TRUTH]:.2f}x; "
@@ -430,11 +445,11 @@ def section_compiled(args) -> None:
     import quadmpc.simulation.flight as simulator
 
     repeats = max(args.repeats, 5)
-    print(f"## Compiled flights against the sample-by-sample loop (100 s disturbed helix, "
+    print(f"## Compiled flights against the sample-by-sample loop ({SECONDS:g} s disturbed helix, "
           f"median of {repeats}, alternating)\n")
     print("| controller | compiled (s) | sample by sample (s) | ratio |\n|---|---|---|---|")
     for controller in ("lpv-mpc", "lpv-mpc-of", "se3", "lqr", "lqr-i"):
-        scenario = builtin("helix-disturbed").with_(controller=controller)
+        scenario = paper("helix-disturbed").with_(controller=controller)
         times = {True: [], False: []}
         for _ in range(repeats + 1):  # the first round warms both paths up
             for compiled in times:
@@ -455,15 +470,23 @@ SECTIONS = {"flight": section_flight, "compiled": section_compiled, "mpc": secti
 
 
 def main() -> int:
+    global SECONDS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--campaign-flights", type=int, default=200)
     parser.add_argument("--campaign-workers", default="1,2",
                         type=lambda v: [int(w) for w in v.split(",")])
     parser.add_argument("--only", choices=sorted(SECTIONS), action="append")
+    parser.add_argument("--seconds", type=float, default=SECONDS,
+                        help="length of every timed flight (s; default 100, the paper's)")
+    parser.add_argument("--cold", action=argparse.BooleanOptionalAction, default=True,
+                        help="time the first reproduce with an empty compile cache (minutes)")
+    parser.add_argument("--reproduce-runs", type=int, default=3,
+                        help="warm-cache reproduce runs timed (default 3)")
     parser.add_argument("--rotorpy-seconds", type=float, default=100.0,
                         help="length of the RotorPy backend's flight (s; default 100)")
     args = parser.parse_args()
+    SECONDS = args.seconds
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}\n")

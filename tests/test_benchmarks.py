@@ -34,7 +34,7 @@ SMALLEST = {
     "qp_solvers.py": [],
     "realtime.py": ["--flights", "1", "--workers", "1"],
     "run.py": ["--repeats", "1", "--campaign-flights", "2", "--campaign-workers", "1",
-               "--rotorpy-seconds", "2"],
+               "--rotorpy-seconds", "2", "--seconds", "2", "--no-cold", "--reproduce-runs", "1"],
     "store.py": ["--flights", "4", "--workers", "1", "--duration", "1"],
 }
 """The arguments of each script's smallest run (``first_run.py``: see the module doc)."""
