@@ -40,8 +40,8 @@ def pytest_report_header(config):
 
 def _missing_tinympc(call) -> bool:
     """Whether the test stopped because TinyMPC is not installed: its import, or the
-    registry's one-line refusal of the ``tinympc`` controller (the extras leave it out below
-    Python 3.13; README "Set-up")."""
+    registry's one-line refusal of the ``tinympc`` controller (installed without the test or
+    peers extra; README "Set-up")."""
     import importlib.util
 
     if call.excinfo is None or importlib.util.find_spec("tinympc") is not None:
@@ -61,8 +61,8 @@ def pytest_runtest_makereport(item, call):
     if report.failed and _missing_tinympc(call):
         report.outcome = "skipped"
         report.longrepr = (str(item.path), item.location[1] or 0,
-                           'TinyMPC is not installed: pip install --no-deps "tinympc>=0.0.8" '
-                           "(Python < 3.13; README \"Set-up\")")
+                           'TinyMPC is not installed: pip install ".[test]" (or "quadmpc[peers]"; '
+                           'README "Set-up")')
     if IN_CI and report.skipped and not hasattr(report, "wasxfail"):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
         report.outcome = "failed"
