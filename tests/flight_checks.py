@@ -34,7 +34,7 @@ def assert_same_flight(compiled, by_sample, rtol: float = 1e-9):
         assert same.all(), field.name
 
 
-# --- the attitude MPC's QP data: random cases (tests/test_twins.py, tests/test_kernels.py)
+# --- the attitude MPC's QP data, random cases (tests/test_twins.py, controllers/test_kernels.py)
 
 HORIZON = 4
 
@@ -57,7 +57,7 @@ def attitude_kernel_args(params, x, u_prev, omega, u1, refs, euler=False, u_free
             params.rotor_min**2 / params.rotor_max**2)
 
 
-# --- flights with the plant's motors (tests/test_twins.py, tests/test_motor_kernel.py)
+# --- flights with the plant's motors (tests/test_twins.py, tests/simulation/test_motor_kernel.py)
 
 SYMMETRIC = PlantSettings(motor_dynamics=True)
 ASYMMETRIC = PlantSettings(motor_dynamics=True, motor_time_constant_up=0.0125,

@@ -2,7 +2,7 @@
 
     python tests/paper_pins.py        # rewrites tests/data/paper_lpv_mpc.json
 
-``tests/test_agile.py`` flies the same flights and compares every column's hash with the
+``tests/controllers/test_agile.py`` flies the same flights and compares every column's hash with the
 stored one (and flies them again with every agile setting changed: the paper's cascade
 reads none). Regenerate only for a change that is meant to move the paper's flights (the
 plant's physics, a corrected constant: say so in CHANGELOG.md); an optimisation or a

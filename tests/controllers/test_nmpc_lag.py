@@ -20,7 +20,7 @@ from quadmpc.scenarios import builtin, load_scenario, simulate  # noqa: E402
 from quadmpc.simulation.metrics import flight_metrics  # noqa: E402
 
 CRAZYFLIE = preset("crazyflie")
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 MOVING = np.array([0.5, -0.3, 0.2, 0.3, -0.2, 0.1, 1.0, 2.0, 5.0, 0.1, -0.15, 0.4])
 
 

@@ -32,9 +32,10 @@ from quadmpc.validation import ConfigError
 
 pytestmark = pytest.mark.slow  # C builds and flights: the quick loop leaves them out
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FAST = ROOT / "examples" / "crazyflie-export-fast.toml"
-RECORD = json.loads((Path(__file__).parent / "data" / "crazyflie_layout.json").read_text())
+DATA = Path(__file__).resolve().parents[1] / "data"
+RECORD = json.loads((DATA / "crazyflie_layout.json").read_text())
 SECONDS = 0.5
 TARGET_RMS = 1e-3
 """m: the firmware-in-the-loop flight's positions against the package's (the issue's)."""

@@ -33,7 +33,7 @@ from quadmpc.scenarios import builtin, load_scenario, simulate
 
 pytestmark = pytest.mark.slow  # flights, C builds, casadi: the quick loop leaves them out
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CRAZYFLIE = ROOT / "examples" / "crazyflie-export.toml"
 CRAZYFLIE_500HZ = ROOT / "examples" / "crazyflie-export-fast.toml"
 SECONDS = 5.0

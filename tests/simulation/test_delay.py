@@ -119,5 +119,5 @@ def test_a_delay_between_samples_with_an_estimator_flies():
 
     scenario = builtin("hover").with_(duration=1.0, estimator=EstimatorSettings(kind="ekf"),
                                       faults=FaultSettings(control_delay=0.015))
-    assert simulate(scenario).status == "ok"  # tests/test_delay_sensors.py: how it flies
+    assert simulate(scenario).status == "ok"  # tests/simulation/test_delay_sensors.py: how it flies
     assert simulate(scenario.with_(faults=FaultSettings(control_delay=0.1))).status == "ok"

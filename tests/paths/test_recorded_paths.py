@@ -216,7 +216,7 @@ def test_a_compiled_and_a_python_flight_of_a_recorded_path_agree(monkeypatch):
 
     if not simulator.COMPILE_FLIGHTS:
         pytest.skip("compiled flights need numba and a POSIX clock")
-    example = Path(__file__).resolve().parents[1] / "examples" / "recorded.toml"
+    example = Path(__file__).resolve().parents[2] / "examples" / "recorded.toml"
     s = load_scenario(example).with_(duration=4.0, controller="lpv-mpc-of")
     calls = []
     compiled_loop = simulator._fly_compiled

@@ -201,7 +201,7 @@ def test_a_diverging_flight_is_recorded_and_the_campaign_goes_on(tmp_path):
 def test_example_campaign_parses():
     from pathlib import Path
 
-    c = load_campaign(Path(__file__).resolve().parents[1] / "examples" / "gusty.toml")
+    c = load_campaign(Path(__file__).resolve().parents[2] / "examples" / "gusty.toml")
     assert len(c.jobs) == 3 * 2 * 4 * 2 * 5
 
 

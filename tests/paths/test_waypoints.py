@@ -287,7 +287,7 @@ def test_the_docs_examples_load():
 
     from quadmpc.paths.recorded import resolve_path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     blocks = re.findall(r"```toml\n(.*?)```", (root / "docs" / "trajectories.md").read_text(),
                         flags=re.S)
     assert len(blocks) == 2
@@ -323,7 +323,7 @@ def test_the_offset_free_cascade_flies_the_gates_on_both_presets_with_their_moto
     from quadmpc.model.params import preset
     from quadmpc.scenarios import load_scenario, simulate
 
-    gates = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "gates.toml")
+    gates = load_scenario(Path(__file__).resolve().parents[2] / "examples" / "gates.toml")
     assert gates.controller == "lpv-mpc-of" and gates.plant.motor_dynamics
     result = simulate(gates.with_(params=preset(vehicle)))
     assert result.status == "ok", result.reason

@@ -32,7 +32,7 @@ SECTION_FIELDS = {name: [f.name for f in dataclasses.fields(cls)] for name, cls 
                   _SECTIONS.items()}
 SECTION_FIELDS["trajectory"] = sorted({f.name for cls in TRAJECTORIES.values()
                                        for f in dataclasses.fields(cls)} | {"kind"})
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 KNOWN = set(TOP) | set(SECTION_FIELDS) | {f"{s}.{k}" for s, ks in SECTION_FIELDS.items()
                                            for k in ks}
 

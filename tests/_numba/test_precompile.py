@@ -14,7 +14,7 @@ import pytest
 
 from quadmpc._numba.jit import ENABLED
 
-PROJECT = Path(__file__).resolve().parents[1]
+PROJECT = Path(__file__).resolve().parents[2]
 
 # Flies what the build compiled, from the tree in argv[1], then counts per kernel called
 # from Python how many signatures it loaded from the cache and how many it compiled.

@@ -157,7 +157,7 @@ def test_compaction_survives_sigkill_at_any_moment(tmp_path):
     store_dir, rehearsal = tmp_path / "store", tmp_path / "rehearsal"
     fill(store_dir, n, batch_rows=10)  # 120 batch files, merged 20 at a time
     reference = ResultStore(store_dir).read()
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2] / "src")}
     # The kill delays are fractions of an uninterrupted compaction timed on this machine
     # (a copy of the store), so the loop interrupts it on a fast machine as on a slow one.
     shutil.copytree(store_dir, rehearsal)

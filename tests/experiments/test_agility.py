@@ -12,7 +12,7 @@ from quadmpc.experiments.agility import AgilitySettings, envelope, path_demand, 
 from quadmpc.scenarios import builtin, load_scenario
 from quadmpc.validation import ConfigError
 
-FIGURE_8 = str(Path(__file__).resolve().parents[1] / "examples" / "agility-hummingbird.toml")
+FIGURE_8 = str(Path(__file__).resolve().parents[2] / "examples" / "agility-hummingbird.toml")
 
 
 def test_the_path_demand_is_the_figure_8s():
