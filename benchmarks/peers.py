@@ -4,8 +4,9 @@
 
 One process, controllers in turn on the disturbed circle (seed 0), each after a 2 s warm-up
 flight (numba compile, casadi's C build); then the NMPC's other solvers (RTI with qpOASES,
-Ipopt) on 20 s. Prints per controller: wall and CPU time of the flight, the solve time and
-the whole step per sample (median / p99, us) and the RMSE per axis. The figures of
+Ipopt) on 20 s (at most ``--duration``). Prints per controller: wall and CPU time of the
+flight, the solve time and the whole step per sample (median / p99, us) and the RMSE per
+axis. The figures of
 docs/performance.md ("The field's MPCs as peers") come from this script. Needs the peers
 extra (casadi, tinympc).
 """
@@ -40,8 +41,10 @@ def measure(label: str, scenario) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=100.0)
+    parser.add_argument("--duration", type=float, default=100.0,
+                        help="the flights' length (s); the other NMPC solvers fly at most 20")
     args = parser.parse_args()
+    others = min(20.0, args.duration)
     base = builtin("circle-disturbed")
     for name in CONTROLLERS:
         simulate(base.with_(controller=name, duration=2.0))
@@ -49,7 +52,7 @@ def main() -> None:
             for name in CONTROLLERS]
     for label, settings in (("nmpc, RTI + qpOASES", NmpcSettings(qp_solver="qpoases")),
                             ("nmpc, Ipopt", NmpcSettings(solver="ipopt"))):
-        rows.append(measure(label, base.with_(controller="nmpc", duration=20.0, nmpc=settings)))
+        rows.append(measure(label, base.with_(controller="nmpc", duration=others, nmpc=settings)))
     sys.stdout.flush()  # qpOASES prints a banner from C while it flies: not inside the table
     print("| controller | flight (s) | wall / CPU (s) | solve median / p99 (us) "
           "| step median / p99 (us) | RMSE x / y / z (m) | status |")

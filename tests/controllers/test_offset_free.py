@@ -133,7 +133,8 @@ class WrappedYaw:
 
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))
 def test_every_controller_accepts_any_yaw_branch(controller):
-    scenario = builtin("circle").with_(controller=controller, duration=60.0)  # 1.5 laps
+    # the yaw reference leaves (-pi, pi] at 10 s (and again at 50 s): 20 s fly over the wrap
+    scenario = builtin("circle").with_(controller=controller, duration=20.0)
     plain = simulate(scenario)
     wrapped = simulate(scenario, controller=WrappedYaw(make_controller(scenario)))
     assert plain.status == wrapped.status == "ok"
