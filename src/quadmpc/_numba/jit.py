@@ -3,7 +3,7 @@
 ``jit`` compiles with numba (results cached on disk, so only the very first
 run pays the compile time) when numba is installed and ``QUADMPC_JIT`` is not
 ``0``; otherwise it leaves the function as plain Python. Either way the same
-source runs, and ``tests/test_kernels.py`` checks compiled against plain.
+source runs, and ``tests/controllers/test_kernels.py`` checks compiled against plain.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ disturbance channel (:func:`~quadmpc.estimation.disturbance_channel.disturbance_
 The random draws of both sensor streams (``[seed, 3]`` IMU, ``[seed, 4]`` pose) are taken
 before the flight, in the order the Python loop takes them
 (:func:`quadmpc.estimation._sensing_setup.sensing_arguments`), so both loops fly the same
-numbers (``tests/test_sensing_kernel.py``).
+numbers (``tests/estimation/test_sensing_kernel.py``).
 
 The sensing tuple, by the indices below: ``(ints, reals, draws, truth, filter, channel,
 history, out, raw)``.

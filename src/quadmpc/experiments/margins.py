@@ -26,7 +26,7 @@ insides (MPCs, LQR, SE(3), a user's controller alike):
 
 The delay is modelled as ``e^{-jw tau}`` on the sampled loop's frequency response: exact
 for whole samples, an approximation below the Nyquist frequency otherwise (the test of
-the prediction flies the delay itself, tests/test_margins.py).
+the prediction flies the delay itself, tests/experiments/test_margins.py).
 """
 
 from __future__ import annotations

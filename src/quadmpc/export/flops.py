@@ -8,7 +8,7 @@ constraints (each iteration adds one; q = min(k, NV)), a new row's H^-1 a in eac
 per add (so twice as many passes through the small systems as iterations: a solve cannot
 drop more constraints than it added), and then the fallback; the zero-order hold's series
 takes as many terms as it would at Euler rates of ``data.WORST_RATE`` and the largest net
-rotor speed (``ZOH_TERMS``). ``tests/test_export.py`` checks every step a counting build
+rotor speed (``ZOH_TERMS``). ``tests/export/test_export.py`` checks every step a counting build
 flies stays below this bound, and that the Crazyflie export's worst case at its cap fits
 :func:`budget_flops`.
 """

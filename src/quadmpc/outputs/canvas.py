@@ -7,7 +7,7 @@ take the last one's figure, axes and ticks, cleared of everything the figure fun
 draw: with the PNG level and the fixed titles of :mod:`quadmpc.outputs.plots`,
 reproduce's figures take 0.66 of the CPU time fresh ones do (``benchmarks/figures.py``).
 Inside :func:`reusing` the figure functions of :mod:`quadmpc.outputs.plots` do so; outside
-it (a user calling ``plots.path_3d``) every call makes a new figure. ``tests/test_plots.py``
+it (a user calling ``plots.path_3d``) every call makes a new figure. ``tests/outputs/test_plots.py``
 checks that a figure drawn on a kept canvas is the fresh one, pixel for pixel.
 """
 

@@ -9,7 +9,7 @@ knot whose position alone is pinned make the 5th and 6th derivatives continuous 
 characterisation is one square, banded linear system (8 unknowns and 8 conditions per
 piece), solved here once for x, y and z together in each piece's normalised time
 (``tau = (t - t_i) / T_i``, so every coefficient is in metres); no optimiser is involved.
-``tests/test_waypoints.py`` checks the optimality against a brute-force QP over degree-7
+``tests/paths/test_waypoints.py`` checks the optimality against a brute-force QP over degree-7
 pieces that are only continuous to snap.
 
 Yaw through per-waypoint values is the minimum-acceleration interpolant: the clamped cubic

@@ -11,7 +11,7 @@ paper's plant flies :func:`~quadmpc.plants.rigid_body.fly_held`; with motors or 
 aerodynamics on, :func:`~quadmpc.plants.rigid_body.fly_extended` integrates the motors from
 the rotor speeds spinning at the sample's start (the motors' state, which the caller carries
 from sample to sample). With sensors (the paper's plant only), the RK4 steps fall on the IMU
-instants and the path feeds them (``tests/test_plant_sample.py`` checks that both paths
+instants and the path feeds them (``tests/test_twins.py`` checks that both paths
 fly the same numbers).
 """
 

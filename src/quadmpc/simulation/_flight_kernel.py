@@ -14,7 +14,7 @@ the cascade's inner sample, :func:`quadmpc.controllers.lpv_mpc._cascade_kernel.c
 geometric law, :func:`quadmpc.controllers.baselines.se3.geometric_control`; or
 :func:`quadmpc.controllers.baselines.lqr.lqr_law`) and the plant side
 (:func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`), writing the log's arrays in place.
-``tests/test_flight_kernel.py`` checks both loops fly the same numbers.
+``tests/test_twins.py`` checks both loops fly the same numbers.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ rows on the *commanded* rotor speeds at every horizon step. The rotor speeds the
 predicts spinning are convex combinations of the commanded ones and of those spinning now
 (a first-order lag is an average), so they stay inside the limits whenever the commands do
 and the rotors spin inside them now: no further rows are needed (docs/controllers.md,
-``tests/test_actuators.py`` checks it). The readable twin is
+``tests/controllers/test_actuators.py`` checks it). The readable twin is
 :func:`quadmpc.controllers.lpv_mpc.actuator_mpc.lag_model_matrices` with
 ``scipy.linalg.expm``.
 """

@@ -3,7 +3,7 @@
 The same mathematics as the readable functions of :mod:`quadmpc.controllers.lpv_mpc.attitude_mpc`
 (``lpv_matrices`` -> ``model.linearization.discretize`` -> ``prediction_matrices`` ->
 ``condensed_cost`` -> ``rotor_constraint_bounds``), written as loops over the
-small fixed-size arrays so numba can compile it; ``tests/test_kernels.py``
+small fixed-size arrays so numba can compile it; ``tests/controllers/test_kernels.py``
 checks it against those functions (ZOH against ``scipy.linalg.expm``).
 
 Zero-order hold uses the structure of the augmented block matrix: with

@@ -9,7 +9,7 @@ references; U1 is limited to what the rotors give; the MPC state takes the Euler
 from the reference's acceleration (:mod:`._preview_kernel`, ``lpv-mpc-of``); then the
 whole MPC step (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`). The
 trajectory, the yaw branch and the disturbance estimate stay in Python (they are Python objects a
-user can replace); ``tests/test_qp_kernel.py`` flies both paths of both cascades to 1e-9.
+user can replace); ``tests/test_twins.py`` flies both paths of both cascades to 1e-9.
 """
 
 from __future__ import annotations

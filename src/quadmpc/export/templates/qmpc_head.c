@@ -4,7 +4,7 @@
  * shipped unchanged by `quadmpc export`; the numbers are in the generated qmpc_params.c.
  * Each function mirrors a compiled function of the package (named in its comment), loop
  * for loop, so float64 builds fly the package's numbers to rounding; `quadmpc sil` and
- * tests/test_export.py check that in the loop (1e-9 relative on the rotor commands).
+ * tests/export/test_export.py check that in the loop (1e-9 relative on the rotor commands).
  * C99, static memory only, libm only. QMPC_COUNT_FLOPS builds count floating-point
  * operations (docs/export.md).
  */

@@ -90,7 +90,7 @@ def test_a_delay_between_samples_flies_compiled_and_matches_the_python_loop(cont
     assert taken
     monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
     by_sample = simulate(scenario, seed=1)
-    assert compiled.status == by_sample.status
+    assert compiled.status == by_sample.status == "ok", compiled.reason
     for name in ("state", "inputs", "rotor_speeds", "applied_inputs", "wrench_body"):
         a, b = getattr(compiled.log, name), getattr(by_sample.log, name)
         assert np.allclose(a, b, rtol=0.0, atol=1e-12 * max(1.0, np.abs(b).max())), name
@@ -119,5 +119,5 @@ def test_a_delay_between_samples_with_an_estimator_flies():
 
     scenario = builtin("hover").with_(duration=1.0, estimator=EstimatorSettings(kind="ekf"),
                                       faults=FaultSettings(control_delay=0.015))
-    assert simulate(scenario).status == "ok"  # tests/test_delay_sensors.py: how it flies
+    assert simulate(scenario).status == "ok"  # tests/simulation/test_delay_sensors.py: how it flies
     assert simulate(scenario.with_(faults=FaultSettings(control_delay=0.1))).status == "ok"
