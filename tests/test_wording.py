@@ -68,23 +68,6 @@ def test_the_papers_rows_stand_only_beside_the_papers_scenarios():
     assert "quoted" not in comparison_markdown(summary, [0], paper=False)
 
 
-def test_the_disturbance_figure_says_when_the_winds_drag_is_not_drawn():
-    from quadmpc.outputs import plots
-
-    calm = plots._flat_flight()
-    windy = plots._flat_flight()
-    windy.log.wind[:] = (1.0, 0.0, 0.0)
-
-    def applied_label(flight):
-        fig = plots.disturbance_estimate(flight)
-        labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-        plots.plt.close(fig)
-        return labels[0]
-
-    assert "wind's drag, not drawn" in applied_label(windy)
-    assert applied_label(calm) == "applied (constant part)"
-
-
 def test_a_small_envelope_names_the_error_in_digits_that_differ():
     """A 3 cm envelope left at 4.2 cm: the reason must not read '0.0 m exceeds 0.03 m'."""
     import numpy as np

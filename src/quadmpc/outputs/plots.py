@@ -172,20 +172,25 @@ def tracking_error(results: dict, title: str = ""):
 
 @_one_or_many
 def disturbance_estimate(results: dict, title: str = ""):
-    """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
-    constant parts, for the flights whose controller estimates one."""
+    """Estimated disturbance force (earth, N) and moment (body, N m) against what acts,
+    for the flights whose controller estimates one.
+
+    What acts is drawn for the first flight that makes an estimate (or the first flight):
+    the paper's disturbance (its constant earth-frame part) and, when the wind blows, the
+    wind's force on the body (the logged drag, ``wind_force``) and their sum, the external
+    force the estimate should follow. Other flights feel nearly the same drag on the same
+    path; their own is in their logs.
+    """
     fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
-    first = _first(results).log
-    # the wind's drag is not logged: say so where the estimate would otherwise look wrong
-    windy = bool(np.any(np.nan_to_num(first.wind) != 0.0))
-    applied = ("paper's disturbance (constant part; the wind's drag, not drawn, adds to it)"
-               if windy else "applied (constant part)")
+    acting = next((r.log for r in results.values()
+                   if not np.isnan(r.log.disturbance_estimate).all()), _first(results).log)
+    wind_force = np.nan_to_num(acting.wind_force)
+    windy = bool(np.any(wind_force != 0.0))
     for row, axis in enumerate("xyz"):
-        axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
-                          label=applied)
-        moment = first.wrench_body[:, 3 + row]
-        axes[row, 1].plot(first.t, moment, color="k", lw=1, alpha=0.4,
-                          label="applied (with noise)")
+        _draw_acting(axes[row, 0], acting, wind_force[:, row], row, windy)
+        moment = acting.wrench_body[:, 3 + row]
+        axes[row, 1].plot(acting.t, moment, color="k", lw=1, alpha=0.4,
+                          label="applied (with noise; the wind makes no moment)")
         for i, (label, res) in enumerate(results.items()):
             est = res.log.disturbance_estimate
             if np.isnan(est).all():
@@ -201,6 +206,21 @@ def disturbance_estimate(results: dict, title: str = ""):
     axes[-1, 1].set_xlabel("t (s)")
     _lay_out(fig, title)
     return fig
+
+
+def _draw_acting(ax, log, wind_force, row: int, windy: bool) -> None:
+    """The external force on axis ``row`` of ``log``'s flight (earth, N): the paper's
+    disturbance, and with wind its drag and the sum of both (the line to compare with)."""
+    paper = log.force_earth[:, row]
+    if not windy:
+        ax.plot(log.t, paper, color="k", lw=2, alpha=0.5, label="applied (constant part)")
+        return
+    ax.plot(log.t, paper + wind_force, color="k", lw=2, alpha=0.5,
+            label="applied: paper's disturbance + wind's force", gid="applied total")
+    ax.plot(log.t, paper, color="0.45", lw=1, linestyle=(0, (1, 1)),
+            label="paper's disturbance (constant part)", gid="paper disturbance")
+    ax.plot(log.t, wind_force, color="tab:cyan", lw=1,
+            label="wind's force (drag on the body)", gid="wind force")
 
 
 @_one_or_many

@@ -224,8 +224,9 @@ FIGURE_WORDS = {
     "path3d": "3-D path against the reference", "position": "position and velocity "
     "against the reference", "attitude": "attitude against its command", "inputs":
     "control inputs (thrust and moments)", "rotors": "rotor speeds and their limits",
-    "error": "tracking error", "disturbance": "estimated disturbance against the applied "
-    "one", "estimation": "state estimate minus the truth", "rmse_by_controller":
+    "error": "tracking error", "disturbance": "estimated disturbance against what acts "
+    "(the paper's disturbance and the wind's force)", "estimation":
+    "state estimate minus the truth", "rmse_by_controller":
     "3-D RMSE of every controller over all conditions", "rmse_vs_wind":
     "3-D RMSE against the wind level", "speed3d": "3-D path coloured by the reference's speed"}
 """Each figure's name (the end of its file name) in words, for its caption."""

@@ -24,7 +24,7 @@ import numpy as np
 from .._numba.jit import jit
 from ..environment.paper_disturbance import draw_disturbance
 from ..model.mixer import SPIN
-from .rigid_body import fly_extended, fly_held
+from .rigid_body import air_force, fly_extended, fly_held
 from ..environment.wind import held_wind
 
 
@@ -73,8 +73,9 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         place.
     wind : ndarray (n, 3), path : ndarray (n + 1, 12)
         Work arrays: the wind held over each step, the states after each step.
-    out : ndarray (15,)
-        Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3)].
+    out : ndarray (18,)
+        Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3),
+        the air's force on the body now (3, N, earth: :func:`air_force`)].
     """
     commanded_speeds(minv, inputs, out[0:4])
     if dist_on:
@@ -86,6 +87,14 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         wind[:] = 0.0
     for i in range(3):
         out[12 + i] = wind[0, i]
+    # before flying (``spinning`` may be out[4:8], and the state moves)
+    if motors[0] and not motors[1]:  # no motor lag: the rotors spin at the command at once
+        rotors = np.empty(4)
+        for i in range(4):
+            rotors[i] = min(max(out[i], rotor_limits[0]), rotor_limits[1])
+        air_force(state, rotors, wind[0], drag, motors[5], motors[6], True, out[15:18])
+    else:
+        air_force(state, spinning, wind[0], drag, motors[5], motors[6], motors[0], out[15:18])
     if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
         fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
                      wrench, h, n, wind, drag, out[4:8], out[8:12], path)
@@ -96,4 +105,4 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The work arrays of :func:`advance_plant_side` for ``n`` RK4 steps: wind, path, out."""
-    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(15)
+    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(18)

@@ -95,6 +95,23 @@ class RotorPyPlant:
         self.rotor_speeds = np.zeros(4)
         self.state = np.zeros(12)
         self._rp = None
+        self._drag = np.zeros(3) if drag is None or settings.rotor_aero else np.asarray(drag)
+        self._geometry = np.ascontiguousarray(rotor_geometry(params))
+        self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
+                               *params.parasitic_drag]) * float(settings.rotor_aero)
+
+    def air_force(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """The air's force (3,) (N, earth) on the body now, as
+        :meth:`quadmpc.plants.rigid_body.RigidBodyPlant.air_force` evaluates it: quadmpc's
+        body drag, or RotorPy's lumped rotor aerodynamics (quadmpc's copy of its formulas)."""
+        from .rigid_body import air_force
+
+        rotors = (self.rotor_speeds if self.settings.motor_dynamics
+                  else saturate_rotor_speeds(self.params, np.asarray(commanded_speeds, float)))
+        out = np.empty(3)
+        air_force(self.state, rotors, np.asarray(wind, float), self._drag, self._geometry,
+                  self._aero, bool(self.settings.rotor_aero), out)
+        return out
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         s = np.array(state, float)
