@@ -103,7 +103,7 @@ def test_every_flight_path_logs_the_same_wind_force(scenario, monkeypatch):
     monkeypatch.setattr(simulator, "FUSE_PLANT_SIDE", False)
     blocks = simulate(scenario, seed=2)
     assert compiled.status == fused.status == blocks.status == "ok"
-    assert np.abs(compiled.log.wind_force).max(axis=0)[:2].min() > 1e-3  # it blows
+    assert np.abs(blocks.log.wind_force).max(axis=0)[:2].min() > 1e-3  # it blows
     assert_same_flight(compiled, fused)
     assert_same_flight(compiled, blocks)
 
