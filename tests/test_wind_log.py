@@ -1,5 +1,6 @@
-"""The wind's force on the body is logged (``wind_force``, N, earth frame) on every flight path
-and drawn in the disturbance figure beside the paper's disturbance and the estimate."""
+"""The air's force on the body is logged (``wind_force``, N, earth frame; ``wind_moment``, N m,
+body, with the rotor aerodynamics) on every flight path and drawn in the disturbance figure
+beside the paper's disturbance and the estimate."""
 
 import numpy as np
 import pytest
@@ -50,6 +51,7 @@ def test_the_logged_wind_force_is_the_drag_of_the_air_past_the_hovering_body(hov
     assert np.abs(log.wind_force[-10:] - expected).max() < 0.05 * np.abs(expected).max()
     assert log.wind_force[-1, 0] > 0.0 and log.wind_force[-1, 1] > 0.0
     assert np.abs(log.wind_force[:, 0]).min() > 0.1 * expected[0]
+    assert np.all(log.wind_moment == 0.0)  # the body drag acts at the centre of mass
 
 
 def test_the_logged_wind_force_is_what_the_plant_feels(hovering):
@@ -66,11 +68,39 @@ def test_the_logged_wind_force_is_what_the_plant_feels(hovering):
         assert np.allclose(R @ body, log.wind_force[k], rtol=1e-9, atol=1e-12)
 
 
+def test_with_rotor_aerodynamics_the_wrench_is_rotorpys_aerodynamic_wrench():
+    """RotorPy's own rotor model (``compute_body_wrench`` with aero minus without) at the
+    logged state, wind and the rotor speeds spinning at the sample's start."""
+    pytest.importorskip("rotorpy")
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    from quadmpc.model.mixer import rotor_speeds_from_inputs
+    from quadmpc.plants.rotorpy_backend import rotorpy_params
+
+    scenario = builtin("hover").with_(duration=1.0, controller="lqr", wind=STEADY,
+                                      disturbance=DisturbanceSettings(enabled=False),
+                                      plant=PlantSettings(motor_dynamics=True, rotor_aero=True))
+    flight = simulate(scenario, seed=1)
+    assert flight.status == "ok"
+    p, log = flight.params, flight.log
+    theirs = {aero: Multirotor(rotorpy_params(p), aero=aero) for aero in (True, False)}
+    for k in (1, 10, len(log.t) - 1):
+        s = log.state[k]
+        R = Rotation.from_euler("ZYX", s[[11, 10, 9]]).as_matrix()
+        spinning = rotor_speeds_from_inputs(p, log.applied_inputs[k - 1])  # end of k - 1
+        airspeed = R.T @ (log.velocity[k] - log.wind[k])
+        (f1, m1), (f0, m0) = (theirs[a].compute_body_wrench(s[3:6], spinning, airspeed)
+                              for a in (True, False))
+        assert np.allclose(log.wind_force[k], R @ (f1 - f0), rtol=1e-6, atol=1e-9)
+        assert np.allclose(log.wind_moment[k], m1 - m0, rtol=1e-6, atol=1e-12)
+    assert np.abs(log.wind_moment).max() > 0.0 and np.abs(log.wind_force).max() > 0.1
+
+
 @pytest.mark.parametrize("plant", [PlantSettings(), PlantSettings(motor_dynamics=True)])
 def test_without_wind_the_column_is_zero(plant):
     flight = simulate(builtin("circle-disturbed").with_(duration=2.0, plant=plant), seed=1)
     assert flight.status == "ok"
-    assert np.all(flight.log.wind_force == 0.0)
+    assert np.all(flight.log.wind_force == 0.0) and np.all(flight.log.wind_moment == 0.0)
     assert np.any(flight.log.force_earth != 0.0)  # the paper's disturbance still acts
 
 
@@ -131,7 +161,7 @@ def test_the_disturbance_figure_draws_the_logged_wind_force(hovering):
     fig = plots.disturbance_estimate(hovering)
     log = hovering.log
     wind = lines_by_gid(fig, "wind force")
-    total = lines_by_gid(fig, "applied total")
+    total = lines_by_gid(fig, "applied total force")
     assert len(wind) == len(total) == 3  # one per force axis
     for axis in range(3):
         assert np.array_equal(wind[axis].get_xdata(), log.t)
@@ -142,6 +172,23 @@ def test_the_disturbance_figure_draws_the_logged_wind_force(hovering):
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "wind's force (drag on the body)" in labels
     assert not any("not drawn" in label for label in labels)
+    assert not lines_by_gid(fig, "wind moment")  # the body drag makes none
+    plots.plt.close(fig)
+
+
+def test_the_figure_draws_the_airs_moment_when_there_is_one():
+    from quadmpc.outputs import plots
+
+    flight = plots._flat_flight()
+    flight.log.wind_moment[:] = (2e-4, -1e-4, 0.0)
+    flight.log.wrench_body[:, 3:] = 1e-3
+    fig = plots.disturbance_estimate(flight)
+    wind, total = lines_by_gid(fig, "wind moment"), lines_by_gid(fig, "applied total moment")
+    assert len(wind) == len(total) == 3
+    for axis in range(3):
+        assert np.array_equal(wind[axis].get_ydata(), flight.log.wind_moment[:, axis])
+        assert np.array_equal(total[axis].get_ydata(), 1e-3 + flight.log.wind_moment[:, axis])
+    assert not lines_by_gid(fig, "wind force")
     plots.plt.close(fig)
 
 
@@ -152,5 +199,5 @@ def test_without_wind_the_figure_draws_the_paper_disturbance_alone():
     fig = plots.disturbance_estimate(calm)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert labels[0] == "applied (constant part)"
-    assert not lines_by_gid(fig, "wind force")
+    assert not lines_by_gid(fig, "wind force") and not lines_by_gid(fig, "wind moment")
     plots.plt.close(fig)

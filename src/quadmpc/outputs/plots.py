@@ -176,21 +176,23 @@ def disturbance_estimate(results: dict, title: str = ""):
     for the flights whose controller estimates one.
 
     What acts is drawn for the first flight that makes an estimate (or the first flight):
-    the paper's disturbance (its constant earth-frame part) and, when the wind blows, the
-    wind's force on the body (the logged drag, ``wind_force``) and their sum, the external
-    force the estimate should follow. Other flights feel nearly the same drag on the same
-    path; their own is in their logs.
+    the paper's disturbance (its constant earth-frame force, its moment with the noise)
+    and, when the air pushes, the wind's force and moment on the body (the logged
+    ``wind_force``, ``wind_moment``) and their sum, what the estimate should follow. Other
+    flights feel nearly the same drag on the same path; their own is in their logs.
     """
     fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
     acting = next((r.log for r in results.values()
                    if not np.isnan(r.log.disturbance_estimate).all()), _first(results).log)
-    wind_force = np.nan_to_num(acting.wind_force)
-    windy = bool(np.any(wind_force != 0.0))
+    force, moment = np.nan_to_num(acting.wind_force), np.nan_to_num(acting.wind_moment)
+    pushes, turns = bool(np.any(force != 0.0)), bool(np.any(moment != 0.0))
     for row, axis in enumerate("xyz"):
-        _draw_acting(axes[row, 0], acting, wind_force[:, row], row, windy)
-        moment = acting.wrench_body[:, 3 + row]
-        axes[row, 1].plot(acting.t, moment, color="k", lw=1, alpha=0.4,
-                          label="applied (with noise; the wind makes no moment)")
+        _draw_acting(axes[row, 0], acting.t, acting.force_earth[:, row], force[:, row], pushes,
+                     ("applied (constant part)", "paper's disturbance (constant part)",
+                      "wind's force (drag on the body)"), "force")
+        _draw_acting(axes[row, 1], acting.t, acting.wrench_body[:, 3 + row], moment[:, row],
+                     turns, ("applied (with noise)", "paper's disturbance (with noise)",
+                             "wind's moment (rotor aerodynamics)"), "moment")
         for i, (label, res) in enumerate(results.items()):
             est = res.log.disturbance_estimate
             if np.isnan(est).all():
@@ -208,19 +210,20 @@ def disturbance_estimate(results: dict, title: str = ""):
     return fig
 
 
-def _draw_acting(ax, log, wind_force, row: int, windy: bool) -> None:
-    """The external force on axis ``row`` of ``log``'s flight (earth, N): the paper's
-    disturbance, and with wind its drag and the sum of both (the line to compare with)."""
-    paper = log.force_earth[:, row]
+def _draw_acting(ax, t, paper, wind, windy: bool, labels: tuple, kind: str) -> None:
+    """What acts on one axis: the paper's disturbance ``paper``, and when ``windy`` the
+    wind's part ``wind`` and the sum of both (the line to compare the estimate with);
+    ``labels``: the paper's part alone, beside the wind's, the wind's; ``kind``: force or
+    moment (the lines' gids)."""
     if not windy:
-        ax.plot(log.t, paper, color="k", lw=2, alpha=0.5, label="applied (constant part)")
+        thick = {"lw": 2, "alpha": 0.5} if kind == "force" else {"lw": 1, "alpha": 0.4}
+        ax.plot(t, paper, color="k", label=labels[0], **thick)
         return
-    ax.plot(log.t, paper + wind_force, color="k", lw=2, alpha=0.5,
-            label="applied: paper's disturbance + wind's force", gid="applied total")
-    ax.plot(log.t, paper, color="0.45", lw=1, linestyle=(0, (1, 1)),
-            label="paper's disturbance (constant part)", gid="paper disturbance")
-    ax.plot(log.t, wind_force, color="tab:cyan", lw=1,
-            label="wind's force (drag on the body)", gid="wind force")
+    ax.plot(t, paper + wind, color="k", lw=2, alpha=0.5, gid=f"applied total {kind}",
+            label=f"applied: paper's disturbance + wind's {kind}")
+    ax.plot(t, paper, color="0.45", lw=1, linestyle=(0, (1, 1)), label=labels[1],
+            gid=f"paper {kind}")
+    ax.plot(t, wind, color="tab:cyan", lw=1, label=labels[2], gid=f"wind {kind}")
 
 
 @_one_or_many

@@ -24,7 +24,7 @@ import numpy as np
 from .._numba.jit import jit
 from ..environment.paper_disturbance import draw_disturbance
 from ..model.mixer import SPIN
-from .rigid_body import air_force, fly_extended, fly_held
+from .rigid_body import air_wrench, fly_extended, fly_held
 from ..environment.wind import held_wind
 
 
@@ -73,9 +73,10 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         place.
     wind : ndarray (n, 3), path : ndarray (n + 1, 12)
         Work arrays: the wind held over each step, the states after each step.
-    out : ndarray (18,)
+    out : ndarray (21,)
         Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3),
-        the air's force on the body now (3, N, earth: :func:`air_force`)].
+        the air's force (3, N, earth) and moment (3, N m, body) on the body now
+        (:func:`~quadmpc.plants.rigid_body.air_wrench`)].
     """
     commanded_speeds(minv, inputs, out[0:4])
     if dist_on:
@@ -92,9 +93,9 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         rotors = np.empty(4)
         for i in range(4):
             rotors[i] = min(max(out[i], rotor_limits[0]), rotor_limits[1])
-        air_force(state, rotors, wind[0], drag, motors[5], motors[6], True, out[15:18])
+        air_wrench(state, rotors, wind[0], drag, motors[5], motors[6], True, out[15:21])
     else:
-        air_force(state, spinning, wind[0], drag, motors[5], motors[6], motors[0], out[15:18])
+        air_wrench(state, spinning, wind[0], drag, motors[5], motors[6], motors[0], out[15:21])
     if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
         fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
                      wrench, h, n, wind, drag, out[4:8], out[8:12], path)
@@ -105,4 +106,4 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The work arrays of :func:`advance_plant_side` for ``n`` RK4 steps: wind, path, out."""
-    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(18)
+    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(21)

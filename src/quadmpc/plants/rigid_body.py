@@ -98,14 +98,14 @@ def _aero_wrench(s, cf, sf, ct, st, cp, sp, omega, geom, aero, air, wb, wrench):
 
 
 @jit(inline=True)
-def air_force(s, rotors, wind, drag, geometry, aero, extended, out):
-    """The air's force (N, earth frame) on the airframe at ``s`` (12,) in the wind ``wind``
-    (3,) (m/s, earth), into ``out`` (3,): the wind's body drag ``k_i |a_i| a_i`` on
-    ``a = R^T wind - V`` (``drag`` the gains k_i), plus, on the ``extended`` plant, the
-    rotor drag, inflow, translational lift and parasitic drag of :func:`_aero_wrench` with
-    the rotors at ``rotors`` (rad/s; ``aero`` all zero: none). With the sample's start
-    state, wind and rotor speeds it is the force the plant's first RK4 stage applies;
-    the moments of the rotor aerodynamics are not in it."""
+def air_wrench(s, rotors, wind, drag, geometry, aero, extended, out):
+    """The air's force (N, earth frame) and moment (N m, body frame) on the airframe at
+    ``s`` (12,) in the wind ``wind`` (3,) (m/s, earth), into ``out`` (6,): the wind's body
+    drag ``k_i |a_i| a_i`` on ``a = R^T wind - V`` (``drag`` the gains k_i; no moment), plus,
+    on the ``extended`` plant, the rotor drag, inflow, translational lift and parasitic drag
+    of :func:`_aero_wrench` and their moments, with the rotors at ``rotors`` (rad/s;
+    ``aero`` all zero: none). With the sample's start state, wind and rotor speeds it is
+    what the plant's first RK4 stage of the sample applies."""
     cf, sf = math.cos(s[9]), math.sin(s[9])
     ct, st = math.cos(s[10]), math.sin(s[10])
     cp, sp = math.cos(s[11]), math.sin(s[11])
@@ -116,10 +116,12 @@ def air_force(s, rotors, wind, drag, geometry, aero, extended, out):
     ay = r01 * wind[0] + r11 * wind[1] + r21 * wind[2] - s[1]
     az = r02 * wind[0] + r12 * wind[1] + r22 * wind[2] - s[2]
     fx, fy, fz = drag[0] * abs(ax) * ax, drag[1] * abs(ay) * ay, drag[2] * abs(az) * az
+    out[3] = out[4] = out[5] = 0.0
     if extended:  # the paper's plant has no rotor aerodynamics: skip their arithmetic
         wrench = np.zeros(6)
         _aero_wrench(s, cf, sf, ct, st, cp, sp, rotors, geometry, aero, wind, wrench, wrench)
         fx, fy, fz = fx + wrench[0], fy + wrench[1], fz + wrench[2]
+        out[3], out[4], out[5] = wrench[3], wrench[4], wrench[5]
     out[0] = r00 * fx + r01 * fy + r02 * fz
     out[1] = r10 * fx + r11 * fy + r12 * fz
     out[2] = r20 * fx + r21 * fy + r22 * fz
@@ -271,15 +273,16 @@ class RigidBodyPlant:
         return (bool(self.extended), bool(self.settings.motor_dynamics), float(self._tau_up),
                 float(self._tau_down), float(self._rate_limit), self._geometry, self._aero)
 
-    def air_force(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
-        """The air's force (3,) (N, earth) on the body now (:func:`air_force`), in the wind
-        ``wind`` (3,) (m/s, earth), the rotors at the start of a sample commanded to
-        ``commanded_speeds`` (rad/s): spinning with motor dynamics, at the command without."""
+    def air_wrench(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """The air's force (N, earth) and moment (N m, body) (6,) on the body now
+        (:func:`air_wrench`), in the wind ``wind`` (3,) (m/s, earth), the rotors at the start
+        of a sample commanded to ``commanded_speeds`` (rad/s): spinning with motor dynamics,
+        at the command without."""
         rotors = (self.rotor_speeds if self.settings.motor_dynamics
                   else saturate_rotor_speeds(self.params, np.asarray(commanded_speeds, float)))
-        out = np.empty(3)
-        air_force(self.state, rotors, np.asarray(wind, float), self.drag, self._geometry,
-                  self._aero, self.extended, out)
+        out = np.empty(6)
+        air_wrench(self.state, rotors, np.asarray(wind, float), self.drag, self._geometry,
+                   self._aero, self.extended, out)
         return out
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:

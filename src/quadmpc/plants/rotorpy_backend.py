@@ -100,17 +100,17 @@ class RotorPyPlant:
         self._aero = np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
                                *params.parasitic_drag]) * float(settings.rotor_aero)
 
-    def air_force(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
-        """The air's force (3,) (N, earth) on the body now, as
-        :meth:`quadmpc.plants.rigid_body.RigidBodyPlant.air_force` evaluates it: quadmpc's
+    def air_wrench(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """The air's force (N, earth) and moment (N m, body) (6,) on the body now, as
+        :meth:`quadmpc.plants.rigid_body.RigidBodyPlant.air_wrench` evaluates it: quadmpc's
         body drag, or RotorPy's lumped rotor aerodynamics (quadmpc's copy of its formulas)."""
-        from .rigid_body import air_force
+        from .rigid_body import air_wrench
 
         rotors = (self.rotor_speeds if self.settings.motor_dynamics
                   else saturate_rotor_speeds(self.params, np.asarray(commanded_speeds, float)))
-        out = np.empty(3)
-        air_force(self.state, rotors, np.asarray(wind, float), self._drag, self._geometry,
-                  self._aero, bool(self.settings.rotor_aero), out)
+        out = np.empty(6)
+        air_wrench(self.state, rotors, np.asarray(wind, float), self._drag, self._geometry,
+                   self._aero, bool(self.settings.rotor_aero), out)
         return out
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:

@@ -46,7 +46,7 @@ a row (up to it) whose position error exceeded the tracking bound."""
 
 STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
     STEP_US, FALLBACK, LIMITED, ESTIMATE, SEEN, BIAS_ESTIMATE, BIAS_TRUE, SIGMA, POSE, NEES, \
-    NIS, WIND_FORCE = range(22)
+    NIS, WIND_FORCE, WIND_MOMENT = range(23)
 """Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
 COMMAND, ATTITUDE, SOLVE, FALLEN_BACK, THRUST_LIMITED, DISTURBANCE = 0, 4, 7, 8, 9, 10
 COMMAND_SIZE = 16
@@ -56,7 +56,8 @@ fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none
 LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
               "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
               "u1_limited", "disturbance_estimate", "estimate", "bias_estimate", "bias_true",
-              "estimate_sigma", "pose_measurement", "nees", "nis", "wind_force")
+              "estimate_sigma", "pose_measurement", "nees", "nis", "wind_force",
+              "wind_moment")
 """The :class:`~quadmpc.simulation.results.FlightLog` fields the kernels write, in index order."""
 
 
@@ -181,7 +182,8 @@ def fly_sample(k, t, inputs, state, spinning, plant, log):
                        sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body,
                        wrench, wind, path, out)
     log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
-    log[FORCE][k], log[WRENCH][k], log[WIND_FORCE][k] = force_earth, wrench, out[15:18]
+    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
+    log[WIND_FORCE][k], log[WIND_MOMENT][k] = out[15:18], out[18:21]
     spinning[:] = out[4:8]
     state[:] = path[n_sub]
     sensing = plant[PLANT_SENSING]
@@ -194,7 +196,7 @@ def fly_split(k, t, first, then, state, spinning, plant, log):
     """:func:`fly_sample` for a sample split by the delay: ``first`` inputs until the
     switch (``split[0]`` s in), ``then`` after it, each part on its own RK4 steps; one
     disturbance draw; the log takes the first part's commanded speeds, wind and the air's
-    force (as :meth:`quadmpc.simulator.PlantSide.advance` does)."""
+    wrench (as :meth:`quadmpc.simulator.PlantSide.advance` does)."""
     (minv, mix, rotor_limits, c, motors), env = plant[PLANT_STATIC], plant[PLANT_ENVIRONMENT]
     drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
         sigma_fixed, snr_db, period, force_earth, moment_body, wrench, _, _, out = env
@@ -206,7 +208,8 @@ def fly_split(k, t, first, then, state, spinning, plant, log):
                        wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares,
                        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind1,
                        path1, out)
-    log[COMMANDED][k], log[WIND][k], log[WIND_FORCE][k] = out[0:4], out[12:15], out[15:18]
+    log[COMMANDED][k], log[WIND][k] = out[0:4], out[12:15]
+    log[WIND_FORCE][k], log[WIND_MOMENT][k] = out[15:18], out[18:21]
     advance_plant_side(t + a, then, minv, mix, rotor_limits, c, motors, path1[n1], out[4:8],
                        rest / n2, n2, drag,
                        wind_velocity, wind_dt, wind_on, False, unit_noise, clock, sum_squares,

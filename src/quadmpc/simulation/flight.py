@@ -131,7 +131,7 @@ class PlantSide:
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return (plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15],
-                out[15:18])
+                out[15:21])
 
     def _fused_split(self, t: float, command: ControlCommand, then: ControlCommand) -> None:
         """The fused sample in its two parts (:class:`~quadmpc.simulation.delay_line.DelayLine`):
@@ -142,11 +142,11 @@ class PlantSide:
         advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
                            plant.state, plant.rotor_speeds, a / n1, n1, *env[:-3], wind1, path1,
                            out)
-        first = out[0:4].copy(), out[12:18].copy()
+        first = out[0:4].copy(), out[12:21].copy()
         advance_plant_side(t + a, np.asarray(then.inputs, float), *self._fused_static,
                            path1[n1], out[4:8], rest / n2, n2, *env[:4], False, *env[5:-3],
                            wind2, path2, out)
-        out[0:4], out[12:18] = first
+        out[0:4], out[12:21] = first
         plant.state = path2[n2].copy()
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
@@ -189,15 +189,15 @@ class PlantSide:
 
         Returns the new state, the rotor speeds now spinning, and what to log:
         commanded rotor speeds, the inputs the rotors produced, the disturbance
-        sample, the wind and the air's force on the body (those three at the sample's
-        start; the force NaN for a plant without ``air_force``).
+        sample, the wind and the air's wrench on the body (those three at the sample's
+        start; NaN for a plant without ``air_wrench``).
         """
         if self.fused and (then is None or self.sensing is None):
             return self._advance_fused(t, command, then)
         commanded = mixer.rotor_speeds_from_inputs(self.model, command.inputs)
         dist = self.disturbance.sample(t, command.inputs)
-        air_force = getattr(self.plant, "air_force", None)  # before the plant flies
-        force = np.full(3, np.nan) if air_force is None else air_force(
+        air_wrench = getattr(self.plant, "air_wrench", None)  # before the plant flies
+        force = np.full(6, np.nan) if air_wrench is None else air_wrench(
             commanded, self._held(t, 1, self.sample_time)[0])
         if then is not None and self.sensing is not None:
             return *self._fly_sensed_split(t, commanded, mixer.rotor_speeds_from_inputs(
@@ -350,12 +350,12 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
             command = controller.step(t, seen, rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
             command, then = side.delayed(command)
-            new_state, rotor_speeds, commanded, applied, dist, wind_now, wind_force = \
+            new_state, rotor_speeds, commanded, applied, dist, wind_now, air = \
                 side.advance(t, command, then)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
             return k, f"numerical failure: {type(exc).__name__}: {exc}", state
         log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
-                   step_us, wind_now, wind_force)
+                   step_us, wind_now, air)
         state = new_state
     return log.t.shape[0], "", state
 

@@ -34,6 +34,7 @@ class FlightLog:
     step_us: np.ndarray           # (n,) wall time of the whole controller step, us
     wind: np.ndarray              # (n, 3) wind velocity at t_k, earth frame, m/s
     wind_force: np.ndarray        # (n, 3) the air's force on the body at t_k (drag), earth, N
+    wind_moment: np.ndarray       # (n, 3) its moment (rotor aerodynamics only), body, N m
     disturbance_estimate: np.ndarray  # (n, 6) controller's estimate: force earth N, moment body
                                       # N m (NaN for controllers that estimate none)
     estimate: np.ndarray          # (n, 12) the state the controller saw (NaN: the true state)
@@ -53,7 +54,7 @@ class FlightLog:
                   "ref_velocity": (n, 3), "ref_yaw": (n,), "attitude_ref": (n, 3),
                   "inputs": (n, 4), "applied_inputs": (n, 4), "rotor_speeds": (n, 4),
                   "force_earth": (n, 3), "wrench_body": (n, 6), "solve_us": (n,),
-                  "step_us": (n,), "wind": (n, 3), "wind_force": (n, 3),
+                  "step_us": (n,), "wind": (n, 3), "wind_force": (n, 3), "wind_moment": (n, 3),
                   "disturbance_estimate": (n, 6),
                   "estimate": (n, 12), "bias_estimate": (n, 6), "bias_true": (n, 6),
                   "estimate_sigma": (n, 6), "pose_measurement": (n, 6), "nees": (n,),
@@ -62,8 +63,8 @@ class FlightLog:
         return cls(**arrays, fallback=np.zeros(n, bool), u1_limited=np.zeros(n, bool))
 
     def record(self, k, t, state, velocity, ref, command, rotor_speeds, applied, dist,
-               step_us, wind, wind_force) -> None:
-        """Store sample ``k``."""
+               step_us, wind, air_wrench) -> None:
+        """Store sample ``k`` (``air_wrench``: the air's force, earth, and moment, body)."""
         self.t[k] = t
         self.state[k] = state
         self.velocity[k] = velocity
@@ -79,7 +80,7 @@ class FlightLog:
         self.solve_us[k] = command.solve_us
         self.step_us[k] = step_us
         self.wind[k] = wind
-        self.wind_force[k] = wind_force
+        self.wind_force[k], self.wind_moment[k] = air_wrench[:3], air_wrench[3:]
         self.fallback[k] = command.fallback
         self.u1_limited[k] = command.u1_limited
         if command.disturbance_estimate is not None:
@@ -123,6 +124,8 @@ class FlightLog:
             cols[f"wind_{axis}"] = self.wind[:, i]
         for i, axis in enumerate("xyz"):
             cols[f"wind_force_{axis}"] = self.wind_force[:, i]
+        for i, axis in enumerate("xyz"):
+            cols[f"wind_moment_{axis}"] = self.wind_moment[:, i]
         for i, n in enumerate(("fx_earth", "fy_earth", "fz_earth", "mx_body", "my_body",
                                "mz_body")):
             cols[f"dhat_{n}"] = self.disturbance_estimate[:, i]
