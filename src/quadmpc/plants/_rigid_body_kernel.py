@@ -88,18 +88,15 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         wind[:] = 0.0
     for i in range(3):
         out[12 + i] = wind[0, i]
-    # before flying (``spinning`` may be out[4:8], and the state moves)
-    if motors[0] and not motors[1]:  # no motor lag: the rotors spin at the command at once
-        rotors = np.empty(4)
-        for i in range(4):
-            rotors[i] = min(max(out[i], rotor_limits[0]), rotor_limits[1])
-        air_wrench(state, rotors, wind[0], drag, motors[5], motors[6], True, out[15:21])
-    else:
-        air_wrench(state, spinning, wind[0], drag, motors[5], motors[6], motors[0], out[15:21])
     if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
         fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
-                     wrench, h, n, wind, drag, out[4:8], out[8:12], path)
+                     wrench, h, n, wind, drag, out[4:8], out[8:12], path, out[15:21])
     else:
+        if wind_on:  # the paper's plant feels the air through the body drag alone
+            air_wrench(state, spinning, wind[0], drag, motors[5], motors[6], False, out[15:21])
+        else:  # and without wind not at all: nothing to evaluate
+            for i in range(15, 21):
+                out[i] = 0.0
         fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind,
                  drag, out[4:8], out[8:12], path)
 

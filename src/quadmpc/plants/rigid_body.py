@@ -207,7 +207,7 @@ def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, d
 
 @jit
 def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, wb, h, n, wind,
-                 drag, end_speeds, applied, path):
+                 drag, end_speeds, applied, path, air):
     """:meth:`RigidBodyPlant.advance` with motors or rotor aerodynamics on, for compiled
     callers: the command clipped to ``rotor_limits`` (rad/s) drives the motors spinning at
     ``spinning`` through :func:`_rk4_extended` (``n`` RK4 steps of ``h`` s), the very call
@@ -215,11 +215,17 @@ def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, w
     rotor speeds at the end into ``end_speeds`` (the motors' state, carried to the next
     sample by the caller), the inputs they give into ``applied`` and the end state into
     ``path[n]`` (``path[0]`` = ``state``; the rows between are not written: the Python
-    plant cannot record them either, :attr:`RigidBodyPlant.can_record`)."""
+    plant cannot record them either, :attr:`RigidBodyPlant.can_record`), and the air's
+    wrench at the start (:func:`air_wrench`, the rotors spinning or, without motor lag, at
+    the command) into ``air`` (6,)."""
     _, motor_on, tau_up, tau_down, rate_limit, geometry, aero = motors
     cmd = np.empty(4)
     for i in range(4):  # saturate_rotor_speeds
         cmd[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
+    if motor_on:  # before the motors move on (``end_speeds`` may be ``spinning``)
+        air_wrench(state, spinning, wind[0], drag, geometry, aero, True, air)
+    else:
+        air_wrench(state, cmd, wind[0], drag, geometry, aero, True, air)
     end, speeds = _rk4_extended(c, state, spinning, cmd, tau_up, tau_down, rate_limit, motor_on,
                                 mix, SPIN, geometry, aero, fe, wb, h, n, wind, drag)
     path[0] = state
