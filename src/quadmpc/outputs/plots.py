@@ -172,20 +172,27 @@ def tracking_error(results: dict, title: str = ""):
 
 @_one_or_many
 def disturbance_estimate(results: dict, title: str = ""):
-    """Estimated disturbance force (earth, N) and moment (body, N m) against the applied
-    constant parts, for the flights whose controller estimates one."""
+    """Estimated disturbance force (earth, N) and moment (body, N m) against what acts,
+    for the flights whose controller estimates one.
+
+    What acts is drawn for the first flight that makes an estimate (or the first flight):
+    the paper's disturbance (its constant earth-frame force, its moment with the noise)
+    and, when the air pushes, the wind's force and moment on the body (the logged
+    ``wind_force``, ``wind_moment``) and their sum, what the estimate should follow. Other
+    flights feel nearly the same drag on the same path; their own is in their logs.
+    """
     fig, axes = canvas.subplots(3, 2, figsize=(11, 7), sharex=True)
-    first = _first(results).log
-    # the wind's drag is not logged: say so where the estimate would otherwise look wrong
-    windy = bool(np.any(np.nan_to_num(first.wind) != 0.0))
-    applied = ("paper's disturbance (constant part; the wind's drag, not drawn, adds to it)"
-               if windy else "applied (constant part)")
+    acting = next((r.log for r in results.values()
+                   if not np.isnan(r.log.disturbance_estimate).all()), _first(results).log)
+    force, moment = np.nan_to_num(acting.wind_force), np.nan_to_num(acting.wind_moment)
+    pushes, turns = bool(np.any(force != 0.0)), bool(np.any(moment != 0.0))
     for row, axis in enumerate("xyz"):
-        axes[row, 0].plot(first.t, first.force_earth[:, row], color="k", lw=2, alpha=0.5,
-                          label=applied)
-        moment = first.wrench_body[:, 3 + row]
-        axes[row, 1].plot(first.t, moment, color="k", lw=1, alpha=0.4,
-                          label="applied (with noise)")
+        _draw_acting(axes[row, 0], acting.t, acting.force_earth[:, row], force[:, row], pushes,
+                     ("applied (constant part)", "paper's disturbance (constant part)",
+                      "wind's force (drag on the body)"), "force")
+        _draw_acting(axes[row, 1], acting.t, acting.wrench_body[:, 3 + row], moment[:, row],
+                     turns, ("applied (with noise)", "paper's disturbance (with noise)",
+                             "wind's moment (rotor aerodynamics)"), "moment")
         for i, (label, res) in enumerate(results.items()):
             est = res.log.disturbance_estimate
             if np.isnan(est).all():
@@ -201,6 +208,22 @@ def disturbance_estimate(results: dict, title: str = ""):
     axes[-1, 1].set_xlabel("t (s)")
     _lay_out(fig, title)
     return fig
+
+
+def _draw_acting(ax, t, paper, wind, windy: bool, labels: tuple, kind: str) -> None:
+    """What acts on one axis: the paper's disturbance ``paper``, and when ``windy`` the
+    wind's part ``wind`` and the sum of both (the line to compare the estimate with);
+    ``labels``: the paper's part alone, beside the wind's, the wind's; ``kind``: force or
+    moment (the lines' gids)."""
+    if not windy:
+        thick = {"lw": 2, "alpha": 0.5} if kind == "force" else {"lw": 1, "alpha": 0.4}
+        ax.plot(t, paper, color="k", label=labels[0], **thick)
+        return
+    ax.plot(t, paper + wind, color="k", lw=2, alpha=0.5, gid=f"applied total {kind}",
+            label=f"applied: paper's disturbance + wind's {kind}")
+    ax.plot(t, paper, color="0.45", lw=1, linestyle=(0, (1, 1)), label=labels[1],
+            gid=f"paper {kind}")
+    ax.plot(t, wind, color="tab:cyan", lw=1, label=labels[2], gid=f"wind {kind}")
 
 
 @_one_or_many

@@ -16,10 +16,10 @@ object with this interface (docs/model.md has a complete example).
 
 from __future__ import annotations
 
-from .interface import (PLANT_KINDS, CompiledPlant, Plant, PlantSettings, PlantStep,
+from .interface import (PLANT_KINDS, AirWrenchPlant, CompiledPlant, Plant, PlantSettings, PlantStep,
                         RecordingPlant, require_rotorpy)
 
-__all__ = ["PLANT_KINDS", "CompiledPlant", "Plant", "PlantSettings", "PlantStep",
+__all__ = ["PLANT_KINDS", "AirWrenchPlant", "CompiledPlant", "Plant", "PlantSettings", "PlantStep",
            "RecordingPlant", "make_plant", "require_rotorpy"]
 
 

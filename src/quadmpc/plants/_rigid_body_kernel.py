@@ -24,7 +24,7 @@ import numpy as np
 from .._numba.jit import jit
 from ..environment.paper_disturbance import draw_disturbance
 from ..model.mixer import SPIN
-from .rigid_body import fly_extended, fly_held
+from .rigid_body import air_wrench, fly_extended, fly_held
 from ..environment.wind import held_wind
 
 
@@ -73,8 +73,10 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         place.
     wind : ndarray (n, 3), path : ndarray (n + 1, 12)
         Work arrays: the wind held over each step, the states after each step.
-    out : ndarray (15,)
-        Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3)].
+    out : ndarray (21,)
+        Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3),
+        the air's force (3, N, earth) and moment (3, N m, body) on the body now
+        (:func:`~quadmpc.plants.rigid_body.air_wrench`)].
     """
     commanded_speeds(minv, inputs, out[0:4])
     if dist_on:
@@ -88,12 +90,17 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         out[12 + i] = wind[0, i]
     if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
         fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
-                     wrench, h, n, wind, drag, out[4:8], out[8:12], path)
+                     wrench, h, n, wind, drag, out[4:8], out[8:12], path, out[15:21])
     else:
+        if wind_on:  # the paper's plant feels the air through the body drag alone
+            air_wrench(state, spinning, wind[0], drag, motors[5], motors[6], False, out[15:21])
+        else:  # and without wind not at all: nothing to evaluate
+            for i in range(15, 21):
+                out[i] = 0.0
         fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind,
                  drag, out[4:8], out[8:12], path)
 
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The work arrays of :func:`advance_plant_side` for ``n`` RK4 steps: wind, path, out."""
-    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(15)
+    return np.zeros((n, 3)), np.empty((n + 1, 12)), np.empty(21)

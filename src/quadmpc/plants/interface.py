@@ -123,6 +123,18 @@ class RecordingPlant(Plant, Protocol):
 
 
 @runtime_checkable
+class AirWrenchPlant(Plant, Protocol):
+    """A :class:`Plant` that says what the air does to it, for the log's ``wind_force`` and
+    ``wind_moment`` columns (a plant without it logs NaN there)."""
+
+    def air_wrench(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """The air's force (N, earth) and moment (N m, body), (6,), on the body at the
+        start of a sample: rotors commanded to ``commanded_speeds`` (4,, rad/s), in the wind
+        ``wind`` (3,, m/s, earth)."""
+        ...
+
+
+@runtime_checkable
 class CompiledPlant(Plant, Protocol):
     """A :class:`Plant` whose whole sample the compiled plant side flies
     (:func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the built-in rigid body):

@@ -98,6 +98,36 @@ def _aero_wrench(s, cf, sf, ct, st, cp, sp, omega, geom, aero, air, wb, wrench):
 
 
 @jit(inline=True)
+def air_wrench(s, rotors, wind, drag, geometry, aero, extended, out):
+    """The air's force (N, earth frame) and moment (N m, body frame) on the airframe at
+    ``s`` (12,) in the wind ``wind`` (3,) (m/s, earth), into ``out`` (6,): the wind's body
+    drag ``k_i |a_i| a_i`` on ``a = R^T wind - V`` (``drag`` the gains k_i; no moment), plus,
+    on the ``extended`` plant, the rotor drag, inflow, translational lift and parasitic drag
+    of :func:`_aero_wrench` and their moments, with the rotors at ``rotors`` (rad/s;
+    ``aero`` all zero: none). With the sample's start state, wind and rotor speeds it is
+    what the plant's first RK4 stage of the sample applies."""
+    cf, sf = math.cos(s[9]), math.sin(s[9])
+    ct, st = math.cos(s[10]), math.sin(s[10])
+    cp, sp = math.cos(s[11]), math.sin(s[11])
+    r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    r20, r21, r22 = -st, sf * ct, cf * ct
+    ax = r00 * wind[0] + r10 * wind[1] + r20 * wind[2] - s[0]  # as derivative_at_attitude
+    ay = r01 * wind[0] + r11 * wind[1] + r21 * wind[2] - s[1]
+    az = r02 * wind[0] + r12 * wind[1] + r22 * wind[2] - s[2]
+    fx, fy, fz = drag[0] * abs(ax) * ax, drag[1] * abs(ay) * ay, drag[2] * abs(az) * az
+    out[3] = out[4] = out[5] = 0.0
+    if extended:  # the paper's plant has no rotor aerodynamics: skip their arithmetic
+        wrench = np.zeros(6)
+        _aero_wrench(s, cf, sf, ct, st, cp, sp, rotors, geometry, aero, wind, wrench, wrench)
+        fx, fy, fz = fx + wrench[0], fy + wrench[1], fz + wrench[2]
+        out[3], out[4], out[5] = wrench[3], wrench[4], wrench[5]
+    out[0] = r00 * fx + r01 * fy + r02 * fz
+    out[1] = r10 * fx + r11 * fy + r12 * fz
+    out[2] = r20 * fx + r21 * fy + r22 * fz
+
+
+@jit(inline=True)
 def _stage(c, s, omega, inputs, net, geom, aero, fe, wb, air, drag, wrench, out):
     """The 12-state derivative at one RK4 stage with the rotors at ``omega`` giving ``inputs``.
 
@@ -177,7 +207,7 @@ def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, d
 
 @jit
 def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, wb, h, n, wind,
-                 drag, end_speeds, applied, path):
+                 drag, end_speeds, applied, path, air):
     """:meth:`RigidBodyPlant.advance` with motors or rotor aerodynamics on, for compiled
     callers: the command clipped to ``rotor_limits`` (rad/s) drives the motors spinning at
     ``spinning`` through :func:`_rk4_extended` (``n`` RK4 steps of ``h`` s), the very call
@@ -185,11 +215,17 @@ def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, w
     rotor speeds at the end into ``end_speeds`` (the motors' state, carried to the next
     sample by the caller), the inputs they give into ``applied`` and the end state into
     ``path[n]`` (``path[0]`` = ``state``; the rows between are not written: the Python
-    plant cannot record them either, :attr:`RigidBodyPlant.can_record`)."""
+    plant cannot record them either, :attr:`RigidBodyPlant.can_record`), and the air's
+    wrench at the start (:func:`air_wrench`, the rotors spinning or, without motor lag, at
+    the command) into ``air`` (6,)."""
     _, motor_on, tau_up, tau_down, rate_limit, geometry, aero = motors
     cmd = np.empty(4)
     for i in range(4):  # saturate_rotor_speeds
         cmd[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
+    if motor_on:  # before the motors move on (``end_speeds`` may be ``spinning``)
+        air_wrench(state, spinning, wind[0], drag, geometry, aero, True, air)
+    else:
+        air_wrench(state, cmd, wind[0], drag, geometry, aero, True, air)
     end, speeds = _rk4_extended(c, state, spinning, cmd, tau_up, tau_down, rate_limit, motor_on,
                                 mix, SPIN, geometry, aero, fe, wb, h, n, wind, drag)
     path[0] = state
@@ -247,6 +283,18 @@ class RigidBodyPlant:
         """:meth:`quadmpc.plants.CompiledPlant.compiled_arrays`: the arrays the compiled
         plant side flies this plant with."""
         return self.rotor_mixing, self.rotor_limits, self.constants, self.kernel_motors, self.drag
+
+    def air_wrench(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """The air's force (N, earth) and moment (N m, body) (6,) on the body now
+        (:func:`air_wrench`), in the wind ``wind`` (3,) (m/s, earth), the rotors at the start
+        of a sample commanded to ``commanded_speeds`` (rad/s): spinning with motor dynamics,
+        at the command without."""
+        rotors = (self.rotor_speeds if self.settings.motor_dynamics
+                  else saturate_rotor_speeds(self.params, np.asarray(commanded_speeds, float)))
+        out = np.empty(6)
+        air_wrench(self.state, rotors, np.asarray(wind, float), self.drag, self._geometry,
+                   self._aero, self.extended, out)
+        return out
 
     def reset(self, state: np.ndarray, rotor_speeds: np.ndarray) -> None:
         self.state = np.array(state, float)
