@@ -311,10 +311,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .export.commands import add_export_commands
 
     add_export_commands(sub, whole_number)
-    from .cli_arguments import add_quiet
+    from .cli_arguments import add_json, add_quiet, add_seed
 
-    for name in ("export", "sil", "check"):  # commands defined elsewhere take it too
+    for name in ("export", "sil", "check", "certify"):  # commands defined elsewhere take it too
         add_quiet(sub.choices[name])
+    add_json(sub.choices["certify"], "the certificate")
+    add_seed(sub.choices["certify"], 0, "seed of the sample points that spare the LPs")
     return parser
 
 

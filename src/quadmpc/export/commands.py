@@ -222,3 +222,13 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("--qemu", action="store_true", help="also replay the flight's inputs on an "
                    "emulated STM32F405 (qemu-system-arm -M netduinoplus2) and compare")
     p.set_defaults(func=cmd_sil)
+
+    from quadmpc.export.certify import cmd_certify
+
+    p = sub.add_parser("certify", help="certify the exported QP's worst-case iterations over "
+                       "an operating box (and the step's operations and cycles from them)")
+    p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
+    p.add_argument("--box", default=None, help="a TOML file of the box (lower/upper per "
+                   "parameter group, [schedule] grid; default: from the scenario, "
+                   "docs/export.md)")
+    p.set_defaults(func=cmd_certify)

@@ -1,0 +1,126 @@
+"""``quadmpc certify``: the certifier replicates the compiled QP's decisions region by region,
+its bound covers sampled QPs and is tight on a dense 2-D slice; bad boxes are one line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from quadmpc.cli import main
+from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
+from quadmpc.export.certify import certify_point
+from quadmpc.export.certify_box import hover_moments
+from quadmpc.export.certify_problem import builder
+from quadmpc.scenarios import load_scenario
+
+SCENARIO = "examples/crazyflie-export.toml"
+# theta: attitude error (3), spinning moments (3), previous input (3), disturbance (3), thrust
+
+
+@pytest.fixture(scope="module")
+def problem():
+    b = builder(load_scenario(SCENARIO))
+    return b, b.parametric(np.zeros(4)), hover_moments(b), b.arguments[0][0] * b.arguments[0][1]
+
+
+def _box(moments, hover, error=0.0, previous=(0.0, 0.0, 0.0)):
+    lo, hi = np.zeros(13), np.zeros(13)
+    lo[:3], hi[:3] = -error, error
+    lo[6:9], hi[6:9] = -np.asarray(previous) * moments, np.asarray(previous) * moments
+    lo[12] = hi[12] = hover
+    return lo, hi
+
+
+def _iterations(pqp, thetas):
+    """The compiled solver's (numba kernel's) iterations and statuses at each theta."""
+    out = []
+    for theta in thetas:
+        f, lower, upper = pqp.data(theta)
+        _, status, iterations, _ = solve_qp(pqp.H, f, pqp.A, lower, upper, 200)
+        out.append((iterations, status))
+    return np.array(out)
+
+
+def test_the_replica_takes_the_compiled_solvers_decisions(problem):
+    """Inside every region the compiled solver's iteration count is the region's (equal, not
+    just bounded): a wrong tie-break, drop rule or step would give another count there."""
+    _, pqp, moments, hover = problem
+    lo, hi = _box(moments, hover, error=0.1, previous=(1.0, 1.0, 1.0))
+    cert = certify_point(pqp, lo, hi, keep_regions=True)
+    r = cert.result
+    assert r.complete and r.bound >= 2 and r.leaves > 10     # the rotor rows bind in it
+    thetas = np.random.default_rng(7).uniform(lo, hi, (10_000, 13))
+    solved = _iterations(pqp, thetas)
+    assert np.all(solved[:, 1] == 1)
+    free = hi > lo
+    u = ((thetas - 0.5 * (lo + hi)) / np.where(free, 0.5 * (hi - lo), 1.0))[:, free]
+    inside = np.zeros(len(u), bool)
+    for G, h, iterations, _ in r.regions:
+        margin = 1e-7 * np.linalg.norm(G, axis=1) if len(h) else np.zeros(0)
+        here = np.all(u @ G.T <= h - margin, axis=1) if len(h) else np.ones(len(u), bool)
+        assert np.all(solved[here, 0] == iterations), (iterations, solved[here, 0])
+        inside |= here
+    assert inside.mean() > 0.99          # all but the points within 1e-7 of a boundary
+    assert r.bound >= solved[:, 0].max()
+
+
+def test_the_bound_is_tight_on_a_dense_2d_slice(problem):
+    """Roll and pitch of the previous moments over 1.5 times what the rotors give at hover
+    (the rest fixed): the certified bound is the largest count on a 150 x 150 grid."""
+    _, pqp, moments, hover = problem
+    lo, hi = _box(moments, hover, previous=(1.5, 1.5, 0.0))
+    cert = certify_point(pqp, lo, hi)
+    assert cert.result.complete and cert.result.bound >= 2
+    grid = np.linspace(0.0, 1.0, 150)
+    thetas = np.repeat(lo[None], grid.size ** 2, axis=0)
+    a, b = np.meshgrid(grid, grid)
+    thetas[:, 6] = lo[6] + a.ravel() * (hi[6] - lo[6])
+    thetas[:, 7] = lo[7] + b.ravel() * (hi[7] - lo[7])
+    assert _iterations(pqp, thetas)[:, 0].max() == cert.result.bound
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "box.toml"
+    path.write_text(text)
+    return str(path)
+
+
+ONE_POINT = "[schedule]\nroll_rate = [0.0]\npitch_rate = [0.0]\nyaw_rate = [0.0]\n"
+
+
+@pytest.mark.parametrize("text", [
+    "[attitude_error]\nlower = [0.1, 0, 0]\nupper = [0, 0, 0]\n",        # lower > upper
+    "[attitude_error]\nlower = [0, 0]\nupper = [0, 0]\n",                # wrong size
+    "[wind]\nlower = [0]\nupper = [1]\n",                                # unknown group
+    "[schedule]\nroll_rate = []\n",                                      # empty grid
+    "[thrust]\nlower = 'a'\nupper = [1]\n",                              # not numbers
+    "[thrust\n",                                                         # not TOML
+])
+def test_a_bad_box_is_one_config_error_line(tmp_path, capsys, text):
+    assert main(["certify", SCENARIO, "--box", _write(tmp_path, text)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("quadmpc: error: --box") and "\n" not in err
+
+
+@pytest.mark.slow
+def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, problem):
+    """--json: the bound of the box's one grid point, the cap one above it, the cycles by
+    the export's cost model and whether they fit half of a 500 Hz loop at 168 MHz."""
+    from quadmpc.export.flops import budget_flops, worst_case_flops
+    from quadmpc.export.data import controller_data
+
+    box = _write(tmp_path, ONE_POINT + "[previous_input]\nlower = [-0.005, -0.005, 0]\n"
+                 "upper = [0.005, 0.005, 0]\n[spinning_moments]\nlower = [0, 0, 0]\n"
+                 "upper = [0, 0, 0]\n[disturbance]\nlower = [0, 0, 0]\nupper = [0, 0, 0]\n")
+    assert main(["certify", SCENARIO, "--box", box, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    sizes = controller_data(load_scenario(SCENARIO)).flop_sizes
+    assert out["complete"] and out["grid_points"] == 1 and out["bound"] >= 1
+    assert out["cap"] == out["bound"] + 1
+    assert out["cap_flops"] == worst_case_flops(sizes, out["cap"])
+    assert out["fits"] == (out["cap_flops"] <= budget_flops())
+    assert main(["certify", SCENARIO, "--box", box]) == 0
+    text = capsys.readouterr().out
+    assert f"at most {out['bound']} QP iterations" in text
