@@ -2,12 +2,13 @@
 upper bound, and the grid of scheduling points.
 
 The default, from the scenario (:func:`default_box`): the attitude error within
-:data:`DEFAULT_ERROR` rad on each axis, the thrust between :data:`DEFAULT_THRUST` times the
-vehicle's hover thrust (m g), the moments (the rotors' now, the last command, the
-disturbance estimate) within :data:`DEFAULT_MOMENT` of the smallest moment the rotors can give
-about that axis at hover (the rotor limits of the QP's own rows); the scheduling grid the
-rates in {-1, 0, 1} x :data:`DEFAULT_RATE` rad/s on each axis and the net rotor speed 0 (the
-vehicle's rotors spin in opposite pairs: net 0 at hover).
+:data:`DEFAULT_ERROR` rad on each axis; the previous moments within :data:`DEFAULT_MOMENT`
+times the largest moment the rotors can give about that axis at hover thrust (the rotor limits
+of the QP's own rows); the thrust at hover (m g); the moments the rotors give now and the
+disturbance estimate at 0; the scheduling grid the rates in {-1, 0, 1} x :data:`DEFAULT_RATE`
+rad/s on each axis and the net rotor speed 0 (the vehicle's rotors spin in opposite pairs: net
+0 at hover). It is a reduction: with the thrust, the rotors' moments or the disturbance also
+free the partition did not finish in minutes (docs/export.md, "Certified worst case").
 A box file (TOML) gives any group as ``[group] lower = [...] upper = [...]`` (the group's size,
 its units: :data:`quadmpc.export.certify_problem.GROUPS`), ``lower == upper`` fixing it, and
 ``[schedule] roll_rate, pitch_rate, yaw_rate, omega_net`` lists of grid values; what it does
@@ -29,14 +30,11 @@ from quadmpc.validation import ConfigError
 
 DEFAULT_ERROR = 0.1
 """rad: the default box's attitude error on each axis (5.7 degrees)."""
-DEFAULT_THRUST = (0.5, 1.5)
-"""The default box's thrust, as multiples of the hover thrust m g."""
-DEFAULT_MOMENT = 0.1
-"""The default box's moments, as a share of the smallest moment the rotors give at hover."""
+DEFAULT_MOMENT = 1.0
+"""The default box's previous moments, as a share of what the rotors give at hover."""
 DEFAULT_RATE = 1.0
 """rad/s: the default scheduling grid's rates are -1, 0, 1 times this on each axis."""
 SCHEDULE_KEYS = ("roll_rate", "pitch_rate", "yaw_rate", "omega_net")
-MOMENT_GROUPS = ("spinning_moments", "previous_input", "disturbance")
 
 
 @dataclass(frozen=True)
@@ -73,13 +71,12 @@ def hover_moments(builder: QPBuilder) -> np.ndarray:
 def default_box(builder: QPBuilder) -> Box:
     """The default box of the module docstring for the scenario's QP."""
     c = builder.arguments[0]
-    hover = c[0] * c[1]
+    hover = np.array([c[0] * c[1]])
     moments = DEFAULT_MOMENT * hover_moments(builder)
+    zero = np.zeros(3)
     bounds = {"attitude_error": (-DEFAULT_ERROR * np.ones(3), DEFAULT_ERROR * np.ones(3)),
-              "thrust": (np.array([DEFAULT_THRUST[0] * hover]),
-                         np.array([DEFAULT_THRUST[1] * hover]))}
-    for g in MOMENT_GROUPS:
-        bounds[g] = (-moments, moments.copy())
+              "previous_input": (-moments, moments.copy()), "thrust": (hover, hover.copy()),
+              "spinning_moments": (zero, zero.copy()), "disturbance": (zero, zero.copy())}
     rates = tuple(DEFAULT_RATE * r for r in (-1.0, 0.0, 1.0))
     return Box(bounds={g: bounds[g] for g in builder.names}, grid=(rates, rates, rates, (0.0,)))
 

@@ -59,6 +59,7 @@ class Result:
     bound: int = -1
     leaves: int = 0
     lps: int = 0
+    drops: int = 0                       # branches where an active constraint leaves
     statuses: dict = field(default_factory=dict)
     worst: np.ndarray | None = None      # a point (u) of a worst leaf
     complete: bool = True
@@ -291,6 +292,7 @@ class Certifier:
         if key == "add":
             return Node(G, h, x, node.rows + [node.p], node.signs + [node.sp], lam + [lam_p],
                         node.iteration + 1, node.box, pts)
+        self.result.drops += 1
         keep = [j for j in range(len(node.rows)) if j != key]
         return Node(G, h, x, [node.rows[j] for j in keep], [node.signs[j] for j in keep],
                     [lam[j] for j in keep], node.iteration, node.box, pts, node.p, node.sp,
