@@ -26,6 +26,7 @@ SMALLEST = {
     "agile_grid.py": ["--controllers", "lpv-mpc-of", "--frequencies", "0.1", "--presets",
                       "crazyflie", "--plants", "ideal", "--duration", "6"],
     "agile_regression.py": ["--seeds", "1", "--duration", "6", "--only", "crazyflie-real"],
+    "certify.py": ["--samples", "2000", "--between", "20", "--centre-only"],
     "ekf.py": ["--processes", "1", "--repeats", "1"],
     "export_flops.py": ["--scale", "0.05"],
     "figures.py": ["--rounds", "1"],

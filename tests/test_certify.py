@@ -104,23 +104,63 @@ def test_a_bad_box_is_one_config_error_line(tmp_path, capsys, text):
     assert err.startswith("quadmpc: error: --box") and "\n" not in err
 
 
-@pytest.mark.slow
-def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, problem):
+@pytest.fixture(scope="module")
+def one_point_certificate(tmp_path_factory):
+    """``quadmpc certify --json`` over the default box at the grid's centre point only."""
+    folder = tmp_path_factory.mktemp("certificate")
+    box = folder / "box.toml"
+    box.write_text(ONE_POINT)
+    import contextlib
+    import io
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main(["certify", SCENARIO, "--box", str(box), "--json"]) == 0
+    path = folder / "cert.json"
+    path.write_text(buffer.getvalue())
+    return path, json.loads(buffer.getvalue())
+
+
+def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, one_point_certificate):
     """--json: the bound of the box's one grid point, the cap one above it, the cycles by
     the export's cost model and whether they fit half of a 500 Hz loop at 168 MHz."""
-    from quadmpc.export.flops import budget_flops, worst_case_flops
     from quadmpc.export.data import controller_data
+    from quadmpc.export.flops import budget_flops, worst_case_flops
 
-    box = _write(tmp_path, ONE_POINT + "[previous_input]\nlower = [-0.005, -0.005, 0]\n"
-                 "upper = [0.005, 0.005, 0]\n[spinning_moments]\nlower = [0, 0, 0]\n"
-                 "upper = [0, 0, 0]\n[disturbance]\nlower = [0, 0, 0]\nupper = [0, 0, 0]\n")
-    assert main(["certify", SCENARIO, "--box", box, "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    _, out = one_point_certificate
     sizes = controller_data(load_scenario(SCENARIO)).flop_sizes
     assert out["complete"] and out["grid_points"] == 1 and out["bound"] >= 1
     assert out["cap"] == out["bound"] + 1
     assert out["cap_flops"] == worst_case_flops(sizes, out["cap"])
     assert out["fits"] == (out["cap_flops"] <= budget_flops())
-    assert main(["certify", SCENARIO, "--box", box]) == 0
+    assert main(["certify", SCENARIO, "--box", _write(tmp_path, ONE_POINT)]) == 0
     text = capsys.readouterr().out
     assert f"at most {out['bound']} QP iterations" in text
+
+
+
+
+@pytest.mark.slow
+def test_the_export_takes_the_certified_cap(tmp_path, one_point_certificate):
+    """The certified bound + 1 fits the budget here: the export's cap, and its README says so."""
+    from quadmpc.export.commands import export
+
+    path, cert = one_point_certificate
+    assert cert["complete"] and cert["fits"]
+    figures = export(load_scenario(SCENARIO), tmp_path / "out", certificate=str(path))
+    assert figures["sizes"]["MAX_ITERATIONS"] == cert["bound"] + 1 != \
+        load_scenario(SCENARIO).mpc.qp_max_iterations
+    readme = (tmp_path / "out" / "README.md").read_text()
+    assert f"the export takes {cert['bound'] + 1} as its cap" in readme
+
+
+def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_certificate):
+    _, cert = one_point_certificate
+    cert["box"]["bounds"]["attitude_error"][1][0] *= 2.0      # not the certified box
+    path = tmp_path / "cert.json"
+    path.write_text(json.dumps(cert))
+    code = main(["export", SCENARIO, "--out", str(tmp_path / "out"), "--certificate",
+                 str(path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "another QP or box" in err and "\n" not in err
+    assert not (tmp_path / "out").exists()

@@ -34,7 +34,8 @@ TARGETS = ("c", "crazyflie")
 
 
 def export(scenario, out: Path, precision: str | None = None,
-           max_iterations: int | None = None, target: str = "c") -> dict:
+           max_iterations: int | None = None, target: str = "c",
+           certificate: str | None = None) -> dict:
     """Write ``scenario``'s lpv-mpc-of step as C into ``out``.
 
     Parameters
@@ -50,6 +51,9 @@ def export(scenario, out: Path, precision: str | None = None,
     target : str
         "c" (the step alone) or "crazyflie" (a crazyflie-firmware app, the step in
         ``out/src``).
+    certificate : str, optional
+        ``quadmpc certify --json``'s output for this scenario: its bound + 1 becomes the cap
+        when that fits the budget and ``max_iterations`` is not given.
 
     Returns
     -------
@@ -68,6 +72,14 @@ def export(scenario, out: Path, precision: str | None = None,
     precision = precision or ("float32" if target == "crazyflie" else "float64")
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
+    cert = None
+    if certificate is not None:
+        from quadmpc.export.certify_export import read_certificate
+
+        cert = read_certificate(certificate, scenario,
+                                controller_data(scenario, precision).flop_sizes)
+        if max_iterations is None and cert["fits"]:
+            max_iterations = cert["cap"]
     data = controller_data(scenario, precision, max_iterations)
     if target == "crazyflie":
         check_rates(data)   # before anything is written to ``out``
@@ -80,7 +92,8 @@ def export(scenario, out: Path, precision: str | None = None,
     rate_hz = 1.0 / data.arrays["period"]  # the scenario's own loop rate
     figures = {"sizes": data.sizes, "precision": precision, "target": target,
                "worst_flops": worst_case_flops(data.flop_sizes), "rate_hz": rate_hz,
-               "budget_cap": budget_cap(data.flop_sizes, rate_hz=rate_hz)}
+               "budget_cap": budget_cap(data.flop_sizes, rate_hz=rate_hz),
+               "certificate": cert}
     if target == "crazyflie":
         figures.update(_crazyflie(data, scenario, out))
     figures["memory"] = cortex_m4f_sizes(step_dir)
@@ -123,7 +136,7 @@ def cmd_export(args) -> int:
     """``quadmpc export``: write the folder and print its figures; the exit status (0)."""
     scenario = _scenario(args.scenario).with_(controller=args.controller)
     figures = export(scenario, Path(args.out), args.precision, args.max_iterations,
-                     args.target)
+                     args.target, args.certificate)
     s, precision = figures["sizes"], figures["precision"]
     where = f"{args.out}/src" if args.target == "crazyflie" else args.out
     print(f"wrote {where}/qmpc.h, qmpc.c, qmpc_params.c, README.md ({precision}; "
@@ -137,6 +150,10 @@ def cmd_export(args) -> int:
               f"bss {memory['bss']} B")
     if args.target == "crazyflie":
         print("\n".join(crazyflie_lines(args.out, figures)))
+    if figures["certificate"] is not None:
+        from quadmpc.export.certify_export import certificate_sentence
+
+        print(certificate_sentence(figures["certificate"], s["MAX_ITERATIONS"]))
     budget = budget_sentence(figures["budget_cap"], figures["rate_hz"])
     print(f"worst-case FLOPs per step: {figures['worst_flops']:,} (QP cap "
           f"{s['MAX_ITERATIONS']}); {budget} (estimate, {CYCLES_PER_FLOP:g} cycles/FLOP)")
@@ -211,6 +228,9 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("--max-iterations", type=whole_number(1, 100_000), default=None,
                    help="QP iteration cap (default: the scenario's mpc.qp_max_iterations, "
                         f"{MAX_ITERATIONS} unless set; sil flies the package at the same cap)")
+    p.add_argument("--certificate", default=None, help="the JSON 'quadmpc certify --json' "
+                   "printed for this scenario: its certified bound + 1 is the QP cap when "
+                   "it fits half of a 500 Hz loop at 168 MHz")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("sil", help="fly a scenario with exported C in the loop and compare")

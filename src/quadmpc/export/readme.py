@@ -18,6 +18,13 @@ def budget_sentence(cap: int, rate_hz: float = 500.0) -> str:
     return f"{loop} keeps half its cycles with a QP cap of at most {cap} iterations"
 
 
+def _certified(figures: dict, sizes: dict) -> str:
+    """The certificate's sentence (``--certificate``), or nothing."""
+    from quadmpc.export.certify_export import certificate_sentence
+
+    return certificate_sentence(figures.get("certificate"), sizes["MAX_ITERATIONS"])
+
+
 def readme_text(data: ExportData, precision: str, figures: dict) -> str:
     s, memory = data.sizes, figures["memory"]
     nv, nc = s["NU"] * s["N"], s["NR"] * s["N"]
@@ -44,8 +51,8 @@ C99, static memory only (no malloc), no library but libm. Cortex-M4F: {sizes}.
 Worst-case floating-point operations per step: {figures['worst_flops']:,} (QP cap
 {s['MAX_ITERATIONS']}); {budget_sentence(figures['budget_cap'], figures['rate_hz'])} (an estimate at
 {CYCLES_PER_FLOP:g} cycles per operation; the cap is the scenario's `mpc.qp_max_iterations`,
-`quadmpc export --max-iterations` overrides it).
-
+`quadmpc export --max-iterations` overrides it, `--certificate` takes a certified one).
+{_certified(figures, s)}
 ## Calling it
 
 ```c
@@ -157,7 +164,7 @@ The stabilizer calls `controllerOutOfTree` every 1 kHz tick. `qmpc_step` runs on
 last command. Output: `control_t` in `controlModeForceTorque` (`thrustSi` N, `torque` N m).
 The QP cap is {data.sizes['MAX_ITERATIONS']} iterations ({figures['worst_flops']:,} operations
 at most per step, {budget_sentence(figures['budget_cap'])}; an estimate).
-
+{_certified(figures, data.sizes)}
 ## Frames and units
 
 {frames_table()}
