@@ -294,8 +294,8 @@ def test_the_shared_flags_mean_the_same_on_every_command():
     # check, scenarios, controllers, report, export) or the seeds are the campaign's (sweep)
     # or the scenario's own (sil, agility)
     assert has["--json"] == {"run", "compare", "reproduce", "check", "agility", "margins",
-                             "scenarios", "controllers", "sweep"}
-    assert has["--seed"] == {"run", "compare", "reproduce", "animate"}
+                             "scenarios", "controllers", "sweep", "certify"}
+    assert has["--seed"] == {"run", "compare", "reproduce", "animate", "certify"}
     assert has["--out"] == {"run", "compare", "reproduce", "agility", "sweep", "animate",
                             "export"}
 
