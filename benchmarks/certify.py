@@ -64,7 +64,7 @@ def main() -> None:
         centre = np.array([np.mean(v) for v in box.grid])
         points = [min(points, key=lambda p: float(np.abs(p - centre).sum()))]
         box = Box(box.bounds, tuple((float(v),) for v in points[0]))
-    per_point = max(1, args.samples // len(points))
+    per_point = max(1, -(-args.samples // len(points)))   # at least --samples in all
     rows, totals = [], {"bound": -1, "sampled": 0, "regions": 0, "cert": 0.0, "solve": 0.0}
     for schedule in points:
         pqp = qp_builder.parametric(schedule)

@@ -56,14 +56,21 @@ def test_the_replica_takes_the_compiled_solvers_decisions(problem):
     assert np.all(solved[:, 1] == 1)
     free = hi > lo
     u = ((thetas - 0.5 * (lo + hi)) / np.where(free, 0.5 * (hi - lo), 1.0))[:, free]
+    inside = _check_regions(r.regions, u, solved)
+    assert inside.mean() > 0.99          # all but the points within 1e-7 of a boundary
+    assert r.bound >= solved[:, 0].max()
+
+
+def _check_regions(regions, u, solved) -> np.ndarray:
+    """Asserts the compiled count equals each region's at the points strictly inside it;
+    which points lie in a region."""
     inside = np.zeros(len(u), bool)
-    for G, h, iterations, _ in r.regions:
+    for G, h, iterations, _, _ in regions:
         margin = 1e-7 * np.linalg.norm(G, axis=1) if len(h) else np.zeros(0)
         here = np.all(u @ G.T <= h - margin, axis=1) if len(h) else np.ones(len(u), bool)
         assert np.all(solved[here, 0] == iterations), (iterations, solved[here, 0])
         inside |= here
-    assert inside.mean() > 0.99          # all but the points within 1e-7 of a boundary
-    assert r.bound >= solved[:, 0].max()
+    return inside
 
 
 def test_the_bound_is_tight_on_a_dense_2d_slice(problem):

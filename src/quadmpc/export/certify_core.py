@@ -50,6 +50,7 @@ class Node:
     p: int = -1                   # the constraint being added (inner loop), -1: scan next
     sp: float = 0.0
     lam_p: np.ndarray | None = None
+    dropped: int = 0              # constraints dropped on the way here
 
 
 @dataclass
@@ -64,7 +65,7 @@ class Result:
     worst: np.ndarray | None = None      # a point (u) of a worst leaf
     complete: bool = True
     seconds: float = 0.0
-    regions: list = field(default_factory=list)   # (G, h, iterations, status) if kept
+    regions: list = field(default_factory=list)   # (G, h, iterations, status, drops)
 
 
 def _range(v: np.ndarray, box: tuple) -> tuple[float, float]:
@@ -153,7 +154,7 @@ class Certifier:
             r.bound = node.iteration
             r.worst = _chebyshev(G, h)[1]
         if self.keep:
-            r.regions.append((G, h, node.iteration, status))
+            r.regions.append((G, h, node.iteration, status, node.dropped))
 
     def run(self) -> Result:
         start = time.perf_counter()
@@ -231,7 +232,7 @@ class Certifier:
             if len(pts) or self._feasible(Gk, hk):
                 children.append(Node(Gk, hk, node.x, node.rows, node.signs, node.lam,
                                      node.iteration, node.box, pts, i, side,
-                                     np.zeros(self.d + 1)))
+                                     np.zeros(self.d + 1), node.dropped))
         return children
 
     def _directions(self, node: Node, hinv_np: np.ndarray):
@@ -291,9 +292,9 @@ class Certifier:
         lam_p = node.lam_p + t
         if key == "add":
             return Node(G, h, x, node.rows + [node.p], node.signs + [node.sp], lam + [lam_p],
-                        node.iteration + 1, node.box, pts)
+                        node.iteration + 1, node.box, pts, dropped=node.dropped)
         self.result.drops += 1
         keep = [j for j in range(len(node.rows)) if j != key]
         return Node(G, h, x, [node.rows[j] for j in keep], [node.signs[j] for j in keep],
                     [lam[j] for j in keep], node.iteration, node.box, pts, node.p, node.sp,
-                    lam_p)
+                    lam_p, node.dropped + 1)
