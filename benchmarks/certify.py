@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +23,8 @@ from quadmpc.export.certify import certify_point
 from quadmpc.export.certify_box import Box, default_box, load_box
 from quadmpc.export.certify_problem import builder
 from quadmpc.scenarios import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def sampled_max(pqp, lower, upper, count: int, rng) -> tuple[int, int]:
@@ -47,7 +50,7 @@ def between(qp_builder, box: Box, lower, upper, count: int, rng) -> int:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="examples/crazyflie-export.toml")
+    parser.add_argument("--scenario", default=str(ROOT / "examples/crazyflie-export.toml"))
     parser.add_argument("--box", default=None, help="a box file (default: certify's)")
     parser.add_argument("--samples", type=int, default=1_000_000)
     parser.add_argument("--between", type=int, default=2000)
@@ -78,7 +81,7 @@ def main() -> None:
         totals["regions"] += r.leaves
         totals["cert"] += r.seconds
         totals["solve"] += solve
-    print(f"{args.scenario}: {len(points)} grid points, {per_point:,} QPs sampled at each "
+    print(f"{Path(args.scenario).name}: {len(points)} grid points, {per_point:,} QPs sampled at each "
           f"(seed {args.seed})\n")
     print("| rates (rad/s), net rotor speed | certified bound | regions | certification (s) "
           "| sampled max | QPs not optimal |")
