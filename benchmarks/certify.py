@@ -81,8 +81,8 @@ def main() -> None:
         totals["regions"] += r.leaves
         totals["cert"] += r.seconds
         totals["solve"] += solve
-    print(f"{Path(args.scenario).name}: {len(points)} grid points, {per_point:,} QPs sampled at each "
-          f"(seed {args.seed})\n")
+    print(f"{Path(args.scenario).name}: {len(points)} grid points, {per_point:,} QPs sampled "
+          f"at each (seed {args.seed})\n")
     print("| rates (rad/s), net rotor speed | certified bound | regions | certification (s) "
           "| sampled max | QPs not optimal |")
     print("|---|---|---|---|---|---|")
