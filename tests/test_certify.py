@@ -143,6 +143,10 @@ def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, one_point_cer
     assert main(["certify", SCENARIO, "--box", _write(tmp_path, ONE_POINT)]) == 0
     text = capsys.readouterr().out
     assert f"at most {out['bound']} QP iterations" in text
+    # the bound is attained: the compiled solver at the worst region's centre takes it
+    _, pqp, _, _ = problem
+    (point,) = out["points"]
+    assert _iterations(pqp, [np.array(point["worst_theta"])])[0, 0] == out["bound"]
 
 
 

@@ -92,7 +92,11 @@ def certify(scenario, box_file: str | None = None, seed: int = 0,
     for schedule in box.points():
         cert = certify_point(qp_builder.parametric(schedule), lower, upper, seed, max_regions)
         r = cert.result
+        worst = 0.5 * (lower + upper)
+        if r.worst is not None:   # the centre of a worst region, in theta's units
+            worst[cert.free] += 0.5 * (upper - lower)[cert.free] * r.worst
         points.append({"schedule": schedule.tolist(), "bound": r.bound, "regions": r.leaves,
+                       "worst_theta": worst.tolist(),
                        "lps": r.lps, "seconds": r.seconds, "complete": r.complete,
                        "statuses": {str(k): v for k, v in r.statuses.items()}})
     complete = all(p["complete"] for p in points)
