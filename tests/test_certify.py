@@ -128,7 +128,8 @@ def one_point_certificate(tmp_path_factory):
     return path, json.loads(buffer.getvalue())
 
 
-def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, one_point_certificate):
+def test_certify_prints_the_bound_and_its_cycles(tmp_path, capsys, one_point_certificate,
+                                                 problem):
     """--json: the bound of the box's one grid point, the cap one above it, the cycles by
     the export's cost model and whether they fit half of a 500 Hz loop at 168 MHz."""
     from quadmpc.export.data import controller_data
