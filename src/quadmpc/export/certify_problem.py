@@ -17,9 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmpc._numba.jit import plain
-from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_qp_data
-from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import qp_data
+from quadmpc.controllers.lpv_mpc.qp import plain_qp_data
 from quadmpc.controllers.registry import make_controller
 from quadmpc.export.data import _check_exportable
 from quadmpc.validation import ConfigError
@@ -110,11 +108,11 @@ class QPBuilder:
         refs = np.tile(attitude, horizon)
         u_prev, moment, u1 = p["previous_input"], p["disturbance"], float(p["thrust"][0])
         if self.lag:
-            return plain(lag_qp_data)(c, x, p["spinning_moments"], u_prev, moment,
-                                      float(schedule[3]), u1, refs, w_y, w_u, period, tau,
-                                      horizon, minv, lower_sq)
-        return plain(qp_data)(c, x, u_prev, u_prev + moment, float(schedule[3]), u1, refs,
-                              w_y, w_u, period, euler, horizon, minv, lower_sq)
+            return plain_qp_data(True)(c, x, p["spinning_moments"], u_prev, moment,
+                                       float(schedule[3]), u1, refs, w_y, w_u, period, tau,
+                                       horizon, minv, lower_sq)
+        return plain_qp_data(False)(c, x, u_prev, u_prev + moment, float(schedule[3]), u1,
+                                    refs, w_y, w_u, period, euler, horizon, minv, lower_sq)
 
     def parametric(self, schedule: np.ndarray) -> ParametricQP:
         """The affine maps at ``schedule``, checked at a random theta."""

@@ -93,3 +93,14 @@ def make_solver(name: str, n_constraints: int, warm_start: bool = True):
     if name == "quadprog":
         return QuadprogSolver(n_constraints, warm_start)
     raise ValueError(f"unknown QP solver {name!r}; choose from {', '.join(SOLVERS)}")
+
+
+def plain_qp_data(lag: bool):
+    """The attitude MPC's QP builder as plain Python, its kernels too (``lag_qp_data`` with
+    the motor lag, else ``qp_data``): for an analysis that calls it a few times and should
+    not compile it (``quadmpc certify``)."""
+    from ..._numba.jit import plain
+    from ._actuator_mpc_kernel import lag_qp_data
+    from ._attitude_mpc_kernel import qp_data
+
+    return plain(lag_qp_data if lag else qp_data)
