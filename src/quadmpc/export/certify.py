@@ -116,8 +116,10 @@ def certify(scenario, box_file: str | None = None, seed: int = 0,
 def report_lines(out: dict) -> list[str]:
     """What ``quadmpc certify`` prints."""
     n = out["grid_points"]
-    head = (f"{out['scenario']}: {out['regions']:,} regions at {n} scheduling point"
-            f"{'s' if n > 1 else ''}, {out['lps']:,} LPs, {out['seconds']:.1f} s")
+    regions = out["regions"]
+    head = (f"{out['scenario']}: {regions:,} region{'s' if regions != 1 else ''} at {n} "
+            f"scheduling point{'s' if n > 1 else ''}, {out['lps']:,} LPs, "
+            f"{out['seconds']:.1f} s")
     if not out["complete"]:
         return [head, "not certified: the partition passed its region limit at "
                 f"{sum(not p['complete'] for p in out['points'])} grid point(s)"]
