@@ -139,11 +139,3 @@ def report_lines(out: dict) -> list[str]:
 def _all_optimal(out: dict) -> bool:
     return all(set(p["statuses"]) <= {"1"} for p in out["points"])
 
-
-def cmd_certify(args) -> int:
-    """``quadmpc certify``: print the certificate (text or ``--json``); exit status 0."""
-    from quadmpc.export.commands import _scenario
-
-    out = certify(_scenario(args.scenario), args.box, args.seed)
-    print(json.dumps(out, indent=1) if args.json else "\n".join(report_lines(out)))
-    return 0

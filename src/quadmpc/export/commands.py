@@ -205,6 +205,17 @@ def cmd_sil(args) -> int:
     return 0
 
 
+def cmd_certify(args) -> int:
+    """``quadmpc certify``: print the certificate (text or ``--json``); exit status 0."""
+    import json
+
+    from quadmpc.export.certify import certify, report_lines
+
+    out = certify(_scenario(args.scenario), args.box, args.seed)
+    print(json.dumps(out, indent=1) if args.json else "\n".join(report_lines(out)))
+    return 0
+
+
 def add_export_commands(sub, whole_number) -> None:
     """Add the ``export`` and ``sil`` sub-commands.
 
@@ -242,8 +253,6 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("--qemu", action="store_true", help="also replay the flight's inputs on an "
                    "emulated STM32F405 (qemu-system-arm -M netduinoplus2) and compare")
     p.set_defaults(func=cmd_sil)
-
-    from quadmpc.export.certify import cmd_certify
 
     p = sub.add_parser("certify", help="certify the exported QP's worst-case iterations over "
                        "an operating box (and the step's operations and cycles from them)")
