@@ -161,10 +161,31 @@ def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
     assert lead == pytest.approx(expected, rel=2e-3)
 
 
-def test_the_lag_aware_tuning_flies_the_real_crazyflie_at_0_3_hz():
+def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
+    """Hummingbird (5 ms): every setting as set. Crazyflie (72 ms): the vertical poles
+    slowed by one factor to 1 / (3 tau), the horizon to 5 tau in whole steps, U1 led and
+    the plan started a control delay ahead."""
+    from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
+
+    s = OffsetFreeSettings()
+    fast = lag_aware(s, preset("hummingbird"), 0.02)
+    assert fast == replace(s, thrust_lead=False, control_delay=0.0)  # 0: not predicted
+    cf = preset("crazyflie")
+    slow = lag_aware(s, cf, 0.02)
+    assert max(abs(p) for p in slow.poles_z) == pytest.approx(1.0 / (3.0 * 0.072))
+    assert slow.poles_z[0] / slow.poles_z[1] == pytest.approx(s.poles_z[0] / s.poles_z[1])
+    assert slow.horizon_time == pytest.approx(0.36) and slow.thrust_lead is True
+    assert slow.poles_xy == s.poles_xy and slow.control_delay is None  # the scenario's
+    assert lag_aware(slow, cf, 0.02) == slow  # applied twice: the same
+    off = replace(s, lag_rule=False, thrust_lead=False)
+    assert lag_aware(off, cf, 0.02) == off
+    assert lag_aware(replace(s, motor_model=False), cf, 0.02).poles_z == s.poles_z
+
+
+def test_the_defaults_fly_the_real_crazyflie_at_0_3_hz():
     """benchmarks/agile_grid.py's hardest cell (72 ms motors, rotor aerodynamics, 10 ms of
-    delay, 82 % of the largest thrust), 10 s, with the lag-aware tuning of
-    docs/controllers.md; without the thrust lead the same tuning misses the target."""
+    delay, 82 % of the largest thrust), 10 s, at the defaults (the lag rule, the drag
+    model); without the rule (the poles and horizon of a fast vehicle) it does not fly."""
     from quadmpc.environment.faults import FaultSettings
     from quadmpc.plants import PlantSettings
 
@@ -176,14 +197,70 @@ def test_the_lag_aware_tuning_flies_the_real_crazyflie_at_0_3_hz():
                    disturbance=replace(base.disturbance, enabled=False),
                    plant=PlantSettings(motor_dynamics=True, rotor_aero=True),
                    faults=FaultSettings(control_delay=0.01))
-    tuned = replace(s.offset_free, poles_xy=(-2.0, -3.0), poles_z=(-4.0, -6.0),
-                    horizon_time=0.3, thrust_lead=True)
-    led = simulate(s.with_(offset_free=tuned))
-    unled = simulate(s.with_(offset_free=replace(tuned, thrust_lead=False)))
-    assert led.status == "ok" and unled.status == "ok"
-    worst = max(led.rmse(5.0)[a] for a in "xyz")
-    assert worst < 0.15  # measured 0.049 m
-    assert worst < 0.5 * max(unled.rmse(5.0)[a] for a in "xyz")  # without the lead: 0.185 m
+    ruled = simulate(s)
+    unruled = simulate(s.with_(offset_free=replace(s.offset_free, lag_rule=False,
+                                                   thrust_lead=False)))
+    assert ruled.status == "ok"
+    worst = max(ruled.rmse(5.0)[a] for a in "xyz")
+    assert worst < 0.05  # measured 0.016 m over 30 s
+    assert unruled.status != "ok" or max(unruled.rmse(5.0)[a] for a in "xyz") > 3 * worst
+
+
+def test_the_plan_starts_one_control_delay_ahead():
+    """The lag model's state over the delay is the matrix exponential's with the last
+    command held; references on a ramp move along it by exactly the delay."""
+    from scipy.linalg import expm
+
+    from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (lag_model,
+                                                                  predicted_over_delay)
+    from quadmpc.model.dynamics import plant_constants
+
+    rng = np.random.default_rng(4)
+    c = plant_constants(preset("crazyflie"))
+    x = rng.normal(size=6)
+    A, G = lag_model(c, x, 300.0, 0.072)
+    z, u, d = rng.normal(size=9), rng.normal(size=3) * 1e-4, rng.normal(size=3) * 1e-5
+    horizon, period, delay = 6, 0.02, 0.013
+    times = period * np.arange(1, horizon + 1)
+    refs = np.column_stack([0.1 + 2.0 * times, -0.3 * times, 0.05 + 0.0 * times]).reshape(-1)
+    ahead, moved = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon)
+    block = np.zeros((15, 15))
+    block[:9, :9], block[:9, 9:] = A, G
+    M = expm(block * delay)
+    np.testing.assert_allclose(ahead, M[:9, :9] @ z + M[:9, 9:] @ np.concatenate([u, d]),
+                               rtol=1e-9, atol=1e-12)
+    shifted = np.column_stack([0.1 + 2.0 * (times + delay), -0.3 * (times + delay),
+                               0.05 + 0.0 * times]).reshape(-1)
+    np.testing.assert_allclose(moved, shifted, atol=1e-12)
+    assert np.abs(ahead - z).max() > 1e-3  # the delay moves the state
+
+
+def test_the_drag_model_is_the_plants_rotor_aerodynamics_at_its_assumptions():
+    """With equal rotor speeds, no body rates and still air, the observer's drag model is
+    the plant's lumped rotor aerodynamics (plants/rigid_body.py) force for force."""
+    from quadmpc.controllers.lpv_mpc.disturbance_observer import (drag_acceleration,
+                                                                  drag_constants)
+    from quadmpc.model.dynamics import plant_constants
+    from quadmpc.model.mixer import rotor_geometry
+    from quadmpc.plants.rigid_body import _aero_wrench
+
+    for name in ("hummingbird", "crazyflie"):
+        p = preset(name)
+        c = np.concatenate([plant_constants(p), drag_constants(p)])
+        s = np.zeros(12)
+        s[0:3], s[9:12] = (2.5, -1.2, 0.4), (0.3, -0.2, 0.7)
+        omega = np.full(4, 1.1 * p.hover_rotor_speed)
+        thrust = 4.0 * p.thrust_factor * omega[0] ** 2
+        aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift,
+                         *p.parasitic_drag])
+        wrench = np.zeros(6)
+        angles = [f(a) for a in s[9:12] for f in (math.cos, math.sin)]
+        _aero_wrench(s, *angles, omega, np.ascontiguousarray(rotor_geometry(p)), aero,
+                     np.zeros(3), np.zeros(6), wrench)
+        model = np.zeros(3)
+        drag_acceleration(c, s, thrust, model)
+        np.testing.assert_allclose(model, wrench[:3] / p.mass, rtol=1e-9)
+        assert np.linalg.norm(model) > 0.05  # m/s^2: a force worth modelling
 
 
 def test_the_thrust_lead_flies_alike_compiled_and_block_by_block():

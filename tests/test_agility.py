@@ -26,7 +26,7 @@ def test_the_path_demand_is_the_figure_8s():
 
 
 def fake_cells(rmse_by_frequency, status="ok"):
-    def fly(scenario, controller, frequency, settings):
+    def fly(scenario, controller, frequency, settings, found=None):
         rmse = rmse_by_frequency[frequency]
         return {"frequency": frequency, "peak_speed": 10 * frequency,
                 "peak_acceleration_g": frequency, "status": "ok" if rmse is not None else
@@ -80,9 +80,14 @@ def test_settings_refuse_a_window_longer_than_the_flight():
         AgilitySettings(duration=5.0, settle=5.0)
 
 
-def test_agility_flies_and_writes_the_envelope(tmp_path, capsys):
+def test_agility_flies_and_writes_the_envelope(tmp_path, capsys, monkeypatch):
     """lqr-i tracks the 0.1 Hz figure-8 within 5 cm (it measured 0.007 m) and not the
-    6.2 g one at 0.6 Hz (no rotor can): its envelope is the 0.1 Hz cell's demand."""
+    6.2 g one at 0.6 Hz (no rotor can): its envelope is the 0.1 Hz cell's demand. Each
+    cell's path is checked once, for its warning and its demands alike."""
+    import quadmpc.experiments.feasibility as feasibility
+
+    checked, check = [], feasibility.check
+    monkeypatch.setattr(feasibility, "check", lambda s: checked.append(s.label) or check(s))
     code = main(["agility", FIGURE_8, "--controllers", "lqr-i", "--frequencies", "0.6,0.1",
                  "--json", "--quiet", "--out", str(tmp_path)])
     assert code == 0
@@ -98,3 +103,4 @@ def test_agility_flies_and_writes_the_envelope(tmp_path, capsys):
     assert {"frequency", "peak_speed", "peak_acceleration_g", "status", "rmse"} <= set(slow)
     assert (tmp_path / "figures" / "agility.png").stat().st_size > 1000
     assert "agility" in (tmp_path / "report.html").read_text()
+    assert len(checked) == 2  # one per frequency (it was two per cell: warning, then demand)

@@ -103,3 +103,31 @@ def test_an_on_path_start_is_on_the_path_in_motion_with_rotors_that_fly_it():
 def p_inputs(p, speeds):  # noqa: D103
     from quadmpc.model.mixer import inputs_from_rotor_speeds
     return inputs_from_rotor_speeds(p, speeds)
+
+
+def test_the_rotor_speeds_on_path_are_one_fixed_point_for_start_and_check():
+    """The speeds that fly the flat outputs: their thrust and moments (gyroscopic term at
+    their own net speed) are the flat map's; the on-path start and the feasibility check
+    both take them (the start clipped to the rotors, the check not)."""
+    from quadmpc.experiments.feasibility import _state_at
+    from quadmpc.model.flatness import rotor_speeds_on_path
+    from quadmpc.model.mixer import inputs_from_rotor_speeds
+
+    p = preset("crazyflie")
+    s = builtin("circle").with_(trajectory=Lemniscate(amplitude=2.0, frequency=0.3),
+                                start="on-path", params=p)
+    for t in (0.0, 0.7, 1.9):
+        f = s.trajectory.flat_outputs(t)
+        speeds = rotor_speeds_on_path(f, p)
+        needed = rotor_inputs_on_path(f, p.mass, p.inertia, p.jtp, speeds @ [1, -1, 1, -1],
+                                      p.gravity)
+        np.testing.assert_allclose(inputs_from_rotor_speeds(p, speeds), needed,
+                                   rtol=1e-6, atol=1e-12 * p.weight)  # 3 passes
+        np.testing.assert_allclose(_state_at(s, t)[2:], speeds, rtol=1e-12)
+    np.testing.assert_array_equal(
+        s.initial_rotor_speeds(), rotor_speeds_on_path(s.trajectory.flat_outputs(0.0), p,
+                                                       limit=True))
+    fast = s.with_(trajectory=Lemniscate(amplitude=2.0, frequency=0.6))  # 6.2 g: no rotor can
+    beyond = rotor_speeds_on_path(fast.trajectory.flat_outputs(0.3), p)
+    assert beyond.max() > p.rotor_max  # the check sees the demand whole ...
+    assert fast.initial_rotor_speeds().max() <= p.rotor_max  # ... the start is clipped

@@ -33,8 +33,11 @@ PREDICTION_CASES = [  # (preset, controller, motor dynamics at the preset's lag)
 
 
 def scenario_for(preset_name, controller, motors):
-    return builtin("circle").with_(controller=controller, params=preset(preset_name),
-                                   plant=PlantSettings(motor_dynamics=motors))
+    """The circle; lpv-mpc-of does not predict over the delay flown (a delay margin is that
+    of a delay the controller does not know of)."""
+    s = builtin("circle").with_(controller=controller, params=preset(preset_name),
+                                plant=PlantSettings(motor_dynamics=motors))
+    return s.with_(offset_free={"control_delay": 0.0})
 
 
 def diverges(result) -> bool:

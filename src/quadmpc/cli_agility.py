@@ -9,11 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from dataclasses import replace
 from pathlib import Path
 
 from .cli_arguments import add_json, add_out, add_quiet
-from .experiments.agility import (AgilitySettings, agility, agility_markdown, cell_scenario,
-                                  check, within, write_agility)
+from .experiments.agility import (AgilitySettings, agility, agility_markdown, check,
+                                  path_checks, within, write_agility)
 from .validation import ConfigError, one_of, repeated
 
 DEFAULT_CONTROLLERS = ("lpv-mpc-of", "nmpc", "se3", "lqr-i")
@@ -84,10 +86,11 @@ def cmd_agility(args) -> int:
     settings = AgilitySettings(frequencies=args.frequencies, threshold=args.threshold,
                                every_cell=args.every_cell)
     check(scenario, controllers, settings)
-    from .experiments.feasibility import warn
-
-    warn([cell_scenario(scenario, f, settings).with_(name=f"{scenario.name} at {f:g} Hz")
-          for f in settings.frequencies])  # a line per cell beyond the vehicle, still flown
+    checks = path_checks(scenario, settings)  # once per cell: its warning and its demands
+    for f, found in checks.items():  # a line per cell beyond the vehicle, still flown
+        line = replace(found, label=f"{scenario.name} at {f:g} Hz").warning()
+        if line:
+            print(line, file=sys.stderr)
     out = prepare_out(args.out)
     n = len(settings.frequencies)
     with progress(None, len(controllers) * n, "flight", "agility") as bar:
@@ -102,7 +105,8 @@ def cmd_agility(args) -> int:
                 bar.update(n - done[controller])
                 done[controller] = n
 
-        report = agility(scenario, controllers, settings, advance, Path(args.scenario).stem)
+        report = agility(scenario, controllers, settings, advance, Path(args.scenario).stem,
+                         checks)
     paths = write_agility(out, report)
     write_report(out)
     print(json.dumps(report, indent=2) if args.json else agility_markdown(report))

@@ -35,8 +35,7 @@ from .estimation.sensors import SensorSettings
 from .model.params import ConfigError, QuadrotorParams, preset
 from .controllers.lpv_mpc.position import PositionSettings
 from .simulation.flight import Envelope, fly
-from .model.flatness import rotor_inputs_on_path, state_on_path
-from .model.mixer import net_rotor_speed, rotor_speeds_from_inputs
+from .model.flatness import rotor_speeds_on_path, state_on_path
 from .model.state import state_at_rest
 from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
 from .validation import bounded, one_of, validate
@@ -171,12 +170,7 @@ class Scenario:
         p = self.params
         if self.start != "on-path":
             return np.full(4, p.hover_rotor_speed)
-        flat, speeds = self.trajectory.flat_outputs(0.0), np.full(4, p.hover_rotor_speed)
-        for _ in range(3):  # the gyroscopic term depends on the speeds: a fixed point
-            inputs = rotor_inputs_on_path(flat, p.mass, (p.ixx, p.iyy, p.izz), p.jtp,
-                                          net_rotor_speed(speeds), p.gravity)
-            speeds = np.clip(rotor_speeds_from_inputs(p, inputs), p.rotor_min, p.rotor_max)
-        return speeds
+        return rotor_speeds_on_path(self.trajectory.flat_outputs(0.0), p, limit=True)
 
     def with_(self, **changes) -> "Scenario":
         """A copy with some fields changed, checked as a scenario file's are.

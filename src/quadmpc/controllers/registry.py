@@ -93,7 +93,8 @@ def _lpv_mpc_offset_free(scenario) -> Controller:
     from .lpv_mpc.cascade import OffsetFreeCascade
 
     return OffsetFreeCascade(scenario.model_params, scenario.position, scenario.mpc,
-                             scenario.offset_free)
+                             scenario.offset_free, scenario.faults.control_delay,
+                             scenario.plant.rotor_aero)
 
 
 def _check_lpv_mpc_offset_free(scenario) -> None:

@@ -89,18 +89,32 @@ def path_demand(scenario: Scenario) -> tuple[float, float]:
     as ``quadmpc check`` finds them (:func:`quadmpc.experiments.feasibility.check`)."""
     from .feasibility import check as check_path
 
-    found = check_path(scenario)
+    return demand_of(check_path(scenario))
+
+
+def demand_of(found) -> tuple[float, float]:
+    """Peak speed (m/s) and peak acceleration (g) of a path's feasibility check."""
     return found.demand("peak_speed").peak, found.demand("peak_acceleration_g").peak
 
 
+def path_checks(scenario: Scenario, settings: AgilitySettings) -> dict:
+    """The feasibility check of every cell's path, by frequency (Hz): once per cell, for
+    its demands and its warning, whichever tracker flies it (the path does not depend on
+    the tracker)."""
+    from .feasibility import check as check_path
+
+    return {f: check_path(cell_scenario(scenario, f, settings)) for f in settings.frequencies}
+
+
 def fly_cell(scenario: Scenario, controller: str, frequency: float,
-             settings: AgilitySettings) -> dict:
+             settings: AgilitySettings, found=None) -> dict:
     """One cell: the flight's status, its RMSE per axis after the settling time (m; None
-    when it did not fly), and the reference's peak speed and acceleration."""
+    when it did not fly), and the reference's peak speed and acceleration (from ``found``,
+    the path's feasibility check, when the caller has it)."""
     cell = cell_scenario(scenario, frequency, settings).with_(controller=controller)
     result = simulate(cell)
     metrics = flight_metrics(result, settings.settle)
-    speed, acceleration = path_demand(cell)
+    speed, acceleration = path_demand(cell) if found is None else demand_of(found)
     rmse = {a: (None if math.isnan(metrics["rmse_steady"][a]) else metrics["rmse_steady"][a])
             for a in AXES}
     return {"frequency": frequency, "peak_speed": speed, "peak_acceleration_g": acceleration,
@@ -113,13 +127,14 @@ def within(cell: dict, threshold: float) -> bool:
 
 
 def envelope(scenario: Scenario, controller: str, settings: AgilitySettings,
-             on_cell=None) -> dict:
+             on_cell=None, checks: dict | None = None) -> dict:
     """Fly ``controller``'s cells, slowest first, up to the first one outside the threshold:
     ``max_speed`` and ``max_acceleration_g`` of the last cell within it (None if none was),
-    and every cell flown."""
+    and every cell flown; ``checks``: :func:`path_checks` when the caller has them."""
     cells, best, inside = [], None, True
+    checks = path_checks(scenario, settings) if checks is None else checks
     for f in settings.frequencies:
-        cell = fly_cell(scenario, controller, f, settings)
+        cell = fly_cell(scenario, controller, f, settings, checks[f])
         cells.append(cell)
         if on_cell is not None:
             on_cell(controller, cell)
@@ -134,11 +149,13 @@ def envelope(scenario: Scenario, controller: str, settings: AgilitySettings,
 
 
 def agility(scenario: Scenario, controllers, settings: AgilitySettings, progress=None,
-            name: str | None = None) -> dict:
+            name: str | None = None, checks: dict | None = None) -> dict:
     """The agility envelope of every tracker of ``controllers`` on ``scenario``'s path, named
     ``name`` (its label by default); ``progress`` is called after each cell with the
-    controller and the cell."""
-    per_controller = {c: envelope(scenario, c, settings, progress) for c in controllers}
+    controller and the cell; ``checks``: :func:`path_checks` when the caller has them
+    (each path is checked once, whatever the number of trackers)."""
+    checks = path_checks(scenario, settings) if checks is None else checks
+    per_controller = {c: envelope(scenario, c, settings, progress, checks) for c in controllers}
     return {"scenario": name or scenario.label, "mass": scenario.params.mass,
             "threshold": settings.threshold, "duration": settings.duration,
             "settle": settings.settle, "frequencies": list(settings.frequencies),

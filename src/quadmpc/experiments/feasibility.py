@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.flatness import flat_state, rotor_inputs_on_path, thrust_per_mass, tilt
-from ..model.mixer import net_rotor_speed, rotor_speeds_from_inputs, thrust_range
+from ..model.flatness import flat_state, rotor_speeds_on_path, thrust_per_mass, tilt
+from ..model.mixer import thrust_range
 from ..model.params import RPM_TO_RAD_S
 
 MARGINAL = 0.8
@@ -168,11 +168,7 @@ def _state_at(s, t: float) -> np.ndarray:
     p = s.params
     flat = s.trajectory.flat_outputs(float(t))
     state = flat_state(flat, p.gravity)
-    speeds = np.full(4, p.hover_rotor_speed)
-    for _ in range(2):  # the gyroscopic term depends on the speeds themselves
-        inputs = rotor_inputs_on_path(flat, p.mass, p.inertia, p.jtp, net_rotor_speed(speeds),
-                                      p.gravity, state=state)
-        speeds = rotor_speeds_from_inputs(p, inputs)
+    speeds = rotor_speeds_on_path(flat, p, state=state)  # unclipped: a demand shows whole
     rates = np.degrees(state.body_rates)
     return np.concatenate([[math.hypot(rates[0], rates[1]), abs(math.degrees(flat.yaw_rate))],
                            speeds])

@@ -195,6 +195,32 @@ def rotor_inputs_on_path(f: FlatOutputs, mass: float, inertia, rotor_inertia: fl
                      izz * dr - (ixx - iyy) * p * q])
 
 
+def rotor_speeds_on_path(f: FlatOutputs, params, state: FlatState | None = None,
+                         limit: bool = False, passes: int = 3) -> np.ndarray:
+    """Rotor speeds (rad/s) whose thrust and moments fly ``f`` exactly
+    (:func:`rotor_inputs_on_path` with ``params``' nominal mass, inertia and rotors).
+
+    The gyroscopic term of the moments depends on the net rotor speed, i.e. on the speeds
+    themselves: a fixed point, iterated ``passes`` times from the hover speeds (the term
+    is small, so each pass gains orders of magnitude). ``limit``: each pass clipped to the
+    rotors' range (the speeds a flight can start from); otherwise a demand beyond the
+    rotors shows as it is (what the feasibility check reports). ``state``:
+    ``flat_state(f, params.gravity)`` when the caller has it already.
+    """
+    from .mixer import net_rotor_speed, rotor_speeds_from_inputs
+
+    p = params
+    state = flat_state(f, p.gravity) if state is None else state
+    speeds = np.full(4, p.hover_rotor_speed)
+    for _ in range(passes):
+        inputs = rotor_inputs_on_path(f, p.mass, (p.ixx, p.iyy, p.izz), p.jtp,
+                                      net_rotor_speed(speeds), p.gravity, state=state)
+        speeds = rotor_speeds_from_inputs(p, inputs)
+        if limit:
+            speeds = np.clip(speeds, p.rotor_min, p.rotor_max)
+    return speeds
+
+
 def state_on_path(f: FlatOutputs, gravity: float) -> np.ndarray:
     """The 12-state (:mod:`quadmpc.model.state`) of a vehicle flying ``f`` exactly: the
     reference's position, its velocity in the body frame, the flat attitude and rates."""

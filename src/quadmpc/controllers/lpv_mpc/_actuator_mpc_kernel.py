@@ -39,6 +39,10 @@ LARGE_ANGLE = 6
 angular accelerations to the Euler angles' through eq 3 at the current attitude
 (:func:`euler_rate_matrix`) and adds eq 3's own drift (:func:`euler_drift_moment`);
 absent or zero, the paper's axis-by-axis map."""
+CONTROL_DELAY = 7
+"""Index of the control delay (s) in the MPC's constants ``c`` (an 8th entry, after
+:data:`LARGE_ANGLE`'s): positive, the lag model's initial state is predicted over it
+(:func:`predicted_over_delay`); absent or zero, the plan starts from the measured state."""
 _TAYLOR_TERMS = 14
 _SCALED_NORM = 0.5
 
@@ -73,6 +77,43 @@ def lag_model(c, x, omega_net, tau):
 def large_angle(c):
     """Whether the MPC's constants ask for the large-angle model (:data:`LARGE_ANGLE`)."""
     return c.shape[0] > LARGE_ANGLE and c[LARGE_ANGLE] != 0.0
+
+
+@jit(inline=True)
+def control_delay(c):
+    """The control delay (s) the MPC's constants ask to predict over (:data:`CONTROL_DELAY`)."""
+    return c[CONTROL_DELAY] if c.shape[0] > CONTROL_DELAY else 0.0
+
+
+@jit
+def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, horizon):
+    """(z, refs): the lag model's state ``delay`` (s) ahead and the references moved as far.
+
+    A command reaches the rotors ``delay`` late; until then the one commanded last sample,
+    ``u_prev``, drives them (exactly so for ``delay <= period``, as the delay line flies it:
+    :func:`quadmpc.environment.faults.delay_split`; a longer delay is predicted with
+    ``u_prev`` throughout). So the plan starts where the vehicle will be when its first
+    command arrives: ``z(t + d) = e^(A d) z + int_0^d e^(A s) ds G [u_prev; d_m]`` (the model
+    scheduled now, zero-order hold, exact for it). The references (N, 3 flat) are
+    interpolated along the horizon by ``d / period`` steps, the last extrapolated.
+    """
+    Phi, Gamma = zoh_block(A, G, delay)
+    n = z.shape[0]
+    ahead = np.empty(n)
+    for s in range(n):
+        acc = 0.0
+        for col in range(n):
+            acc += Phi[s, col] * z[col]
+        for k in range(3):
+            acc += Gamma[s, k] * u_prev[k] + Gamma[s, 3 + k] * disturbance[k]
+        ahead[s] = acc
+    frac = delay / period
+    moved = refs.copy()
+    for i in range(horizon if horizon > 1 else 0):
+        a, b = (i, i + 1) if i + 1 < horizon else (i - 1, i)  # the last: extrapolated
+        for r in range(3):
+            moved[3 * i + r] = refs[3 * i + r] + frac * (refs[3 * b + r] - refs[3 * a + r])
+    return ahead, moved
 
 
 @jit
@@ -232,6 +273,10 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
         z[6 + k] = spinning_moments[k] / c[2 + k]
     if large_angle(c):
         disturbance = disturbance + euler_drift_moment(c, x)
+    delay = control_delay(c)
+    if delay > 0.0:
+        z, refs = predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period,
+                                       horizon)
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
     H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)

@@ -271,7 +271,7 @@ class AttitudeMpc:
     """The LPV-MPC of eq 25-35; keeps the previous input and the solver's warm start."""
 
     def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings(),
-                 motor_lag: float = 0.0, large_angle: bool = False):
+                 motor_lag: float = 0.0, large_angle: bool = False, control_delay: float = 0.0):
         self.params = params
         self.settings = settings
         self.motor_lag = float(motor_lag)  # s; 0: the paper's model (moments act at once)
@@ -279,8 +279,12 @@ class AttitudeMpc:
         self._commanded_speeds = np.full(4, params.hover_rotor_speed)
         self.constraint_rows = rotor_constraint_rows(params, settings.horizon)
         self._constants = plant_constants(params)
-        if large_angle:  # the lag model's eq 3 map (_actuator_mpc_kernel.LARGE_ANGLE)
-            self._constants = np.append(self._constants, 1.0)
+        # the lag model's options (_actuator_mpc_kernel.LARGE_ANGLE, CONTROL_DELAY)
+        predict = control_delay > 0.0 and self.motor_lag > 0.0
+        if large_angle or predict:
+            self._constants = np.append(self._constants, 1.0 if large_angle else 0.0)
+        if predict:
+            self._constants = np.append(self._constants, float(control_delay))
         w_y, w_u = weight_matrices(settings)
         self._w_y_diag, self._w_u_diag = np.diag(w_y).copy(), np.diag(w_u).copy()
         self._minv_scaled = np.ascontiguousarray(

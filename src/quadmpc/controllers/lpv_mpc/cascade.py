@@ -29,7 +29,7 @@ from ..interface import ControlCommand
 from ...model.mixer import (limit_thrust, net_rotor_speed, rotor_speeds_from_inputs,
                             saturate_rotor_speeds, thrust_range)
 from ...model.disturbance_estimate import DisturbanceEstimate
-from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings
+from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings, lag_aware
 from ...model.params import QuadrotorParams
 from ...model.dynamics import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
@@ -63,13 +63,13 @@ class LpvMpcCascade:
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
                  mpc: MpcSettings = MpcSettings(), motor_lag: float = 0.0,
-                 large_angle: bool = False):
+                 large_angle: bool = False, control_delay: float = 0.0):
         self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
         self._mode = {"hold": HOLD, "ramp": RAMP, "preview": PREVIEW}[mpc.reference]
         self._ramp = self._mode == RAMP  # horizon references ramped on, else held
         self.sample_time = mpc.period
-        self.mpc = AttitudeMpc(params, mpc, motor_lag, large_angle)
+        self.mpc = AttitudeMpc(params, mpc, motor_lag, large_angle, control_delay)
         self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
         self._tick = 0
         self._memory = np.zeros(MEMORY_SIZE)
@@ -229,6 +229,7 @@ def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
     weights, the rest from ``[mpc]``. The roll/pitch/yaw Delta-u weights are per unit of
     angular acceleration, ``r_k / I_k^2`` (so one tuning means the same on every airframe)."""
     period = settings.inner_period or mpc.period
+    settings = lag_aware(settings, params, period)  # the horizon only: no outer period read
     inertia = np.array([params.ixx, params.iyy, params.izz])
     r = tuple(float(v) for v in np.asarray(settings.attitude_r) / inertia**2)
     horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
@@ -252,16 +253,23 @@ class OffsetFreeCascade(LpvMpcCascade):
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
                  mpc: MpcSettings = MpcSettings(),
-                 settings: OffsetFreeSettings = OffsetFreeSettings()):
+                 settings: OffsetFreeSettings = OffsetFreeSettings(),
+                 control_delay: float = 0.0, rotor_aero: bool = False):
+        """``control_delay`` (s) and ``rotor_aero``: the scenario's delay and whether its
+        plant has rotor aerodynamics, followed unless ``settings.control_delay`` or
+        ``settings.drag_model`` says otherwise."""
         outer = replace(position, period=settings.outer_period or position.period)
+        settings = lag_aware(settings, params, outer.period)  # what flies (SPEC section 13)
+        delay = control_delay if settings.control_delay is None else settings.control_delay
         super().__init__(params, outer, offset_free_mpc(mpc, settings, params),
                          params.motor_time_constant if settings.motor_model else 0.0,
-                         settings.large_angle_model)
+                         settings.large_angle_model, delay)
         self.settings = settings
         k_xy = discrete_error_gains(settings.poles_xy, outer.period)
         k_z = discrete_error_gains(settings.poles_z, outer.period)
         self._gains = (np.array([k_xy[0], k_xy[0], k_z[0]]), np.array([k_xy[1], k_xy[1], k_z[1]]))
-        self.observer = DisturbanceObserver(params, settings, self.sample_time)
+        drag = rotor_aero if settings.drag_model is None else settings.drag_model
+        self.observer = DisturbanceObserver(params, settings, self.sample_time, drag)
         self._vehicle[MAX_CLOSING] = settings.max_closing_speed
         if settings.preview:  # the tilt and thrust the preview may ask for (SPEC section 13)
             self._vehicle[MAX_TILT] = math.radians(settings.max_tilt_deg)

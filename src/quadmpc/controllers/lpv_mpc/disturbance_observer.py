@@ -25,7 +25,7 @@ makes the constant disturbance observable; it holds for every axis here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -110,9 +110,27 @@ class OffsetFreeSettings:
         Euler angles' through eq 3 at the current attitude, with eq 3's own drift
         (:data:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.LARGE_ANGLE`), instead of
         axis by axis (exact at hover only).
-    thrust_lead : bool
+    thrust_lead : bool or None
         With ``preview`` and ``motor_model``: U1 is led by the motor lag along the reference,
-        ``m (c + tau c')`` (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.led_thrust`).
+        ``m (c + tau c')`` (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.led_thrust`);
+        None: when the motor lag is at least the outer period (:func:`lag_aware`).
+    lag_rule : bool
+        With ``motor_model``: the vertical poles are slowed (both by one factor) until the
+        fastest is at most ``1 / (LAG_SEPARATION tau)`` and the horizon is lengthened to at
+        least ``HORIZON_LAGS tau`` (whole prediction steps), tau the motor time constant
+        (:func:`lag_aware`, docs/controllers.md); off: the poles and horizon as set.
+    control_delay : float or None
+        With ``motor_model``: the command delay (s) the attitude MPC predicts its initial
+        state over before each solve
+        (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.predicted_over_delay`);
+        None (the default): with slow motors (``tau >= outer period``, as ``thrust_lead``)
+        the scenario's ``[faults] control_delay``, else none (with the Hummingbird's 5 ms
+        motors the prediction cost accuracy, docs/controllers.md); 0: none.
+    drag_model : bool or None
+        The observer's known part carries the rotor drag of ``[params]``
+        (:func:`drag_acceleration`), so it integrates only what that model misses and the
+        force compensation follows the drag without the observer's lag; None: when the
+        plant has rotor aerodynamics (``[plant] rotor_aero``).
     """
 
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
@@ -137,12 +155,62 @@ class OffsetFreeSettings:
     thrust_margin: float = bounded(0.9, gt=0.0, le=1.0)
     max_tilt_deg: float = bounded(70.0, gt=0.0, lt=90.0)
     large_angle_model: bool = True
-    thrust_lead: bool = False
+    thrust_lead: bool | None = None
+    lag_rule: bool = True
+    control_delay: float | None = bounded(None, ge=0.0, le=1.0)
+    drag_model: bool | None = None
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
         one_of(self.rotor_speeds, ("measured", "predicted"), "offset_free.rotor_speeds")
         validate(self, "offset_free")
+
+
+LAG_SEPARATION = 3.0
+"""The vertical loop's fastest pole is at most 1 / (this x the motor time constant)."""
+HORIZON_LAGS = 5.0
+"""The attitude MPC's horizon spans at least this many motor time constants."""
+
+
+def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
+              outer_period: float) -> OffsetFreeSettings:
+    """``settings`` with the motor-lag rule applied (``lag_rule``, ``thrust_lead = None``).
+
+    U1 reaches the thrust through the rotors' first-order lag ``tau``, so the vertical
+    loop is a double integrator behind a pole at ``-1/tau``: its own poles must sit well
+    inside that one or the loop rings at about the motors' corner (docs/controllers.md). So
+    the vertical poles are slowed (both by one factor, their ratio kept) until the fastest
+    is at most ``1 / (LAG_SEPARATION tau)``; the horizon spans at least ``HORIZON_LAGS tau``
+    (rounded up to whole prediction steps: the lag's step response is within 1 % there, so
+    the MPC sees every command it plans take effect); and U1 is led by the lag when the lag
+    is not small against the outer period (``tau >= outer_period``: the thrust then arrives
+    a whole outer sample late or more), and then only is the attitude MPC's plan started a
+    control delay ahead (``control_delay = None``). A vehicle with fast motors (the
+    Hummingbird's 5 ms against the defaults' -12 rad/s and 0.2 s) keeps every setting as it
+    is.
+    """
+    tau = params.motor_time_constant
+    lead = settings.thrust_lead
+    if lead is None:
+        lead = settings.motor_model and tau >= outer_period - 1e-12
+    out = replace(settings, thrust_lead=bool(lead))
+    if settings.control_delay is None and not (settings.motor_model
+                                               and tau >= outer_period - 1e-12):
+        out = replace(out, control_delay=0.0)  # None left: the scenario's delay
+    if not (settings.lag_rule and settings.motor_model):
+        return out
+    fastest = max(abs(p) for p in settings.poles_z)
+    cap = 1.0 / (LAG_SEPARATION * tau)
+    if fastest > cap:
+        out = replace(out, poles_z=tuple(p * cap / fastest for p in settings.poles_z))
+    if settings.horizon_time is not None:
+        step = settings.prediction_period or settings.inner_period or 0.0
+        needed = HORIZON_LAGS * tau
+        if step > 0.0:
+            needed = step * math.ceil(needed / step - 1e-9)
+        if needed > settings.horizon_time:
+            out = replace(out, horizon_time=needed)
+    return out
 
 
 def error_matrix(l1: float, l2: float, b: float) -> np.ndarray:
@@ -174,12 +242,46 @@ def measured_outputs(s, out):
     out[3], out[4], out[5] = s[3], s[4], s[5]
 
 
+DRAG = 6
+"""First index of the rotor-drag model in the observer's constants ``c`` (after
+:func:`quadmpc.model.dynamics.plant_constants`' six): [k_d, k_z, k_h, c_Dx, c_Dy, c_Dz,
+k_f] (:func:`drag_constants`); absent, the known part has no drag."""
+
+
+def drag_constants(params: QuadrotorParams) -> np.ndarray:
+    """The rotor-drag coefficients of ``params`` the observer's known part takes
+    (:data:`DRAG`): rotor drag, inflow drag, translational lift, parasitic drag, thrust
+    factor."""
+    return np.array([params.rotor_drag, params.inflow_drag, params.translational_lift,
+                     *params.parasitic_drag, params.thrust_factor])
+
+
+@jit(inline=True)
+def drag_acceleration(c, s, thrust, out):
+    """Body-frame acceleration (m/s^2) of the rotor aerodynamics on ``s`` into ``out[0:3]``
+    (added), the plant's lumped model (``[plant] rotor_aero``) in still air with every rotor
+    at the speed that gives ``thrust`` (N) and the hubs at the centre of mass: rotor drag
+    ``-sum(Omega) diag(k_d, k_d, k_z) V``, translational lift ``4 k_h (u^2 + v^2) e_z`` and
+    parasitic drag ``-|V| diag(c_D) V``. Nothing when ``c`` has no drag model."""
+    if c.shape[0] <= DRAG:
+        return
+    k_d, k_z, k_h = c[DRAG], c[DRAG + 1], c[DRAG + 2]
+    u, v, w = s[0], s[1], s[2]
+    spin = 2.0 * math.sqrt(max(thrust, 0.0) / c[DRAG + 6])  # sum of 4 equal rotor speeds
+    speed = math.sqrt(u * u + v * v + w * w)
+    out[0] -= (spin * k_d * u + speed * c[DRAG + 3] * u) / c[0]
+    out[1] -= (spin * k_d * v + speed * c[DRAG + 4] * v) / c[0]
+    out[2] += (-spin * k_z * w + 4.0 * k_h * (u * u + v * v) - speed * c[DRAG + 5] * w) / c[0]
+
+
 @jit
 def known_derivative(c, s, inputs, omega_net, out):
     """[earth acceleration (m/s^2), body angular acceleration (rad/s^2)] of eq 11
-    without disturbance: d(RV)/dt = R (V' + w x V)."""
+    without disturbance (with the rotor drag when ``c`` carries it,
+    :func:`drag_acceleration`): d(RV)/dt = R (V' + w x V)."""
     d = np.empty(12)
     derivative_kernel(c, s, inputs, omega_net, _Z3, _Z6, _Z3, _Z3, d)
+    drag_acceleration(c, s, inputs[0], d)
     u, v, w, p, q, r = s[0], s[1], s[2], s[3], s[4], s[5]
     rotate_to_earth(s, d[0] + q * w - r * v, d[1] + r * u - p * w, d[2] + p * v - q * u, out, 0)
     out[3], out[4], out[5] = d[3], d[4], d[5]
@@ -190,24 +292,46 @@ def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat,
                     scale):
     """One observer step, in place: ``y_hat`` (6,) the output estimates, ``d_hat`` (6,)
     the disturbances [acceleration (m/s^2), moment (N m)]; ``scale`` turns d into
-    the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz])."""
+    the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz]).
+
+    With a drag model in ``c`` the known part carries the drag and the observer integrates
+    only what the model misses; ``d_hat``'s force stays the *whole* disturbance (the
+    modelled drag at ``state`` plus that residual), so its users cancel both."""
     k0, k1, y = np.empty(6), np.empty(6), np.empty(6)
     known_derivative(c, previous, inputs, omega_net, k0)
     known_derivative(c, state, inputs, omega_net, k1)
     measured_outputs(state, y)
+    drag_then, drag_now = np.zeros(3), np.zeros(3)
+    if c.shape[0] > DRAG:
+        modelled_drag(c, previous, inputs[0], drag_then)
+        modelled_drag(c, state, inputs[0], drag_now)
     for i in range(6):
-        predicted = y_hat[i] + period * (0.5 * (k0[i] + k1[i]) + scale[i] * d_hat[i])
+        residual = d_hat[i] - (drag_then[i] if i < 3 else 0.0)
+        predicted = y_hat[i] + period * (0.5 * (k0[i] + k1[i]) + scale[i] * residual)
         err = y[i] - predicted
         y_hat[i] = predicted + l1[i] * err
-        d_hat[i] += l2[i] * err
+        d_hat[i] = residual + l2[i] * err + (drag_now[i] if i < 3 else 0.0)
+
+
+@jit(inline=True)
+def modelled_drag(c, s, thrust, out):
+    """The modelled drag (:func:`drag_acceleration`) at ``s`` in the earth frame (m/s^2)."""
+    body = np.zeros(3)
+    drag_acceleration(c, s, thrust, body)
+    rotate_to_earth(s, body[0], body[1], body[2], out, 0)
 
 
 class DisturbanceObserver:
     """Estimates the force and moment disturbances from the measured state and applied inputs."""
 
-    def __init__(self, params: QuadrotorParams, settings: OffsetFreeSettings, period: float):
+    def __init__(self, params: QuadrotorParams, settings: OffsetFreeSettings, period: float,
+                 drag: bool = False):
+        """``drag``: the known part carries the rotor drag of ``params``
+        (:func:`drag_acceleration`)."""
         self.params, self.period = params, period
         self._constants = plant_constants(params)
+        if drag:
+            self._constants = np.concatenate([self._constants, drag_constants(params)])
         z_y = math.exp(-period / settings.state_time_constant)
         inertia = np.array(params.inertia)
         self._scale = np.concatenate([np.ones(3), 1.0 / inertia])
