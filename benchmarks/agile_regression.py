@@ -2,17 +2,19 @@
 
     python benchmarks/agile_regression.py [--seeds 0,1,2] [--duration 100]
                                           [--only TEXT] [--offset-free KEY=VALUE ...]
+                                          [--controller NAME]
 
 Flies the paper's four scenarios, the real vehicles (``examples/hummingbird-real.toml``,
 ``examples/crazyflie-real.toml``: motor lag, wind) with each real-vehicle campaign's hardest
 fault (a 60 % / 85 % rotor, model errors, state noise, 20 ms delay) and
 ``examples/hard.toml``'s case, and the real vehicles with the same faults and their wind on
-the agile grid's 0.2 Hz figure-8 (``agile_grid.py``; RMSE from 5 s), each by
+the agile grid's 0.2 and 0.3 Hz figure-8 (``agile_grid.py``; RMSE from 5 s), each by
 ``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
 large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
 status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
 ``--only`` flies the scenarios whose label contains TEXT; ``--offset-free`` passes
-``[offset_free]`` overrides to the "agile" column (as ``agile_grid.py``'s).
+``[offset_free]`` overrides to the "agile" column (as ``agile_grid.py``'s);
+``--controller`` flies another tracker at its defaults instead (one column).
 """
 
 from __future__ import annotations
@@ -57,6 +59,8 @@ def scenarios(duration: float) -> dict:
                                   altitude=builtin("lemniscate").trajectory.altitude),
             disturbance=replace(builtin("lemniscate").disturbance, enabled=False))
         out[f"{vehicle}-real, the same faults, figure-8 0.2 Hz"] = fast
+        out[f"{vehicle}-real, the same faults, figure-8 0.3 Hz"] = fast.with_(
+            trajectory=replace(fast.trajectory, frequency=0.3))
     out["hard (helix, 4 m/s moderate wind, heavy plant)"] = builtin("helix").with_(
         wind=WindSettings(enabled=True, mean_speed=4.0, turbulence="moderate"),
         faults=FaultSettings(mass_error_pct=15.0, inertia_error_pct=20.0))
@@ -87,13 +91,20 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=100.0)
     ap.add_argument("--only", default="")
     ap.add_argument("--offset-free", nargs="*", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--controller", default="lpv-mpc-of")
     args = ap.parse_args(argv)
     seeds = [int(v) for v in args.seeds.split(",")]
     overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.offset_free)}
-    print("| scenario | agile x / y / z (m) | held x / y / z (m) |")
-    print("|---|---|---|")
+    other = args.controller != "lpv-mpc-of"
+    print(f"| scenario | {args.controller} x / y / z (m) |" if other else
+          "| scenario | agile x / y / z (m) | held x / y / z (m) |")
+    print("|---|---|" if other else "|---|---|---|")
     for label, s in scenarios(args.duration).items():
         if args.only not in label:
+            continue
+        if other:
+            print(f"| {label} | {summary(s.with_(controller=args.controller), seeds)} |",
+                  flush=True)
             continue
         agile = s.with_(offset_free=replace(s.offset_free, **overrides))
         print(f"| {label} | {summary(agile, seeds)} | {summary(held(s), seeds)} |", flush=True)

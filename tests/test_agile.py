@@ -163,7 +163,7 @@ def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
 
 def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     """Hummingbird (5 ms): every setting as set. Crazyflie (72 ms): the vertical poles
-    slowed by one factor to 1 / (3 tau), the horizon to 5 tau in whole steps, U1 led and
+    slowed by one factor to 1 / (2 tau), the horizon to 5 tau in whole steps, U1 led and
     the plan started a control delay ahead."""
     from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
 
@@ -172,7 +172,7 @@ def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     assert fast == replace(s, thrust_lead=False, control_delay=0.0)  # 0: not predicted
     cf = preset("crazyflie")
     slow = lag_aware(s, cf, 0.02)
-    assert max(abs(p) for p in slow.poles_z) == pytest.approx(1.0 / (3.0 * 0.072))
+    assert max(abs(p) for p in slow.poles_z) == pytest.approx(1.0 / (2.0 * 0.072))
     assert slow.poles_z[0] / slow.poles_z[1] == pytest.approx(s.poles_z[0] / s.poles_z[1])
     assert slow.horizon_time == pytest.approx(0.36) and slow.thrust_lead is True
     assert slow.poles_xy == s.poles_xy and slow.control_delay is None  # the scenario's

@@ -166,8 +166,9 @@ class OffsetFreeSettings:
         validate(self, "offset_free")
 
 
-LAG_SEPARATION = 3.0
-"""The vertical loop's fastest pole is at most 1 / (this x the motor time constant)."""
+LAG_SEPARATION = 2.0
+"""The vertical loop's fastest pole is at most 1 / (this x the motor time constant): half
+the motors' corner frequency."""
 HORIZON_LAGS = 5.0
 """The attitude MPC's horizon spans at least this many motor time constants."""
 
