@@ -202,8 +202,8 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
         return out
     fastest = max(abs(p) for p in settings.poles_z)
     cap = 1.0 / (LAG_SEPARATION * tau)
-    if fastest > cap:
-        out = replace(out, poles_z=tuple(p * cap / fastest for p in settings.poles_z))
+    if fastest > cap * (1.0 + 1e-9):  # the tolerance: applied again, the rule changes nothing
+        out = replace(out, poles_z=tuple(p * (cap / fastest) for p in settings.poles_z))
     if settings.horizon_time is not None:
         step = settings.prediction_period or settings.inner_period or 0.0
         needed = HORIZON_LAGS * tau
