@@ -3,7 +3,9 @@
 The preview's references are checked against the flat map (:mod:`quadmpc.model.flatness`),
 the thrust-vector limit where it binds, the large-angle drift against a finite difference of
 eq 3, and the whole at speed: on the fast figure-8 the preview flies several times closer
-than the held references, and the paper's ``lpv-mpc`` ignores every agile setting.
+than the held references, and the paper's ``lpv-mpc`` ignores every agile setting. The
+lag rule is checked on both presets and where it binds (the real Crazyflie at 0.3 Hz), the
+delay prediction and the drag model against their exact references.
 """
 
 import math
@@ -202,7 +204,7 @@ def test_the_defaults_fly_the_real_crazyflie_at_0_3_hz():
                                                    thrust_lead=False)))
     assert ruled.status == "ok"
     worst = max(ruled.rmse(5.0)[a] for a in "xyz")
-    assert worst < 0.05  # measured 0.016 m over 30 s
+    assert worst < 0.05  # measured 0.018 m over 30 s
     assert unruled.status != "ok" or max(unruled.rmse(5.0)[a] for a in "xyz") > 3 * worst
 
 

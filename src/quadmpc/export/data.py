@@ -111,6 +111,20 @@ def _affine_entries(Ap: np.ndarray, sched: np.ndarray) -> dict:
             "aff_v": v.astype(float)}
 
 
+def _check_models_exportable(cascade) -> None:
+    """Refuse the lag rule's delay prediction and the observer's drag model, which the C step
+    does not have (docs/controllers.md, "Agile flight" items 5-6)."""
+    from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import CONTROL_DELAY
+    from quadmpc.controllers.lpv_mpc.disturbance_observer import DRAG
+
+    if cascade.mpc.kernel_arguments()[0].shape[0] > CONTROL_DELAY:
+        raise ConfigError("offset_free.control_delay: the exported step does not predict over "
+                          "the control delay; set offset_free.control_delay = 0")
+    if cascade.observer.kernel_arguments()[0].shape[0] > DRAG:
+        raise ConfigError("offset_free.drag_model: the exported observer has no rotor-drag "
+                          "model; set offset_free.drag_model = false")
+
+
 def _check_weights(w_y: np.ndarray, horizon: int) -> None:
     """The exported cost needs the output weights the same at every step but the last (the
     package's Q, then S): ConfigError otherwise."""
@@ -235,6 +249,7 @@ def controller_data(scenario, precision: str = "float64",
     """
     _check_exportable(scenario)
     cascade = make_controller(scenario)
+    _check_models_exportable(cascade)
     c, _, w_y, w_u, model_period, euler, horizon, minv_scaled, lower_sq, rows, mixing, tau, \
         own_cap = cascade.mpc.kernel_arguments()
     max_iterations = own_cap if max_iterations is None else max_iterations
