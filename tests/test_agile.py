@@ -146,6 +146,26 @@ def test_the_export_refuses_the_agile_cascade_in_one_line(tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("section, refused", [
+    ('[plant]\nmotor_dynamics = true\nrotor_aero = true\n', "offset_free.drag_model"),
+    ('[plant]\nmotor_dynamics = true\n[faults]\ncontrol_delay = 0.01\n',
+     "offset_free.control_delay")])
+def test_the_export_refuses_the_models_its_c_step_lacks(tmp_path, capsys, section, refused):
+    """The drag model (a plant with rotor aerodynamics) and the delay prediction (the
+    Crazyflie's slow motors with a delay) are not in the C step: one line, nothing written."""
+    from quadmpc.cli import main
+
+    toml = tmp_path / "s.toml"
+    toml.write_text('base = "circle"\ncontroller = "lpv-mpc-of"\n[params]\npreset = '
+                    '"crazyflie"\n[offset_free]\npreview = false\nlarge_angle_model = false\n'
+                    + section)
+    out = tmp_path / "out"
+    assert main(["export", str(toml), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"quadmpc: error: {refused}:") and "\n" not in err
+    assert not out.exists() or not any(out.iterdir())
+
+
 def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
     from quadmpc.controllers.lpv_mpc._cascade_kernel import THRUST_LEAD, led_thrust
 
