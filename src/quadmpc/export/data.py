@@ -120,7 +120,8 @@ def _check_models_exportable(cascade) -> None:
     if cascade.mpc.kernel_arguments()[0].shape[0] > CONTROL_DELAY:
         raise ConfigError("offset_free.control_delay: the exported step does not predict over "
                           "the control delay; set offset_free.control_delay = 0")
-    if cascade.observer.kernel_arguments()[0].shape[0] > DRAG:
+    observer = getattr(cascade, "observer", None)  # the paper's cascade has none
+    if observer is not None and observer.kernel_arguments()[0].shape[0] > DRAG:
         raise ConfigError("offset_free.drag_model: the exported observer has no rotor-drag "
                           "model; set offset_free.drag_model = false")
 
