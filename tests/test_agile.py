@@ -186,20 +186,21 @@ def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
 def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     """Hummingbird (5 ms): every setting as set. Crazyflie (72 ms): the vertical poles
     slowed by one factor to 1 / (2 tau), the horizon to 5 tau in whole steps, U1 led and
-    the plan started a control delay ahead."""
+    the initial state predicted over the control delay."""
     from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
 
     s = OffsetFreeSettings()
     fast = lag_aware(s, preset("hummingbird"), 0.02)
-    assert fast == replace(s, thrust_lead=False, control_delay=0.0)  # 0: not predicted
+    assert fast == replace(s, thrust_lead=False, delay_state=False)  # the state not predicted
     cf = preset("crazyflie")
     slow = lag_aware(s, cf, 0.02)
     assert max(abs(p) for p in slow.poles_z) == pytest.approx(1.0 / (2.0 * 0.072))
     assert slow.poles_z[0] / slow.poles_z[1] == pytest.approx(s.poles_z[0] / s.poles_z[1])
     assert slow.horizon_time == pytest.approx(0.36) and slow.thrust_lead is True
-    assert slow.poles_xy == s.poles_xy and slow.control_delay is None  # the scenario's
+    assert slow.poles_xy == s.poles_xy and slow.delay_state is True
+    assert slow.control_delay is None and fast.control_delay is None  # the scenario's
     assert lag_aware(slow, cf, 0.02) == slow  # applied twice: the same
-    off = replace(s, lag_rule=False, thrust_lead=False)
+    off = replace(s, lag_rule=False, thrust_lead=False, delay_state=False)
     assert lag_aware(off, cf, 0.02) == off
     assert lag_aware(replace(s, motor_model=False), cf, 0.02).poles_z == s.poles_z
 
@@ -230,7 +231,8 @@ def test_the_defaults_fly_the_real_crazyflie_at_0_3_hz():
 
 def test_the_plan_starts_one_control_delay_ahead():
     """The lag model's state over the delay is the matrix exponential's with the last
-    command held; references on a ramp move along it by exactly the delay."""
+    command held (or the state itself, without the state prediction); references on a ramp
+    move along it by exactly the delay."""
     from scipy.linalg import expm
 
     from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (lag_model,
@@ -245,7 +247,10 @@ def test_the_plan_starts_one_control_delay_ahead():
     horizon, period, delay = 6, 0.02, 0.013
     times = period * np.arange(1, horizon + 1)
     refs = np.column_stack([0.1 + 2.0 * times, -0.3 * times, 0.05 + 0.0 * times]).reshape(-1)
-    ahead, moved = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon)
+    ahead, moved = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon, True)
+    held, moved_too = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon, False)
+    np.testing.assert_array_equal(held, z)  # the references only (fast motors)
+    np.testing.assert_array_equal(moved_too, moved)
     block = np.zeros((15, 15))
     block[:9, :9], block[:9, 9:] = A, G
     M = expm(block * delay)

@@ -41,8 +41,11 @@ angular accelerations to the Euler angles' through eq 3 at the current attitude
 absent or zero, the paper's axis-by-axis map."""
 CONTROL_DELAY = 7
 """Index of the control delay (s) in the MPC's constants ``c`` (an 8th entry, after
-:data:`LARGE_ANGLE`'s): positive, the lag model's initial state is predicted over it
-(:func:`predicted_over_delay`); absent or zero, the plan starts from the measured state."""
+:data:`LARGE_ANGLE`'s): positive, the references are moved that far along the horizon and,
+with :data:`DELAY_STATE`, the lag model's initial state is predicted over it
+(:func:`predicted_over_delay`); absent or zero, neither."""
+DELAY_STATE = 8
+"""Index of the flag (a 9th entry): nonzero, the initial state is predicted over the delay."""
 _TAYLOR_TERMS = 14
 _SCALED_NORM = 0.5
 
@@ -86,8 +89,9 @@ def control_delay(c):
 
 
 @jit
-def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, horizon):
-    """(z, refs): the lag model's state ``delay`` (s) ahead and the references moved as far.
+def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, horizon, state):
+    """(z, refs): the lag model's state ``delay`` (s) ahead (with ``state``; else ``z``
+    itself) and the references moved as far.
 
     A command reaches the rotors ``delay`` late; until then the one commanded last sample,
     ``u_prev``, drives them (exactly so for ``delay <= period``, as the delay line flies it:
@@ -97,10 +101,10 @@ def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, hori
     scheduled now, zero-order hold, exact for it). The references (N, 3 flat) are
     interpolated along the horizon by ``d / period`` steps, the last extrapolated.
     """
-    Phi, Gamma = zoh_block(A, G, delay)
     n = z.shape[0]
-    ahead = np.empty(n)
-    for s in range(n):
+    ahead = z.copy()
+    Phi, Gamma = zoh_block(A, G, delay) if state else (A, G)
+    for s in range(n if state else 0):
         acc = 0.0
         for col in range(n):
             acc += Phi[s, col] * z[col]
@@ -276,7 +280,8 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
     delay = control_delay(c)
     if delay > 0.0:
         z, refs = predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period,
-                                       horizon)
+                                       horizon, c.shape[0] > DELAY_STATE
+                                       and c[DELAY_STATE] != 0.0)
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
     H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)

@@ -271,7 +271,8 @@ class AttitudeMpc:
     """The LPV-MPC of eq 25-35; keeps the previous input and the solver's warm start."""
 
     def __init__(self, params: QuadrotorParams, settings: MpcSettings = MpcSettings(),
-                 motor_lag: float = 0.0, large_angle: bool = False, control_delay: float = 0.0):
+                 motor_lag: float = 0.0, large_angle: bool = False, control_delay: float = 0.0,
+                 delay_state: bool = False):
         self.params = params
         self.settings = settings
         self.motor_lag = float(motor_lag)  # s; 0: the paper's model (moments act at once)
@@ -284,7 +285,8 @@ class AttitudeMpc:
         if large_angle or predict:
             self._constants = np.append(self._constants, 1.0 if large_angle else 0.0)
         if predict:
-            self._constants = np.append(self._constants, float(control_delay))
+            self._constants = np.append(self._constants, [float(control_delay),
+                                                          float(delay_state)])
         w_y, w_u = weight_matrices(settings)
         self._w_y_diag, self._w_u_diag = np.diag(w_y).copy(), np.diag(w_u).copy()
         self._minv_scaled = np.ascontiguousarray(

@@ -63,13 +63,14 @@ class LpvMpcCascade:
 
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
                  mpc: MpcSettings = MpcSettings(), motor_lag: float = 0.0,
-                 large_angle: bool = False, control_delay: float = 0.0):
+                 large_angle: bool = False, control_delay: float = 0.0,
+                 delay_state: bool = False):
         self._ratio = outer_inner_ratio(position, mpc)
         self.params, self.position, self.mpc_settings = params, position, mpc
         self._mode = {"hold": HOLD, "ramp": RAMP, "preview": PREVIEW}[mpc.reference]
         self._ramp = self._mode == RAMP  # horizon references ramped on, else held
         self.sample_time = mpc.period
-        self.mpc = AttitudeMpc(params, mpc, motor_lag, large_angle, control_delay)
+        self.mpc = AttitudeMpc(params, mpc, motor_lag, large_angle, control_delay, delay_state)
         self._gains = continuous_gains(position)  # (k1, k2) per axis; the paper's design
         self._tick = 0
         self._memory = np.zeros(MEMORY_SIZE)
@@ -263,7 +264,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         delay = control_delay if settings.control_delay is None else settings.control_delay
         super().__init__(params, outer, offset_free_mpc(mpc, settings, params),
                          params.motor_time_constant if settings.motor_model else 0.0,
-                         settings.large_angle_model, delay)
+                         settings.large_angle_model, delay, bool(settings.delay_state))
         self.settings = settings
         k_xy = discrete_error_gains(settings.poles_xy, outer.period)
         k_z = discrete_error_gains(settings.poles_z, outer.period)

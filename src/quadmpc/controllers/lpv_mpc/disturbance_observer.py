@@ -120,12 +120,15 @@ class OffsetFreeSettings:
         least ``HORIZON_LAGS tau`` (whole prediction steps), tau the motor time constant
         (:func:`lag_aware`, docs/controllers.md); off: the poles and horizon as set.
     control_delay : float or None
-        With ``motor_model``: the command delay (s) the attitude MPC predicts its initial
-        state over before each solve
+        With ``motor_model``: the command delay (s) the attitude MPC looks ahead by: its
+        references are moved that far along the horizon and, with ``delay_state``, its
+        initial state is predicted over it before each solve
         (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.predicted_over_delay`);
-        None (the default): with slow motors (``tau >= outer period``, as ``thrust_lead``)
-        the scenario's ``[faults] control_delay``, else none (with the Hummingbird's 5 ms
-        motors the prediction cost accuracy, docs/controllers.md); 0: none.
+        None: the scenario's ``[faults] control_delay``; 0: none.
+    delay_state : bool or None
+        Predict the initial state over ``control_delay`` too; None: with slow motors
+        (``tau >= outer period``, as ``thrust_lead``: with the Hummingbird's 5 ms motors the
+        state prediction cost accuracy, docs/controllers.md).
     drag_model : bool or None
         The observer's known part carries the rotor drag of ``[params]``
         (:func:`drag_acceleration`), so it integrates only what that model misses and the
@@ -158,6 +161,7 @@ class OffsetFreeSettings:
     thrust_lead: bool | None = None
     lag_rule: bool = True
     control_delay: float | None = bounded(None, ge=0.0, le=1.0)
+    delay_state: bool | None = None
     drag_model: bool | None = None
 
     def __post_init__(self) -> None:
@@ -185,19 +189,17 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
     (rounded up to whole prediction steps: the lag's step response is within 1 % there, so
     the MPC sees every command it plans take effect); and U1 is led by the lag when the lag
     is not small against the outer period (``tau >= outer_period``: the thrust then arrives
-    a whole outer sample late or more), and then only is the attitude MPC's plan started a
-    control delay ahead (``control_delay = None``). A vehicle with fast motors (the
+    a whole outer sample late or more), and then only is the attitude MPC's initial state
+    predicted over the control delay (``delay_state = None``). A vehicle with fast motors (the
     Hummingbird's 5 ms against the defaults' -12 rad/s and 0.2 s) keeps every setting as it
     is.
     """
     tau = params.motor_time_constant
     lead = settings.thrust_lead
-    if lead is None:
-        lead = settings.motor_model and tau >= outer_period - 1e-12
-    out = replace(settings, thrust_lead=bool(lead))
-    if settings.control_delay is None and not (settings.motor_model
-                                               and tau >= outer_period - 1e-12):
-        out = replace(out, control_delay=0.0)  # None left: the scenario's delay
+    slow = settings.motor_model and tau >= outer_period - 1e-12
+    out = replace(settings, thrust_lead=bool(slow if lead is None else lead),
+                  delay_state=bool(slow if settings.delay_state is None
+                                   else settings.delay_state))
     if not (settings.lag_rule and settings.motor_model):
         return out
     fastest = max(abs(p) for p in settings.poles_z)
