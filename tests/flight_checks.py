@@ -39,6 +39,24 @@ def assert_same_flight(compiled, by_sample, rtol: float = 1e-9):
 HORIZON = 4
 
 
+
+def assert_flies_compiled_as_by_sample(monkeypatch, scenario, what: str):
+    """Fly ``scenario`` compiled (asserting the compiled loop ran: ``what`` names the path in
+    the message) and sample by sample; both ``ok`` and the same flight."""
+    import quadmpc.simulation.flight as simulator
+    from quadmpc.scenarios import simulate
+
+    calls = []
+    compiled_loop = simulator._fly_compiled
+    monkeypatch.setattr(simulator, "_fly_compiled",
+                        lambda *a: calls.append(1) or compiled_loop(*a))
+    compiled = simulate(scenario)
+    assert calls, f"the {what} did not fly compiled"
+    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
+    by_sample = simulate(scenario)
+    assert compiled.status == by_sample.status == "ok"
+    assert_same_flight(compiled, by_sample)
+
 def random_attitude_case(rng):
     """A state, previous input, references, rotor net speed and thrust for the attitude MPC."""
     x = rng.normal(size=6) * [0.1, 0.5, 0.1, 0.5, 1.0, 0.3]

@@ -211,20 +211,10 @@ def test_a_compiled_and_a_python_flight_of_a_recorded_path_agree(monkeypatch):
     from pathlib import Path
 
     import quadmpc.simulation.flight as simulator
-    from flight_checks import assert_same_flight
-    from quadmpc.scenarios import simulate
+    from flight_checks import assert_flies_compiled_as_by_sample
 
     if not simulator.COMPILE_FLIGHTS:
         pytest.skip("compiled flights need numba and a POSIX clock")
     example = Path(__file__).resolve().parents[2] / "examples" / "recorded.toml"
     s = load_scenario(example).with_(duration=4.0, controller="lpv-mpc-of")
-    calls = []
-    compiled_loop = simulator._fly_compiled
-    monkeypatch.setattr(simulator, "_fly_compiled",
-                        lambda *a: calls.append(1) or compiled_loop(*a))
-    compiled = simulate(s)
-    assert calls, "the recorded path did not fly compiled"
-    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
-    by_sample = simulate(s)
-    assert compiled.status == by_sample.status == "ok"
-    assert_same_flight(compiled, by_sample)
+    assert_flies_compiled_as_by_sample(monkeypatch, s, "recorded path")

@@ -257,8 +257,7 @@ def test_random_waypoint_sets_are_refused_in_one_line_or_are_finite_and_smooth(
 @pytest.mark.parametrize("yaw", ["heading", "waypoints"])
 def test_a_compiled_and_a_python_flight_of_a_waypoint_path_agree(yaw, monkeypatch):
     import quadmpc.simulation.flight as simulator
-    from flight_checks import assert_same_flight
-    from quadmpc.scenarios import simulate
+    from flight_checks import assert_flies_compiled_as_by_sample
 
     if not simulator.COMPILE_FLIGHTS:
         pytest.skip("compiled flights need numba and a POSIX clock")
@@ -268,16 +267,7 @@ def test_a_compiled_and_a_python_flight_of_a_waypoint_path_agree(yaw, monkeypatc
     s = scenario_from_table({"base": "hover", "duration": 4.0, "controller": "lpv-mpc-of",
                              "trajectory": {"kind": "waypoints", "waypoints": points,
                                             "speed": 2.0, "yaw": yaw}})
-    calls = []
-    compiled_loop = simulator._fly_compiled
-    monkeypatch.setattr(simulator, "_fly_compiled",
-                        lambda *a: calls.append(1) or compiled_loop(*a))
-    compiled = simulate(s)
-    assert calls, "the waypoint path did not fly compiled"
-    monkeypatch.setattr(simulator, "COMPILE_FLIGHTS", False)
-    by_sample = simulate(s)
-    assert compiled.status == by_sample.status == "ok"
-    assert_same_flight(compiled, by_sample)
+    assert_flies_compiled_as_by_sample(monkeypatch, s, "waypoint path")
 
 
 def test_the_docs_examples_load():

@@ -88,6 +88,19 @@ def control_delay(c):
     return c[CONTROL_DELAY] if c.shape[0] > CONTROL_DELAY else 0.0
 
 
+@jit(inline=True)
+def held_step(Phi, Gamma, z, u_prev, disturbance, out):
+    """``out = Phi z + Gamma [u_prev; disturbance]``: one step of the lag model (ZOH) with the
+    commands held at ``u_prev`` (3,) and the moment disturbance (3,) constant."""
+    for s in range(z.shape[0]):
+        acc = 0.0
+        for col in range(z.shape[0]):
+            acc += Phi[s, col] * z[col]
+        for k in range(3):
+            acc += Gamma[s, k] * u_prev[k] + Gamma[s, 3 + k] * disturbance[k]
+        out[s] = acc
+
+
 @jit
 def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, horizon, state):
     """(z, refs): the lag model's state ``delay`` (s) ahead (with ``state``; else ``z``
@@ -101,16 +114,10 @@ def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, hori
     scheduled now, zero-order hold, exact for it). The references (N, 3 flat) are
     interpolated along the horizon by ``d / period`` steps, the last extrapolated.
     """
-    n = z.shape[0]
     ahead = z.copy()
     Phi, Gamma = zoh_block(A, G, delay) if state else (A, G)
-    for s in range(n if state else 0):
-        acc = 0.0
-        for col in range(n):
-            acc += Phi[s, col] * z[col]
-        for k in range(3):
-            acc += Gamma[s, k] * u_prev[k] + Gamma[s, 3 + k] * disturbance[k]
-        ahead[s] = acc
+    if state:
+        held_step(Phi, Gamma, z, u_prev, disturbance, ahead)
     frac = delay / period
     moved = refs.copy()
     for i in range(horizon if horizon > 1 else 0):
@@ -237,13 +244,7 @@ def lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon):
                     acc += rows[r, s] * Phi[s, col]
                 rows_next[r, col] = acc
         rows, rows_next = rows_next, rows
-        for s in range(n):
-            acc = 0.0
-            for col in range(n):
-                acc += Phi[s, col] * free[col]
-            for k in range(3):
-                acc += Gamma[s, k] * u_prev[k] + Gamma[s, 3 + k] * disturbance[k]
-            nxt[s] = acc
+        held_step(Phi, Gamma, free, u_prev, disturbance, nxt)
         free, nxt = nxt, free
         for r in range(3):
             err[3 * i + r] = free[2 * r] - refs[3 * i + r]
