@@ -194,8 +194,8 @@ def _nmpc(scenario) -> Controller:
 
 
 PEERS_INSTALL = 'pip install "quadmpc[peers]"'
-TINYMPC_INSTALL = (PEERS_INSTALL + ', and on Python < 3.13 then pip install --no-deps '
-                   '"tinympc>=0.0.8" (its scipy<1.12 pin would break pyarrow)')
+TINYMPC_INSTALL = (PEERS_INSTALL + " (a C++ compiler builds tinympc; on Python < 3.13 it "
+                   "holds pyarrow below 26: docs/setup.md)")
 
 
 def _needs(package: str, command: str) -> Callable[..., None]:
