@@ -292,7 +292,8 @@ def section_plants(args) -> None:
     fe, wb, drag = np.array([0.1, 0.1, 0.0]), np.zeros(6), np.zeros(3)
     hover = np.full(4, p.hover_rotor_speed)
     inputs, cmd = np.array([p.weight, 0.0, 0.0, 0.0]), hover * 1.01
-    mix, geom = np.array(mixing_matrix(p)), np.ascontiguousarray(rotor_geometry(p))  # writable, as the plant's own: a read-only one is another signature
+    # writable, as the plant's own mixer: a read-only one would be another signature
+    mix, geom = np.array(mixing_matrix(p)), np.ascontiguousarray(rotor_geometry(p))
     aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift, *p.parasitic_drag])
     print("## Plants\n\nOne RK4 step of 0.02 s, compiled kernels, median over "
           f"{max(args.repeats, 5)} passes: as flown (5 steps per call, the call's dispatch "
