@@ -3,19 +3,14 @@
 
 from __future__ import annotations
 
-DESCRIPTIONS = {
-    "lpv-mpc": "the paper's cascade: feedback-linearized position loop (0.4 s) + LPV-MPC "
-               "attitude (0.1 s)",
-    "lpv-mpc-of": "the same architecture, offset-free and actuator-aware (disturbance "
-                  "observer, motor lag in the MPC; 0.02 s)",
-    "lqr": "hover-linearized discrete LQR with feed-forward (0.02 s)",
-    "lqr-i": "the LQR with integral action on the position error (0.02 s)",
-    "se3": "Lee, Leok & McClamroch (2010) geometric tracker (0.01 s)",
-    "tinympc": "TinyMPC's ADMM solver on the hover-linearized model (needs the 'peers' extra)",
-    "nmpc": "nonlinear MPC by CasADi/IPOPT, a reference peer (needs the 'peers' extra)",
-}
-"""One line per built-in controller; a user's own controller shows its factory's first
-docstring line."""
+
+def __getattr__(name: str):
+    if name == "DESCRIPTIONS":  # a public name: the lines the entries give, read when asked
+        from .controllers.registry import CONTROLLERS
+
+        return {n: CONTROLLERS.entry(n).description for n in CONTROLLERS
+                if CONTROLLERS.entry(n).description}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def controllers() -> dict[str, str]:
@@ -24,15 +19,12 @@ def controllers() -> dict[str, str]:
     Returns
     -------
     dict
-        ``{name: description}`` in the registry's order (a user's own included).
+        ``{name: description}`` in the registry's order (a user's own included): each
+        entry's ``description``, or its factory's first docstring line.
     """
     from .controllers.registry import CONTROLLERS
 
-    out = {}
-    for name in CONTROLLERS:
-        doc = (CONTROLLERS.entry(name).factory.__doc__ or "").strip().splitlines()
-        out[name] = DESCRIPTIONS.get(name) or (doc[0] if doc else "a user's controller")
-    return out
+    return {name: CONTROLLERS.entry(name).description_line() for name in CONTROLLERS}
 
 
 def scenarios() -> dict[str, str]:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,7 +17,13 @@ from .experiments.agility import (AgilitySettings, agility, agility_markdown, ch
                                   path_checks, within, write_agility)
 from .validation import ConfigError, one_of, repeated
 
-DEFAULT_CONTROLLERS = ("lpv-mpc-of", "nmpc", "se3", "lqr-i")
+
+def __getattr__(name: str):
+    if name == "DEFAULT_CONTROLLERS":  # a public name: the registry's list, read when asked
+        from .controllers.registry import controllers_in
+
+        return controllers_in("agility")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def positive_float(text: str) -> float:
@@ -39,13 +44,15 @@ def frequency_list(text: str) -> tuple[float, ...]:
 
 def add_agility_command(sub) -> None:
     """Register ``agility`` on the ``quadmpc`` sub-command parser ``sub``."""
-    default = AgilitySettings()
+    from .controllers.registry import controllers_in
+
+    default, controllers = AgilitySettings(), controllers_in("agility")
     p = sub.add_parser("agility", help="fly a path faster and faster: each tracker's agility "
                        "envelope (peak speed and acceleration within an RMSE threshold)")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file "
                    "(a circle, helix or lemniscate path)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
-                   help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--controllers", default=",".join(controllers),
+                   help=f"comma-separated (default: {','.join(controllers)})")
     p.add_argument("--threshold", type=positive_float, default=default.threshold,
                    help=f"largest per-axis RMSE (m) that counts as tracking "
                         f"(default: {default.threshold:g})")
@@ -79,6 +86,7 @@ def cmd_agility(args) -> int:
     from .outputs.report_html import write_report
     from .scenarios import builtin, load_scenario
     from .experiments.execution import progress
+    from .experiments.feasibility import warn
 
     scenario = (load_scenario(args.scenario) if args.scenario.endswith(".toml")
                 or Path(args.scenario).is_file() else builtin(args.scenario))
@@ -87,10 +95,8 @@ def cmd_agility(args) -> int:
                                every_cell=args.every_cell)
     check(scenario, controllers, settings)
     checks = path_checks(scenario, settings)  # once per cell: its warning and its demands
-    for f, found in checks.items():  # a line per cell beyond the vehicle, still flown
-        line = replace(found, label=f"{scenario.name} at {f:g} Hz").warning()
-        if line:
-            print(line, file=sys.stderr)
+    labels = {f: f"{scenario.name} at {f:g} Hz" for f in checks}  # a warning line per cell
+    warn((), checks={labels[f]: replace(found, label=labels[f]) for f, found in checks.items()})
     out = prepare_out(args.out)
     n = len(settings.frequencies)
     with progress(None, len(controllers) * n, "flight", "agility") as bar:

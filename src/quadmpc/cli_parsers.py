@@ -41,13 +41,14 @@ def add_flight_commands(sub, cli) -> None:
     add_json(p, "the margins, a key per loop,")
     p.set_defaults(func=cli.cmd_margins)
 
-    from .experiments.compare import DEFAULT_CONTROLLERS
+    from .controllers.registry import controllers_in
 
+    defaults = controllers_in("compare")  # now: a controller registered before main() counts
     p = sub.add_parser("compare", help="fly several controllers on the same scenarios and seeds")
     p.add_argument("scenario", nargs="*", help="built-in names or .toml files "
                    "(default: the paper's four)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
-                   help=f"comma-separated (default: {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--controllers", default=",".join(defaults),
+                   help=f"comma-separated (default: {','.join(defaults)})")
     p.add_argument("--estimators", default=None,
                    help="comma-separated feedback to fly each scenario on (truth, ekf, raw; "
                         "default: the scenario's own, truth for the built-ins)")

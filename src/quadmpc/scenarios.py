@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 from pathlib import Path
 
 import numpy as np
@@ -65,23 +65,27 @@ def _in_section_order(names) -> list:
     return sorted(names, key=lambda n: (n in sections, rank.get(n, len(rank))))  # stable
 
 
-def _controller_fields(annotations: dict) -> dict:
-    """The controllers' settings sections (:func:`~quadmpc.controllers.registry.settings_sections`)
-    not yet among ``annotations`` as fields, their classes added, in :data:`SECTION_ORDER`."""
-    fields = {}
+def _with_controller_sections(body: type) -> type:
+    """``body`` as a frozen dataclass of its own fields and the controllers' settings
+    sections (:func:`~quadmpc.controllers.registry.settings_sections`), in
+    :data:`SECTION_ORDER`, each section's default its class's; its methods are ``body``'s."""
+    namespace = {k: v for k, v in vars(body).items()
+                 if k not in ("__annotations__", "__dict__", "__weakref__")}
+    hints = dict(body.__annotations__)
     for section, cls in settings_sections().items():
-        if section in annotations:  # a shared section (mpc): the same class, declared above
-            if annotations[section] not in (cls, cls.__name__):
+        if section in hints:  # a shared section (mpc): the same class, declared in the body
+            if hints[section] not in (cls, cls.__name__):
                 raise TypeError(f"section [{section}]: the registry reads it as "
-                                f"{cls.__name__}, Scenario as {annotations[section]}")
+                                f"{cls.__name__}, Scenario as {hints[section]}")
             continue
-        annotations[section] = cls
-        fields[section] = field(default_factory=cls)
-    annotations.update({n: annotations.pop(n) for n in _in_section_order(annotations)})
-    return fields
+        hints[section] = cls
+        namespace[section] = field(default_factory=cls)
+    fields = [(name, hints[name], namespace.pop(name)) if name in namespace
+              else (name, hints[name]) for name in _in_section_order(hints)]
+    return dataclasses.make_dataclass(body.__name__, fields, namespace=namespace, frozen=True)
 
 
-@dataclass(frozen=True)
+@_with_controller_sections
 class Scenario:
     """One flight's full configuration.
 
@@ -129,8 +133,6 @@ class Scenario:
     plant: PlantSettings = field(default_factory=PlantSettings)
     sensors: SensorSettings = field(default_factory=SensorSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
-    # the controllers' sections, from their registry entries: a class body's namespace
-    locals().update(_controller_fields(__annotations__))  # is a dict, and fields come from it
 
     def __post_init__(self) -> None:
         validate(self, "")
@@ -388,6 +390,32 @@ def scenario_to_table(s: Scenario) -> dict:
     for section in _SECTIONS:
         out[section] = config.as_table(getattr(s, section))
     return out
+
+
+_ELSEWHERE = {
+    "PositionSettings": "controllers.lpv_mpc.position",
+    "OffsetFreeSettings": "controllers.lpv_mpc.disturbance_observer",
+    "LqrSettings": "controllers.baselines.lqr", "Se3Settings": "controllers.baselines.se3",
+    "TinyMpcSettings": "controllers.baselines.tinympc_peer",
+    "NmpcSettings": "controllers.baselines.nmpc", "fly": "simulation.flight",
+    "make_estimator": "estimation", "rotor_inputs_on_path": "model.flatness",
+    "net_rotor_speed": "model.mixer", "rotor_speeds_from_inputs": "model.mixer",
+}
+"""Public names of this module that live in the blocks below it -> their module (in
+:mod:`quadmpc`): code written against ``quadmpc.scenarios`` keeps them, imported when first
+asked since nothing here uses them."""
+
+
+def __getattr__(name: str):
+    if name in _ELSEWHERE:
+        import importlib
+
+        return getattr(importlib.import_module(f"quadmpc.{_ELSEWHERE[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_ELSEWHERE))
 
 
 from ._callable import make_callable  # noqa: E402 (the module's last act)

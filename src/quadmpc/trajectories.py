@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .model.flatness import FlatOutputs  # noqa: F401 (public here: what flat_outputs returns)
 from .paths.reference import (MAX_EXTENT, MAX_FREQUENCY, MAX_YAW, ReferenceSample,
                               Trajectory)
 from .validation import bounded

@@ -91,7 +91,9 @@ def test_agility_flies_and_writes_the_envelope(tmp_path, capsys, monkeypatch):
     code = main(["agility", FIGURE_8, "--controllers", "lqr-i", "--frequencies", "0.6,0.1",
                  "--json", "--quiet", "--out", str(tmp_path)])
     assert code == 0
-    printed = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    printed = json.loads(captured.out)
+    assert "lemniscate at 0.6 Hz: the path is infeasible" in captured.err  # per cell
     report = json.loads((tmp_path / "agility.json").read_text())
     assert printed == report
     entry = report["controllers"]["lqr-i"]

@@ -93,6 +93,22 @@ def test_warnings_are_one_line_per_distinct_marginal_or_infeasible_path(capsys):
     assert set(checks) == {"lemniscate"}  # the same label once
 
 
+def test_checks_made_before_are_warned_about_first_and_not_made_again(capsys, monkeypatch):
+    import dataclasses
+
+    import quadmpc.experiments.feasibility as feasibility
+
+    made = dataclasses.replace(check(figure_8(0.6)), label="lemniscate at 0.6 Hz")
+    checked, checking = [], feasibility.check
+    monkeypatch.setattr(feasibility, "check", lambda s: checked.append(s.label) or checking(s))
+    out = warn([figure_8(0.6, name="lemniscate at 0.6 Hz"), figure_8(0.6, name="again")],
+               checks={"lemniscate at 0.6 Hz": made})
+    assert checked == ["again"] and out["lemniscate at 0.6 Hz"] is made
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split(":")[2] for line in lines] == [" lemniscate at 0.6 Hz", " again"]
+    assert lines[0] == made.warning()
+
+
 def test_the_checks_recorded_for_compare_and_sweep_show_in_the_report(tmp_path, capsys):
     from quadmpc.outputs.report_html import write_report
 

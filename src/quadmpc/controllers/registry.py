@@ -1,10 +1,11 @@
 """Controllers by the name a scenario or the CLI uses: one entry per controller.
 
 Each entry holds everything the rest of the package needs to know about a controller:
-its factory, its sample time rule, its settings check, its settings sections (the
-:class:`~quadmpc.scenarios.Scenario` fields and TOML sections it reads, built from the
-entries), the compiled flight that flies it whole, if any, and the built-in lists it is in
-(the ``compare``/``reproduce`` defaults, the build's ``precompile``). A controller's module
+its factory, its sample time rule (and its slowest loop's), its settings check, its settings
+sections (the :class:`~quadmpc.scenarios.Scenario` fields and TOML sections it reads, built
+from the entries), the compiled flight that flies it whole, if any, its one line in
+``quadmpc controllers``, and the built-in lists it is in (:data:`LISTS`: the commands'
+default controllers, the build's ``precompile``, what ``export`` writes, ...). A controller's module
 is imported only when its entry is used, so naming one controller does not load the others:
 a settings class is named ``"module:Class"`` until a scenario needs it. A user's law
 registers with its factory alone (``CONTROLLERS["my-law"] = factory``, docs/controllers.md)
@@ -23,14 +24,24 @@ from functools import reduce
 from .interface import Controller
 from ..validation import ConfigError
 
-LISTS = ("compare", "reproduce", "precompile")
-"""The built-in lists an entry may be in: ``compare``'s and ``reproduce``'s default
-controllers (:func:`controllers_in`), and those the build compiles ahead
-(:mod:`quadmpc.precompile`, entries with a ``flight_kernel``)."""
+LISTS = ("compare", "reproduce", "agility", "precompile", "export", "built-cheaply")
+"""The built-in lists an entry may be in (:func:`controllers_in`): ``compare``'s,
+``reproduce``'s and ``agility``'s default controllers; those the build compiles ahead
+(:mod:`quadmpc.precompile`, entries with a ``flight_kernel``); those ``quadmpc export``
+writes as C (:mod:`quadmpc.export.data`: the cascade's variants); and those cheap to build
+(a Riccati solve at most), which the report builds to show the settings they flew
+(:mod:`quadmpc.outputs.flight_config`)."""
 
 
 def _no_check(scenario) -> None:
     return None
+
+
+def _by_name(rule: str | Callable[..., float], scenario) -> float:
+    """A rule's value: ``rule(scenario)``, or the scenario field its dotted name names."""
+    if callable(rule):
+        return rule(scenario)
+    return reduce(getattr, rule.split("."), scenario)
 
 
 def resolve(reference):
@@ -52,6 +63,9 @@ class ControllerEntry:
     sample_time : str or callable
         Its sample time (s), known before it is built: a scenario field's dotted name
         (``"lqr.sample_time"``) or ``sample_time(scenario)``.
+    outer_period : str, callable or None
+        Its slowest loop's period (s), the same way (``"position.period"``); None: its
+        sample time (a single-rate controller). ``quadmpc margins`` pulses at its instants.
     check : callable
         ``check(scenario)``: raises :class:`~quadmpc.validation.ConfigError` for settings it
         cannot be built with (before anything flies).
@@ -64,6 +78,8 @@ class ControllerEntry:
         ``flight_kernel_arguments()`` asks for; None: it flies sample by sample only.
     lists : frozenset of str
         The built-in lists of :data:`LISTS` it belongs to.
+    description : str
+        Its one line in ``quadmpc controllers``; empty: its factory's first docstring line.
     """
 
     factory: Callable[..., Controller]
@@ -72,6 +88,8 @@ class ControllerEntry:
     sections: tuple[tuple[str, type | str], ...] = ()
     flight_kernel: str | None = None
     lists: frozenset[str] = frozenset()
+    description: str = ""
+    outer_period: str | Callable[..., float] | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.lists) - set(LISTS)
@@ -80,9 +98,16 @@ class ControllerEntry:
 
     def sample_time_of(self, scenario) -> float:
         """The sample time (s) this controller flies ``scenario`` at."""
-        if callable(self.sample_time):
-            return self.sample_time(scenario)
-        return reduce(getattr, self.sample_time.split("."), scenario)
+        return _by_name(self.sample_time, scenario)
+
+    def outer_period_of(self, scenario) -> float:
+        """The period (s) of this controller's slowest loop flying ``scenario``."""
+        return _by_name(self.outer_period or self.sample_time, scenario)
+
+    def description_line(self) -> str:
+        """:attr:`description`, or the factory's first docstring line."""
+        doc = (self.factory.__doc__ or "").strip().splitlines()
+        return self.description or (doc[0] if doc else "a user's controller")
 
     @property
     def section_names(self) -> tuple[str, ...]:
@@ -142,11 +167,16 @@ def _lpv_mpc_offset_free(scenario) -> Controller:
                              scenario.plant.rotor_aero)
 
 
+def _lpv_mpc_offset_free_outer_period(scenario) -> float:
+    return scenario.offset_free.outer_period or scenario.position.period
+
+
 def _check_lpv_mpc_offset_free(scenario) -> None:
     from .lpv_mpc.cascade import offset_free_mpc, outer_inner_ratio
 
     own = scenario.offset_free.outer_period
-    outer_inner_ratio(replace(scenario.position, period=own or scenario.position.period),
+    outer_inner_ratio(replace(scenario.position,
+                              period=_lpv_mpc_offset_free_outer_period(scenario)),
                       offset_free_mpc(scenario.mpc, scenario.offset_free, scenario.params),
                       "offset_free.outer_period" if own else "position.period")
     if (scenario.offset_free.disturbance_source == "estimator"
@@ -212,26 +242,45 @@ _BASELINES = "quadmpc.controllers.baselines."
 _CASCADE_SECTIONS = (("position", _LPV + "position:PositionSettings"),
                      ("mpc", _LPV + "attitude_mpc:MpcSettings"))
 _LQR_SECTIONS = (("lqr", _BASELINES + "lqr:LqrSettings"),)
-_EVERY_LIST = frozenset(LISTS)
+_COMPILED_LISTS = frozenset({"compare", "reproduce", "precompile"})
 
 CONTROLLERS = ControllerRegistry({
-    "lpv-mpc": ControllerEntry(_lpv_mpc, check=_check_lpv_mpc, sections=_CASCADE_SECTIONS,
-                               flight_kernel="cascade", lists=_EVERY_LIST),
+    "lpv-mpc": ControllerEntry(
+        _lpv_mpc, check=_check_lpv_mpc, sections=_CASCADE_SECTIONS, flight_kernel="cascade",
+        lists=_COMPILED_LISTS | {"export"}, outer_period="position.period",
+        description="the paper's cascade: feedback-linearized position loop (0.4 s) + "
+                    "LPV-MPC attitude (0.1 s)"),
     "lpv-mpc-of": ControllerEntry(
         _lpv_mpc_offset_free, _lpv_mpc_offset_free_sample_time, _check_lpv_mpc_offset_free,
         _CASCADE_SECTIONS + (("offset_free", _LPV + "disturbance_observer:OffsetFreeSettings"),),
-        "cascade", _EVERY_LIST),
+        "cascade", _COMPILED_LISTS | {"agility", "export"},
+        outer_period=_lpv_mpc_offset_free_outer_period,
+        description="the same architecture, offset-free and actuator-aware (disturbance "
+                    "observer, motor lag in the MPC; 0.02 s)"),
     "lqr": ControllerEntry(_lqr, "lqr.sample_time", sections=_LQR_SECTIONS,
-                           flight_kernel="lqr", lists=_EVERY_LIST),
-    "lqr-i": ControllerEntry(_lqr_integral, "lqr.sample_time", sections=_LQR_SECTIONS,
-                             flight_kernel="lqr", lists=_EVERY_LIST),
+                           flight_kernel="lqr", lists=_COMPILED_LISTS | {"built-cheaply"},
+                           description="hover-linearized discrete LQR with feed-forward "
+                                       "(0.02 s)"),
+    "lqr-i": ControllerEntry(
+        _lqr_integral, "lqr.sample_time", sections=_LQR_SECTIONS, flight_kernel="lqr",
+        lists=_COMPILED_LISTS | {"agility", "built-cheaply"},
+        description="the LQR with integral action on the position error (0.02 s)"),
     "se3": ControllerEntry(_se3, "se3.sample_time",
                            sections=(("se3", _BASELINES + "se3:Se3Settings"),),
-                           flight_kernel="se3", lists=_EVERY_LIST),
-    "tinympc": ControllerEntry(_tinympc, "tinympc.sample_time", _needs("tinympc", TINYMPC_INSTALL),
-                               (("tinympc", _BASELINES + "tinympc_peer:TinyMpcSettings"),)),
-    "nmpc": ControllerEntry(_nmpc, "nmpc.sample_time", _needs("casadi", PEERS_INSTALL),
-                            (("nmpc", _BASELINES + "nmpc:NmpcSettings"),)),
+                           flight_kernel="se3",
+                           lists=_COMPILED_LISTS | {"agility", "built-cheaply"},
+                           description="Lee, Leok & McClamroch (2010) geometric tracker "
+                                       "(0.01 s)"),
+    "tinympc": ControllerEntry(
+        _tinympc, "tinympc.sample_time", _needs("tinympc", TINYMPC_INSTALL),
+        (("tinympc", _BASELINES + "tinympc_peer:TinyMpcSettings"),),
+        description="TinyMPC's ADMM solver on the hover-linearized model (needs the 'peers' "
+                    "extra)"),
+    "nmpc": ControllerEntry(
+        _nmpc, "nmpc.sample_time", _needs("casadi", PEERS_INSTALL),
+        (("nmpc", _BASELINES + "nmpc:NmpcSettings"),), lists=frozenset({"agility"}),
+        description="nonlinear MPC by CasADi/IPOPT, a reference peer (needs the 'peers' "
+                    "extra)"),
 })
 """Every controller by name; add yours here to fly it by name (a factory taking a
 :class:`~quadmpc.scenarios.Scenario`, or a whole :class:`ControllerEntry`)."""
@@ -270,11 +319,20 @@ def check_controller_settings(scenario) -> None:
         entry.check(scenario)
 
 
+def _entry_of(scenario) -> ControllerEntry:
+    name = scenario.controller
+    return CONTROLLERS.entry(name) if name in CONTROLLERS else ControllerEntry(make_controller)
+
+
 def controller_sample_time(scenario) -> float:
     """The sample time (s) of ``scenario.controller``; a user's controller: ``mpc.period``."""
-    name = scenario.controller
-    entry = CONTROLLERS.entry(name) if name in CONTROLLERS else ControllerEntry(make_controller)
-    return entry.sample_time_of(scenario)
+    return _entry_of(scenario).sample_time_of(scenario)
+
+
+def controller_outer_period(scenario) -> float:
+    """The period (s) of ``scenario.controller``'s slowest loop (its entry's
+    ``outer_period``; a single-rate controller's: its sample time)."""
+    return _entry_of(scenario).outer_period_of(scenario)
 
 
 def make_controller(scenario) -> Controller:

@@ -241,20 +241,31 @@ def check(scenario) -> Feasibility:
     return Feasibility(s.label, verdict, tuple(demands), tuple(reasons), s.duration)
 
 
-def warn(scenarios, record=None, stream=None) -> dict[str, Feasibility]:
+def warn(scenarios, record=None, stream=None,
+         checks: dict[str, Feasibility] | None = None) -> dict[str, Feasibility]:
     """Check each distinct scenario and print one warning line per marginal or infeasible
     path to ``stream`` (stderr); with ``record`` (a path), write every check there as JSON
-    (``{"paths": [...]}``, which ``report.html`` shows); return the checks by label."""
+    (``{"paths": [...]}``, which ``report.html`` shows); return the checks by label.
+
+    ``checks`` (label -> :class:`Feasibility`) are checks already made (``agility``'s, one
+    per cell): each is warned about first, in order, and a scenario of that label is not
+    checked again.
+    """
     import json
     import sys
 
-    checks = {}
+    def say(found: Feasibility) -> None:
+        line = found.warning()
+        if line:
+            print(line, file=stream or sys.stderr)
+
+    checks = dict(checks or {})
+    for found in checks.values():
+        say(found)
     for s in scenarios:
         if s.label not in checks:
             checks[s.label] = check(s)
-            line = checks[s.label].warning()
-            if line:
-                print(line, file=stream or sys.stderr)
+            say(checks[s.label])
     if record is not None:
         paths = [c.as_json() for c in checks.values()]
         record.write_text(json.dumps({"paths": paths}, indent=2) + "\n")

@@ -46,7 +46,8 @@ from quadmpc.environment.paper_disturbance import DisturbanceSettings
 from quadmpc.estimation import EstimatorSettings
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.outputs.folders import safe_stem
-from quadmpc.controllers.registry import controller_sample_time, make_controller
+from quadmpc.controllers.registry import (controller_outer_period, controller_sample_time,
+                                          make_controller)
 from quadmpc.scenarios import Scenario, simulate
 from quadmpc.estimation.sensors import SensorSettings
 from quadmpc.trajectories import Hover
@@ -120,13 +121,10 @@ def trim_scenario(scenario: Scenario, duration: float) -> Scenario:
 
 
 def outer_period(scenario: Scenario) -> float:
-    """The slowest loop's period (s) of the built-in controllers (the sample time for
-    single-rate ones and a user's controller): the pulse is given at one of its instants."""
-    if scenario.controller == "lpv-mpc":
-        return scenario.position.period
-    if scenario.controller == "lpv-mpc-of":
-        return scenario.offset_free.outer_period or scenario.position.period
-    return controller_sample_time(scenario)
+    """The slowest loop's period (s) of the controller (its registry entry's
+    ``outer_period``; the sample time for single-rate ones and a user's controller): the
+    pulse is given at one of its instants."""
+    return controller_outer_period(scenario)
 
 
 def pulse_sizes(params) -> np.ndarray:

@@ -24,13 +24,16 @@ from quadmpc.controllers.lpv_mpc.attitude_mpc import OUTPUT_MATRIX
 from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
 from quadmpc.controllers.lpv_mpc.disturbance_observer import (DisturbanceObserver,
                                                               OffsetFreeSettings)
-from quadmpc.controllers.registry import make_controller
+from quadmpc.controllers.registry import controllers_in, make_controller
 from quadmpc.model.mixer import SPIN, inverse_mixing_matrix
 from quadmpc.export.zoh import check_block_zoh, disc_pattern, zoh_tables
 from quadmpc.validation import ConfigError
 
-EXPORTABLE = ("lpv-mpc-of", "lpv-mpc")
-"""The controllers ``quadmpc export`` writes as C (the cascade's two variants)."""
+DEFAULT_CONTROLLER = "lpv-mpc-of"
+"""What ``quadmpc export`` writes unless told."""
+EXPORTABLE = tuple(sorted(controllers_in("export"), key=lambda name: name != DEFAULT_CONTROLLER))
+"""The controllers ``quadmpc export`` writes as C (the registry's ``export`` list: the
+cascade's two variants), the default first."""
 AFFINE_CHECK = 1e-12
 """Largest relative mismatch allowed between the package's model and its affine basis at a
 random scheduling point (a model that is not affine in the scheduling variables is refused)."""
@@ -50,7 +53,7 @@ class ExportData:
     sizes: dict
     arrays: dict
     scenario: str
-    controller: str = "lpv-mpc-of"
+    controller: str = DEFAULT_CONTROLLER
     figures: dict = field(default_factory=dict)
     """What the FLOP count needs beyond the sizes (the ZOH's terms at the worst rates, ...)."""
 

@@ -28,20 +28,30 @@ def own_sections(config: dict) -> dict:
     return {k: v for k, v in config.items() if k not in others}
 
 
-BUILT_CHEAPLY = ("lqr", "lqr-i", "se3")
-"""Controllers built (a Riccati solve at most) to read the settings they flew, which may
-differ from the scenario's section: the registry flies ``lqr-i`` with ``integral = true``."""
+def __getattr__(name: str):
+    # public names, read from the registry when asked (a controller registered since counts)
+    if name == "BUILT_CHEAPLY":
+        from ..controllers.registry import controllers_in
+
+        return controllers_in("built-cheaply")
+    if name == "CONTROLLER_SECTIONS":
+        return controller_sections()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def flown_sections(config: dict) -> dict:
     """:func:`own_sections`, the controller's section as the registry flew it.
 
-    The controllers of :data:`BUILT_CHEAPLY` are built from the configuration by the registry
-    and their ``settings`` shown; any other keeps the configuration's own section.
+    The controllers of the registry's ``built-cheaply`` list (a Riccati solve at most) are
+    built from the configuration by the registry and their ``settings`` shown, which may
+    differ from the scenario's section (the registry flies ``lqr-i`` with ``integral =
+    true``); any other keeps the configuration's own section.
     """
+    from ..controllers.registry import controllers_in
+
     config = own_sections(config)
     name = config.get("controller")
-    if name not in BUILT_CHEAPLY:
+    if name not in controllers_in("built-cheaply"):
         return config
     from ..config import as_table
     from ..controllers.registry import CONTROLLERS

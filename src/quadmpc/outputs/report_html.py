@@ -23,6 +23,14 @@ from .flight_config import configuration_html, flown_sections, own_sections  # n
 # public names stay importable from here)
 
 
+def __getattr__(name: str):
+    if name in ("BUILT_CHEAPLY", "CONTROLLER_SECTIONS"):  # public names, now flight_config's
+        from . import flight_config
+
+        return getattr(flight_config, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def _table(header: list[str], rows: list[list], cls: str = "") -> str:
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{_cell(v)}</td>" for v in r) + "</tr>" for r in rows)
