@@ -3,14 +3,18 @@
 
 from __future__ import annotations
 
+from ._callable import lazy_names
 
-def __getattr__(name: str):
-    if name == "DESCRIPTIONS":  # a public name: the lines the entries give, read when asked
-        from .controllers.registry import CONTROLLERS
 
-        return {n: CONTROLLERS.entry(n).description for n in CONTROLLERS
-                if CONTROLLERS.entry(n).description}
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+def _descriptions() -> dict[str, str]:
+    """The lines the entries give (``DESCRIPTIONS``, a public name), read when asked."""
+    from .controllers.registry import CONTROLLERS
+
+    return {n: CONTROLLERS.entry(n).description for n in CONTROLLERS
+            if CONTROLLERS.entry(n).description}
+
+
+lazy_names(__name__, {"DESCRIPTIONS": _descriptions})
 
 
 def controllers() -> dict[str, str]:

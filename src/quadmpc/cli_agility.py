@@ -15,15 +15,18 @@ from pathlib import Path
 from .cli_arguments import add_json, add_out, add_quiet
 from .experiments.agility import (AgilitySettings, agility, agility_markdown, check,
                                   path_checks, within, write_agility)
+from ._callable import lazy_names
 from .validation import ConfigError, one_of, repeated
 
 
-def __getattr__(name: str):
-    if name == "DEFAULT_CONTROLLERS":  # a public name: the registry's list, read when asked
-        from .controllers.registry import controllers_in
+def _default_controllers() -> tuple[str, ...]:
+    """``DEFAULT_CONTROLLERS`` (a public name): the registry's ``agility`` list, when asked."""
+    from .controllers.registry import controllers_in
 
-        return controllers_in("agility")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return controllers_in("agility")
+
+
+lazy_names(__name__, {"DEFAULT_CONTROLLERS": _default_controllers})
 
 
 def positive_float(text: str) -> float:
@@ -44,9 +47,7 @@ def frequency_list(text: str) -> tuple[float, ...]:
 
 def add_agility_command(sub) -> None:
     """Register ``agility`` on the ``quadmpc`` sub-command parser ``sub``."""
-    from .controllers.registry import controllers_in
-
-    default, controllers = AgilitySettings(), controllers_in("agility")
+    default, controllers = AgilitySettings(), _default_controllers()
     p = sub.add_parser("agility", help="fly a path faster and faster: each tracker's agility "
                        "envelope (peak speed and acceleration within an RMSE threshold)")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file "

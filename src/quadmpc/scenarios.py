@@ -392,32 +392,14 @@ def scenario_to_table(s: Scenario) -> dict:
     return out
 
 
-_ELSEWHERE = {
-    "PositionSettings": "controllers.lpv_mpc.position",
-    "OffsetFreeSettings": "controllers.lpv_mpc.disturbance_observer",
-    "LqrSettings": "controllers.baselines.lqr", "Se3Settings": "controllers.baselines.se3",
-    "TinyMpcSettings": "controllers.baselines.tinympc_peer",
-    "NmpcSettings": "controllers.baselines.nmpc", "fly": "simulation.flight",
-    "make_estimator": "estimation", "rotor_inputs_on_path": "model.flatness",
-    "net_rotor_speed": "model.mixer", "rotor_speeds_from_inputs": "model.mixer",
-}
-"""Public names of this module that live in the blocks below it -> their module (in
-:mod:`quadmpc`): code written against ``quadmpc.scenarios`` keeps them, imported when first
-asked since nothing here uses them."""
+_ELSEWHERE = {"fly": "simulation.flight", "make_estimator": "estimation",
+              "rotor_inputs_on_path": "model.flatness", "net_rotor_speed": "model.mixer",
+              "rotor_speeds_from_inputs": "model.mixer"}
+"""Public names of this module living in the blocks below it -> their module (in
+:mod:`quadmpc`), imported when first asked; so are the sections' settings classes."""
 
+from ._callable import lazy_names, make_callable  # noqa: E402 (the module's last act)
 
-def __getattr__(name: str):
-    if name in _ELSEWHERE:
-        import importlib
-
-        return getattr(importlib.import_module(f"quadmpc.{_ELSEWHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_ELSEWHERE))
-
-
-from ._callable import make_callable  # noqa: E402 (the module's last act)
-
+lazy_names(__name__, {**{n: f"quadmpc.{m}" for n, m in _ELSEWHERE.items()},
+                      **{c.__name__: (lambda c=c: c) for c in _SECTIONS.values()}})
 make_callable(__name__, "scenarios")  # quadmpc.scenarios(): the built-ins, one line each

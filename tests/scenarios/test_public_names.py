@@ -45,9 +45,9 @@ def test_a_name_that_moved_imports_from_where_it_was(module, name, home):
     assert layer_of(home) <= layer_of(module)  # no upward import, whatever the AST sees
 
 
-def test_the_scenarios_table_of_moved_names_is_the_one_tested():
-    assert scenarios._ELSEWHERE == {n: h.removeprefix("quadmpc.")
-                                    for n, h in MOVED["quadmpc.scenarios"].items()}
+def test_the_scenarios_give_each_sections_settings_class_and_refuse_an_unknown_name():
+    classes = {cls.__name__ for cls in _SECTIONS.values()}
+    assert set(MOVED["quadmpc.scenarios"]) - set(scenarios._ELSEWHERE) < classes
     with pytest.raises(AttributeError, match="quadmpc.scenarios.*has no attribute 'nope'"):
         scenarios.nope  # noqa: B018
     with pytest.raises(ImportError):

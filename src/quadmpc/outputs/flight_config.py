@@ -8,6 +8,8 @@ import html
 import json
 from pathlib import Path
 
+from .._callable import lazy_names
+
 
 def controller_sections() -> dict[str, tuple[str, ...]]:
     """The settings sections each registered controller reads (its registry entry's);
@@ -28,30 +30,28 @@ def own_sections(config: dict) -> dict:
     return {k: v for k, v in config.items() if k not in others}
 
 
-def __getattr__(name: str):
-    # public names, read from the registry when asked (a controller registered since counts)
-    if name == "BUILT_CHEAPLY":
-        from ..controllers.registry import controllers_in
+def built_cheaply() -> tuple[str, ...]:
+    """The registry's ``built-cheaply`` list (a Riccati solve at most), read now: the
+    controllers the report builds to show the settings they flew."""
+    from ..controllers.registry import controllers_in
 
-        return controllers_in("built-cheaply")
-    if name == "CONTROLLER_SECTIONS":
-        return controller_sections()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return controllers_in("built-cheaply")
+
+
+lazy_names(__name__, {"BUILT_CHEAPLY": built_cheaply, "CONTROLLER_SECTIONS": controller_sections})
 
 
 def flown_sections(config: dict) -> dict:
     """:func:`own_sections`, the controller's section as the registry flew it.
 
-    The controllers of the registry's ``built-cheaply`` list (a Riccati solve at most) are
-    built from the configuration by the registry and their ``settings`` shown, which may
-    differ from the scenario's section (the registry flies ``lqr-i`` with ``integral =
-    true``); any other keeps the configuration's own section.
+    The controllers of :func:`built_cheaply` are built from the configuration by the
+    registry and their ``settings`` shown, which may differ from the scenario's section (the
+    registry flies ``lqr-i`` with ``integral = true``); any other keeps the configuration's
+    own section.
     """
-    from ..controllers.registry import controllers_in
-
     config = own_sections(config)
     name = config.get("controller")
-    if name not in controllers_in("built-cheaply"):
+    if name not in built_cheaply():
         return config
     from ..config import as_table
     from ..controllers.registry import CONTROLLERS

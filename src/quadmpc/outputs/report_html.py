@@ -19,16 +19,13 @@ import math
 from pathlib import Path
 
 from .. import __version__
+from .._callable import lazy_names
 from .flight_config import configuration_html, flown_sections, own_sections  # noqa: F401 (its
 # public names stay importable from here)
 
 
-def __getattr__(name: str):
-    if name in ("BUILT_CHEAPLY", "CONTROLLER_SECTIONS"):  # public names, now flight_config's
-        from . import flight_config
-
-        return getattr(flight_config, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+lazy_names(__name__, {"BUILT_CHEAPLY": "quadmpc.outputs.flight_config",  # public names,
+                      "CONTROLLER_SECTIONS": "quadmpc.outputs.flight_config"})  # now there
 
 
 def _table(header: list[str], rows: list[list], cls: str = "") -> str:
