@@ -19,8 +19,13 @@ import math
 from pathlib import Path
 
 from .. import __version__
+from .._callable import lazy_names
 from .flight_config import configuration_html, flown_sections, own_sections  # noqa: F401 (its
 # public names stay importable from here)
+
+
+lazy_names(__name__, {"BUILT_CHEAPLY": "quadmpc.outputs.flight_config",  # public names,
+                      "CONTROLLER_SECTIONS": "quadmpc.outputs.flight_config"})  # now there
 
 
 def _table(header: list[str], rows: list[list], cls: str = "") -> str:
