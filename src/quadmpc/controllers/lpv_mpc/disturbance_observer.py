@@ -115,8 +115,9 @@ class OffsetFreeSettings:
         ``m (c + tau c')`` (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.led_thrust`);
         None: when the motor lag is at least the outer period (:func:`lag_aware`).
     lag_rule : bool
-        With ``motor_model``: the vertical poles are slowed (both by one factor) until the
-        fastest is at most ``1 / (LAG_SEPARATION tau)`` and the horizon is lengthened to at
+        With ``motor_model``: the vertical poles are slowed (both by one factor f) until the
+        fastest is at most ``1 / (LAG_SEPARATION tau)``, the force observer's time constant
+        multiplied by f^2, and the horizon is lengthened to at
         least ``HORIZON_LAGS tau`` (whole prediction steps), tau the motor time constant
         (:func:`lag_aware`, docs/controllers.md); off: the poles and horizon as set.
     control_delay : float or None
@@ -185,7 +186,10 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
     loop is a double integrator behind a pole at ``-1/tau``: its own poles must sit well
     inside that one or the loop rings at about the motors' corner (docs/controllers.md). So
     the vertical poles are slowed (both by one factor, their ratio kept) until the fastest
-    is at most ``1 / (LAG_SEPARATION tau)``; the horizon spans at least ``HORIZON_LAGS tau``
+    is at most ``1 / (LAG_SEPARATION tau)``, and the force observer's time constant is
+    shortened by the square of that factor (the poles' product, the loop's stiffness, falls
+    by it: a disturbance changing at a rate d' leaves an error ``tau_o d' / (p1 p2)`` behind
+    the observer, which is kept); the horizon spans at least ``HORIZON_LAGS tau``
     (rounded up to whole prediction steps: the lag's step response is within 1 % there, so
     the MPC sees every command it plans take effect); and U1 is led by the lag when the lag
     is not small against the outer period (``tau >= outer_period``: the thrust then arrives
@@ -205,7 +209,11 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
     fastest = max(abs(p) for p in settings.poles_z)
     cap = 1.0 / (LAG_SEPARATION * tau)
     if fastest > cap * (1.0 + 1e-9):  # the tolerance: applied again, the rule changes nothing
-        out = replace(out, poles_z=tuple(p * (cap / fastest) for p in settings.poles_z))
+        slower = cap / fastest
+        # the stiffness k1 = p1 p2 falls by slower^2; a disturbance's rate d' leaves the
+        # error tau_o d' / k1 behind the observer: speeding the observer by slower^2 keeps it
+        out = replace(out, poles_z=tuple(p * slower for p in settings.poles_z),
+                      force_time_constant=settings.force_time_constant * slower**2)
     if settings.horizon_time is not None:
         step = settings.prediction_period or settings.inner_period or 0.0
         needed = HORIZON_LAGS * tau
