@@ -200,7 +200,7 @@ def test_the_thrust_lead_is_the_motor_lag_times_the_paths_thrust_rate():
 
 def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     """Hummingbird (5 ms): every setting as set. Crazyflie (72 ms): the vertical poles
-    slowed by one factor to 1 / (2 tau), the force observer sped up by its square, the
+    slowed by one factor to 1 / (2 tau), the vertical force estimate sped up by its square, the
     horizon to 5 tau in whole steps, U1 led and the initial state predicted over the control
     delay."""
     from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
@@ -215,8 +215,9 @@ def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     assert slow.horizon_time == pytest.approx(0.36) and slow.thrust_lead is True
     assert slow.poles_xy == s.poles_xy and slow.delay_state is True
     slower = slow.poles_z[1] / s.poles_z[1]  # the stiffness p1 p2 falls by slower^2 ...
-    assert slow.force_time_constant == pytest.approx(s.force_time_constant * slower**2)
-    assert slow.moment_time_constant == s.moment_time_constant  # ... the observer keeps it
+    assert slow.vertical_force_time_constant == pytest.approx(s.force_time_constant * slower**2)
+    assert slow.force_time_constant == s.force_time_constant  # ... the vertical one keeps it
+    assert slow.moment_time_constant == s.moment_time_constant
     assert slow.control_delay is None and fast.control_delay is None  # the scenario's
     assert lag_aware(slow, cf, 0.02) == slow  # applied twice: the same
     off = replace(s, lag_rule=False, thrust_lead=False, delay_state=False)
@@ -250,18 +251,18 @@ def test_the_defaults_fly_the_real_crazyflie_at_0_3_hz():
 
 def test_the_faster_force_observer_holds_the_slowed_vertical_loop_in_wind():
     """examples/crazyflie-real.toml (72 ms motors, 3 m/s wind), 15 s: the lag rule's force
-    observer (0.3 s x f^2, f the vertical poles' slow-down) holds the altitude closer than
-    the same rule with the observer left at 0.3 s (measured over 40 s, seeds 0-2: z 1.4
-    against 2.1 mm)."""
+    observer's vertical estimate (0.3 s x f^2, f the vertical poles' slow-down) holds the
+    altitude closer than the same rule with it left at 0.3 s (measured over 40 s, seeds 0-2:
+    z 1.4 against 2.1 mm)."""
     from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
 
     s = load_scenario(EXAMPLES / "crazyflie-real.toml").with_(controller="lpv-mpc-of",
                                                                duration=15.0)
     slow = lag_aware(s.offset_free, s.params, 0.02)
-    factor = slow.force_time_constant / s.offset_free.force_time_constant
+    factor = slow.vertical_force_time_constant / s.offset_free.force_time_constant
     assert factor < 0.5  # the rule binds on this vehicle
     kept = s.with_(offset_free=replace(s.offset_free,  # the rule's poles, the old observer
-                                       force_time_constant=0.3 / factor))
+                                       vertical_force_time_constant=0.3 / factor))
     fast, old = simulate(s, seed=0), simulate(kept, seed=0)
     assert fast.status == "ok" and old.status == "ok"
     assert fast.rmse(5.0)["z"] < 0.8 * old.rmse(5.0)["z"]

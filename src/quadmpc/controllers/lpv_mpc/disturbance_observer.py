@@ -81,6 +81,9 @@ class OffsetFreeSettings:
     force_time_constant, moment_time_constant : float
         Time constants (s) of the disturbance estimates' error (observer eigenvalue
         exp(-T / tau)).
+    vertical_force_time_constant : float or None
+        The vertical force estimate's own time constant (s); None: ``force_time_constant``
+        (``lag_rule`` shortens it with the vertical poles, :func:`lag_aware`).
     state_time_constant : float
         Time constant (s) of the velocity / rate estimates' error.
     estimate_force, estimate_moment : bool
@@ -116,8 +119,8 @@ class OffsetFreeSettings:
         None: when the motor lag is at least the outer period (:func:`lag_aware`).
     lag_rule : bool
         With ``motor_model``: the vertical poles are slowed (both by one factor f) until the
-        fastest is at most ``1 / (LAG_SEPARATION tau)``, the force observer's time constant
-        multiplied by f^2, and the horizon is lengthened to at
+        fastest is at most ``1 / (LAG_SEPARATION tau)``, the vertical force estimate's time
+        constant multiplied by f^2, and the horizon is lengthened to at
         least ``HORIZON_LAGS tau`` (whole prediction steps), tau the motor time constant
         (:func:`lag_aware`, docs/controllers.md); off: the poles and horizon as set.
     control_delay : float or None
@@ -149,6 +152,7 @@ class OffsetFreeSettings:
     attitude_r: tuple[float, float, float] = bounded((1e-5, 1e-5, 4e-5), gt=0.0, le=1e9)
     attitude_s: tuple[float, float, float] = bounded((60.0, 60.0, 6.0), ge=0.0, le=1e9)
     force_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
+    vertical_force_time_constant: float | None = bounded(None, ge=1e-3, le=1e4)
     moment_time_constant: float = bounded(0.3, ge=1e-3, le=1e4)
     state_time_constant: float = bounded(0.05, ge=1e-3, le=1e4)
     estimate_force: bool = True
@@ -186,8 +190,8 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
     loop is a double integrator behind a pole at ``-1/tau``: its own poles must sit well
     inside that one or the loop rings at about the motors' corner (docs/controllers.md). So
     the vertical poles are slowed (both by one factor, their ratio kept) until the fastest
-    is at most ``1 / (LAG_SEPARATION tau)``, and the force observer's time constant is
-    shortened by the square of that factor (the poles' product, the loop's stiffness, falls
+    is at most ``1 / (LAG_SEPARATION tau)``, and the vertical force estimate's time constant
+    is shortened by the square of that factor (the poles' product, the loop's stiffness, falls
     by it: a disturbance changing at a rate d' leaves an error ``tau_o d' / (p1 p2)`` behind
     the observer, which is kept); the horizon spans at least ``HORIZON_LAGS tau``
     (rounded up to whole prediction steps: the lag's step response is within 1 % there, so
@@ -212,8 +216,9 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
         slower = cap / fastest
         # the stiffness k1 = p1 p2 falls by slower^2; a disturbance's rate d' leaves the
         # error tau_o d' / k1 behind the observer: speeding the observer by slower^2 keeps it
+        vertical = settings.vertical_force_time_constant or settings.force_time_constant
         out = replace(out, poles_z=tuple(p * slower for p in settings.poles_z),
-                      force_time_constant=settings.force_time_constant * slower**2)
+                      vertical_force_time_constant=vertical * slower**2)
     if settings.horizon_time is not None:
         step = settings.prediction_period or settings.inner_period or 0.0
         needed = HORIZON_LAGS * tau
@@ -348,6 +353,9 @@ class DisturbanceObserver:
         self._scale = np.concatenate([np.ones(3), 1.0 / inertia])
         z_d = np.repeat([math.exp(-period / settings.force_time_constant),
                          math.exp(-period / settings.moment_time_constant)], 3)
+        vertical = settings.vertical_force_time_constant
+        if vertical is not None:
+            z_d[2] = math.exp(-period / vertical)
         gains = [observer_gains(z_y, z, period * sc) for z, sc in zip(z_d, self._scale)]
         self._l1 = np.array([g[0] for g in gains])
         on = np.repeat([settings.estimate_force, settings.estimate_moment], 3)
