@@ -3,13 +3,15 @@
     python benchmarks/agile_grid.py [--controllers lpv-mpc-of,se3] [--frequencies 0.1,0.2,0.3]
                                     [--presets hummingbird,crazyflie] [--plants ideal,real]
                                     [--duration 30] [--offset-free key=value ...]
+                                    [--timing]
 
 The path: ``base = "lemniscate"``, amplitude 2 m, yaw 0, no disturbance, ``start = "on-path"``.
 "real" is ``[plant] motor_dynamics = true, rotor_aero = true`` at the preset's own motor lag
 and ``[faults] control_delay = 0.01``. Each cell prints the largest per-axis position RMSE
 (m) over t >= 5 s, or the flight's status when it did not end "ok". ``--offset-free`` passes
 ``[offset_free]`` overrides to ``lpv-mpc-of`` (numbers or true/false, tuples as ``a:b:c``) for
-trying tunings. Prints a Markdown table.
+trying tunings. ``--timing`` adds each flight's median step (``log.solve_us``, µs) after its
+RMSE. Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import replace
+
+import numpy as np
 
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.model.params import preset
@@ -44,11 +48,16 @@ def cell_scenario(controller: str, vehicle: str, real: bool, frequency: float,
     return s
 
 
-def fly_cell(scenario) -> tuple[str, float]:
-    """(status, largest per-axis position RMSE after 5 s, m)."""
+def fly_cell(scenario, timing: bool = False):
+    """(status, largest per-axis position RMSE after 5 s, m); with ``timing`` also the
+    median step (µs) of the flight's ``solve_us``."""
     result = simulate(scenario)
     rmse = result.rmse(STEADY_FROM)
-    return result.status, max(rmse["x"], rmse["y"], rmse["z"])
+    worst = max(rmse["x"], rmse["y"], rmse["z"])
+    if not timing:
+        return result.status, worst
+    us = np.asarray(result.log.solve_us, float)
+    return result.status, worst, float(np.median(us[us > 0])) if np.any(us > 0) else 0.0
 
 
 def _value(text: str):
@@ -70,6 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plants", default="ideal,real")
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--offset-free", nargs="*", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--timing", action="store_true")
     args = ap.parse_args(argv)
     overrides = dict(item.split("=", 1) for item in args.offset_free)
     overrides = {k: _value(v) for k, v in overrides.items()}
@@ -84,8 +94,9 @@ def main(argv=None) -> int:
                 for f in freqs:
                     s = cell_scenario(c, vehicle, plant == "real", f, args.duration,
                                       overrides if c == "lpv-mpc-of" else None)
-                    status, worst = fly_cell(s)
-                    cells[c].append(f"{worst:.3f}" if status == "ok" else status)
+                    status, worst, *us = fly_cell(s, args.timing)
+                    cell = f"{worst:.3f}" if status == "ok" else status
+                    cells[c].append(cell + (f" ({us[0]:.1f} µs)" if us else ""))
             row = " | ".join(" / ".join(cells[c]) for c in controllers)
             print(f"| {vehicle} {plant} | {' / '.join(f'{f:g}' for f in freqs)} | {row} |",
                   flush=True)
