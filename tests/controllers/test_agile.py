@@ -301,6 +301,27 @@ def test_the_plan_starts_one_control_delay_ahead():
     assert np.abs(ahead - z).max() > 1e-3  # the delay moves the state
 
 
+def test_the_period_block_composed_from_the_delay_block_is_the_matrix_exponential():
+    """With the period a whole number of delays the step composes the period's ZOH block
+    from the delay's (one series instead of two): both blocks match scipy's expm, and a
+    delay that does not divide the period takes the two series."""
+    from scipy.linalg import expm
+
+    from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_model, zoh_blocks
+    from quadmpc.model.dynamics import plant_constants
+
+    rng = np.random.default_rng(5)
+    A, G = lag_model(plant_constants(preset("crazyflie")), rng.normal(size=6), 300.0, 0.072)
+    block = np.zeros((15, 15))
+    block[:9, :9], block[:9, 9:] = A, G
+    for delay in (0.02, 0.01, 0.005, 0.013, 0.03):
+        Phi, Gamma, Phi_d, Gamma_d = zoh_blocks(A, G, 0.02, delay)
+        for (P, Q), t in (((Phi, Gamma), 0.02), ((Phi_d, Gamma_d), delay)):
+            M = expm(block * t)
+            np.testing.assert_allclose(P, M[:9, :9], rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(Q, M[:9, 9:], rtol=1e-12, atol=1e-15)
+
+
 def test_the_drag_model_is_the_plants_rotor_aerodynamics_at_its_assumptions():
     """With equal rotor speeds, no body rates and still air, the observer's drag model is
     the plant's lumped rotor aerodynamics (plants/rigid_body.py) force for force."""

@@ -114,10 +114,19 @@ def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, hori
     scheduled now, zero-order hold, exact for it). The references (N, 3 flat) are
     interpolated along the horizon by ``d / period`` steps, the last extrapolated.
     """
-    ahead = z.copy()
     Phi, Gamma = zoh_block(A, G, delay) if state else (A, G)
+    return predicted_with_block(Phi, Gamma, z, u_prev, disturbance, refs, delay, period,
+                                horizon, state)
+
+
+@jit
+def predicted_with_block(Phi_d, Gamma_d, z, u_prev, disturbance, refs, delay, period, horizon,
+                         state):
+    """:func:`predicted_over_delay` with the delay's ZOH block ``(Phi_d, Gamma_d)`` given
+    (read only with ``state``)."""
+    ahead = z.copy()
     if state:
-        held_step(Phi, Gamma, z, u_prev, disturbance, ahead)
+        held_step(Phi_d, Gamma_d, z, u_prev, disturbance, ahead)
     frac = delay / period
     moved = refs.copy()
     for i in range(horizon if horizon > 1 else 0):
@@ -217,6 +226,46 @@ def zoh_block(A, G, period):
     return total[:, :n].copy(), total[:, n:].copy()
 
 
+_MAX_COMPOSED = 4
+"""Largest whole number of delays per period :func:`zoh_blocks` composes."""
+
+
+@jit
+def zoh_blocks(A, G, period, delay):
+    """(Phi, Gamma) over ``period`` and (Phi_d, Gamma_d) over ``delay`` (:func:`zoh_block`).
+
+    When the period is a whole number k of delays (the 10 and 20 ms delays at the 20 ms inner
+    period), the period's block is the delay's composed k times, ``Phi = Phi_d^k`` and
+    ``Gamma_(j+1)d = Gamma_d + Phi_d Gamma_jd`` (the integral split at d), exact up to
+    rounding, so the step pays one series instead of two; otherwise both are computed.
+    """
+    ratio = period / delay
+    k = int(round(ratio))
+    if k < 1 or k > _MAX_COMPOSED or abs(ratio - k) > 1e-9:
+        Phi, Gamma = zoh_block(A, G, period)
+        Phi_d, Gamma_d = zoh_block(A, G, delay)
+        return Phi, Gamma, Phi_d, Gamma_d
+    Phi_d, Gamma_d = zoh_block(A, G, delay)
+    Phi, Gamma = Phi_d.copy(), Gamma_d.copy()
+    n, m = Gamma_d.shape
+    nxt_phi, nxt_gamma = np.empty((n, n)), np.empty((n, m))
+    for _ in range(k - 1):
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += Phi_d[i, c] * Phi[c, j]
+                nxt_phi[i, j] = acc
+            for j in range(m):
+                acc = Gamma_d[i, j]
+                for c in range(n):
+                    acc += Phi_d[i, c] * Gamma[c, j]
+                nxt_gamma[i, j] = acc
+        Phi, nxt_phi = nxt_phi, Phi
+        Gamma, nxt_gamma = nxt_gamma, Gamma
+    return Phi, Gamma, Phi_d, Gamma_d
+
+
 @jit
 def lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon):
     """Step responses and free-response error over the horizon (output space, eq 33).
@@ -270,7 +319,13 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
         Motor time constant of the model (s).
     """
     A, G = lag_model(c, x, omega_net, tau)
-    Phi, Gamma = zoh_block(A, G, period)
+    delay = control_delay(c)
+    predict = delay > 0.0 and c.shape[0] > DELAY_STATE and c[DELAY_STATE] != 0.0
+    if predict:  # the delay's block too, composed into the period's when it can be
+        Phi, Gamma, Phi_d, Gamma_d = zoh_blocks(A, G, period, delay)
+    else:
+        Phi, Gamma = zoh_block(A, G, period)
+        Phi_d, Gamma_d = Phi, Gamma  # unread
     z = np.empty(N_LAG_STATES)
     for k in range(6):
         z[k] = x[k]
@@ -278,11 +333,9 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
         z[6 + k] = spinning_moments[k] / c[2 + k]
     if large_angle(c):
         disturbance = disturbance + euler_drift_moment(c, x)
-    delay = control_delay(c)
     if delay > 0.0:
-        z, refs = predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period,
-                                       horizon, c.shape[0] > DELAY_STATE
-                                       and c[DELAY_STATE] != 0.0)
+        z, refs = predicted_with_block(Phi_d, Gamma_d, z, u_prev, disturbance, refs, delay,
+                                       period, horizon, predict)
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
     H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
