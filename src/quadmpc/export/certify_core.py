@@ -24,9 +24,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linprog
-
 from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, TOLERANCE
+from quadmpc.export.certify_lp import bounding_box, chebyshev
 
 RADIUS = 1e-7
 """Inscribed-ball radius (in the box scaled to [-1, 1]^d) below which a region is empty:
@@ -80,38 +79,12 @@ def _value(v: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ v[:-1] + v[-1]
 
 
-def _chebyshev(G: np.ndarray, h: np.ndarray) -> tuple[float, np.ndarray | None]:
-    """(radius, centre) of the largest ball in {G u <= h} within [-1, 1]^d."""
-    d = G.shape[1]
-    norms = np.linalg.norm(G, axis=1)
-    box = np.vstack([np.eye(d), -np.eye(d)])
-    A = np.vstack([np.column_stack([G, norms]), np.column_stack([box, np.ones(2 * d)])])
-    b = np.concatenate([h, np.ones(2 * d)])
-    c = np.zeros(d + 1)
-    c[-1] = -1.0
-    res = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * d + [(None, 1.0)],
-                  method="highs")
-    if res.status != 0:
-        return -1.0, None
-    return float(res.x[-1]), res.x[:-1]
-
-
-def _bounding_box(G: np.ndarray, h: np.ndarray, box: tuple) -> tuple:
-    """The smallest box around {G u <= h} within ``box`` (2 d LPs)."""
-    d = G.shape[1]
-    lo, hi = box[0].copy(), box[1].copy()
-    bounds = list(zip(box[0], box[1]))
-    for i in range(d):
-        for sign in (1.0, -1.0):
-            c = np.zeros(d)
-            c[i] = sign
-            res = linprog(c, A_ub=G, b_ub=h, bounds=bounds, method="highs")
-            if res.status == 0:
-                if sign > 0:
-                    lo[i] = max(lo[i], res.x[i])
-                else:
-                    hi[i] = min(hi[i], res.x[i])
-    return lo, hi
+def _pruned(G: np.ndarray, h: np.ndarray, box: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """{G u <= h} without the rows every point of ``box`` meets (the same region within the
+    box, smaller LPs: a child inherits every row of its parent)."""
+    lo, hi = box
+    keep = np.maximum(G * lo, G * hi).sum(axis=1) > h
+    return G[keep], h[keep]
 
 
 class Certifier:
@@ -142,8 +115,14 @@ class Certifier:
         self.result = Result()
 
     def _feasible(self, G, h) -> bool:
+        return self._witness(G, h) is not None
+
+    def _witness(self, G, h) -> np.ndarray | None:
+        """The centre of the largest ball in the region (None: empty); it is a witness the
+        region's children test before an LP (one of them holds it)."""
         self.result.lps += 1
-        return _chebyshev(G, h)[0] > RADIUS
+        radius, centre = chebyshev(G, h)
+        return centre[None] if radius > RADIUS else None
 
     def _leaf(self, node: Node, status: int, G=None, h=None) -> None:
         r = self.result
@@ -152,7 +131,7 @@ class Certifier:
         r.statuses[status] = r.statuses.get(status, 0) + 1
         if node.iteration > r.bound:
             r.bound = node.iteration
-            r.worst = _chebyshev(G, h)[1]
+            r.worst = chebyshev(G, h)[1]
         if self.keep:
             r.regions.append((G, h, node.iteration, status, node.dropped))
 
@@ -189,7 +168,7 @@ class Certifier:
         value is below another's smallest is never the most violated."""
         cands = self._violations(node)
         if len(cands) > 2 * self.d and len(node.h):
-            node.box = _bounding_box(node.G, node.h, node.box)
+            node.box = bounding_box(node.G, node.h, node.box)
             self.result.lps += 2 * self.d
             cands = [c for c in cands if _range(c[2], node.box)[1] >= self.tol]
         if cands:
@@ -228,8 +207,11 @@ class Certifier:
             others = np.delete(V, k, axis=0) - v       # v_j - v_k <= 0
             Gk = np.vstack([node.G, -v[None, :-1], others[:, :-1]])
             hk = np.concatenate([node.h, [v[-1] - self.tol], -others[:, -1]])
+            Gk, hk = _pruned(Gk, hk, node.box)
             pts = node.points[pick == k]
-            if len(pts) or self._feasible(Gk, hk):
+            if not len(pts):
+                pts = self._witness(Gk, hk)
+            if pts is not None:
                 children.append(Node(Gk, hk, node.x, node.rows, node.signs, node.lam,
                                      node.iteration, node.box, pts, i, side,
                                      np.zeros(self.d + 1), node.dropped))
@@ -278,10 +260,12 @@ class Certifier:
             G, h, pts = node.G, node.h, node.points[pick == index]
             if others:
                 diff = np.array(others)
-                G, h = (np.vstack([node.G, -diff[:, :-1]]),
-                        np.concatenate([node.h, diff[:, -1]]))
-                if not len(pts) and not self._feasible(G, h):
-                    continue
+                G, h = _pruned(np.vstack([node.G, -diff[:, :-1]]),
+                               np.concatenate([node.h, diff[:, -1]]), node.box)
+                if not len(pts):
+                    pts = self._witness(G, h)
+                    if pts is None:
+                        continue
             children.append(self._step(node, G, h, key, t, r, z, primal, pts))
         return children
 
