@@ -6,8 +6,12 @@ compiled kernel (``_qp_kernel.solve_qp``, the solver the export ships), then ``-
 QPs with the scheduling variables drawn uniformly inside the grid's hull (the package's QP
 builder at each draw: sampled, not certified). Prints a Markdown table::
 
-    PYTHONPATH=src python benchmarks/certify.py [--samples 1000000] [--between 2000]
-        [--centre-only] [--box FILE] [--seed 0]
+    PYTHONPATH=src python benchmarks/certify.py [--samples 1000000] [--between 100000]
+        [--centre-only] [--box FILE] [--seed 0] [--sil CIRCLE_S TAKEOFF_S]
+
+``--sil`` also flies the firmware-in-the-loop circle and take-off of
+``examples/crazyflie-export-fast.toml`` (the same QP), rebuilds each step's QP from the app's
+inputs and outputs (:mod:`quadmpc.export.certify_flight`) and reports those in the box.
 """
 
 from __future__ import annotations
@@ -21,10 +25,32 @@ import numpy as np
 from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
 from quadmpc.export.certify import certify_point
 from quadmpc.export.certify_box import Box, default_box, load_box
-from quadmpc.export.certify_problem import builder
+from quadmpc.export.certify_problem import QPBuilder, builder
 from quadmpc.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+class CompiledBuilder(QPBuilder):
+    """The package's QP builder compiled (numba): the sampling between grid points builds a
+    QP at each draw, 1.2 s in plain Python, milliseconds compiled."""
+
+    def qp(self, theta, schedule, attitude=np.zeros(3)):
+        from quadmpc.export import certify_problem as qp_module
+
+        plain = qp_module.plain_qp_data
+        qp_module.plain_qp_data = _compiled_qp_data
+        try:
+            return super().qp(theta, schedule, attitude)
+        finally:
+            qp_module.plain_qp_data = plain
+
+
+def _compiled_qp_data(lag: bool):
+    from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import lag_qp_data
+    from quadmpc.controllers.lpv_mpc._attitude_mpc_kernel import qp_data
+
+    return lag_qp_data if lag else qp_data
 
 
 def sampled_max(pqp, lower, upper, count: int, rng) -> tuple[int, int]:
@@ -37,15 +63,66 @@ def sampled_max(pqp, lower, upper, count: int, rng) -> tuple[int, int]:
     return worst, failed
 
 
-def between(qp_builder, box: Box, lower, upper, count: int, rng) -> int:
-    """The largest count with the scheduling variables drawn inside the grid's hull."""
+def between(qp_builder, box: Box, lower, upper, count: int, rng,
+            per_schedule: int = 10) -> tuple[int, int, int]:
+    """(largest count, QPs not optimal, schedules) with the scheduling variables drawn
+    uniformly inside the grid's hull: the package's QP builder at each of
+    ``count / per_schedule`` draws, ``per_schedule`` thetas at each."""
     lo_s = np.array([min(v) for v in box.grid])
     hi_s = np.array([max(v) for v in box.grid])
-    worst = 0
-    for _ in range(count):
-        H, f, lo, up = qp_builder.qp(rng.uniform(lower, upper), rng.uniform(lo_s, hi_s))
-        worst = max(worst, solve_qp(H, f, qp_builder.rows, lo, up, 200)[2])
-    return worst
+    schedules = -(-count // per_schedule)
+    worst, failed = 0, 0
+    for _ in range(schedules):
+        pqp = qp_builder.parametric(rng.uniform(lo_s, hi_s))
+        w, f = sampled_max(pqp, lower, upper, per_schedule, rng)
+        worst, failed = max(worst, w), failed + f
+    return worst, failed, schedules
+
+
+def sil_flights(qp_builder, box: Box, bound: int, seconds: tuple) -> list[str]:
+    """The firmware-in-the-loop flights of ``examples/crazyflie-export-fast.toml`` (circle,
+    take-off: ``seconds``), their QPs rebuilt from the app's inputs and outputs: how many lie
+    in the box, their largest count against the bound."""
+    import tempfile
+
+    from quadmpc.export.certify_flight import (fly_recorded, inside, replayed_iterations,
+                                               step_parameters)
+    from quadmpc.export.commands import export
+
+    fast = load_scenario(ROOT / "examples/crazyflie-export-fast.toml")
+    lines = []
+    with tempfile.TemporaryDirectory() as tmp:
+        export(fast, Path(tmp) / "app", target="crazyflie")
+        for start, duration in zip(("reference", "takeoff"), seconds):
+            scenario = fast.with_(duration=duration, steady_from=None, start=start)
+            t0 = time.perf_counter()
+            result, controller = fly_recorded(scenario, Path(tmp) / "app")
+            qps = step_parameters(controller.records, scenario)
+            counts = replayed_iterations(qp_builder, qps)
+            cap = int(qps["app_iterations"].max(initial=0))
+            same = np.minimum(counts, max(cap, 1)) == qps["app_iterations"]
+            ok = inside(box, qp_builder.names, qps)
+            top = int(counts[ok].max()) if ok.any() else -1
+            lines.append(
+                f"SIL {start} {duration:g} s ({result.status}): {len(counts):,} QPs, the "
+                f"app's count = the rebuilt QP's on {int(same.sum()):,}; {int(ok.sum()):,} "
+                f"inside the box, largest count there {top} (bound {bound}); largest "
+                f"outside {int(counts[~ok].max(initial=0))} "
+                f"({time.perf_counter() - t0:.1f} s)")
+    return lines
+
+
+def _from_certificate(path: str, box: Box) -> dict:
+    """{schedule: the point's result} of a certificate for ``box``."""
+    import json
+    from types import SimpleNamespace
+
+    cert = json.loads(Path(path).read_text())
+    if cert["box"] != json.loads(json.dumps(box.as_dict())):
+        raise SystemExit(f"{path} certifies another box")
+    return {tuple(p["schedule"]): SimpleNamespace(bound=p["bound"], leaves=p["regions"],
+                                                  seconds=p["seconds"], complete=p["complete"])
+            for p in cert["points"]}
 
 
 def main() -> None:
@@ -53,13 +130,18 @@ def main() -> None:
     parser.add_argument("--scenario", default=str(ROOT / "examples/crazyflie-export.toml"))
     parser.add_argument("--box", default=None, help="a box file (default: certify's)")
     parser.add_argument("--samples", type=int, default=1_000_000)
-    parser.add_argument("--between", type=int, default=2000)
+    parser.add_argument("--between", type=int, default=100_000)
+    parser.add_argument("--sil", type=float, nargs=2, default=None, metavar=("CIRCLE", "TAKEOFF"),
+                        help="also fly the firmware-in-the-loop circle and take-off this long (s)")
+    parser.add_argument("--certificate", default=None, help="take the bounds per grid point "
+                        "from this 'quadmpc certify --json' output instead of certifying")
     parser.add_argument("--centre-only", action="store_true",
                         help="only the grid point nearest its centre (the smallest run)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    qp_builder = builder(load_scenario(args.scenario))
+    plain = builder(load_scenario(args.scenario))
+    qp_builder = CompiledBuilder(plain.arguments, plain.max_iterations)
     box = load_box(args.box, qp_builder) if args.box else default_box(qp_builder)
     lower, upper = box.vectors(qp_builder.names)
     points = box.points()
@@ -67,11 +149,13 @@ def main() -> None:
         centre = np.array([np.mean(v) for v in box.grid])
         points = [min(points, key=lambda p: float(np.abs(p - centre).sum()))]
         box = Box(box.bounds, tuple((float(v),) for v in points[0]))
+    certified = _from_certificate(args.certificate, box) if args.certificate else {}
     per_point = max(1, -(-args.samples // len(points)))   # at least --samples in all
     rows, totals = [], {"bound": -1, "sampled": 0, "regions": 0, "cert": 0.0, "solve": 0.0}
     for schedule in points:
         pqp = qp_builder.parametric(schedule)
-        r = certify_point(pqp, lower, upper, args.seed).result
+        r = certified.get(tuple(schedule.tolist())) or certify_point(pqp, lower, upper,
+                                                                     args.seed).result
         start = time.perf_counter()
         worst, failed = sampled_max(pqp, lower, upper, per_point, rng)
         solve = time.perf_counter() - start
@@ -91,12 +175,15 @@ def main() -> None:
         print(f"| {', '.join(f'{v:g}' for v in schedule)} | {bound} | {r.leaves:,} | "
               f"{r.seconds:.1f} | {worst} | {failed} |")
     start = time.perf_counter()
-    hull = between(qp_builder, box, lower, upper, args.between, rng) if args.between else -1
+    hull, failed, schedules = (between(qp_builder, box, lower, upper, args.between, rng)
+                               if args.between else (-1, 0, 0))
     print(f"\nall: certified bound {totals['bound']}, sampled max {totals['sampled']} over "
           f"{per_point * len(points):,} QPs ({totals['solve']:.1f} s to solve them), "
           f"{totals['regions']:,} regions in {totals['cert']:.1f} s; between grid points "
-          f"(sampled, not certified): max {hull} over {args.between:,} QPs "
-          f"({time.perf_counter() - start:.1f} s)")
+          f"(sampled, not certified): max {hull} over {args.between:,} QPs at {schedules:,} "
+          f"scheduling points, {failed} not optimal ({time.perf_counter() - start:.1f} s)")
+    if args.sil:
+        print("\n".join(sil_flights(qp_builder, box, totals["bound"], tuple(args.sil))))
 
 
 if __name__ == "__main__":

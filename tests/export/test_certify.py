@@ -11,8 +11,9 @@ import pytest
 from quadmpc.cli import main
 from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
 from quadmpc.export.certify import certify_point
+from quadmpc.export.certify_core import Certifier
 from quadmpc.export.certify_box import hover_moments
-from quadmpc.export.certify_problem import builder
+from quadmpc.export.certify_problem import ParametricQP, builder
 from quadmpc.scenarios import load_scenario
 
 SCENARIO = "examples/crazyflie-export.toml"
@@ -88,13 +89,41 @@ def test_the_bound_is_tight_on_a_dense_2d_slice(problem):
     assert _iterations(pqp, thetas)[:, 0].max() == cert.result.bound
 
 
+def _dropping_qp() -> ParametricQP:
+    """A small QP (3 variables, 4 two-sided rows, f linear in a 2-D theta) on which the
+    dual active-set method drops active constraints: adding one drives another's
+    multiplier to zero (the Crazyflie boxes never do)."""
+    rng = np.random.default_rng(24)
+    M = rng.normal(size=(3, 3))
+    A, F = rng.normal(size=(4, 3)), 3.0 * rng.normal(size=(3, 2))
+    return ParametricQP(M @ M.T + 3.0 * np.eye(3), A, F, np.zeros(3), np.zeros((4, 2)),
+                        -0.5 * np.ones(4), np.zeros((4, 2)), 0.5 * np.ones(4))
+
+
+def test_the_replica_drops_constraints_as_the_compiled_solver_does():
+    """Where the method drops a constraint (its partial step), the replica follows: the
+    compiled count equals the region's inside every region, regions reached through a drop
+    included, and sampled points lie in those."""
+    pqp = _dropping_qp()
+    r = Certifier(pqp, -np.ones(2), np.ones(2), keep_regions=True).run()
+    assert r.complete and r.drops > 0 and set(r.statuses) == {1}
+    thetas = np.random.default_rng(3).uniform(-1.0, 1.0, (10_000, 2))
+    solved = _iterations(pqp, thetas)
+    inside = _check_regions(r.regions, thetas, solved)
+    assert inside.mean() > 0.99
+    through_drops = _check_regions([g for g in r.regions if g[4] > 0], thetas, solved)
+    assert through_drops.sum() > 100       # the drop branch is exercised, not just counted
+    assert r.bound == solved[:, 0].max()
+
+
 def _write(tmp_path, text):
     path = tmp_path / "box.toml"
     path.write_text(text)
     return str(path)
 
 
-ONE_POINT = "[schedule]\nroll_rate = [0.0]\npitch_rate = [0.0]\nyaw_rate = [0.0]\n"
+ONE_POINT = ("[schedule]\nroll_rate = [0.0]\npitch_rate = [0.0]\nyaw_rate = [0.0]\n"
+             "omega_net = [0.0]\n")
 
 
 @pytest.mark.parametrize("text", [
@@ -176,3 +205,4 @@ def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_cer
     err = capsys.readouterr().err.strip()
     assert code == 2 and "another QP or box" in err and "\n" not in err
     assert not (tmp_path / "out").exists()
+

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 
 import numpy as np
 
@@ -75,36 +76,60 @@ def budget_figures(sizes: dict, bound: int) -> dict:
             "fits": at_cap <= budget, "cycles_per_flop": CYCLES_PER_FLOP}
 
 
+def _certify_at(job: tuple) -> dict:
+    """One grid point's certification (a worker's task: picklable in and out)."""
+    qp_builder, schedule, lower, upper, seed, max_regions = job
+    cert = certify_point(qp_builder.parametric(schedule), lower, upper, seed, max_regions)
+    r = cert.result
+    worst = 0.5 * (lower + upper)
+    if r.worst is not None:   # the centre of a worst region, in theta's units
+        worst[cert.free] += 0.5 * (upper - lower)[cert.free] * r.worst
+    return {"schedule": schedule.tolist(), "bound": r.bound, "regions": r.leaves,
+            "worst_theta": worst.tolist(), "lps": r.lps, "seconds": r.seconds,
+            "complete": r.complete, "drops": r.drops,
+            "statuses": {str(k): v for k, v in r.statuses.items()}}
+
+
+def _run_points(jobs: list, processes: int) -> list:
+    """The grid points' certifications, in order; over ``processes`` worker processes (the
+    points are independent) when more than one."""
+    if processes <= 1 or len(jobs) <= 1:
+        return [_certify_at(job) for job in jobs]
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(min(processes, len(jobs))) as pool:
+        return pool.map(_certify_at, jobs, chunksize=1)
+
+
 def certify(scenario, box_file: str | None = None, seed: int = 0,
-            max_regions: int = MAX_REGIONS) -> dict:
+            max_regions: int = MAX_REGIONS, processes: int = 1) -> dict:
     """Certify ``scenario``'s exported QP over its box (``box_file`` or the default).
+
+    Parameters
+    ----------
+    processes : int
+        Worker processes over the grid points (1: none).
 
     Returns
     -------
     dict
-        bound (iterations; -1 if not complete), per-point results, regions, LPs, seconds,
-        the box, its fingerprint and :func:`budget_figures`.
+        bound (iterations; -1 if not complete), per-point results, regions, LPs, seconds
+        (the points' own, summed) and wall-clock seconds, the box, its fingerprint and
+        :func:`budget_figures`.
     """
+    start = time.perf_counter()
     qp_builder = builder(scenario)
     box = load_box(box_file, qp_builder) if box_file else default_box(qp_builder)
     lower, upper = box.vectors(qp_builder.names)
-    points = []
-    for schedule in box.points():
-        cert = certify_point(qp_builder.parametric(schedule), lower, upper, seed, max_regions)
-        r = cert.result
-        worst = 0.5 * (lower + upper)
-        if r.worst is not None:   # the centre of a worst region, in theta's units
-            worst[cert.free] += 0.5 * (upper - lower)[cert.free] * r.worst
-        points.append({"schedule": schedule.tolist(), "bound": r.bound, "regions": r.leaves,
-                       "worst_theta": worst.tolist(),
-                       "lps": r.lps, "seconds": r.seconds, "complete": r.complete,
-                       "statuses": {str(k): v for k, v in r.statuses.items()}})
+    points = _run_points([(qp_builder, schedule, lower, upper, seed, max_regions)
+                          for schedule in box.points()], processes)
     complete = all(p["complete"] for p in points)
     bound = max(p["bound"] for p in points) if complete else -1
     sizes = controller_data(scenario).flop_sizes
     out = {"scenario": scenario.label, "bound": bound, "complete": complete,
            "regions": sum(p["regions"] for p in points), "lps": sum(p["lps"] for p in points),
            "seconds": sum(p["seconds"] for p in points), "grid_points": len(points),
+           "wall_seconds": time.perf_counter() - start, "processes": processes,
            "parameters": qp_builder.names, "box": box.as_dict(),
            "fingerprint": fingerprint(qp_builder, box), "points": points,
            "scenario_cap": qp_builder.max_iterations}
@@ -119,7 +144,8 @@ def report_lines(out: dict) -> list[str]:
     regions = out["regions"]
     head = (f"{out['scenario']}: {regions:,} region{'s' if regions != 1 else ''} at {n} "
             f"scheduling point{'s' if n > 1 else ''}, {out['lps']:,} LPs, "
-            f"{out['seconds']:.1f} s")
+            f"{out['seconds']:.1f} s ({out.get('wall_seconds', out['seconds']):.1f} s wall "
+            f"clock)")
     if not out["complete"]:
         return [head, "not certified: the partition passed its region limit at "
                 f"{sum(not p['complete'] for p in out['points'])} grid point(s)"]

@@ -1,14 +1,17 @@
 """The operating box ``quadmpc certify`` certifies over: per parameter group a lower and an
 upper bound, and the grid of scheduling points.
 
-The default, from the scenario (:func:`default_box`): the attitude error within
-:data:`DEFAULT_ERROR` rad on each axis; the previous moments within :data:`DEFAULT_MOMENT`
-times the largest moment the rotors can give about that axis at hover thrust (the rotor limits
-of the QP's own rows); the thrust at hover (m g); the moments the rotors give now and the
-disturbance estimate at 0; the scheduling grid the rates in {-1, 0, 1} x :data:`DEFAULT_RATE`
-rad/s on each axis and the net rotor speed 0 (the vehicle's rotors spin in opposite pairs: net
-0 at hover). It is a reduction: with the thrust, the rotors' moments or the disturbance also
-free the partition did not finish in minutes (docs/export.md, "Certified worst case").
+The default, from the scenario (:func:`default_box`), has every group free: the attitude
+error within :data:`DEFAULT_ERROR` rad on each axis; the moments the rotors give now, the
+previous moments and the disturbance estimate within :data:`DEFAULT_SPINNING`,
+:data:`DEFAULT_MOMENT` and :data:`DEFAULT_DISTURBANCE` times the largest moment the rotors can
+give about that axis at hover thrust (the rotor limits of the QP's own rows); the thrust
+within :data:`DEFAULT_THRUST` of hover (m g); the scheduling grid the rates in {-1, 0, 1} x
+:data:`DEFAULT_RATE` rad/s on each axis and the net rotor speed in {-1, 0, 1} x
+:data:`DEFAULT_OMEGA_NET` rad/s. The moment groups are narrow because they move the QP most:
+a moment of 1 % of the hover moments moves f as much as 0.1 rad of attitude error, and wider
+ones did not finish in minutes (docs/export.md, "Certified worst case"). The firmware-in-the-loop
+circle on the Crazyflie preset lies inside it.
 A box file (TOML) gives any group as ``[group] lower = [...] upper = [...]`` (the group's size,
 its units: :data:`quadmpc.export.certify_problem.GROUPS`), ``lower == upper`` fixing it, and
 ``[schedule] roll_rate, pitch_rate, yaw_rate, omega_net`` lists of grid values; what it does
@@ -28,12 +31,23 @@ import numpy as np
 from quadmpc.export.certify_problem import QPBuilder, group_sizes
 from quadmpc.validation import ConfigError
 
-DEFAULT_ERROR = 0.1
-"""rad: the default box's attitude error on each axis (5.7 degrees)."""
-DEFAULT_MOMENT = 1.0
+DEFAULT_ERROR = 0.15
+"""rad: the default box's attitude error on each axis (8.6 degrees)."""
+DEFAULT_SPINNING = 0.05
+"""The default box's moments of the rotors spinning now, as a share of what the rotors give
+at hover."""
+DEFAULT_MOMENT = 0.08
 """The default box's previous moments, as a share of what the rotors give at hover."""
+DEFAULT_DISTURBANCE = 0.05
+"""The default box's moment disturbance estimate, as a share of what the rotors give at
+hover."""
+DEFAULT_THRUST = 0.2
+"""The default box's thrust: hover (m g) times 1 -/+ this."""
 DEFAULT_RATE = 1.0
 """rad/s: the default scheduling grid's rates are -1, 0, 1 times this on each axis."""
+DEFAULT_OMEGA_NET = 30.0
+"""rad/s: the default grid's net rotor speed is -1, 0, 1 times this (the Crazyflie's
+firmware-in-the-loop circle spans -19 to 4 rad/s, its take-off -28 to 21)."""
 SCHEDULE_KEYS = ("roll_rate", "pitch_rate", "yaw_rate", "omega_net")
 
 
@@ -71,14 +85,21 @@ def hover_moments(builder: QPBuilder) -> np.ndarray:
 def default_box(builder: QPBuilder) -> Box:
     """The default box of the module docstring for the scenario's QP."""
     c = builder.arguments[0]
-    hover = np.array([c[0] * c[1]])
-    moments = DEFAULT_MOMENT * hover_moments(builder)
-    zero = np.zeros(3)
+    hover = c[0] * c[1]
+    moments = hover_moments(builder)
+
+    def within(share):   # -/+ share of the hover moments
+        return -share * moments, share * moments
+
     bounds = {"attitude_error": (-DEFAULT_ERROR * np.ones(3), DEFAULT_ERROR * np.ones(3)),
-              "previous_input": (-moments, moments.copy()), "thrust": (hover, hover.copy()),
-              "spinning_moments": (zero, zero.copy()), "disturbance": (zero, zero.copy())}
+              "spinning_moments": within(DEFAULT_SPINNING),
+              "previous_input": within(DEFAULT_MOMENT),
+              "disturbance": within(DEFAULT_DISTURBANCE),
+              "thrust": (np.array([hover * (1.0 - DEFAULT_THRUST)]),
+                         np.array([hover * (1.0 + DEFAULT_THRUST)]))}
     rates = tuple(DEFAULT_RATE * r for r in (-1.0, 0.0, 1.0))
-    return Box(bounds={g: bounds[g] for g in builder.names}, grid=(rates, rates, rates, (0.0,)))
+    spins = tuple(DEFAULT_OMEGA_NET * r for r in (-1.0, 0.0, 1.0))
+    return Box(bounds={g: bounds[g] for g in builder.names}, grid=(rates, rates, rates, spins))
 
 
 def _bounds_of(group: str, table, size: int) -> tuple[np.ndarray, np.ndarray]:

@@ -211,7 +211,7 @@ def cmd_certify(args) -> int:
 
     from quadmpc.export.certify import certify, report_lines
 
-    out = certify(_scenario(args.scenario), args.box, args.seed)
+    out = certify(_scenario(args.scenario), args.box, args.seed, processes=args.jobs)
     print(json.dumps(out, indent=1) if args.json else "\n".join(report_lines(out)))
     return 0
 
@@ -260,4 +260,6 @@ def add_export_commands(sub, whole_number) -> None:
     p.add_argument("--box", default=None, help="a TOML file of the box (lower/upper per "
                    "parameter group, [schedule] grid; default: from the scenario, "
                    "docs/export.md)")
+    p.add_argument("--jobs", type=whole_number(1, 64), default=1, help="worker processes "
+                   "over the grid's points (default 1)")
     p.set_defaults(func=cmd_certify)
