@@ -206,3 +206,22 @@ def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_cer
     assert code == 2 and "another QP or box" in err and "\n" not in err
     assert not (tmp_path / "out").exists()
 
+
+
+CERTIFICATE = "examples/crazyflie-export.certificate.json"
+
+
+@pytest.mark.parametrize("example", ["examples/crazyflie-export.toml",
+                                     "examples/crazyflie-export-fast.toml"])
+def test_the_shipped_certificate_is_for_the_examples_qp_and_default_box(example):
+    """The Crazyflie examples' certificate (both have the same QP) still certifies their QP
+    over the default box: a change of the package's arrays or of the box fails it (certify
+    again, docs/export.md); its cap is the bound + 1 and fits the budget."""
+    from quadmpc.export.certify_box import default_box
+    from quadmpc.export.certify_export import read_certificate
+    from quadmpc.export.data import controller_data
+
+    scenario = load_scenario(example)
+    cert = read_certificate(CERTIFICATE, scenario, controller_data(scenario).flop_sizes)
+    assert cert["box"] == json.loads(json.dumps(default_box(builder(scenario)).as_dict()))
+    assert cert["cap"] == cert["bound"] + 1 and cert["fits"]
