@@ -53,10 +53,18 @@ def _compiled_qp_data(lag: bool):
     return lag_qp_data if lag else qp_data
 
 
-def sampled_max(pqp, lower, upper, count: int, rng) -> tuple[int, int]:
-    """(largest iteration count, QPs not optimal) over ``count`` uniform draws."""
+def draws(lower, upper, count: int, rng, vertices: bool = False) -> np.ndarray:
+    """``count`` thetas uniform in the box, or (``vertices``) uniform over its corners: the
+    certified worst regions lie in corners, where a uniform draw in 13-D rarely goes."""
+    if not vertices:
+        return rng.uniform(lower, upper, (count, len(lower)))
+    return np.where(rng.random((count, len(lower))) < 0.5, lower, upper)
+
+
+def sampled_max(pqp, lower, upper, count: int, rng, vertices: bool = False) -> tuple[int, int]:
+    """(largest iteration count, QPs not optimal) over ``count`` draws (:func:`draws`)."""
     worst, failed = 0, 0
-    for theta in rng.uniform(lower, upper, (count, len(lower))):
+    for theta in draws(lower, upper, count, rng, vertices):
         f, lo, up = pqp.data(theta)
         _, status, iterations, _ = solve_qp(pqp.H, f, pqp.A, lo, up, 200)
         worst, failed = max(worst, iterations), failed + (status != 1)
@@ -64,7 +72,7 @@ def sampled_max(pqp, lower, upper, count: int, rng) -> tuple[int, int]:
 
 
 def between(qp_builder, box: Box, lower, upper, count: int, rng,
-            per_schedule: int = 10) -> tuple[int, int, int]:
+            per_schedule: int = 10, vertices: bool = False) -> tuple[int, int, int]:
     """(largest count, QPs not optimal, schedules) with the scheduling variables drawn
     uniformly inside the grid's hull: the package's QP builder at each of
     ``count / per_schedule`` draws, ``per_schedule`` thetas at each."""
@@ -74,7 +82,7 @@ def between(qp_builder, box: Box, lower, upper, count: int, rng,
     worst, failed = 0, 0
     for _ in range(schedules):
         pqp = qp_builder.parametric(rng.uniform(lo_s, hi_s))
-        w, f = sampled_max(pqp, lower, upper, per_schedule, rng)
+        w, f = sampled_max(pqp, lower, upper, per_schedule, rng, vertices)
         worst, failed = max(worst, w), failed + f
     return worst, failed, schedules
 
@@ -99,8 +107,7 @@ def sil_flights(qp_builder, box: Box, bound: int, seconds: tuple) -> list[str]:
             result, controller = fly_recorded(scenario, Path(tmp) / "app")
             qps = step_parameters(controller.records, scenario)
             counts = replayed_iterations(qp_builder, qps)
-            cap = int(qps["app_iterations"].max(initial=0))
-            same = np.minimum(counts, max(cap, 1)) == qps["app_iterations"]
+            same = np.minimum(counts, qp_builder.max_iterations) == qps["app_iterations"]
             ok = inside(box, qp_builder.names, qps)
             top = int(counts[ok].max()) if ok.any() else -1
             lines.append(
@@ -131,6 +138,9 @@ def main() -> None:
     parser.add_argument("--box", default=None, help="a box file (default: certify's)")
     parser.add_argument("--samples", type=int, default=1_000_000)
     parser.add_argument("--between", type=int, default=100_000)
+    parser.add_argument("--vertices", type=int, default=100_000,
+                        help="also draw this many QPs at the box's corners at the grid points, "
+                             "and as many between them")
     parser.add_argument("--sil", type=float, nargs=2, default=None, metavar=("CIRCLE", "TAKEOFF"),
                         help="also fly the firmware-in-the-loop circle and take-off this long (s)")
     parser.add_argument("--certificate", default=None, help="take the bounds per grid point "
@@ -182,6 +192,19 @@ def main() -> None:
           f"{totals['regions']:,} regions in {totals['cert']:.1f} s; between grid points "
           f"(sampled, not certified): max {hull} over {args.between:,} QPs at {schedules:,} "
           f"scheduling points, {failed} not optimal ({time.perf_counter() - start:.1f} s)")
+    if args.vertices:
+        corner, corner_failed = 0, 0
+        start = time.perf_counter()
+        each = max(1, -(-args.vertices // len(points)))
+        for schedule, r, _, _ in rows:
+            w, f = sampled_max(qp_builder.parametric(schedule), lower, upper, each, rng, True)
+            corner, corner_failed = max(corner, w), corner_failed + f
+        off, off_failed, schedules = between(qp_builder, box, lower, upper, args.vertices,
+                                             rng, vertices=True)
+        print(f"corners of the box: max {corner} over {each * len(points):,} QPs at the grid "
+              f"points ({corner_failed} not optimal); between grid points (sampled, not "
+              f"certified): max {off} over {args.vertices:,} QPs at {schedules:,} scheduling "
+              f"points ({off_failed} not optimal) ({time.perf_counter() - start:.1f} s)")
     if args.sil:
         print("\n".join(sil_flights(qp_builder, box, totals["bound"], tuple(args.sil))))
 
