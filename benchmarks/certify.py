@@ -7,7 +7,8 @@ QPs with the scheduling variables drawn uniformly inside the grid's hull (the pa
 builder at each draw: sampled, not certified). Prints a Markdown table::
 
     PYTHONPATH=src python benchmarks/certify.py [--samples 1000000] [--between 100000]
-        [--centre-only] [--box FILE] [--seed 0] [--sil CIRCLE_S TAKEOFF_S]
+        [--vertices 0] [--centre-only] [--box FILE] [--seed 0] [--certificate CERT.json]
+        [--sil CIRCLE_S TAKEOFF_S]
 
 ``--sil`` also flies the firmware-in-the-loop circle and take-off of
 ``examples/crazyflie-export-fast.toml`` (the same QP), rebuilds each step's QP from the app's
@@ -29,6 +30,9 @@ from quadmpc.export.certify_problem import QPBuilder, builder
 from quadmpc.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+COMPILE_ABOVE = 200
+"""Scheduling draws above which the QP builder is compiled (a minute's compile) rather than
+run as plain Python (1.2 s a draw)."""
 
 
 class CompiledBuilder(QPBuilder):
@@ -138,7 +142,7 @@ def main() -> None:
     parser.add_argument("--box", default=None, help="a box file (default: certify's)")
     parser.add_argument("--samples", type=int, default=1_000_000)
     parser.add_argument("--between", type=int, default=100_000)
-    parser.add_argument("--vertices", type=int, default=100_000,
+    parser.add_argument("--vertices", type=int, default=0,
                         help="also draw this many QPs at the box's corners at the grid points, "
                              "and as many between them")
     parser.add_argument("--sil", type=float, nargs=2, default=None, metavar=("CIRCLE", "TAKEOFF"),
@@ -150,8 +154,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    plain = builder(load_scenario(args.scenario))
-    qp_builder = CompiledBuilder(plain.arguments, plain.max_iterations)
+    qp_builder = builder(load_scenario(args.scenario))
+    if (args.between + args.vertices) // 10 > COMPILE_ABOVE or args.sil:
+        qp_builder = CompiledBuilder(qp_builder.arguments, qp_builder.max_iterations)
     box = load_box(args.box, qp_builder) if args.box else default_box(qp_builder)
     lower, upper = box.vectors(qp_builder.names)
     points = box.points()
