@@ -97,8 +97,7 @@ def sil_flights(qp_builder, box: Box, bound: int, seconds: tuple) -> list[str]:
     in the box, their largest count against the bound."""
     import tempfile
 
-    from quadmpc.export.certify_flight import (fly_recorded, inside, replayed_iterations,
-                                               step_parameters)
+    from quadmpc.export.certify_flight import fly_recorded, inside, replay, step_parameters
     from quadmpc.export.commands import export
 
     fast = load_scenario(ROOT / "examples/crazyflie-export-fast.toml")
@@ -110,14 +109,20 @@ def sil_flights(qp_builder, box: Box, bound: int, seconds: tuple) -> list[str]:
             t0 = time.perf_counter()
             result, controller = fly_recorded(scenario, Path(tmp) / "app")
             qps = step_parameters(controller.records, scenario)
-            counts = replayed_iterations(qp_builder, qps)
+            counts, moments = replay(qp_builder, qps)
+            flew = ~qps["fallback"]
+            gap = np.abs(moments[flew] - qps["moments"][flew]).max(initial=0.0)
             same = np.minimum(counts, qp_builder.max_iterations) == qps["app_iterations"]
             ok = inside(box, qp_builder.names, qps)
             top = int(counts[ok].max()) if ok.any() else -1
             lines.append(
                 f"SIL {start} {duration:g} s ({result.status}): {len(counts):,} QPs, the "
-                f"app's count = the rebuilt QP's on {int(same.sum()):,}; {int(ok.sum()):,} "
-                f"inside the box, largest count there {top} (bound {bound}); largest "
+                f"app's count = the rebuilt QP's on {int(same.sum()):,}, its moments within "
+                f"{gap:.2g} N m where it did not fall back; {int(ok.sum()):,} "
+                f"inside the box ({int((ok & (qps['yaw_rate'] != 0)).sum()):,} of them with "
+                f"the yaw reference ramped, up to "
+                f"{np.abs(qps['yaw_rate'][ok]).max(initial=0.0):.3g} rad/s), largest count "
+                f"there {top} (bound {bound}); largest "
                 f"outside {int(counts[~ok].max(initial=0))} "
                 f"({time.perf_counter() - t0:.1f} s)")
     return lines

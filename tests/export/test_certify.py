@@ -17,7 +17,8 @@ from quadmpc.export.certify_problem import ParametricQP, builder
 from quadmpc.scenarios import load_scenario
 
 SCENARIO = "examples/crazyflie-export.toml"
-# theta: attitude error (3), spinning moments (3), previous input (3), disturbance (3), thrust
+# theta: attitude error (3), spinning moments (3), previous input (3), disturbance (3), thrust,
+# yaw ramp
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def problem():
 
 
 def _box(moments, hover, error=0.0, previous=(0.0, 0.0, 0.0)):
-    lo, hi = np.zeros(13), np.zeros(13)
+    lo, hi = np.zeros(14), np.zeros(14)
     lo[:3], hi[:3] = -error, error
     lo[6:9], hi[6:9] = -np.asarray(previous) * moments, np.asarray(previous) * moments
     lo[12] = hi[12] = hover
@@ -52,7 +53,7 @@ def test_the_replica_takes_the_compiled_solvers_decisions(problem):
     cert = certify_point(pqp, lo, hi, keep_regions=True)
     r = cert.result
     assert r.complete and r.bound >= 2 and r.leaves > 10     # the rotor rows bind in it
-    thetas = np.random.default_rng(7).uniform(lo, hi, (10_000, 13))
+    thetas = np.random.default_rng(7).uniform(lo, hi, (10_000, 14))
     solved = _iterations(pqp, thetas)
     assert np.all(solved[:, 1] == 1)
     free = hi > lo
@@ -225,3 +226,32 @@ def test_the_shipped_certificate_is_for_the_examples_qp_and_default_box(example)
     cert = read_certificate(CERTIFICATE, scenario, controller_data(scenario).flop_sizes)
     assert cert["box"] == json.loads(json.dumps(default_box(builder(scenario)).as_dict()))
     assert cert["cap"] == cert["bound"] + 1 and cert["fits"]
+
+
+@pytest.mark.slow
+def test_a_sil_take_offs_qps_are_rebuilt_with_the_apps_counts(tmp_path):
+    """The firmware-in-the-loop take-off's first 0.3 s (the QP at its cap of 8, then free):
+    each step's QP rebuilt from the app's inputs and outputs takes the app's count (capped)
+    under the compiled kernel and commands its moments, so the parameters checked against a
+    box are the ones the app solved; those inside the default box stay within the shipped
+    certificate's bound."""
+    from quadmpc.export.certify_box import default_box
+    from quadmpc.export.certify_flight import fly_recorded, inside, replay, step_parameters
+    from quadmpc.export.commands import export
+
+    fast = load_scenario("examples/crazyflie-export-fast.toml")
+    scenario = fast.with_(duration=0.3, steady_from=None, start="takeoff")
+    export(fast, tmp_path / "app", target="crazyflie")
+    result, controller = fly_recorded(scenario, tmp_path / "app")
+    assert result.status == "ok"
+    qps = step_parameters(controller.records, scenario)
+    qp_builder = builder(scenario)
+    counts, moments = replay(qp_builder, qps)
+    flew = ~qps["fallback"]        # the app's own QP solution flew: compare the moments
+    assert len(counts) == 150 and qps["fallback"].any() and flew.sum() > 20
+    assert np.array_equal(np.minimum(counts, qp_builder.max_iterations), qps["app_iterations"])
+    scale = np.abs(qps["moments"][flew]).max()
+    assert np.abs(moments[flew] - qps["moments"][flew]).max() < 1e-4 * scale   # float32 app
+    ok = inside(default_box(qp_builder), qp_builder.names, qps)
+    bound = json.loads(open(CERTIFICATE).read())["bound"]
+    assert ok.sum() > 10 and np.all(counts[ok] <= bound)

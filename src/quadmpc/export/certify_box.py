@@ -2,11 +2,12 @@
 upper bound, and the grid of scheduling points.
 
 The default, from the scenario (:func:`default_box`), has every group free: the attitude
-error within :data:`DEFAULT_ERROR` rad on each axis; the moments the rotors give now, the
+error within :data:`DEFAULT_ERROR` rad about each axis; the moments the rotors give now, the
 previous moments and the disturbance estimate within :data:`DEFAULT_SPINNING`,
 :data:`DEFAULT_MOMENT` and :data:`DEFAULT_DISTURBANCE` times the largest moment the rotors can
 give about that axis at hover thrust (the rotor limits of the QP's own rows); the thrust
-within :data:`DEFAULT_THRUST` of hover (m g); the scheduling grid the rates in {-1, 0, 1} x
+within :data:`DEFAULT_THRUST` of hover (m g); the yaw reference's rate along the horizon
+within :data:`DEFAULT_YAW_RAMP`; the scheduling grid the rates in {-1, 0, 1} x
 :data:`DEFAULT_RATE` rad/s on each axis and the net rotor speed in {-1, 0, 1} x
 :data:`DEFAULT_OMEGA_NET` rad/s. The moment groups are narrow because they move the QP most:
 a moment of 1 % of the hover moments moves f as much as 0.1 rad of attitude error, and wider
@@ -31,8 +32,8 @@ import numpy as np
 from quadmpc.export.certify_problem import QPBuilder, group_sizes
 from quadmpc.validation import ConfigError
 
-DEFAULT_ERROR = 0.15
-"""rad: the default box's attitude error on each axis (8.6 degrees)."""
+DEFAULT_ERROR = (0.15, 0.15, 0.05)
+"""rad: the default box's attitude error about roll, pitch and yaw (8.6, 8.6, 2.9 degrees)."""
 DEFAULT_SPINNING = 0.05
 """The default box's moments of the rotors spinning now, as a share of what the rotors give
 at hover."""
@@ -43,6 +44,9 @@ DEFAULT_DISTURBANCE = 0.05
 hover."""
 DEFAULT_THRUST = 0.2
 """The default box's thrust: hover (m g) times 1 -/+ this."""
+DEFAULT_YAW_RAMP = 0.16
+"""rad/s: the default box's yaw reference rate along the horizon (the Crazyflie's 1 m circle
+turns at 0.157 rad/s)."""
 DEFAULT_RATE = 1.0
 """rad/s: the default scheduling grid's rates are -1, 0, 1 times this on each axis."""
 DEFAULT_OMEGA_NET = 30.0
@@ -91,12 +95,14 @@ def default_box(builder: QPBuilder) -> Box:
     def within(share):   # -/+ share of the hover moments
         return -share * moments, share * moments
 
-    bounds = {"attitude_error": (-DEFAULT_ERROR * np.ones(3), DEFAULT_ERROR * np.ones(3)),
+    error = np.array(DEFAULT_ERROR)
+    bounds = {"attitude_error": (-error, error.copy()),
               "spinning_moments": within(DEFAULT_SPINNING),
               "previous_input": within(DEFAULT_MOMENT),
               "disturbance": within(DEFAULT_DISTURBANCE),
               "thrust": (np.array([hover * (1.0 - DEFAULT_THRUST)]),
-                         np.array([hover * (1.0 + DEFAULT_THRUST)]))}
+                         np.array([hover * (1.0 + DEFAULT_THRUST)])),
+              "yaw_ramp": (np.array([-DEFAULT_YAW_RAMP]), np.array([DEFAULT_YAW_RAMP]))}
     rates = tuple(DEFAULT_RATE * r for r in (-1.0, 0.0, 1.0))
     spins = tuple(DEFAULT_OMEGA_NET * r for r in (-1.0, 0.0, 1.0))
     return Box(bounds={g: bounds[g] for g in builder.names}, grid=(rates, rates, rates, spins))

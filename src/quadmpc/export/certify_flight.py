@@ -1,5 +1,5 @@
-"""The QPs a firmware-in-the-loop flight solved, as the certifier's parameters: which lie in a
-certified box, and a box declared from a flight's envelope.
+"""The QPs a firmware-in-the-loop flight solved, as the certifier's parameters, and which lie
+in a certified box.
 
 :class:`RecordingController` is the SIL's :class:`quadmpc.export.cf_sil.FirmwareController`
 that keeps, at every tick the step ran, the plant's state, the rotor speeds and the app's
@@ -8,8 +8,8 @@ and the scheduling point as the exported step forms them (``model_state``, ``qmp
 the attitude error against the step's references, the moments the measured rotors give, the
 moments commanded the step before, the observer's moment estimate and the thrust; the rates
 [phi_dot, theta_dot, psi_dot] and the net rotor speed. It rebuilds each QP with the package's
-builder and solves it with the compiled kernel: its count must be the app's (the check that
-the parameters are the ones the app's QP had).
+builder and solves it with the compiled kernel: its count and the moments it commands must
+be the app's (the check that the parameters are the ones the app's QP had).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
-from quadmpc.export.certify_box import SCHEDULE_KEYS, Box
+from quadmpc.export.certify_box import Box
 from quadmpc.export.cf_sil import FirmwareController, at_tick, firmware_library
 from quadmpc.export.crazyflie import app_sources
 from quadmpc.export.data import controller_data
@@ -41,9 +41,9 @@ class RecordingController(FirmwareController):
     def step(self, t, state, rotor_speeds, trajectory):
         before = self.steps
         command = super().step(t, state, rotor_speeds, trajectory)
-        if self.steps > before:   # the app's step ran on this tick
+        if self.steps > before:   # the app's step ran on this tick (its setpoint's yaw rate)
             self.records.append((np.array(state, float), np.array(rotor_speeds, float),
-                                 self.out.copy()))
+                                 self.out.copy(), float(self._setpoint[2])))
         return command
 
 
@@ -61,13 +61,15 @@ def fly_recorded(scenario, folder: Path, measured: bool = True):
 
 
 def step_parameters(records, scenario) -> dict:
-    """theta (k, 13), schedule (k, 4), the references (k, 3) and the app's counts (k,)
-    of the recorded steps (moments in N m, angles in rad, rates in rad/s)."""
+    """theta (k, 14), schedule (k, 4), the references (k, 3), the app's counts (k,), its
+    fallbacks (k,), the moments it commanded (k, 3) and the setpoint's yaw rate (k,: the
+    step ramps its yaw references with it) at the recorded steps (moments in N m, angles in
+    rad, rates in rad/s)."""
     arrays = controller_data(scenario).arrays
     lag_mix, spin = np.asarray(arrays["lag_mix"]), np.asarray(arrays["spin"])
-    thetas, schedules, refs, counts, fallbacks = [], [], [], [], []
+    thetas, schedules, refs, counts, fallbacks, moments, ramps = [], [], [], [], [], [], []
     u_prev = np.zeros(3)     # the step starts from zero moments (qmpc_init)
-    for state, speeds, out in records:
+    for state, speeds, out, yaw_rate in records:
         phi, theta, psi = state[9:12]
         p, q, r = state[3:6]
         lateral = np.sin(phi) * q + np.cos(phi) * r
@@ -75,24 +77,30 @@ def step_parameters(records, scenario) -> dict:
                  lateral / np.cos(theta)]
         ref = out[8:11]
         thetas.append(np.concatenate([state[9:12] - ref, lag_mix @ speeds**2, u_prev,
-                                      out[14:17], out[0:1]]))
+                                      out[14:17], out[0:1], [yaw_rate]]))
         schedules.append(np.array([*rates, spin @ speeds]))
         refs.append(ref.copy())
         counts.append(int(out[6]))
         fallbacks.append(bool(out[7]))
+        moments.append(out[1:4].copy())
+        ramps.append(yaw_rate)
         u_prev = out[1:4].copy()
     return {"theta": np.array(thetas), "schedule": np.array(schedules),
             "refs": np.array(refs), "app_iterations": np.array(counts),
-            "fallback": np.array(fallbacks)}
+            "fallback": np.array(fallbacks), "moments": np.array(moments),
+            "yaw_rate": np.array(ramps)}
 
 
-def replayed_iterations(qp_builder, qps: dict, cap: int = 200) -> np.ndarray:
-    """The compiled kernel's count on each recorded QP, rebuilt by the package's builder."""
-    out = []
+def replay(qp_builder, qps: dict, cap: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled kernel on each recorded QP, rebuilt by the package's builder: its counts
+    (k,) and the moments it commands (k, 3: the previous ones plus the first move, eq 35)."""
+    counts, moments = [], []
     for theta, schedule, ref in zip(qps["theta"], qps["schedule"], qps["refs"]):
         H, f, lower, upper = qp_builder.qp(theta, schedule, ref)
-        out.append(solve_qp(H, f, qp_builder.rows, lower, upper, cap)[2])
-    return np.array(out)
+        x, _, iterations, _ = solve_qp(H, f, qp_builder.rows, lower, upper, cap)
+        counts.append(iterations)
+        moments.append(theta[6:9] + x[:3])
+    return np.array(counts), np.array(moments)
 
 
 def inside(box: Box, names: list[str], qps: dict) -> np.ndarray:
@@ -106,23 +114,3 @@ def inside(box: Box, names: list[str], qps: dict) -> np.ndarray:
         ok &= (s >= min(values) - 1e-12) & (s <= max(values) + 1e-12)
     return ok
 
-
-def envelope_box(qps: dict, names: list[str], sizes: dict, margin: float,
-                 grid_values: int = 3) -> Box:
-    """The box of a flight's envelope: each parameter between its smallest and largest value
-    over the flight, widened by ``margin`` of its range on each side; each scheduling variable
-    on ``grid_values`` points spanning its range so widened (a constant one: its value)."""
-    lo, hi = qps["theta"].min(axis=0), qps["theta"].max(axis=0)
-    pad = margin * (hi - lo)
-    lo, hi = lo - pad, hi + pad
-    bounds, k = {}, 0
-    for g in names:
-        bounds[g] = (lo[k:k + sizes[g]], hi[k:k + sizes[g]])
-        k += sizes[g]
-    grid = []
-    for j in range(len(SCHEDULE_KEYS)):
-        s = qps["schedule"][:, j]
-        a, b = s.min(), s.max()
-        a, b = a - margin * (b - a), b + margin * (b - a)
-        grid.append((float(a),) if b <= a else tuple(np.linspace(a, b, grid_values).tolist()))
-    return Box(bounds=bounds, grid=tuple(grid))

@@ -27,7 +27,10 @@ GROUPS = (("attitude_error", 3, "rad: roll, pitch and yaw minus their references
           ("spinning_moments", 3, "N m: the moments the rotors give now (the lag states)"),
           ("previous_input", 3, "N m: the moments commanded last step"),
           ("disturbance", 3, "N m: the observer's moment estimate"),
-          ("thrust", 1, "N: U1 of the position loop"))
+          ("thrust", 1, "N: U1 of the position loop"),
+          ("yaw_ramp", 1, "rad/s: the yaw reference's rate along the horizon (the step's "
+                          "horizon yaws: the reference now plus this rate times each "
+                          "prediction instant)"))
 """The parameter groups of theta, in order: (name, size, unit and meaning)."""
 SCHEDULE = (("rates", 3, "rad/s: roll, pitch and yaw rates"),
             ("omega_net", 1, "rad/s: the net rotor speed"))
@@ -98,14 +101,16 @@ class QPBuilder:
 
     def qp(self, theta: np.ndarray, schedule: np.ndarray, attitude=np.zeros(3)) -> tuple:
         """(H, f, lower, upper) of the package's builder at ``theta`` and ``schedule``
-        ([rates (3), omega_net]): the references at ``attitude``, the angles that plus the
-        error."""
+        ([rates (3), omega_net]): the references at ``attitude`` (the yaw's ramped along the
+        horizon by theta's yaw ramp), the angles that plus the error."""
         c, w_y, w_u, period, euler, horizon, minv, lower_sq, _, _, tau, _ = self.arguments
         p = self.split(theta)
         angles = attitude + p["attitude_error"]
         x = np.array([angles[0], schedule[0], angles[1], schedule[1], angles[2],
                       schedule[2]])
-        refs = np.tile(attitude, horizon)
+        refs = np.tile(attitude, (horizon, 1))
+        refs[:, 2] += float(p["yaw_ramp"][0]) * period * np.arange(1, horizon + 1)
+        refs = refs.reshape(-1)
         u_prev, moment, u1 = p["previous_input"], p["disturbance"], float(p["thrust"][0])
         if self.lag:
             return plain_qp_data(True)(c, x, p["spinning_moments"], u_prev, moment,
