@@ -128,6 +128,23 @@ def sil_flights(qp_builder, box: Box, bound: int, seconds: tuple) -> list[str]:
     return lines
 
 
+def corners(qp_builder, box: Box, points: list, lower, upper, count: int, rng) -> str:
+    """The line on ``count`` QPs at the box's corners at the grid points and as many
+    between them."""
+    worst, failed = 0, 0
+    start = time.perf_counter()
+    each = max(1, -(-count // len(points)))
+    for schedule in points:
+        w, f = sampled_max(qp_builder.parametric(schedule), lower, upper, each, rng, True)
+        worst, failed = max(worst, w), failed + f
+    off, off_failed, schedules = between(qp_builder, box, lower, upper, count, rng,
+                                         vertices=True)
+    return (f"corners of the box: max {worst} over {each * len(points):,} QPs at the grid "
+            f"points ({failed} not optimal); between grid points (sampled, not certified): "
+            f"max {off} over {count:,} QPs at {schedules:,} scheduling points ({off_failed} "
+            f"not optimal) ({time.perf_counter() - start:.1f} s)")
+
+
 def _from_certificate(path: str, box: Box) -> dict:
     """{schedule: the point's result} of a certificate for ``box``."""
     import json
@@ -203,18 +220,7 @@ def main() -> None:
           f"(sampled, not certified): max {hull} over {args.between:,} QPs at {schedules:,} "
           f"scheduling points, {failed} not optimal ({time.perf_counter() - start:.1f} s)")
     if args.vertices:
-        corner, corner_failed = 0, 0
-        start = time.perf_counter()
-        each = max(1, -(-args.vertices // len(points)))
-        for schedule, r, _, _ in rows:
-            w, f = sampled_max(qp_builder.parametric(schedule), lower, upper, each, rng, True)
-            corner, corner_failed = max(corner, w), corner_failed + f
-        off, off_failed, schedules = between(qp_builder, box, lower, upper, args.vertices,
-                                             rng, vertices=True)
-        print(f"corners of the box: max {corner} over {each * len(points):,} QPs at the grid "
-              f"points ({corner_failed} not optimal); between grid points (sampled, not "
-              f"certified): max {off} over {args.vertices:,} QPs at {schedules:,} scheduling "
-              f"points ({off_failed} not optimal) ({time.perf_counter() - start:.1f} s)")
+        print(corners(qp_builder, box, points, lower, upper, args.vertices, rng))
     if args.sil:
         print("\n".join(sil_flights(qp_builder, box, totals["bound"], tuple(args.sil))))
 
