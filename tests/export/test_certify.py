@@ -11,12 +11,14 @@ import pytest
 from quadmpc.cli import main
 from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
 from quadmpc.export.certify import certify_point
+from quadmpc.export.certify_core import Certifier
 from quadmpc.export.certify_box import hover_moments
-from quadmpc.export.certify_problem import builder
+from quadmpc.export.certify_problem import ParametricQP, builder
 from quadmpc.scenarios import load_scenario
 
 SCENARIO = "examples/crazyflie-export.toml"
-# theta: attitude error (3), spinning moments (3), previous input (3), disturbance (3), thrust
+# theta: attitude error (3), spinning moments (3), previous input (3), disturbance (3), thrust,
+# yaw ramp
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,7 @@ def problem():
 
 
 def _box(moments, hover, error=0.0, previous=(0.0, 0.0, 0.0)):
-    lo, hi = np.zeros(13), np.zeros(13)
+    lo, hi = np.zeros(14), np.zeros(14)
     lo[:3], hi[:3] = -error, error
     lo[6:9], hi[6:9] = -np.asarray(previous) * moments, np.asarray(previous) * moments
     lo[12] = hi[12] = hover
@@ -51,7 +53,7 @@ def test_the_replica_takes_the_compiled_solvers_decisions(problem):
     cert = certify_point(pqp, lo, hi, keep_regions=True)
     r = cert.result
     assert r.complete and r.bound >= 2 and r.leaves > 10     # the rotor rows bind in it
-    thetas = np.random.default_rng(7).uniform(lo, hi, (10_000, 13))
+    thetas = np.random.default_rng(7).uniform(lo, hi, (10_000, 14))
     solved = _iterations(pqp, thetas)
     assert np.all(solved[:, 1] == 1)
     free = hi > lo
@@ -88,13 +90,41 @@ def test_the_bound_is_tight_on_a_dense_2d_slice(problem):
     assert _iterations(pqp, thetas)[:, 0].max() == cert.result.bound
 
 
+def _dropping_qp() -> ParametricQP:
+    """A small QP (3 variables, 4 two-sided rows, f linear in a 2-D theta) on which the
+    dual active-set method drops active constraints: adding one drives another's
+    multiplier to zero (the Crazyflie boxes never do)."""
+    rng = np.random.default_rng(24)
+    M = rng.normal(size=(3, 3))
+    A, F = rng.normal(size=(4, 3)), 3.0 * rng.normal(size=(3, 2))
+    return ParametricQP(M @ M.T + 3.0 * np.eye(3), A, F, np.zeros(3), np.zeros((4, 2)),
+                        -0.5 * np.ones(4), np.zeros((4, 2)), 0.5 * np.ones(4))
+
+
+def test_the_replica_drops_constraints_as_the_compiled_solver_does():
+    """Where the method drops a constraint (its partial step), the replica follows: the
+    compiled count equals the region's inside every region, regions reached through a drop
+    included, and sampled points lie in those."""
+    pqp = _dropping_qp()
+    r = Certifier(pqp, -np.ones(2), np.ones(2), keep_regions=True).run()
+    assert r.complete and r.drops > 0 and set(r.statuses) == {1}
+    thetas = np.random.default_rng(3).uniform(-1.0, 1.0, (10_000, 2))
+    solved = _iterations(pqp, thetas)
+    inside = _check_regions(r.regions, thetas, solved)
+    assert inside.mean() > 0.99
+    through_drops = _check_regions([g for g in r.regions if g[4] > 0], thetas, solved)
+    assert through_drops.sum() > 100       # the drop branch is exercised, not just counted
+    assert r.bound == solved[:, 0].max()
+
+
 def _write(tmp_path, text):
     path = tmp_path / "box.toml"
     path.write_text(text)
     return str(path)
 
 
-ONE_POINT = "[schedule]\nroll_rate = [0.0]\npitch_rate = [0.0]\nyaw_rate = [0.0]\n"
+ONE_POINT = ("[schedule]\nroll_rate = [0.0]\npitch_rate = [0.0]\nyaw_rate = [0.0]\n"
+             "omega_net = [0.0]\n")
 
 
 @pytest.mark.parametrize("text", [
@@ -176,3 +206,52 @@ def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_cer
     err = capsys.readouterr().err.strip()
     assert code == 2 and "another QP or box" in err and "\n" not in err
     assert not (tmp_path / "out").exists()
+
+
+
+CERTIFICATE = "examples/crazyflie-export.certificate.json"
+
+
+@pytest.mark.parametrize("example", ["examples/crazyflie-export.toml",
+                                     "examples/crazyflie-export-fast.toml"])
+def test_the_shipped_certificate_is_for_the_examples_qp_and_default_box(example):
+    """The Crazyflie examples' certificate (both have the same QP) still certifies their QP
+    over the default box: a change of the package's arrays or of the box fails it (certify
+    again, docs/export.md); its cap is the bound + 1 and fits the budget."""
+    from quadmpc.export.certify_box import default_box
+    from quadmpc.export.certify_export import read_certificate
+    from quadmpc.export.data import controller_data
+
+    scenario = load_scenario(example)
+    cert = read_certificate(CERTIFICATE, scenario, controller_data(scenario).flop_sizes)
+    assert cert["box"] == json.loads(json.dumps(default_box(builder(scenario)).as_dict()))
+    assert cert["cap"] == cert["bound"] + 1 and cert["fits"]
+
+
+@pytest.mark.slow
+def test_a_sil_take_offs_qps_are_rebuilt_with_the_apps_counts(tmp_path):
+    """The firmware-in-the-loop take-off's first 0.3 s (the QP at its cap of 8, then free):
+    each step's QP rebuilt from the app's inputs and outputs takes the app's count (capped)
+    under the compiled kernel and commands its moments, so the parameters checked against a
+    box are the ones the app solved; those inside the default box stay within the shipped
+    certificate's bound."""
+    from quadmpc.export.certify_box import default_box
+    from quadmpc.export.certify_flight import fly_recorded, inside, replay, step_parameters
+    from quadmpc.export.commands import export
+
+    fast = load_scenario("examples/crazyflie-export-fast.toml")
+    scenario = fast.with_(duration=0.3, steady_from=None, start="takeoff")
+    export(fast, tmp_path / "app", target="crazyflie")
+    result, controller = fly_recorded(scenario, tmp_path / "app")
+    assert result.status == "ok"
+    qps = step_parameters(controller.records, scenario)
+    qp_builder = builder(scenario)
+    counts, moments = replay(qp_builder, qps)
+    flew = ~qps["fallback"]        # the app's own QP solution flew: compare the moments
+    assert len(counts) == 150 and qps["fallback"].any() and flew.sum() > 20
+    assert np.array_equal(np.minimum(counts, qp_builder.max_iterations), qps["app_iterations"])
+    scale = np.abs(qps["moments"][flew]).max()
+    assert np.abs(moments[flew] - qps["moments"][flew]).max() < 1e-4 * scale   # float32 app
+    ok = inside(default_box(qp_builder), qp_builder.names, qps)
+    bound = json.loads(open(CERTIFICATE).read())["bound"]
+    assert ok.sum() > 10 and np.all(counts[ok] <= bound)
