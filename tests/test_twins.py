@@ -428,7 +428,7 @@ TWINS = (
          "plants/_rigid_body_kernel.py", 1e-12, PLANT_CASES, check_plant_side),
     Twin("simulation/flight.py (sample by sample)", "simulation/_flight_kernel.py", 1e-9,
          FLIGHT_CASES, check_flight, SLOW_FLIGHTS),
-    Twin("simulation/sensing.py + estimation/sensors.py, ekf.py (sample by sample)",
+    Twin("estimation/sensing.py + sensors.py, ekf.py (sample by sample)",
          "estimation/_sensing_kernel.py", 0.0, SENSING_CASES, check_sensing),
 )
 """The twin table (docs/architecture.md "Compiled twins" is checked against it)."""

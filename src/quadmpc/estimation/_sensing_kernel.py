@@ -1,6 +1,6 @@
 """Sensors and estimator of one controller sample as compiled steps, for a compiled flight.
 
-:class:`quadmpc.simulation.sensing.Sensing` feeds the sensors
+:class:`quadmpc.estimation.sensing.Sensing` feeds the sensors
 (:class:`~quadmpc.estimation.sensors.Sensors`) and the estimator
 (:class:`~quadmpc.estimation.ekf.Ekf`, :class:`~quadmpc.estimation.RawFeedback`) sample by
 sample from Python. For the built-in ones a compiled flight

@@ -79,7 +79,7 @@ def idle_sensing() -> tuple:
 def absorb(sensing: tuple, sensors, estimator, spinning: np.ndarray) -> tuple:
     """After a compiled flight: the sensors and the estimator carry on from where it ended
     (biases, counts, filter state, the disturbance channel's rotor speeds); returns the last
-    (estimate, pose) for :class:`~quadmpc.simulation.sensing.Sensing`. The EKF's latency
+    (estimate, pose) for :class:`~quadmpc.estimation.sensing.Sensing`. The EKF's latency
     window (its deques) is not rebuilt: a flight continued after a compiled one with late
     poses starts that window afresh."""
     ints, reals = sensing[INTS], sensing[REALS]

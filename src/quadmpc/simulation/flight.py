@@ -40,7 +40,7 @@ from ..environment.wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
 from ..estimation._sensing_setup import idle_sensing
-from .sensing import Sensing
+from ..estimation.sensing import Sensing
 from ..trajectories import TRAJECTORIES, Trajectory
 
 

@@ -1,11 +1,12 @@
-"""Sensors and an estimator in the closed loop (:func:`quadmpc.simulation.flight.fly`)."""
+"""Sensors and an estimator in the closed loop (:func:`quadmpc.simulation.flight.fly`), sample
+by sample: the Python twin of :mod:`quadmpc.estimation._sensing_kernel`."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..estimation import DisturbanceEstimator
-from ..estimation._sensing_setup import absorb, sensing_arguments
+from ._sensing_setup import absorb, sensing_arguments
+from .interface import DisturbanceEstimator
 from ..model.params import QuadrotorParams
 
 
