@@ -281,9 +281,9 @@ def section_plants(args) -> None:
     """The extended plant and the RotorPy backend against the paper's plant, same run."""
     import math
 
-    from quadmpc.model.mixer import SPIN, mixing_matrix, rotor_geometry
+    from quadmpc.model.mixer import mixing_matrix, rotor_geometry
     from quadmpc.model.dynamics import _rk4, plant_constants
-    from quadmpc.plants import PlantSettings
+    from quadmpc.plants import Airframe, MotorOptions, PlantSettings
     from quadmpc.plants.rigid_body import _rk4_extended
 
     scenario = paper()
@@ -307,9 +307,9 @@ def section_plants(args) -> None:
         def extended(motors, aero_on, wind=wind, h=h, steps=steps):
             coefficients = aero * aero_on
             tau = p.motor_time_constant  # symmetric: the same lag up and down
-            return lambda: _rk4_extended(c, s, hover, cmd, tau, tau, math.inf, motors, mix,
-                                         SPIN, geom, coefficients, fe, wb, h,
-                                         steps, wind, drag)
+            airframe = Airframe(mix, np.array([p.rotor_min, p.rotor_max]), c, MotorOptions(
+                True, motors, tau, tau, math.inf, geom, coefficients), drag)
+            return lambda: _rk4_extended(airframe, s, hover, cmd, fe, wb, h, steps, wind)
 
         calls = {"paper plant (`plant._rk4`)": lambda wind=wind, h=h, steps=steps: _rk4(
                      c, s, inputs, 0.0, fe, wb, h, steps, wind, drag),

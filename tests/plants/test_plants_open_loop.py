@@ -63,7 +63,7 @@ def fly_open_loop(params: QuadrotorParams, plant=None) -> np.ndarray:
     by the simulator's plant side (``plant=None``: quadmpc's plant through its compiled
     sample; else the given plant object), from rest at hover speed."""
     side = PlantSide(params, FaultSettings(), WIND, DisturbanceSettings(enabled=True),
-                     SECONDS, 0, SAMPLE, STEP, plant=plant, plant_settings=FULL)
+                     SECONDS, 0, SAMPLE, STEP, plant=FULL if plant is None else plant)
     side.plant.reset(state_at_rest([0.0, 0.0, 5.0]), np.full(4, params.hover_rotor_speed))
     mix = mixing_matrix(params)
     rows = []

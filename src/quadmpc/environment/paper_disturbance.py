@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -94,6 +95,23 @@ def draw_disturbance(t, commanded, unit_noise, clock, sum_squares, sigma_fixed, 
             wrench[2 + i] = moment_body[i - 1] + noise
 
 
+class DisturbanceArrays(NamedTuple):
+    """A :class:`PaperDisturbance`'s running state as the compiled plant side advances it
+    (:func:`draw_disturbance`'s arrays and settings)."""
+
+    unit_noise: np.ndarray
+    clock: np.ndarray
+    sum_squares: np.ndarray
+    sigma_fixed: np.ndarray
+    snr_db: float
+    period: float
+    force_earth: np.ndarray
+    """The constant force (3,) (N, earth), zeros when the disturbance is off."""
+    moment_body: np.ndarray
+    wrench: np.ndarray
+    """The current draw (6,), advanced in place."""
+
+
 class PaperDisturbance:
     """Seeded generator of the eq 15-16 disturbance on a fixed ``period`` clock.
 
@@ -116,6 +134,12 @@ class PaperDisturbance:
         self.sigma_fixed = (np.full(4, -1.0) if settings.noise_sigma is None
                             else np.array(settings.noise_sigma, float))
         self.wrench = np.zeros(6)
+
+    def kernel_arrays(self) -> DisturbanceArrays:
+        """This generator's arrays (shared, not copied) for the compiled plant side."""
+        return DisturbanceArrays(self.unit_noise, self.clock, self.sum_squares, self.sigma_fixed,
+                                 self.settings.snr_db, self.settings.period, self.force_earth,
+                                 self.moment_body, self.wrench)
 
     def sample(self, t: float, commanded: np.ndarray) -> DisturbanceSample:
         """Disturbance at ``t`` (s) given the inputs just commanded (U1..U4).

@@ -16,11 +16,11 @@ object with this interface (docs/model.md has a complete example).
 
 from __future__ import annotations
 
-from .interface import (PLANT_KINDS, AirWrenchPlant, CompiledPlant, Plant, PlantSettings, PlantStep,
-                        RecordingPlant, require_rotorpy)
+from .interface import (PLANT_KINDS, AirWrenchPlant, Airframe, CompiledPlant, MotorOptions, Plant,
+                        PlantSettings, PlantStep, RecordingPlant, require_rotorpy)
 
-__all__ = ["PLANT_KINDS", "AirWrenchPlant", "CompiledPlant", "Plant", "PlantSettings", "PlantStep",
-           "RecordingPlant", "make_plant", "require_rotorpy"]
+__all__ = ["PLANT_KINDS", "AirWrenchPlant", "Airframe", "CompiledPlant", "MotorOptions", "Plant",
+           "PlantSettings", "PlantStep", "RecordingPlant", "make_plant", "require_rotorpy"]
 
 
 def make_plant(settings: PlantSettings, params, plant_step: float, efficiency=None,

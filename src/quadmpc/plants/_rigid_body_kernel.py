@@ -18,12 +18,13 @@ fly the same numbers).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._numba.jit import jit
 from ..environment.paper_disturbance import draw_disturbance
-from ..model.mixer import SPIN
+from .interface import Airframe
 from .rigid_body import air_wrench, fly_extended, fly_held
 from ..environment.wind import held_wind
 
@@ -39,11 +40,37 @@ def commanded_speeds(minv, inputs, out):
         out[i] = math.copysign(math.sqrt(abs(w)), w)
 
 
+class PlantSideArrays(NamedTuple):
+    """What :func:`advance_plant_side` flies with over a whole flight."""
+
+    minv: np.ndarray
+    """The nominal inverse mixer (4, 4): the flight computer's."""
+    airframe: Airframe
+    """The plant's arrays (:meth:`quadmpc.plants.CompiledPlant.compiled_arrays`)."""
+    wind_velocity: np.ndarray
+    """The flight's wind series (m/s, earth)."""
+    wind_dt: float
+    """Its sample time (s)."""
+    wind_on: bool
+    disturbance_on: bool
+    """Whether the eq 15-16 disturbance is drawn."""
+
+
+class PlantWork(NamedTuple):
+    """The work arrays of :func:`advance_plant_side` (:func:`fused_arrays`)."""
+
+    wind: np.ndarray
+    """(n, 3): the wind held over each RK4 step."""
+    path: np.ndarray
+    """(n + 1, 12): the states after each step."""
+    out: np.ndarray
+    """(21,): commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3), the
+    air's force (3, N, earth) and moment (3, N m, body) on the body now
+    (:func:`~quadmpc.plants.rigid_body.air_wrench`)."""
+
+
 @jit(inline=True)
-def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spinning, h, n,
-                       drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock,
-                       sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body,
-                       wrench, wind, path, out):
+def advance_plant_side(t, inputs, side, disturbance, draw, state, spinning, h, n, work):
     """One controller sample of the plant side, in place.
 
     Parameters
@@ -52,34 +79,29 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         The sample's start (s); ``n`` RK4 steps of ``h`` s follow.
     inputs : ndarray (4,)
         Commanded U1 (N), U2..U4 (N m).
-    minv, mix : ndarray (4, 4)
-        The nominal inverse mixer, and the plant's mixer times each rotor's efficiency.
-    rotor_limits : ndarray (2,)
-        The plant's rotor speed range (rad/s); the plant itself flies through
-        :func:`quadmpc.plants.rigid_body.fly_held` (or ``fly_extended``), as
-        :class:`RigidBodyPlant` does.
-    c, state, drag
-        :func:`quadmpc.model.dynamics.plant_constants` of the plant, its 12-state, drag gains.
-    motors : tuple
-        :attr:`quadmpc.plants.rigid_body.RigidBodyPlant.kernel_motors`: whether the plant is
-        the extended one, and its motor and aerodynamic options.
+    side : PlantSideArrays
+        The nominal inverse mixer, the plant (which flies through
+        :func:`quadmpc.plants.rigid_body.fly_held` or ``fly_extended``, as
+        :class:`RigidBodyPlant` does) and the wind series.
+    disturbance : DisturbanceArrays
+        The :class:`~quadmpc.environment.paper_disturbance.PaperDisturbance` arrays,
+        advanced in place when ``draw`` (a new draw may fall in this sample).
+    state : ndarray (12,)
+        The plant's state at the sample's start.
     spinning : ndarray (4,)
         The rotor speeds (rad/s) at the sample's start: where the motors start from (read
-        only by the extended plant; may be ``out[4:8]``, read before it is written).
-    wind_velocity, wind_dt, wind_on
-        The flight's wind series (m/s, earth), its sample time (s), whether it blows.
-    dist_on ... wrench
-        The :class:`~quadmpc.environment.paper_disturbance.PaperDisturbance` arrays, advanced in
-        place.
-    wind : ndarray (n, 3), path : ndarray (n + 1, 12)
-        Work arrays: the wind held over each step, the states after each step.
-    out : ndarray (21,)
-        Receives [commanded speeds (4), spinning speeds (4), inputs given (4), wind now (3),
-        the air's force (3, N, earth) and moment (3, N m, body) on the body now
-        (:func:`~quadmpc.plants.rigid_body.air_wrench`)].
+        only by the extended plant; may be ``work.out[4:8]``, read before it is written).
+    work : PlantWork (or a tuple of its three arrays)
+        Receives the wind held over each step, the states after each step and ``out``
+        (21,) (:class:`PlantWork`).
     """
+    minv, airframe, wind_velocity, wind_dt, wind_on, _ = side
+    unit_noise, clock, sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body, \
+        wrench = disturbance
+    wind, path, out = work
+    motors, drag = airframe.motors, airframe.drag
     commanded_speeds(minv, inputs, out[0:4])
-    if dist_on:
+    if draw:
         draw_disturbance(t, inputs, unit_noise, clock, sum_squares, sigma_fixed, snr_db, period,
                          moment_body, wrench)
     if wind_on:
@@ -88,17 +110,16 @@ def advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spi
         wind[:] = 0.0
     for i in range(3):
         out[12 + i] = wind[0, i]
-    if motors[0]:  # motors or rotor aerodynamics: the plant's extended RK4
-        fly_extended(out[0:4], rotor_limits, mix, c, motors, state, spinning, force_earth,
-                     wrench, h, n, wind, drag, out[4:8], out[8:12], path, out[15:21])
+    if motors.extended:  # motors or rotor aerodynamics: the plant's extended RK4
+        fly_extended(airframe, state, spinning, force_earth, wrench, h, n, wind, path, out)
     else:
         if wind_on:  # the paper's plant feels the air through the body drag alone
-            air_wrench(state, spinning, wind[0], drag, motors[5], motors[6], False, out[15:21])
+            air_wrench(state, spinning, wind[0], drag, motors.geometry, motors.aero, False,
+                       out[15:21])
         else:  # and without wind not at all: nothing to evaluate
             for i in range(15, 21):
                 out[i] = 0.0
-        fly_held(out[0:4], rotor_limits, mix, SPIN, c, state, force_earth, wrench, h, n, wind,
-                 drag, out[4:8], out[8:12], path)
+        fly_held(out[0:4], airframe, state, force_earth, wrench, h, n, wind, out[4:12], path)
 
 
 def fused_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -134,6 +134,43 @@ class AirWrenchPlant(Plant, Protocol):
         ...
 
 
+class MotorOptions(NamedTuple):
+    """The extended plant's options as its kernels take them
+    (:attr:`quadmpc.plants.rigid_body.RigidBodyPlant.kernel_motors`); the same types for
+    every plant, so one compiled flight serves them all."""
+
+    extended: bool
+    """Motor dynamics or rotor aerodynamics on: the extended RK4 flies."""
+    motor_on: bool
+    """First-order motors (else the rotors spin at the command at once)."""
+    tau_up: float
+    """Spin-up lag (s)."""
+    tau_down: float
+    """Spin-down lag (s)."""
+    rate_limit: float
+    """Largest rotor acceleration (rad/s^2; inf: none)."""
+    geometry: np.ndarray
+    """Rotor hubs (4, 3) (m, body frame)."""
+    aero: np.ndarray
+    """Rotor drag, inflow drag, translational lift, parasitic drag (3) coefficients (6,);
+    all zero when the rotor aerodynamics are off."""
+
+
+class Airframe(NamedTuple):
+    """What the plant's compiled kernels fly it with
+    (:meth:`quadmpc.plants.CompiledPlant.compiled_arrays`)."""
+
+    mixing: np.ndarray
+    """The eq 13-14 mixer (4, 4) with each rotor's efficiency in its column."""
+    rotor_limits: np.ndarray
+    """The rotor speed range (2,) (rad/s)."""
+    constants: np.ndarray
+    """:func:`quadmpc.model.dynamics.plant_constants` of the plant."""
+    motors: MotorOptions
+    drag: np.ndarray
+    """The wind's body drag gains (3,)."""
+
+
 @runtime_checkable
 class CompiledPlant(Plant, Protocol):
     """A :class:`Plant` whose whole sample the compiled plant side flies
@@ -146,8 +183,8 @@ class CompiledPlant(Plant, Protocol):
     state: np.ndarray
     rotor_speeds: np.ndarray
 
-    def compiled_arrays(self) -> tuple:
-        """``(mixing, rotor_limits, constants, motors, drag)`` as
+    def compiled_arrays(self) -> Airframe:
+        """:class:`Airframe` ``(mixing, rotor_limits, constants, motors, drag)`` as
         :func:`~quadmpc.plants._rigid_body_kernel.advance_plant_side` takes them: the eq
         13-14 mixer (4, 4) with each rotor's efficiency, the rotor speed limits (2,) (rad/s),
         the rigid body's constants, the motors' options and the body drag gains (3,)."""

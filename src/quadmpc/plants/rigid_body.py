@@ -34,7 +34,7 @@ from ..model.mixer import inputs_from_rotor_speeds, mixing_matrix, rotor_geometr
 from ..model.mixer import SPIN, rotor_inputs, saturate_rotor_speeds
 from ..model.params import QuadrotorParams
 from ..model.dynamics import derivative_at_attitude, plant_constants, rk4_trajectory, substeps
-from .interface import PlantSettings, PlantStep
+from .interface import Airframe, MotorOptions, PlantSettings, PlantStep
 
 
 @jit(inline=True)
@@ -144,12 +144,16 @@ def _stage(c, s, omega, inputs, net, geom, aero, fe, wb, air, drag, wrench, out)
 
 
 @jit
-def _rk4_extended(c, s0, omega0, cmd, tau, tau_down, rate_limit, motor_on, mix, spin, geom,
-                  aero, fe, wb, h, n, wind, drag):
-    """``n`` RK4 steps of ``h`` s; the rotors follow :func:`motor_speeds` (or the command)
-    at each stage's own time (spin-up lag ``tau``, spin-down lag ``tau_down``), ``wind[k]``
-    is held over step k; ``aero`` all zero turns the rotor aerodynamics off. Returns
+def _rk4_extended(airframe, s0, omega0, cmd, fe, wb, h, n, wind):
+    """``n`` RK4 steps of ``h`` s of the plant ``airframe`` (:class:`Airframe`) from ``s0``
+    (12,), the motors at ``omega0`` (4,, rad/s) commanded to ``cmd``, under the disturbance
+    force ``fe`` (3,, N, earth) and wrench ``wb`` (6,); the rotors follow
+    :func:`motor_speeds` (or the command) at each stage's own time, ``wind[k]`` is held over
+    step k; the options' ``aero`` all zero turns the rotor aerodynamics off. Returns
     (state, rotor speeds)."""
+    mix, _, c, motors, drag = airframe
+    _, motor_on, tau, tau_down, rate_limit, geom, aero = motors
+    spin = SPIN
     # one allocation for all the scratch vectors (views cost nothing; allocations do)
     work = np.empty(6 * 12 + 6 * 4 + 6)
     s, k1, k2, k3 = work[0:12], work[12:24], work[24:36], work[36:48]
@@ -194,11 +198,15 @@ def _rk4_extended(c, s0, omega0, cmd, tau, tau_down, rate_limit, motor_on, mix, 
 
 
 @jit(inline=True)
-def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, drag, spinning,
-             applied, path):
-    """The paper's plant over ``n`` RK4 steps of ``h`` s: the rotors spin at the command
-    clipped to ``rotor_limits`` (into ``spinning``), give ``mix @ spinning^2`` (into
-    ``applied``, held), and ``path`` (n + 1, 12) receives the states (path[0] = ``state``)."""
+def fly_held(commanded, airframe, state, fe, wb, h, n, wind, rotors, path):
+    """The paper's plant ``airframe`` (:class:`Airframe`) over ``n`` RK4 steps of ``h`` s
+    from ``state``, under the disturbance force ``fe`` and wrench ``wb``: the rotors spin at
+    the command clipped to the rotor limits (into ``rotors[0:4]``), give
+    ``mix @ spinning^2`` (into ``rotors[4:8]``, held), and ``path`` (n + 1, 12) receives the
+    states (path[0] = ``state``)."""
+    mix, rotor_limits, c, _, drag = airframe
+    spinning, applied = rotors[0:4], rotors[4:8]
+    spin = SPIN
     for i in range(4):
         spinning[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
     net = rotor_inputs(mix, spin, spinning, applied)
@@ -206,19 +214,21 @@ def fly_held(commanded, rotor_limits, mix, spin, c, state, fe, wb, h, n, wind, d
 
 
 @jit
-def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, wb, h, n, wind,
-                 drag, end_speeds, applied, path, air):
+def fly_extended(airframe, state, spinning, fe, wb, h, n, wind, path, out):
     """:meth:`RigidBodyPlant.advance` with motors or rotor aerodynamics on, for compiled
-    callers: the command clipped to ``rotor_limits`` (rad/s) drives the motors spinning at
-    ``spinning`` through :func:`_rk4_extended` (``n`` RK4 steps of ``h`` s), the very call
-    the Python plant makes. ``motors`` is :attr:`RigidBodyPlant.kernel_motors`. Writes the
-    rotor speeds at the end into ``end_speeds`` (the motors' state, carried to the next
-    sample by the caller), the inputs they give into ``applied`` and the end state into
-    ``path[n]`` (``path[0]`` = ``state``; the rows between are not written: the Python
-    plant cannot record them either, :attr:`RigidBodyPlant.can_record`), and the air's
-    wrench at the start (:func:`air_wrench`, the rotors spinning or, without motor lag, at
-    the command) into ``air`` (6,)."""
+    callers: the commanded speeds ``out[0:4]`` clipped to the rotor limits (rad/s) drive the
+    motors spinning at ``spinning`` through :func:`_rk4_extended` (``n`` RK4 steps of ``h``
+    s), the very call the Python plant makes. Writes the rotor speeds at the end into
+    ``out[4:8]`` (the motors' state, carried to the next sample by the caller), the inputs
+    they give into ``out[8:12]`` and the end state into ``path[n]`` (``path[0]`` = ``state``;
+    the rows between are not written: the Python plant cannot record them either,
+    :attr:`RigidBodyPlant.can_record`), and the air's wrench at the start
+    (:func:`air_wrench`, the rotors spinning or, without motor lag, at the command) into
+    ``out[15:21]`` (the layout of
+    :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`)."""
+    mix, rotor_limits, c, motors, drag = airframe
     _, motor_on, tau_up, tau_down, rate_limit, geometry, aero = motors
+    commanded, end_speeds, applied, air = out[0:4], out[4:8], out[8:12], out[15:21]
     cmd = np.empty(4)
     for i in range(4):  # saturate_rotor_speeds
         cmd[i] = min(max(commanded[i], rotor_limits[0]), rotor_limits[1])
@@ -226,8 +236,7 @@ def fly_extended(commanded, rotor_limits, mix, c, motors, state, spinning, fe, w
         air_wrench(state, spinning, wind[0], drag, geometry, aero, True, air)
     else:
         air_wrench(state, cmd, wind[0], drag, geometry, aero, True, air)
-    end, speeds = _rk4_extended(c, state, spinning, cmd, tau_up, tau_down, rate_limit, motor_on,
-                                mix, SPIN, geometry, aero, fe, wb, h, n, wind, drag)
+    end, speeds = _rk4_extended(airframe, state, spinning, cmd, fe, wb, h, n, wind)
     path[0] = state
     path[n] = end
     end_speeds[:] = speeds
@@ -271,18 +280,17 @@ class RigidBodyPlant:
         return not self.extended
 
     @property
-    def kernel_motors(self) -> tuple:
-        """The extended plant's options as the compiled plant side takes them
-        (:func:`fly_extended`): (extended, motors on, spin-up and spin-down lags (s), rate
-        limit (rad/s^2, inf: none), rotor hubs (4, 3) (m), aerodynamic coefficients (6,),
-        all zero when off). The same types for every plant: one compiled flight for all."""
-        return (bool(self.extended), bool(self.settings.motor_dynamics), float(self._tau_up),
-                float(self._tau_down), float(self._rate_limit), self._geometry, self._aero)
+    def kernel_motors(self) -> MotorOptions:
+        """The extended plant's options as its kernels take them (:class:`MotorOptions`)."""
+        return MotorOptions(bool(self.extended), bool(self.settings.motor_dynamics),
+                            float(self._tau_up), float(self._tau_down), float(self._rate_limit),
+                            self._geometry, self._aero)
 
-    def compiled_arrays(self) -> tuple:
+    def compiled_arrays(self) -> Airframe:
         """:meth:`quadmpc.plants.CompiledPlant.compiled_arrays`: the arrays the compiled
         plant side flies this plant with."""
-        return self.rotor_mixing, self.rotor_limits, self.constants, self.kernel_motors, self.drag
+        return Airframe(self.rotor_mixing, self.rotor_limits, self.constants, self.kernel_motors,
+                        self.drag)
 
     def air_wrench(self, commanded_speeds: np.ndarray, wind: np.ndarray) -> np.ndarray:
         """The air's force (N, earth) and moment (N m, body) (6,) on the body now
@@ -303,19 +311,17 @@ class RigidBodyPlant:
     def advance(self, commanded_speeds, duration, wind, force_earth, wrench_body) -> PlantStep:
         n = substeps(duration, self.plant_step)
         if not self.extended:  # the paper's plant: rotors at the command, inputs held
-            path, spinning, applied = np.empty((n + 1, 12)), np.empty(4), np.empty(4)
-            fly_held(np.asarray(commanded_speeds, float), self.rotor_limits, self._mix, SPIN,
-                     self.constants, self.state, np.asarray(force_earth, float),
-                     np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float),
-                     self.drag, spinning, applied, path)
+            path, rotors = np.empty((n + 1, 12)), np.empty(8)
+            fly_held(np.asarray(commanded_speeds, float), self.compiled_arrays(), self.state,
+                     np.asarray(force_earth, float), np.asarray(wrench_body, float),
+                     duration / n, n, np.asarray(wind, float), rotors, path)
+            spinning, applied = rotors[0:4], rotors[4:8]
             self.state, self.rotor_speeds = path[n].copy(), spinning
             return PlantStep(self.state, spinning, applied, path if self.record else None)
         self.state, end_speeds = _rk4_extended(
-            self.constants, self.state, self.rotor_speeds,
-            saturate_rotor_speeds(self.params, commanded_speeds),
-            self._tau_up, self._tau_down, self._rate_limit, self.settings.motor_dynamics,
-            self._mix, SPIN, self._geometry, self._aero, np.asarray(force_earth, float),
-            np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float), self.drag)
+            self.compiled_arrays(), self.state, self.rotor_speeds,
+            saturate_rotor_speeds(self.params, commanded_speeds), np.asarray(force_earth, float),
+            np.asarray(wrench_body, float), duration / n, n, np.asarray(wind, float))
         self.rotor_speeds = end_speeds
         return PlantStep(self.state, end_speeds,
                          inputs_from_rotor_speeds(self.params, end_speeds, self.efficiency))

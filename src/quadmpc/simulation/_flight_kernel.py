@@ -20,6 +20,7 @@ geometric law, :func:`quadmpc.controllers.baselines.se3.geometric_control`; or
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,7 +32,8 @@ from ..controllers.lpv_mpc.disturbance_observer import measured_outputs, observe
 from ..controllers.baselines.lqr import lqr_law
 from ..controllers.baselines.se3 import euler_from_rotation, geometric_control
 from ..model.dynamics import rotate_to_earth, rotation_matrix
-from ..plants._rigid_body_kernel import advance_plant_side
+from ..environment.paper_disturbance import DisturbanceArrays
+from ..plants._rigid_body_kernel import PlantSideArrays, PlantWork, advance_plant_side
 from ..estimation._sensing_kernel import INTS, KIND, NONE, feed, observed, take_disturbances
 
 INSIDE, NOT_FINITE, TOO_TILTED, TOO_FAR, LOST = range(5)
@@ -44,21 +46,70 @@ SAMPLE, VERDICT, BEYOND = range(3)
 """Layout of the progress array (3,) int64: the sample reached, its verdict, and the samples in
 a row (up to it) whose position error exceeded the tracking bound."""
 
-STATE, VELOCITY, ATTITUDE_REF, INPUTS, APPLIED, COMMANDED, FORCE, WRENCH, WIND, SOLVE_US, \
-    STEP_US, FALLBACK, LIMITED, ESTIMATE, SEEN, BIAS_ESTIMATE, BIAS_TRUE, SIGMA, POSE, NEES, \
-    NIS, WIND_FORCE, WIND_MOMENT = range(23)
-"""Order of the log's arrays passed to the kernels (:data:`LOG_FIELDS`)."""
 COMMAND, ATTITUDE, SOLVE, FALLEN_BACK, THRUST_LIMITED, DISTURBANCE = 0, 4, 7, 8, 9, 10
 COMMAND_SIZE = 16
 """Layout of a command record (16,): what a controller decided at one sample, as the delay
 line holds it and the log takes it: inputs (4), attitude reference (3), solve time (us),
 fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none)."""
-LOG_FIELDS = ("state", "velocity", "attitude_ref", "inputs", "applied_inputs", "rotor_speeds",
-              "force_earth", "wrench_body", "wind", "solve_us", "step_us", "fallback",
-              "u1_limited", "disturbance_estimate", "estimate", "bias_estimate", "bias_true",
-              "estimate_sigma", "pose_measurement", "nees", "nis", "wind_force",
-              "wind_moment")
-"""The :class:`~quadmpc.simulation.results.FlightLog` fields the kernels write, in index order."""
+
+
+class LogColumns(NamedTuple):
+    """The :class:`~quadmpc.simulation.results.FlightLog` arrays the kernels write, by the
+    log's own field names (:func:`log_columns`)."""
+
+    state: np.ndarray
+    velocity: np.ndarray
+    attitude_ref: np.ndarray
+    inputs: np.ndarray
+    applied_inputs: np.ndarray
+    rotor_speeds: np.ndarray
+    force_earth: np.ndarray
+    wrench_body: np.ndarray
+    wind: np.ndarray
+    solve_us: np.ndarray
+    step_us: np.ndarray
+    fallback: np.ndarray
+    u1_limited: np.ndarray
+    disturbance_estimate: np.ndarray
+    estimate: np.ndarray
+    bias_estimate: np.ndarray
+    bias_true: np.ndarray
+    estimate_sigma: np.ndarray
+    pose_measurement: np.ndarray
+    nees: np.ndarray
+    nis: np.ndarray
+    wind_force: np.ndarray
+    wind_moment: np.ndarray
+
+
+def log_columns(log) -> LogColumns:
+    """``log``'s arrays (shared, not copied) the compiled flight writes in place."""
+    return LogColumns(*(getattr(log, name) for name in LogColumns._fields))
+
+
+class PlantArguments(NamedTuple):
+    """The plant side of a compiled flight
+    (:meth:`quadmpc.simulation.flight.PlantSide.kernel_arguments`)."""
+
+    side: PlantSideArrays
+    """:func:`advance_plant_side`'s arrays fixed over the flight."""
+    disturbance: DisturbanceArrays
+    """The disturbance generator's arrays, advanced in place."""
+    h: float
+    """The RK4 step (s)."""
+    n_sub: int
+    """RK4 steps per sample."""
+    work: PlantWork
+    noise: np.ndarray
+    """The measurement noise (n_steps, 12) added to what the controller sees, or (0, 12)."""
+    delay_line: np.ndarray
+    """The delay line of command records (d, 16), or (0, 16)."""
+    delay_split: tuple
+    """``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of a
+    delay that is not whole samples (:func:`fly_split`; n2 = 0 when it is)."""
+    sensing: tuple
+    """The sensors and estimator (:mod:`quadmpc.estimation._sensing_kernel`; idle on the
+    true state)."""
 
 
 @jit
@@ -111,27 +162,18 @@ def observe(observer, k, state, spinning, force, moment):
     moment[:] = d_hat[3:]
 
 
-(PLANT_STATIC, PLANT_STEP, PLANT_SUBSTEPS, PLANT_ENVIRONMENT, PLANT_NOISE, PLANT_DELAY_LINE,
- PLANT_DELAY_SPLIT, PLANT_SENSING) = range(8)
-"""Indices of the plant-side tuple (:meth:`quadmpc.simulation.flight.PlantSide.kernel_arguments`):
-:func:`advance_plant_side`'s static arrays (mixer inverse, rotor mixing, rotor limits,
-constants), its RK4 step (s), sub-steps per sample and environment arrays; the measurement
-noise (n_steps, 12) added to what the controller sees, or (0, 12); the delay line of command
-records (d, 16), or (0, 16); the split of a delay that is not whole samples (:func:`fly_split`);
-the sensors and estimator (:mod:`quadmpc.estimation._sensing_kernel`; idle on the true state)."""
-
-
 @jit(inline=True)
 def sensed(k, state, plant, log):
     """What the controller sees at sample ``k``: the estimator's estimate (logged with its
     consistency) when sensors are in the loop, else the state, plus the plant side's
     pre-drawn measurement noise (``faults.state_noise``) when there is any."""
-    sensing = plant[PLANT_SENSING]
+    sensing = plant.sensing
     if sensing[INTS][KIND] != NONE:
-        log[NEES][k], log[NIS][k] = observed(sensing, state, log[SEEN][k], log[BIAS_ESTIMATE][k],
-                                             log[BIAS_TRUE][k], log[SIGMA][k], log[POSE][k])
-        return log[SEEN][k].copy()
-    noise = plant[PLANT_NOISE]
+        log.nees[k], log.nis[k] = observed(sensing, state, log.estimate[k], log.bias_estimate[k],
+                                           log.bias_true[k], log.estimate_sigma[k],
+                                           log.pose_measurement[k])
+        return log.estimate[k].copy()
+    noise = plant.noise
     return state + noise[k] if noise.shape[0] > 0 else state
 
 
@@ -141,7 +183,7 @@ def send(k, t, command, step_us, state, spinning, plant, log):
     record of ``len(line)`` samples ago comes out), into the log, and flown; when the
     delay is not whole samples, the next record in the line takes over at the switch
     instant (:func:`quadmpc.environment.faults.delay_split`, :func:`fly_split`)."""
-    line, split = plant[PLANT_DELAY_LINE], plant[PLANT_DELAY_SPLIT]
+    line, split = plant.delay_line, plant.delay_split
     applied = command
     if line.shape[0] > 0:
         slot = k % line.shape[0]
@@ -160,33 +202,30 @@ def send(k, t, command, step_us, state, spinning, plant, log):
 @jit(inline=True)
 def log_command(k, applied, step_us, log):
     """Sample ``k``'s command record (the one flying from the sample's start) into the log."""
-    log[INPUTS][k] = applied[COMMAND:COMMAND + 4]
-    log[ATTITUDE_REF][k] = applied[ATTITUDE:ATTITUDE + 3]
-    log[SOLVE_US][k], log[STEP_US][k] = applied[SOLVE], step_us
-    log[FALLBACK][k], log[LIMITED][k] = applied[FALLEN_BACK] != 0.0, applied[THRUST_LIMITED] != 0.0
-    log[ESTIMATE][k] = applied[DISTURBANCE:DISTURBANCE + 6]
+    log.inputs[k] = applied[COMMAND:COMMAND + 4]
+    log.attitude_ref[k] = applied[ATTITUDE:ATTITUDE + 3]
+    log.solve_us[k], log.step_us[k] = applied[SOLVE], step_us
+    log.fallback[k], log.u1_limited[k] = applied[FALLEN_BACK] != 0.0, \
+        applied[THRUST_LIMITED] != 0.0
+    log.disturbance_estimate[k] = applied[DISTURBANCE:DISTURBANCE + 6]
 
 
 @jit(inline=True)
 def fly_sample(k, t, inputs, state, spinning, plant, log):
     """Log sample ``k``'s state (at ``t``) and what the plant side does with ``inputs``,
     then fly the plant side over the sample: ``state`` and ``spinning`` move on."""
-    minv, mix, rotor_limits, c, motors = plant[PLANT_STATIC]
-    h, n_sub, env = plant[PLANT_STEP], plant[PLANT_SUBSTEPS], plant[PLANT_ENVIRONMENT]
-    drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
-        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind, path, out = env
-    log[STATE][k] = state
-    rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    advance_plant_side(t, inputs, minv, mix, rotor_limits, c, motors, state, spinning, h, n_sub,
-                       drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock,
-                       sum_squares, sigma_fixed, snr_db, period, force_earth, moment_body,
-                       wrench, wind, path, out)
-    log[COMMANDED][k], log[APPLIED][k], log[WIND][k] = out[0:4], out[8:12], out[12:15]
-    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
-    log[WIND_FORCE][k], log[WIND_MOMENT][k] = out[15:18], out[18:21]
+    disturbance, out, path, n_sub = plant.disturbance, plant.work.out, plant.work.path, \
+        plant.n_sub
+    log.state[k] = state
+    rotate_to_earth(state, state[0], state[1], state[2], log.velocity[k], 0)
+    advance_plant_side(t, inputs, plant.side, disturbance, plant.side.disturbance_on, state,
+                       spinning, plant.h, n_sub, plant.work)
+    log.rotor_speeds[k], log.applied_inputs[k], log.wind[k] = out[0:4], out[8:12], out[12:15]
+    log.force_earth[k], log.wrench_body[k] = disturbance.force_earth, disturbance.wrench
+    log.wind_force[k], log.wind_moment[k] = out[15:18], out[18:21]
     spinning[:] = out[4:8]
     state[:] = path[n_sub]
-    sensing = plant[PLANT_SENSING]
+    sensing = plant.sensing
     if sensing[INTS][KIND] != NONE:  # the RK4 steps fall on the IMU instants
         feed(sensing, path, spinning)
 
@@ -197,26 +236,18 @@ def fly_split(k, t, first, then, state, spinning, plant, log):
     switch (``split[0]`` s in), ``then`` after it, each part on its own RK4 steps; one
     disturbance draw; the log takes the first part's commanded speeds, wind and the air's
     wrench (as :meth:`quadmpc.simulation.flight.PlantSide.advance` does)."""
-    (minv, mix, rotor_limits, c, motors), env = plant[PLANT_STATIC], plant[PLANT_ENVIRONMENT]
-    drag, wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares, \
-        sigma_fixed, snr_db, period, force_earth, moment_body, wrench, _, _, out = env
-    a, rest, n1, n2, wind1, path1, wind2, path2 = plant[PLANT_DELAY_SPLIT]
-    log[STATE][k] = state
-    rotate_to_earth(state, state[0], state[1], state[2], log[VELOCITY][k], 0)
-    advance_plant_side(t, first, minv, mix, rotor_limits, c, motors, state, spinning, a / n1, n1,
-                       drag,
-                       wind_velocity, wind_dt, wind_on, dist_on, unit_noise, clock, sum_squares,
-                       sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind1,
-                       path1, out)
-    log[COMMANDED][k], log[WIND][k] = out[0:4], out[12:15]
-    log[WIND_FORCE][k], log[WIND_MOMENT][k] = out[15:18], out[18:21]
-    advance_plant_side(t + a, then, minv, mix, rotor_limits, c, motors, path1[n1], out[4:8],
-                       rest / n2, n2, drag,
-                       wind_velocity, wind_dt, wind_on, False, unit_noise, clock, sum_squares,
-                       sigma_fixed, snr_db, period, force_earth, moment_body, wrench, wind2,
-                       path2, out)
-    log[APPLIED][k] = out[8:12]
-    log[FORCE][k], log[WRENCH][k] = force_earth, wrench
+    side, disturbance, out = plant.side, plant.disturbance, plant.work.out
+    a, rest, n1, n2, wind1, path1, wind2, path2 = plant.delay_split
+    log.state[k] = state
+    rotate_to_earth(state, state[0], state[1], state[2], log.velocity[k], 0)
+    advance_plant_side(t, first, side, disturbance, side.disturbance_on, state, spinning,
+                       a / n1, n1, (wind1, path1, out))
+    log.rotor_speeds[k], log.wind[k] = out[0:4], out[12:15]
+    log.wind_force[k], log.wind_moment[k] = out[15:18], out[18:21]
+    advance_plant_side(t + a, then, side, disturbance, False, path1[n1], out[4:8], rest / n2,
+                       n2, (wind2, path2, out))
+    log.applied_inputs[k] = out[8:12]
+    log.force_earth[k], log.wrench_body[k] = disturbance.force_earth, disturbance.wrench
     spinning[:] = out[4:8]
     state[:] = path2[n2]
 
@@ -260,15 +291,10 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
         :func:`observe`); the scales (2,) of the estimator's force and moment estimates when
         the cascade takes them from it, or (0,).
-    plant : tuple
-        The plant side's arrays, indexed by the ``PLANT_*`` constants: ``(static, h, n_sub,
-        env, noise, delay line, split)``: :func:`advance_plant_side`'s arguments around the
-        state; the measurement noise (n_steps, 12) added to what the
-        controller sees, or (0, 12); the delay line of command records (d, 16), or (0, 16);
-        ``(switch instant, rest of the sample, n1, n2, wind1, path1, wind2, path2)`` of a
-        delay that is not whole samples (:func:`fly_split`; n2 = 0 when it is).
-    log : tuple of ndarray
-        The log's rows to fill, in the order of the ``STATE`` .. ``ESTIMATE`` indices.
+    plant : PlantArguments
+        The plant side's arrays (:class:`PlantArguments`).
+    log : LogColumns
+        The log's arrays to fill, by the log's field names (:func:`log_columns`).
     progress : ndarray (3,) int64
         Receives the sample reached and its envelope verdict (the sample a numerical
         error stopped at, if one is raised), and counts the samples beyond the tracking
@@ -294,7 +320,7 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         if use_observer:
             observe(observer, k, seen, spinning, force, moment)
         elif source.shape[0] > 0:  # the estimator's, scaled by estimate_force, _moment
-            take_disturbances(plant[PLANT_SENSING], source, force, moment)
+            take_disturbances(plant.sensing, source, force, moment)
         horizon_times = np.arange(k + stride, k + stride * horizon + 1, stride) * ts
         solve_start = clock_us(clock)
         u1, limited, u, _, status, _ = cascade_sample(

@@ -26,7 +26,7 @@ from ..controllers.interface import (CompiledController, ControlCommand, Control
                                      TakesDisturbances)
 from ..controllers.registry import resolve
 from .._numba.jit import ENABLED as _JIT_ENABLED, HAS_CLOCK
-from ._flight_kernel import INSIDE, KERNELS, LOG_FIELDS, PLANT_SENSING, envelope_verdict
+from ._flight_kernel import INSIDE, KERNELS, PlantArguments, envelope_verdict, log_columns
 from .envelope import Envelope, envelope_violation
 from ..environment.paper_disturbance import DisturbanceSample, DisturbanceSettings, PaperDisturbance
 from ..estimation import DisturbanceEstimator
@@ -34,8 +34,9 @@ from .delay_line import DelayLine, sensed_segments
 from ..environment.faults import FaultSettings, plant_params
 from ..model.params import QuadrotorParams
 from ..model.dynamics import earth_velocity, substeps
-from ..plants._rigid_body_kernel import fused_arrays, advance_plant_side
-from ..plants import AirWrenchPlant, CompiledPlant, Plant, PlantSettings, RecordingPlant, make_plant
+from ..plants._rigid_body_kernel import PlantSideArrays, PlantWork, advance_plant_side, fused_arrays
+from ..plants import (AirWrenchPlant, Airframe, CompiledPlant, Plant, PlantSettings,
+                      RecordingPlant, make_plant)
 from ..environment.wind import WindField, WindSettings
 from .results import FlightLog, FlightResult
 from ..estimation.sensors import SensorSettings, Sensors
@@ -73,8 +74,10 @@ class PlantSide:
 
     def __init__(self, params: QuadrotorParams, faults: FaultSettings, wind: WindSettings,
                  disturbance: DisturbanceSettings, duration: float, seed: int,
-                 sample_time: float, plant_step: float, plant: Plant | None = None,
-                 plant_settings: PlantSettings = PlantSettings(), sensing=None):
+                 sample_time: float, plant_step: float,
+                 plant: Plant | PlantSettings = PlantSettings(), sensing=None):
+        """``plant``: the plant object to fly, or the settings of the built-in one (flown
+        with ``params`` perturbed by ``faults``)."""
         self.model = params
         self.sensing = sensing
         if sensing is not None:  # RK4 steps that fall on the IMU's sample instants
@@ -89,47 +92,40 @@ class PlantSide:
         self.wind_enabled, self.air = wind.enabled, WindField(wind, duration + sample_time, seed)
         self.still_air = np.zeros((n_sub, 3))
         self.disturbance = PaperDisturbance(disturbance, duration, seed)
-        self.plant = plant if plant is not None else make_plant(
-            plant_settings, plant_params(params, faults), plant_step, faults.efficiency,
-            wind.drag_gains)
+        built_in = isinstance(plant, PlantSettings)
+        self.plant = make_plant(plant, plant_params(params, faults), plant_step,
+                                faults.efficiency, wind.drag_gains) if built_in else plant
         self.records = (sensing is not None and isinstance(self.plant, RecordingPlant)
                         and self.plant.can_record)
         if self.records:
             self.plant.record = True
-        self.fused = (FUSE_PLANT_SIDE and plant is None and isinstance(self.plant, CompiledPlant)
+        self.fused = (FUSE_PLANT_SIDE and built_in and isinstance(self.plant, CompiledPlant)
                       and not (self.plant.extended and sensing is not None))
         if self.fused:  # the built-in plant: the whole sample in one compiled call (with
             # sensors only the paper's: the extended one flies an IMU period at a time)
-            self._fused_setup(params, n_sub)
+            self._work = PlantWork(*fused_arrays(n_sub))
+            self._fused = PlantSideArrays(
+                np.ascontiguousarray(mixer.inverse_mixing_matrix(params)),
+                Airframe(*self.plant.compiled_arrays()), self.air.velocity,
+                self.air.settings.sample_time, self.wind_enabled, disturbance.enabled)
         hover = ControlCommand(inputs=np.array([params.weight, 0.0, 0.0, 0.0]))
         self.line = DelayLine(faults.control_delay, sample_time, plant_step, hover)
-
-    def _fused_setup(self, params: QuadrotorParams, n_sub: int) -> None:
-        d = self.disturbance
-        self._wind, self._path, self._out = fused_arrays(n_sub)
-        mixing, limits, constants, motors, drag = self.plant.compiled_arrays()
-        self._fused_static = (np.ascontiguousarray(mixer.inverse_mixing_matrix(params)), mixing,
-                              limits, constants, motors)
-        self._fused_env = (drag, self.air.velocity, self.air.settings.sample_time,
-                           self.wind_enabled, d.settings.enabled, d.unit_noise, d.clock,
-                           d.sum_squares, d.sigma_fixed, d.settings.snr_db, d.settings.period,
-                           d.force_earth, d.moment_body, d.wrench, self._wind, self._path,
-                           self._out)
 
     def _advance_fused(self, t: float, command: ControlCommand,
                        then: ControlCommand | None = None):
         """:meth:`advance` for quadmpc's plant through
         :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`."""
-        plant, out, n = self.plant, self._out, self._path.shape[0] - 1
+        plant, out, n = self.plant, self._work.out, self._work.path.shape[0] - 1
         if then is None:
-            advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
-                               plant.state, plant.rotor_speeds, self._h, n, *self._fused_env)
-            plant.state = self._path[n].copy()
+            advance_plant_side(t, np.asarray(command.inputs, float), self._fused,
+                               self.disturbance.kernel_arrays(), self._fused.disturbance_on,
+                               plant.state, plant.rotor_speeds, self._h, n, self._work)
+            plant.state = self._work.path[n].copy()
         else:
             self._fused_split(t, command, then)
         plant.rotor_speeds = out[4:8].copy()
         if self.sensing is not None:  # the RK4 steps fall on the IMU instants
-            self.sensing.feed(self._path[::self.steps_per_imu], plant.rotor_speeds)
+            self.sensing.feed(self._work.path[::self.steps_per_imu], plant.rotor_speeds)
         # views into the work arrays: the log copies them before the next sample
         dist = DisturbanceSample(self.disturbance.force_earth, self.disturbance.wrench)
         return (plant.state, plant.rotor_speeds, out[0:4], out[8:12], dist, out[12:15],
@@ -139,22 +135,23 @@ class PlantSide:
         """The fused sample in its two parts (:class:`~quadmpc.simulation.delay_line.DelayLine`):
         ``command`` until the switch, ``then`` after it; the disturbance is drawn once, the
         log keeps the first part's commanded speeds and wind."""
-        plant, out, env = self.plant, self._out, self._fused_env
+        plant, out, side = self.plant, self._work.out, self._fused
         a, rest, n1, n2, wind1, path1, wind2, path2 = self.line.kernel_split()
-        advance_plant_side(t, np.asarray(command.inputs, float), *self._fused_static,
-                           plant.state, plant.rotor_speeds, a / n1, n1, *env[:-3], wind1, path1,
-                           out)
+        disturbance = self.disturbance.kernel_arrays()
+        advance_plant_side(t, np.asarray(command.inputs, float), side, disturbance,
+                           side.disturbance_on, plant.state, plant.rotor_speeds, a / n1, n1,
+                           PlantWork(wind1, path1, out))
         first = out[0:4].copy(), out[12:21].copy()
-        advance_plant_side(t + a, np.asarray(then.inputs, float), *self._fused_static,
-                           path1[n1], out[4:8], rest / n2, n2, *env[:4], False, *env[5:-3],
-                           wind2, path2, out)
+        advance_plant_side(t + a, np.asarray(then.inputs, float), side, disturbance, False,
+                           path1[n1], out[4:8], rest / n2, n2, PlantWork(wind2, path2, out))
         out[0:4], out[12:21] = first
         plant.state = path2[n2].copy()
 
-    def kernel_arguments(self, n_steps: int) -> tuple | None:
-        """The plant side of a compiled flight of ``n_steps`` samples: (static, h, n, env)
-        arguments of :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the
-        measurement noise of every sample drawn now (the same stream :meth:`measure` draws
+    def kernel_arguments(self, n_steps: int) -> PlantArguments | None:
+        """The plant side of a compiled flight of ``n_steps`` samples
+        (:class:`quadmpc.simulation._flight_kernel.PlantArguments`): the arguments of
+        :func:`quadmpc.plants._rigid_body_kernel.advance_plant_side`, the measurement noise
+        of every sample drawn now (the same stream :meth:`measure` draws
         from, so the same numbers) and the delay line of command records; None when this
         plant side has Python in it (another plant, a user's estimator)."""
         if not self.fused or (self.sensing is not None and self.line.split_at is not None):
@@ -168,9 +165,9 @@ class PlantSide:
                 return None
         noise = np.zeros((0, 12)) if self.noise_sigma is None or self.sensing is not None \
             else self.noise_sigma * self.sensor_rng.standard_normal((n_steps, 12))
-        # in the order of _flight_kernel's PLANT_* indices
-        return (self._fused_static, self._h, self._path.shape[0] - 1, self._fused_env, noise,
-                self.line.records(), self.line.kernel_split(), sensing)
+        return PlantArguments(self._fused, self.disturbance.kernel_arrays(), self._h,
+                              self._work.path.shape[0] - 1, self._work, noise,
+                              self.line.records(), self.line.kernel_split(), sensing)
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The state the controller sees: the estimate when sensors and an estimator are
@@ -310,7 +307,7 @@ def fly(params: QuadrotorParams, trajectory: Trajectory, controller: Controller,
         controller.take_disturbances_from(
             estimator if isinstance(estimator, DisturbanceEstimator) else None)
     side = PlantSide(params, faults, wind, disturbance, duration, seed, ts, plant_step,
-                     plant, plant_settings, sensing)
+                     plant_settings if plant is None else plant, sensing)
     rotor_speeds = (np.full(4, params.hover_rotor_speed) if rotor_speeds is None
                     else np.array(rotor_speeds, float))
     side.plant.reset(state, rotor_speeds)
@@ -387,8 +384,7 @@ def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
     try:
         fly_whole = KERNELS[name] if name in KERNELS else resolve(name)  # "module:function"
         ends = fly_whole(n_steps, ts, reference, envelope.as_array(ts), state, spinning,
-                         arguments, plant_side, tuple(getattr(log, f) for f in LOG_FIELDS),
-                         progress)
+                         arguments, plant_side, log_columns(log), progress)
         controller.after_compiled_flight(int(progress[0]), *ends)
     except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
         reason = f"numerical failure: {type(exc).__name__}: {exc}"
@@ -397,7 +393,7 @@ def _fly_compiled(kernel, controller, side, trajectory, envelope, state, log):
         reason = envelope_violation(envelope, state, reference[0][k, :3], int(progress[1]))
     plant.state, plant.rotor_speeds = state, spinning
     if side.sensing is not None:
-        side.sensing.after_compiled_flight(plant_side[PLANT_SENSING], state, spinning)
+        side.sensing.after_compiled_flight(plant_side.sensing, state, spinning)
     log.t[:k], log.ref_yaw[:k] = times[:k], reference[1][:k]
     log.ref_position[:k], log.ref_velocity[:k] = reference[0][:k, :3], reference[0][:k, 3:6]
     return k, reason, state
