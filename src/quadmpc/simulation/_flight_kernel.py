@@ -282,15 +282,11 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
         beyond it (the ``TILT`` .. ``TRACKING_SAMPLES`` layout).
     state, spinning : ndarray (12,), (4,)
         The plant's state and its rotors' speeds (rad/s).
-    controller : tuple
-        ``(ratio, stride, mode, cascade, use_observer, observer, source)``: inner samples per
-        outer one, inner samples per prediction step, how the horizon references are made
-        (:func:`cascade_sample`'s ``mode``), ``(memory, k1, k2,
-        vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled,
-        rows, mixing, tau, max_iterations)`` of
-        :func:`cascade_sample`, whether the offset-free observer runs, and its arrays (see
-        :func:`observe`); the scales (2,) of the estimator's force and moment estimates when
-        the cascade takes them from it, or (0,).
+    controller : CascadeFlight
+        Inner samples per outer one and per prediction step, :func:`cascade_sample`'s
+        record, the moments acting at the start, the offset-free observer (:func:`observe`)
+        and the estimator's scales
+        (:class:`quadmpc.controllers.lpv_mpc._cascade_kernel.CascadeFlight`).
     plant : PlantArguments
         The plant side's arrays (:class:`PlantArguments`).
     log : LogColumns
@@ -305,9 +301,8 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
     (u_prev (3,), number of QP fallbacks)
     """
     kinematics, yaws, _ = reference
-    ratio, stride, mode, cascade, use_observer, observer, source = controller
-    memory, k1, k2, vehicle, c, u_prev, w_y, w_u, period, euler, horizon, minv_scaled, \
-        lower_sq, rows, mixing, tau, max_iterations = cascade
+    ratio, stride, cascade, u_prev, use_observer, observer, source = controller
+    memory, vehicle, horizon = cascade.memory, cascade.vehicle, cascade.mpc.horizon
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     force, moment = np.zeros(3), np.zeros(3)
     fallbacks = 0
@@ -323,12 +318,11 @@ def fly_cascade(n_steps, ts, reference, envelope, state, spinning, controller, p
             take_disturbances(plant.sensing, source, force, moment)
         horizon_times = np.arange(k + stride, k + stride * horizon + 1, stride) * ts
         solve_start = clock_us(clock)
-        u1, limited, u, _, status, _ = cascade_sample(
-            seen, spinning, k % ratio == 0, t, kinematics[k], yaws[k], horizon_times,
-            yaws[k + stride:k + stride * horizon + 1:stride],
-            kinematics[k + stride:k + stride * horizon + 1:stride, 6:9], mode, memory,
-            k1, k2, force, moment, vehicle, c, u_prev, w_y, w_u, period, euler, horizon,
-            minv_scaled, lower_sq, rows, mixing, tau, max_iterations)
+        window = (kinematics[k], yaws[k], horizon_times,
+                  yaws[k + stride:k + stride * horizon + 1:stride],
+                  kinematics[k + stride:k + stride * horizon + 1:stride, 6:9])
+        u1, limited, u, _, status, _ = cascade_sample(seen, spinning, k % ratio == 0, t, window,
+                                                      force, moment, u_prev, cascade)
         now = clock_us(clock)
         u_prev = u
         fallbacks += status != 1

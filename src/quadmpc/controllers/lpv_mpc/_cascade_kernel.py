@@ -15,11 +15,12 @@ user can replace); ``tests/test_twins.py`` flies both paths of both cascades to 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from ..._numba.jit import jit
-from ._actuator_mpc_kernel import attitude_step
+from ._actuator_mpc_kernel import MpcArrays, attitude_step
 from ...model.dynamics import euler_rates, rotate_to_earth
 from ...model.mixer import net_rotor_speed
 from ._preview_kernel import agile_position_law, preview_references, thrust_rate
@@ -32,6 +33,49 @@ MASS, GRAVITY, MAX_TILT, THRUST_MIN, THRUST_MAX, OUTER_PERIOD, MAX_CLOSING, MAX_
     THRUST_LEAD = range(9)
 # how the horizon's roll/pitch references are made (MpcSettings.reference)
 HOLD, RAMP, PREVIEW = range(3)
+
+
+class CascadeArrays(NamedTuple):
+    """What :func:`cascade_sample` takes of the cascade beyond the sample's state, reference
+    window, disturbance estimate and last moments."""
+
+    mode: int
+    """How the horizon references are made: HOLD, RAMP (SPEC section 5) or PREVIEW
+    (:mod:`._preview_kernel`: the attitude of the reference's thrust vector at every horizon
+    instant, ``lpv-mpc-of``)."""
+    memory: np.ndarray
+    """The cascade's state between samples (the ``U1`` .. ``OUTER_TIME`` layout), advanced in
+    place."""
+    k1: np.ndarray
+    """The outer loop's gains (3,)."""
+    k2: np.ndarray
+    vehicle: np.ndarray
+    """(9,): mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
+    closing speed (m/s, inf for the paper's cascade), largest thrust per mass the preview
+    asks for (m/s^2), the motor lag U1 is led by (s, 0: none; :func:`led_thrust`)."""
+    constants: np.ndarray
+    """The MPC's model constants (:func:`attitude_step`'s ``c``)."""
+    mpc: MpcArrays
+
+
+class CascadeFlight(NamedTuple):
+    """A cascade's side of a compiled flight
+    (:func:`quadmpc.simulation._flight_kernel.fly_cascade`)."""
+
+    ratio: int
+    """Inner samples per outer one."""
+    stride: int
+    """Inner samples per prediction step."""
+    cascade: CascadeArrays
+    u_prev: np.ndarray
+    """The moments acting at the flight's start (3,)."""
+    use_observer: bool
+    """Whether the offset-free observer runs."""
+    observer: tuple
+    """The observer's arrays (``_flight_kernel.observe``; an idle one's when it does not run)."""
+    source: np.ndarray
+    """The scales (2,) of the estimator's force and moment estimates when the cascade takes
+    them from it, or (0,)."""
 
 
 @jit
@@ -99,11 +143,8 @@ def led_thrust(u1, memory, acceleration_now, acceleration_next, dt, vehicle):
 
 
 @jit(inline=True)
-def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times, horizon_yaws,
-                   horizon_accelerations, mode, memory, k1, k2, force, moment, vehicle, c, u_prev,
-                   w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing,
-                   tau, max_iterations):
-    """One inner sample; ``memory`` (10,) is updated in place.
+def cascade_sample(state, spinning, outer, t, window, force, moment, u_prev, cascade):
+    """One inner sample; ``cascade.memory`` (10,) is updated in place.
 
     Parameters
     ----------
@@ -113,29 +154,26 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
         The rotor speeds (rad/s) spinning now (eq 12's Omega, and the actuator-aware MPC's
         initial moments).
     outer : bool
-        Whether the position loop runs at this sample (at ``t``, on ``reference`` =
-        [position, velocity, acceleration] (9,) and ``yaw_now``).
-    horizon_times, horizon_yaws : ndarray (N,)
-        The horizon instants (s) and the yaw references there (rad).
-    horizon_accelerations : ndarray (N, 3)
-        The reference's acceleration (m/s^2) there (read with ``mode`` PREVIEW only).
-    mode : int
-        HOLD, RAMP (SPEC section 5) or PREVIEW (:mod:`._preview_kernel`: the attitude of the
-        reference's thrust vector at every horizon instant, ``lpv-mpc-of``).
-    k1, k2, force, moment
-        The outer gains (3,), the force disturbance to cancel (m/s^2, earth) and the moment
-        disturbance in the prediction (N m); zeros for the paper's cascade.
-    vehicle : ndarray (9,)
-        [mass, gravity, max tilt (rad), thrust range (2, N), outer period (s), largest
-        closing speed (m/s, inf for the paper's cascade), largest thrust per mass the
-        preview asks for (m/s^2), the motor lag U1 is led by (s, 0: none; :func:`led_thrust`)].
-    c ... max_iterations
-        :func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.attitude_step`'s arguments.
+        Whether the position loop runs at this sample (at ``t``, on the window's reference).
+    window : tuple
+        ``(reference, yaw_now, horizon_times, horizon_yaws, horizon_accelerations)``: the
+        reference now, [position, velocity, acceleration] (9,) and yaw (rad); the horizon
+        instants (N,) (s), the yaw references there (N,) (rad) and the reference's
+        acceleration there (N, 3) (m/s^2; read with ``mode`` PREVIEW only).
+    force, moment : ndarray (3,)
+        The force disturbance to cancel (m/s^2, earth) and the moment disturbance in the
+        prediction (N m); zeros for the paper's cascade.
+    u_prev : ndarray (3,)
+        The moments acting now (N m).
+    cascade : CascadeArrays
+        The cascade's mode, memory, gains, vehicle and MPC (:class:`CascadeArrays`).
 
     Returns
     -------
     (U1 (N), whether it was limited, moments (3,), plan, QP status, QP iterations)
     """
+    reference, yaw_now, horizon_times, horizon_yaws, horizon_accelerations = window
+    mode, memory, k1, k2, vehicle, c, mpc = cascade
     if outer:
         velocity = np.empty(3)
         rotate_to_earth(state, state[0], state[1], state[2], velocity, 0)
@@ -160,7 +198,6 @@ def cascade_sample(state, spinning, outer, t, reference, yaw_now, horizon_times,
         refs = horizon_references(memory, horizon_times, horizon_yaws, mode == RAMP,
                                   vehicle[OUTER_PERIOD])
     u, du, status, iterations = attitude_step(c, mpc_state(state), spinning, u_prev, moment,
-                                     net_rotor_speed(spinning), u1, refs.reshape(-1), w_y, w_u,
-                                     period, euler, horizon, minv_scaled, lower_sq_scaled, rows,
-                                     mixing, tau, max_iterations)
+                                              net_rotor_speed(spinning), u1, refs.reshape(-1),
+                                              mpc)
     return u1, u1 != memory[U1], u, du, status, iterations

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._actuator_mpc_kernel import attitude_step, lag_qp_data, spinning_moments_of
+from ._actuator_mpc_kernel import MpcArrays, attitude_step, lag_qp_data, spinning_moments_of
 from ._attitude_mpc_kernel import fallback_moments, qp_data, safe_moments_scaled
 from ._qp_kernel import MAX_ITERATIONS
 from ...model.mixer import inverse_mixing_matrix, mixing_matrix
@@ -295,10 +295,10 @@ class AttitudeMpc:
         self.fused = settings.solver == "compiled"  # no Python back-end: one compiled call
         self.solver = make_solver(settings.solver, self.constraint_rows.shape[0],
                                   settings.warm_start)
-        self._static = (self._w_y_diag, self._w_u_diag, settings.model_period,
-                        settings.discretization == "euler", settings.horizon,
-                        self._minv_scaled, self._lower_sq, self.constraint_rows, self._mixing,
-                        self.motor_lag, settings.qp_max_iterations)
+        self._static = MpcArrays(self._w_y_diag, self._w_u_diag, settings.model_period,
+                                 settings.discretization == "euler", settings.horizon,
+                                 self._minv_scaled, self._lower_sq, self.constraint_rows,
+                                 self._mixing, self.motor_lag, settings.qp_max_iterations)
         self.u_prev = np.zeros(N_MOMENTS)
         self.fallbacks = 0
         self.last_iterations = -1  # active-set iterations of the last compiled step
@@ -312,9 +312,16 @@ class AttitudeMpc:
 
     def kernel_arguments(self) -> tuple:
         """(constants, u_prev, the static arguments) of
-        :func:`_actuator_mpc_kernel.attitude_step` for compiled callers (the
-        cascade's one-call sample); :meth:`commit` takes the result."""
+        :func:`_actuator_mpc_kernel.attitude_step` for compiled callers, flat (the
+        :class:`~._actuator_mpc_kernel.MpcArrays` fields last); :meth:`commit` takes the
+        result."""
         return (self._constants, self.u_prev, *self._static)
+
+    def kernel_parts(self) -> tuple:
+        """(constants, u_prev, :class:`~._actuator_mpc_kernel.MpcArrays`): the arguments of
+        :func:`_actuator_mpc_kernel.attitude_step` beyond the sample's state and inputs (the
+        cascade's one-call sample)."""
+        return self._constants, self.u_prev, self._static
 
     def commit(self, u: np.ndarray, fallbacks: int) -> None:
         """Record what a compiled caller flew (one step or a whole flight): the moments ``u``
@@ -353,7 +360,7 @@ class AttitudeMpc:
         if self.fused:  # the whole step, QP and fallback included, in one compiled call
             u, du, status, self.last_iterations = attitude_step(
                 self._constants, x, np.asarray(spinning, float), self.u_prev, moment, omega_net,
-                u1, references.reshape(-1), *self._static)
+                u1, references.reshape(-1), self._static)
             self.fallbacks += status != 1
             self.u_prev = u
             return MpcStep(u.copy(), du, status != 1, (time.perf_counter() - start) * 1e6)

@@ -21,7 +21,8 @@ from dataclasses import replace
 import numpy as np
 
 from ._cascade_kernel import (HOLD, MAX_ACCEL, MAX_CLOSING, MAX_TILT, PHI_REF, PREVIEW, RAMP,
-                              THETA_REF, THRUST_LEAD, U1, cascade_sample, horizon_references,
+                              THETA_REF, THRUST_LEAD, U1, CascadeArrays, CascadeFlight,
+                              cascade_sample, horizon_references,
                               led_thrust, mpc_state, record_outer_step, yaw_on_reference_branch)
 from ._preview_kernel import MEMORY_SIZE, agile_position_law, preview_references
 from .attitude_mpc import AttitudeMpc, MpcSettings
@@ -171,10 +172,15 @@ class LpvMpcCascade:
         if idle:
             observer = DisturbanceObserver(self.params, OffsetFreeSettings(),
                                            self.sample_time).kernel_arguments()
-        cascade = (self._memory, *self._gains, self._vehicle, *self.mpc.kernel_arguments())
+        cascade, u_prev = self._cascade_arrays()
         stride = self.mpc_settings.stride
-        return "cascade", self.mpc_settings.horizon * stride, (
-            self._ratio, stride, self._mode, cascade, not idle, observer, self._source_scales())
+        return "cascade", self.mpc_settings.horizon * stride, CascadeFlight(
+            self._ratio, stride, cascade, u_prev, not idle, observer, self._source_scales())
+
+    def _cascade_arrays(self) -> tuple[CascadeArrays, np.ndarray]:
+        """:func:`cascade_sample`'s record of this cascade, and the moments acting now."""
+        c, u_prev, mpc = self.mpc.kernel_parts()
+        return CascadeArrays(self._mode, self._memory, *self._gains, self._vehicle, c, mpc), u_prev
 
     def _observer_arguments(self) -> tuple | None:
         return None  # the paper's cascade estimates no disturbance
@@ -211,11 +217,12 @@ class LpvMpcCascade:
         accelerations = self._horizon_accelerations(times, trajectory)
         force, moment = (_ZERO3, _ZERO3) if estimate is None else \
             (np.asarray(estimate.acceleration, float), np.asarray(estimate.moment, float))
+        window = (reference, yaw_now, np.array(times), np.array(yaws), accelerations)
+        cascade, u_prev = self._cascade_arrays()
         started = time.perf_counter()
         u1, limited, u, du, status, self.mpc.last_iterations = cascade_sample(
-            state, np.asarray(rotor_speeds, float), outer, t, reference,
-            yaw_now, np.array(times), np.array(yaws), accelerations, self._mode,
-            self._memory, *self._gains, force, moment, self._vehicle, *self.mpc.kernel_arguments())
+            state, np.asarray(rotor_speeds, float), outer, t, window, force, moment, u_prev,
+            cascade)
         solve_us = (time.perf_counter() - started) * 1e6
         self.mpc.commit(u, int(status != 1))
         return u1, bool(limited), u.tolist(), solve_us, status != 1
