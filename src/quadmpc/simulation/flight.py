@@ -348,13 +348,11 @@ def _fly_samples(controller, side, trajectory, envelope, state, rotor_speeds, lo
             command = controller.step(t, seen, rotor_speeds, trajectory)
             step_us = (time.perf_counter() - started) * 1e6
             command, then = side.delayed(command)
-            new_state, rotor_speeds, commanded, applied, dist, wind_now, air = \
-                side.advance(t, command, then)
+            flown = side.advance(t, command, then)
         except NUMERICAL_ERRORS as exc:  # recorded in the results, never raised
             return k, f"numerical failure: {type(exc).__name__}: {exc}", state
-        log.record(k, t, state, earth_velocity(state), ref, command, commanded, applied, dist,
-                   step_us, wind_now, air)
-        state = new_state
+        log.record(k, t, state, earth_velocity(state), ref, command, step_us, flown)
+        state, rotor_speeds = flown[0], flown[1]
     return log.t.shape[0], "", state
 
 

@@ -62,9 +62,12 @@ class FlightLog:
         arrays = {k: np.full(s, np.nan) for k, s in shapes.items()}
         return cls(**arrays, fallback=np.zeros(n, bool), u1_limited=np.zeros(n, bool))
 
-    def record(self, k, t, state, velocity, ref, command, rotor_speeds, applied, dist,
-               step_us, wind, air_wrench) -> None:
-        """Store sample ``k`` (``air_wrench``: the air's force, earth, and moment, body)."""
+    def record(self, k, t, state, velocity, ref, command, step_us, flown) -> None:
+        """Store sample ``k``: ``flown`` is what the plant side did over it
+        (:meth:`quadmpc.simulation.flight.PlantSide.advance`: the new state, the rotor
+        speeds spinning, the commanded rotor speeds, the inputs given, the disturbance, the
+        wind and the air's force, earth, and moment, body)."""
+        _, _, rotor_speeds, applied, dist, wind, air_wrench = flown
         self.t[k] = t
         self.state[k] = state
         self.velocity[k] = velocity
