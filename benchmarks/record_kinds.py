@@ -2,15 +2,17 @@
 
     python benchmarks/record_kinds.py [--runs 3]
 
-The kernel is a small copy of the plant's extended RK4 (``plants.rigid_body._rk4_extended``:
-18 arguments, 6 arrays, a tuple of options, floats, ints and a bool) taking its arguments
-(a) as today's positional list, (b) as one ``typing.NamedTuple``, (c) as one numpy structured
-record (its arrays as sub-array fields), (d) as one ``numba.experimental.structref``. Each
-variant is compiled in a fresh process with an empty numba cache (cold), then again in a
-second process on that cache (warm, ``NUMBA_DEBUG_CACHE=1`` telling whether it loaded); the
-compile time is the module's import (a structref's proxy compiles its constructor then)
-plus the first calls of the kernel and of a compiled loop calling it; the call cost is the median of 20,000 calls from Python and of one compiled loop making 20,000
-calls. Prints a Markdown table (medians over ``--runs`` process pairs).
+The kernel stands in for the plant's extended RK4 as it was (``_rk4_extended`` with 18
+arguments: 12 arrays, floats, an int and a bool; a few loops of arithmetic over them) and
+takes them (a) as 18 positional arguments, (b) as one ``typing.NamedTuple``, (c) as one numpy
+structured record (the arrays as sub-array fields of fixed shape), (d) as one
+``numba.experimental.structref``. Each variant is compiled in a fresh process on an empty
+numba cache (cold), then loaded in a second process from that cache (warm;
+``NUMBA_DEBUG_CACHE=1`` tells whether it loaded rather than compiled). The compile time is the
+module's import (a structref's proxy compiles its constructor then) plus the first calls of
+the kernel and of a compiled loop calling it; the call cost is the mean of 20,000 calls from
+Python and of one compiled loop making 20,000 calls. Prints a Markdown table (medians over
+``--runs`` process pairs).
 """
 
 from __future__ import annotations
@@ -226,8 +228,9 @@ def main(argv=None) -> int:
         med = {key: statistics.median(r[key] for r in cold) for key in cold[0]}
         wmed = {key: statistics.median(r[key] for r in warm) for key in warm[0]}
         rows[variant] = (med, wmed, all(loaded), {r["value"] for r in cold + warm})
-    print("| variant | cold: import + first call (s) | warm: the same on the cache (s) | cache hit | call from Python (us) |"
-          " call in a compiled loop (us) |\n|---|---|---|---|---|---|")
+    print("| variant | cold: import + first call (s) | warm: the same on the cache (s) |"
+          " cache hit | call from Python (us) | call in a compiled loop (us) |\n"
+          "|---|---|---|---|---|---|")
     names = {"a": "(a) positional, 18 args", "b": "(b) typing.NamedTuple",
              "c": "(c) structured record", "d": "(d) structref"}
     for variant, (med, wmed, hit, values) in rows.items():

@@ -37,8 +37,6 @@ EXCEPTIONS = {
         what="eq 25-34 QP data with the motor lag"),
     "controllers/lpv_mpc/_attitude_mpc_kernel.py:qp_data": _PAPER.format(
         what="eq 25-34 QP data"),
-    "controllers/lpv_mpc/_attitude_mpc_kernel.py:mpc_step": _PAPER.format(
-        what="MPC step (eq 25-35)"),
     "controllers/lpv_mpc/_preview_kernel.py:agile_position_law": _EQUATION.format(
         what="the previewing position law (eq 18-24 with closing-speed and acceleration "
              "limits)"),

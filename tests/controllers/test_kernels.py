@@ -12,6 +12,7 @@ import pytest
 
 from quadmpc._numba import jit as _jit
 from quadmpc.controllers.lpv_mpc import _attitude_mpc_kernel as K
+from quadmpc.controllers.lpv_mpc._qp_kernel import MAX_ITERATIONS
 from quadmpc.model.linearization import discretize
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (lpv_matrices,
                                                       rotor_constraint_rows)
@@ -37,7 +38,9 @@ def test_compiled_kernels_equal_plain_python(params, rng):
             assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
         rows = np.ascontiguousarray(rotor_constraint_rows(params, HORIZON))
         for thrust in (u1, 1.2 * 4 * params.thrust_factor * params.rotor_max**2):  # ok, fallback
-            step_args = (*attitude_kernel_args(params, x, u_prev, omega, thrust, refs), rows)
+            args = attitude_kernel_args(params, x, u_prev, omega, thrust, refs)
+            step_args = (*args[:7], K.MpcArrays(*args[7:], rows, np.zeros((4, 4)), 0.0,
+                                                MAX_ITERATIONS))
             for got, want in zip(K.mpc_step(*step_args), K.mpc_step.py_func(*step_args)):
                 assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
     state = rng.normal(size=12) * 0.1

@@ -24,7 +24,6 @@ and the rotors spin inside them now: no further rows are needed (docs/controller
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -302,49 +301,20 @@ def spinning_moments_of(mixing, spinning):
     return out
 
 
-class MpcArrays(NamedTuple):
-    """What :func:`attitude_step` takes of an attitude MPC beyond its state and inputs
-    (:meth:`quadmpc.controllers.lpv_mpc.attitude_mpc.AttitudeMpc.kernel_arguments`)."""
-
-    w_y: np.ndarray
-    """The output weights' diagonal (3N,)."""
-    w_u: np.ndarray
-    """The input-rate weights' diagonal (3N,)."""
-    period: float
-    """The prediction model's sample time (s)."""
-    euler: bool
-    """Euler discretization (else ZOH)."""
-    horizon: int
-    minv_scaled: np.ndarray
-    """The inverse mixer (4, 4) over the largest rotor speed squared."""
-    lower_sq_scaled: float
-    """The smallest rotor speed squared over the largest squared."""
-    rows: np.ndarray
-    """The rotor constraints' rows."""
-    mixing: np.ndarray
-    """The mixer (4, 4) (the actuator-aware model's spinning moments)."""
-    tau: float
-    """The motor lag (s) of the actuator-aware model; 0: the paper's model."""
-    max_iterations: int
-    """The QP's iteration cap (:data:`quadmpc.controllers.lpv_mpc._qp_kernel.MAX_ITERATIONS` by
-    default, ``mpc.qp_max_iterations``)."""
-
-
 @jit(inline=True)
 def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, mpc):
     """One inner step of either attitude MPC in one compiled call: the paper's model
     (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.mpc_step`, the moment estimate
     added to the held inputs)
     when ``mpc.tau`` is 0, else the actuator-aware one on the rotors ``spinning`` (rad/s);
-    ``mpc`` is :class:`MpcArrays`.
+    ``mpc`` is :class:`~quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.MpcArrays`.
 
     Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
     """
     w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau, \
         max_iterations = mpc
     if tau <= 0.0:
-        return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u, period,
-                        euler, horizon, minv_scaled, lower_sq_scaled, rows, max_iterations)
+        return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, mpc)
     H, f, lower, upper = lag_qp_data(c, x, spinning_moments_of(mixing, spinning), u_prev,
                                      moment, omega_net, u1, refs, w_y, w_u, period, tau,
                                      horizon, minv_scaled, lower_sq_scaled)

@@ -14,6 +14,8 @@ terms fall below 1e-18 (A contains the unit integrators, so ||AT|| ~ Ts).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ..._numba.jit import jit
@@ -233,15 +235,45 @@ def safe_moments_scaled(u1, moments, minv_scaled, lower_sq_scaled):
     return max(alpha, 0.0) * moments
 
 
+class MpcArrays(NamedTuple):
+    """What :func:`attitude_step` takes of an attitude MPC beyond its state and inputs
+    (:meth:`quadmpc.controllers.lpv_mpc.attitude_mpc.AttitudeMpc.kernel_arguments`)."""
+
+    w_y: np.ndarray
+    """The output weights' diagonal (3N,)."""
+    w_u: np.ndarray
+    """The input-rate weights' diagonal (3N,)."""
+    period: float
+    """The prediction model's sample time (s)."""
+    euler: bool
+    """Euler discretization (else ZOH)."""
+    horizon: int
+    minv_scaled: np.ndarray
+    """The inverse mixer (4, 4) over the largest rotor speed squared."""
+    lower_sq_scaled: float
+    """The smallest rotor speed squared over the largest squared."""
+    rows: np.ndarray
+    """The rotor constraints' rows."""
+    mixing: np.ndarray
+    """The mixer (4, 4) (the actuator-aware model's spinning moments)."""
+    tau: float
+    """The motor lag (s) of the actuator-aware model; 0: the paper's model."""
+    max_iterations: int
+    """The QP's iteration cap (:data:`quadmpc.controllers.lpv_mpc._qp_kernel.MAX_ITERATIONS` by
+    default, ``mpc.qp_max_iterations``)."""
+
+
 @jit(inline=True)
-def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period, euler, horizon,
-             minv_scaled, lower_sq_scaled, rows, max_iterations=MAX_ITERATIONS):
+def mpc_step(c, x, u_prev, u_free, omega_net, u1, refs, mpc):
     """The whole inner step in one compiled call: :func:`qp_data`, the QP
-    (:func:`quadmpc.controllers.lpv_mpc._qp_kernel.solve_qp` on the rotor ``rows``), eq 35, and the
-    fallback (the unconstrained optimum scaled into the rotor limits) when the QP fails.
+    (:func:`quadmpc.controllers.lpv_mpc._qp_kernel.solve_qp` on the rotor ``mpc.rows``), eq 35,
+    and the fallback (the unconstrained optimum scaled into the rotor limits) when the QP
+    fails; ``mpc`` is :class:`MpcArrays` (its ``mixing`` and ``tau`` unused: the paper's model).
 
     Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
     """
+    w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, _, _, \
+        max_iterations = mpc
     H, f, lower, upper = qp_data(c, x, u_prev, u_free, omega_net, u1, refs, w_y, w_u, period,
                                  euler, horizon, minv_scaled, lower_sq_scaled)
     return solve_and_move(H, f, rows, lower, upper, u_prev, u1, minv_scaled, lower_sq_scaled,

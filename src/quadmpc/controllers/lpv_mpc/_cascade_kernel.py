@@ -20,7 +20,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._numba.jit import jit
-from ._actuator_mpc_kernel import MpcArrays, attitude_step
+from ._actuator_mpc_kernel import attitude_step
+from ._attitude_mpc_kernel import MpcArrays
 from ...model.dynamics import euler_rates, rotate_to_earth
 from ...model.mixer import net_rotor_speed
 from ._preview_kernel import agile_position_law, preview_references, thrust_rate

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._actuator_mpc_kernel import MpcArrays, attitude_step, lag_qp_data, spinning_moments_of
-from ._attitude_mpc_kernel import fallback_moments, qp_data, safe_moments_scaled
+from ._actuator_mpc_kernel import attitude_step, lag_qp_data, spinning_moments_of
+from ._attitude_mpc_kernel import MpcArrays, fallback_moments, qp_data, safe_moments_scaled
 from ._qp_kernel import MAX_ITERATIONS
 from ...model.mixer import inverse_mixing_matrix, mixing_matrix
 from ...model.params import QuadrotorParams
@@ -313,12 +313,12 @@ class AttitudeMpc:
     def kernel_arguments(self) -> tuple:
         """(constants, u_prev, the static arguments) of
         :func:`_actuator_mpc_kernel.attitude_step` for compiled callers, flat (the
-        :class:`~._actuator_mpc_kernel.MpcArrays` fields last); :meth:`commit` takes the
+        :class:`~._attitude_mpc_kernel.MpcArrays` fields last); :meth:`commit` takes the
         result."""
         return (self._constants, self.u_prev, *self._static)
 
     def kernel_parts(self) -> tuple:
-        """(constants, u_prev, :class:`~._actuator_mpc_kernel.MpcArrays`): the arguments of
+        """(constants, u_prev, :class:`~._attitude_mpc_kernel.MpcArrays`): the arguments of
         :func:`_actuator_mpc_kernel.attitude_step` beyond the sample's state and inputs (the
         cascade's one-call sample)."""
         return self._constants, self.u_prev, self._static
