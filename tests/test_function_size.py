@@ -40,8 +40,6 @@ EXCEPTIONS = {
     "controllers/lpv_mpc/_preview_kernel.py:agile_position_law": _EQUATION.format(
         what="the previewing position law (eq 18-24 with closing-speed and acceleration "
              "limits)"),
-    "controllers/lpv_mpc/disturbance_observer.py:observer_update": _EQUATION.format(
-        what="the offset-free observer's update (model, gains, estimates)"),
     "controllers/lpv_mpc/position.py:position_law": _PAPER.format(
         what="position law (eq 18-24)"),
     "estimation/disturbance_channel.py:disturbance_interval": _EQUATION.format(

@@ -149,14 +149,14 @@ def observe(observer, k, state, spinning, force, moment):
     """The offset-free observer's step
     (:meth:`quadmpc.controllers.lpv_mpc.disturbance_observer.DisturbanceObserver.update`) at sample
     ``k``: its estimate into ``force`` (m/s^2) and ``moment`` (N m)."""
-    c, previous, y_hat, d_hat, l1, l2, scale, mix, period = observer
+    previous, y_hat, d_hat = observer.previous, observer.y_hat, observer.d_hat
     if k == 0:  # the first measurement starts the observer
         measured_outputs(state, y_hat)
         d_hat[:] = 0.0
     else:
         inputs = np.empty(4)
-        net = rotor_inputs(mix, SPIN, spinning, inputs)
-        observer_update(c, previous, state, inputs, net, period, y_hat, d_hat, l1, l2, scale)
+        net = rotor_inputs(observer.mixing, SPIN, spinning, inputs)
+        observer_update(observer, state, inputs, net)
     previous[:] = state
     force[:] = d_hat[:3]
     moment[:] = d_hat[3:]

@@ -73,7 +73,9 @@ class CascadeFlight(NamedTuple):
     use_observer: bool
     """Whether the offset-free observer runs."""
     observer: tuple
-    """The observer's arrays (``_flight_kernel.observe``; an idle one's when it does not run)."""
+    """The offset-free observer's arrays
+    (:class:`~quadmpc.controllers.lpv_mpc.disturbance_observer.ObserverArrays`; an idle one's
+    when it does not run)."""
     source: np.ndarray
     """The scales (2,) of the estimator's force and moment estimates when the cascade takes
     them from it, or (0,)."""

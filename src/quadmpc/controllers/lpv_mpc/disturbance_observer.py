@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -290,16 +291,42 @@ def known_derivative(c, s, inputs, omega_net, out):
     out[3], out[4], out[5] = d[3], d[4], d[5]
 
 
-@jit(inline=True)
-def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat, l1, l2,
-                    scale):
-    """One observer step, in place: ``y_hat`` (6,) the output estimates, ``d_hat`` (6,)
-    the disturbances [acceleration (m/s^2), moment (N m)]; ``scale`` turns d into
-    the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz]).
+class ObserverArrays(NamedTuple):
+    """A :class:`DisturbanceObserver`'s arrays as its kernels take them (shared, not copied:
+    :func:`observer_update` and the compiled flight advance them in place)."""
 
-    With a drag model in ``c`` the known part carries the drag and the observer integrates
-    only what the model misses; ``d_hat``'s force stays the *whole* disturbance (the
-    modelled drag at ``state`` plus that residual), so its users cancel both."""
+    constants: np.ndarray
+    """The known part's model (:func:`~quadmpc.model.dynamics.plant_constants`, then the drag
+    model's constants when it has one)."""
+    previous: np.ndarray
+    """The last measurement (12,)."""
+    y_hat: np.ndarray
+    """The output estimates (6,)."""
+    d_hat: np.ndarray
+    """The disturbances (6,): acceleration (m/s^2, earth), moment (N m)."""
+    l1: np.ndarray
+    """The output gains (6,)."""
+    l2: np.ndarray
+    """The disturbance gains (6,), zero where that estimate is off."""
+    scale: np.ndarray
+    """Turns d into the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz])."""
+    mixing: np.ndarray
+    """The mixer (4, 4): the inputs the rotor speeds flown give."""
+    period: float
+    """The observer's sample time (s)."""
+
+
+@jit(inline=True)
+def observer_update(observer, state, inputs, omega_net):
+    """One step of the observer ``observer`` (:class:`ObserverArrays`), in place: ``y_hat``
+    (6,) the output estimates, ``d_hat`` (6,) the disturbances, after the measurement
+    ``state`` (12,) of a sample flown with ``inputs`` (4,) at the net rotor speed
+    ``omega_net`` (rad/s) (``previous`` is left to the caller).
+
+    With a drag model in the constants the known part carries the drag and the observer
+    integrates only what the model misses; ``d_hat``'s force stays the *whole* disturbance
+    (the modelled drag at ``state`` plus that residual), so its users cancel both."""
+    c, previous, y_hat, d_hat, l1, l2, scale, _, period = observer
     k0, k1, y = np.empty(6), np.empty(6), np.empty(6)
     known_derivative(c, previous, inputs, omega_net, k0)
     known_derivative(c, state, inputs, omega_net, k1)
@@ -344,6 +371,7 @@ class DisturbanceObserver:
         self._l1 = np.array([g[0] for g in gains])
         on = np.repeat([settings.estimate_force, settings.estimate_moment], 3)
         self._l2 = np.where(on, [g[1] for g in gains], 0.0)
+        self._mixing = np.array(mixing_matrix(params))
         self.reset(None)
 
     def reset(self, state: np.ndarray | None) -> None:
@@ -361,21 +389,22 @@ class DisturbanceObserver:
         if self._previous is None:
             self.reset(state)
             return self.estimate
-        observer_update(self._constants, self._previous, state,
-                        inputs_from_rotor_speeds(self.params, rotor_speeds),
-                        net_rotor_speed(rotor_speeds), self.period, self._y_hat, self._d_hat,
-                        self._l1, self._l2, self._scale)
+        observer_update(self._arrays(), state, inputs_from_rotor_speeds(self.params, rotor_speeds),
+                        net_rotor_speed(rotor_speeds))
         self._previous = state.copy()
         self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())
         return self.estimate
 
-    def kernel_arguments(self) -> tuple:
+    def kernel_arguments(self) -> ObserverArrays:
         """The observer's arrays for :func:`quadmpc.simulation._flight_kernel.observe`, which
         updates them in place (:meth:`absorb` then refreshes the estimate)."""
         if self._previous is None:
             self._previous = np.zeros(12)
-        return (self._constants, self._previous, self._y_hat, self._d_hat, self._l1, self._l2,
-                self._scale, np.array(mixing_matrix(self.params)), self.period)
+        return self._arrays()
+
+    def _arrays(self) -> ObserverArrays:
+        return ObserverArrays(self._constants, self._previous, self._y_hat, self._d_hat,
+                              self._l1, self._l2, self._scale, self._mixing, self.period)
 
     def absorb(self) -> None:
         """Take up a compiled flight's updates of the arrays :meth:`kernel_arguments` gave."""
