@@ -28,8 +28,6 @@ _STAGE = ("inlined into each RK4 stage: {what}; the stage computes the attitude'
           "cosines once and hands them on (one sincos per angle, docs/performance.md)")
 
 EXCEPTIONS = {
-    "controllers/baselines/lqr.py:lqr_law": _EQUATION.format(
-        what="the LQR tracking law (gain, integral, limits, lagged inputs)"),
     "controllers/baselines/se3.py:geometric_control": _EQUATION.format(
         what="Lee et al.'s geometric law (rotation, position, velocity, rates, reference "
              "position, velocity, acceleration, yaw and yaw rate)"),

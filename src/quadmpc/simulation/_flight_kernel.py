@@ -370,21 +370,18 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
 def fly_lqr(n_steps, ts, reference, envelope, state, spinning, controller, plant, log,
             progress):
     """:func:`fly_se3` for the LQR tracker (:mod:`quadmpc.controllers.baselines.lqr`):
-    ``controller`` is ``(gain, integral, mass, gravity, position limit, velocity limit, sample
-    time, applied, decay, lagged)`` of :func:`~quadmpc.controllers.baselines.lqr.lqr_law`;
-    the integral and the lagged inputs are advanced in place."""
+    ``controller`` is the :class:`~quadmpc.controllers.baselines.lqr.LqrArrays` of
+    :func:`~quadmpc.controllers.baselines.lqr.lqr_law`; the integral and the lagged inputs
+    are advanced in place."""
     kinematics, yaws, yaw_rates = reference
-    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time, applied, \
-        decay, lagged = controller
     clock, command = np.zeros(2, np.int64), np.full(COMMAND_SIZE, np.nan)
     command[SOLVE:DISTURBANCE] = 0.0
     for k in range(n_steps):
         if not inside(k, state, kinematics, envelope, progress):
             return np.zeros(3), 0
         started = clock_us(clock)
-        inputs, attitude = lqr_law(gain, sensed(k, state, plant, log), kinematics[k], yaws[k],
-                                   yaw_rates[k], integral, mass, gravity, position_limit,
-                                   velocity_limit, sample_time, applied, decay, lagged)
+        inputs, attitude = lqr_law(controller, sensed(k, state, plant, log), kinematics[k],
+                                   yaws[k], yaw_rates[k])
         command[COMMAND:COMMAND + 4] = inputs
         command[ATTITUDE:ATTITUDE + 3] = attitude
         send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -149,13 +150,36 @@ def _heading_frame_into(yaw, v, out, at):
     out[at], out[at + 1], out[at + 2] = c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]
 
 
+class LqrArrays(NamedTuple):
+    """What :func:`lqr_law` takes of the tracker (:meth:`LqrTracker.flight_kernel_arguments`);
+    ``integral`` and ``applied`` are advanced in place."""
+
+    gain: np.ndarray
+    """The LQR gain (4, 12 + 3 with integral action + 4 with the motor model)."""
+    integral: np.ndarray
+    """The integral of the clipped position error (3,) (m s)."""
+    mass: float
+    gravity: float
+    position_limit: float
+    """The position error's clip (m)."""
+    velocity_limit: float
+    """The velocity error's clip (m/s)."""
+    sample_time: float
+    applied: np.ndarray
+    """The inputs the model's rotors give now (4,) (with the motor model)."""
+    decay: float
+    """``exp(-T / tau)`` of the motor model."""
+    lagged: bool
+    """Whether the motor model closes the loop."""
+
+
 @jit
-def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, position_limit,
-            velocity_limit, sample_time, applied, decay, lagged):
+def lqr_law(law, state, reference, yaw, yaw_rate):
     """The tracker's step: inputs [U1 (N), U2..U4 (N m)] and the attitude reference (rad).
 
-    ``reference`` is [position, velocity, acceleration] (9,) at yaw ``yaw`` (rad) turning
-    at ``yaw_rate`` (rad/s). The error state is expressed in the heading frame, the
+    ``law`` is the tracker's :class:`LqrArrays`; ``reference`` is [position, velocity,
+    acceleration] (9,) at yaw ``yaw`` (rad) turning at ``yaw_rate`` (rad/s), ``state`` the
+    12-state seen. The error state is expressed in the heading frame, the
     feed-forward from eq 21-24; with integral action (3 more columns of ``gain``) the
     integral of the clipped position error (3,) is read, then advanced in place; with the
     motor model (``lagged``, 4 last columns) the inputs the model's rotors give now,
@@ -163,6 +187,8 @@ def lqr_law(gain, state, reference, yaw, yaw_rate, integral, mass, gravity, posi
     the lag: ``applied <- decay applied + (1 - decay) inputs``, ``decay = exp(-T / tau)``
     (predicted, so the law needs no rotor-speed measurement).
     """
+    gain, integral, mass, gravity, position_limit, velocity_limit, sample_time, applied, \
+        decay, lagged = law
     phi_ff, theta_ff = attitude_references(reference[6:9], yaw, gravity)
     errors = np.empty(6)
     for i in range(3):
@@ -226,16 +252,16 @@ class LqrTracker:
              trajectory: Trajectory) -> ControlCommand:
         ref = trajectory.sample(t)
         inputs, attitude_ref = lqr_law(
-            self.gain, np.asarray(state, float), np.concatenate(
+            self._law_arrays(self.gain), np.asarray(state, float), np.concatenate(
                 [ref.position, ref.velocity, ref.acceleration]), ref.yaw,
-            trajectory.yaw_rate_at(t), *self._law_arguments())
+            trajectory.yaw_rate_at(t))
         return ControlCommand(inputs=inputs, attitude_ref=attitude_ref)
 
-    def _law_arguments(self) -> tuple:
+    def _law_arrays(self, gain: np.ndarray) -> LqrArrays:
         s, p = self.settings, self.params
-        return (self._integral, p.mass, p.gravity, s.position_error_limit,
-                s.velocity_error_limit, self.sample_time, self._applied, self._decay,
-                s.motor_model)
+        return LqrArrays(gain, self._integral, p.mass, p.gravity, s.position_error_limit,
+                         s.velocity_error_limit, self.sample_time, self._applied, self._decay,
+                         s.motor_model)
 
     def flight_kernel_arguments(self) -> tuple | None:
         """``("lqr", 0, arguments)`` of :func:`quadmpc.simulation._flight_kernel.fly_lqr` (as
@@ -244,7 +270,7 @@ class LqrTracker:
         change the step)."""
         if type(self) is not LqrTracker:
             return None
-        return "lqr", 0, (np.ascontiguousarray(self.gain), *self._law_arguments())
+        return "lqr", 0, self._law_arrays(np.ascontiguousarray(self.gain))
 
     def after_compiled_flight(self, samples: int, *_) -> None:
         """The integral was advanced in place: nothing to take up."""
