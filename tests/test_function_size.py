@@ -28,9 +28,6 @@ _STAGE = ("inlined into each RK4 stage: {what}; the stage computes the attitude'
           "cosines once and hands them on (one sincos per angle, docs/performance.md)")
 
 EXCEPTIONS = {
-    "controllers/baselines/se3.py:geometric_control": _EQUATION.format(
-        what="Lee et al.'s geometric law (rotation, position, velocity, rates, reference "
-             "position, velocity, acceleration, yaw and yaw rate)"),
     "controllers/lpv_mpc/_actuator_mpc_kernel.py:lag_qp_data": _PAPER.format(
         what="eq 25-34 QP data with the motor lag"),
     "controllers/lpv_mpc/_attitude_mpc_kernel.py:qp_data": _PAPER.format(

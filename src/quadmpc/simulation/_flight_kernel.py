@@ -357,8 +357,7 @@ def fly_se3(n_steps, ts, reference, envelope, state, spinning, controller, plant
         rotate_to_earth(seen, seen[0], seen[1], seen[2], velocity, 0)
         ref = kinematics[k]
         inputs, desired = geometric_control(c, gains, rotation, seen[6:9].copy(), velocity,
-                                            seen[3:6].copy(), ref[0:3], ref[3:6], ref[6:9],
-                                            yaws[k], yaw_rates[k])
+                                            seen[3:6].copy(), ref, yaws[k], yaw_rates[k])
         command[COMMAND:COMMAND + 4] = inputs
         command[ATTITUDE:ATTITUDE + 3] = euler_from_rotation(desired)
         send(k, k * ts, command, clock_us(clock) - started, state, spinning, plant, log)

@@ -82,12 +82,15 @@ def euler_from_rotation(Rm):
 
 
 @jit
-def geometric_control(c, gains, Rm, position, velocity, omega, ref_pos, ref_vel, ref_acc,
-                      yaw, yaw_rate):
+def geometric_control(c, gains, Rm, position, velocity, omega, reference, yaw, yaw_rate):
     """Lee et al.'s law: inputs [f, M] (N, N m) and the desired rotation R_d.
 
-    ``c`` is [m, g, Ixx, Iyy, Izz, Jtp]; ``gains`` is [k_x, k_v, k_R (3), k_Omega (3)].
+    ``c`` is [m, g, Ixx, Iyy, Izz, Jtp]; ``gains`` is [k_x, k_v, k_R (3), k_Omega (3)];
+    ``Rm`` the rotation, ``position`` and ``velocity`` (earth) and ``omega`` (body rates) the
+    state seen; ``reference`` is [position, velocity, acceleration] (9,) at yaw ``yaw``
+    (rad) turning at ``yaw_rate`` (rad/s).
     """
+    ref_pos, ref_vel, ref_acc = reference[0:3], reference[3:6], reference[6:9]
     m, g = c[0], c[1]
     inertia = c[2:5]
     force = -gains[0] * (position - ref_pos) - gains[1] * (velocity - ref_vel) + m * ref_acc
@@ -138,6 +141,7 @@ class Se3Tracker:
         Rm = rotation_matrix(state[PHI], state[THETA], state[PSI])
         inputs, Rd = geometric_control(
             self._constants, self.gains, Rm, state[POSITION].copy(), Rm @ state[BODY_VELOCITY],
-            state[BODY_RATES].copy(), ref.position, ref.velocity, ref.acceleration, ref.yaw,
+            state[BODY_RATES].copy(),
+            np.concatenate([ref.position, ref.velocity, ref.acceleration]), ref.yaw,
             trajectory.yaw_rate_at(t))
         return ControlCommand(inputs=inputs, attitude_ref=euler_from_rotation(Rd))
