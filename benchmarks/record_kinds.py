@@ -1,6 +1,6 @@
 """Compile time, cache behaviour and call cost of one kernel taking its plumbing four ways.
 
-    python benchmarks/record_kinds.py [--runs 3]
+    python benchmarks/record_kinds.py [--runs 3] [--variants abcd]
 
 The kernel stands in for the plant's extended RK4 as it was (``_rk4_extended`` with 18
 arguments: 12 arrays, floats, an int and a bool; a few loops of arithmetic over them) and
@@ -210,9 +210,12 @@ def one(variant: str, folder: str, cache: str) -> tuple[dict, str]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--variants", default="abcd", help="which of a, b, c, d to measure")
     args = parser.parse_args(argv)
     rows = {}
     for variant, source in VARIANTS.items():
+        if variant not in args.variants:
+            continue
         cold, warm, loaded = [], [], []
         for _ in range(args.runs):
             with tempfile.TemporaryDirectory() as folder:
