@@ -19,6 +19,6 @@ class CompiledPlantSide(Protocol):
     rigid body on the built-in sensors and estimators too."""
 
     def kernel_arguments(self, n_steps: int) -> tuple | None:
-        """The plant side's arrays for ``n_steps`` samples, indexed by the ``PLANT_*``
-        constants of :mod:`quadmpc.simulation._flight_kernel`; None when some block of it
+        """The plant side's arrays for ``n_steps`` samples, a
+        :class:`quadmpc.simulation._flight_kernel.PlantArguments`; None when some block of it
         only runs in Python."""
