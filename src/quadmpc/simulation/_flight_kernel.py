@@ -20,6 +20,7 @@ geometric law, :func:`quadmpc.controllers.baselines.se3.geometric_control`; or
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from typing import NamedTuple
 
 import numpy as np
@@ -53,33 +54,12 @@ line holds it and the log takes it: inputs (4), attitude reference (3), solve ti
 fallback and thrust-limit flags, disturbance estimate (6; NaN when it makes none)."""
 
 
-class LogColumns(NamedTuple):
-    """The :class:`~quadmpc.simulation.results.FlightLog` arrays the kernels write, by the
-    log's own field names (:func:`log_columns`)."""
-
-    state: np.ndarray
-    velocity: np.ndarray
-    attitude_ref: np.ndarray
-    inputs: np.ndarray
-    applied_inputs: np.ndarray
-    rotor_speeds: np.ndarray
-    force_earth: np.ndarray
-    wrench_body: np.ndarray
-    wind: np.ndarray
-    solve_us: np.ndarray
-    step_us: np.ndarray
-    fallback: np.ndarray
-    u1_limited: np.ndarray
-    disturbance_estimate: np.ndarray
-    estimate: np.ndarray
-    bias_estimate: np.ndarray
-    bias_true: np.ndarray
-    estimate_sigma: np.ndarray
-    pose_measurement: np.ndarray
-    nees: np.ndarray
-    nis: np.ndarray
-    wind_force: np.ndarray
-    wind_moment: np.ndarray
+LogColumns = namedtuple("LogColumns", (
+    "state velocity attitude_ref inputs applied_inputs rotor_speeds force_earth wrench_body wind "
+    "solve_us step_us fallback u1_limited disturbance_estimate estimate bias_estimate bias_true "
+    "estimate_sigma pose_measurement nees nis wind_force wind_moment"))
+LogColumns.__doc__ = """The :class:`~quadmpc.simulation.results.FlightLog` arrays the kernels
+write, by the log's own field names (:func:`log_columns`)."""
 
 
 def log_columns(log) -> LogColumns:

@@ -292,36 +292,25 @@ def known_derivative(c, s, inputs, omega_net, out):
 
 
 class ObserverArrays(NamedTuple):
-    """A :class:`DisturbanceObserver`'s arrays as its kernels take them (shared, not copied:
-    :func:`observer_update` and the compiled flight advance them in place)."""
+    """A :class:`DisturbanceObserver`'s arrays, shared (advanced in place): the known part's
+    model, the last measurement (12,), the output and disturbance estimates (6,), their gains
+    (6,), the scale turning d into the output's rate, the mixer (4, 4), the sample time (s)."""
 
     constants: np.ndarray
-    """The known part's model (:func:`~quadmpc.model.dynamics.plant_constants`, then the drag
-    model's constants when it has one)."""
     previous: np.ndarray
-    """The last measurement (12,)."""
     y_hat: np.ndarray
-    """The output estimates (6,)."""
     d_hat: np.ndarray
-    """The disturbances (6,): acceleration (m/s^2, earth), moment (N m)."""
     l1: np.ndarray
-    """The output gains (6,)."""
     l2: np.ndarray
-    """The disturbance gains (6,), zero where that estimate is off."""
     scale: np.ndarray
-    """Turns d into the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz])."""
     mixing: np.ndarray
-    """The mixer (4, 4): the inputs the rotor speeds flown give."""
     period: float
-    """The observer's sample time (s)."""
 
 
 @jit(inline=True)
 def observer_update(observer, state, inputs, omega_net):
-    """One step of the observer ``observer`` (:class:`ObserverArrays`), in place: ``y_hat``
-    (6,) the output estimates, ``d_hat`` (6,) the disturbances, after the measurement
-    ``state`` (12,) of a sample flown with ``inputs`` (4,) at the net rotor speed
-    ``omega_net`` (rad/s) (``previous`` is left to the caller).
+    """One step of ``observer`` (:class:`ObserverArrays`) in place after the measurement
+    ``state`` (12,) of a sample flown with ``inputs`` (4,) at ``omega_net`` (rad/s).
 
     With a drag model in the constants the known part carries the drag and the observer
     integrates only what the model misses; ``d_hat``'s force stays the *whole* disturbance
