@@ -355,20 +355,19 @@ def spinning_moments_of(mixing, spinning):
 
 
 @jit(inline=True)
-def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, w_y, w_u, period, euler,
-                  horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau, max_iterations):
+def attitude_step(c, x, spinning, u_prev, moment, omega_net, u1, refs, mpc):
     """One inner step of either attitude MPC in one compiled call: the paper's model
     (:func:`quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.mpc_step`, the moment estimate
     added to the held inputs)
-    when ``tau`` is 0, else the actuator-aware one on the rotors ``spinning`` (rad/s).
+    when ``mpc.tau`` is 0, else the actuator-aware one on the rotors ``spinning`` (rad/s);
+    ``mpc`` is :class:`~quadmpc.controllers.lpv_mpc._attitude_mpc_kernel.MpcArrays`.
 
-    ``max_iterations`` caps the QP (:data:`quadmpc.controllers.lpv_mpc._qp_kernel.MAX_ITERATIONS`
-    by default, ``mpc.qp_max_iterations``). Returns (u (3,), dU (3N,) or zeros after a
-    fallback, QP status, iterations).
+    Returns (u (3,), dU (3N,) or zeros after a fallback, QP status, iterations).
     """
+    w_y, w_u, period, euler, horizon, minv_scaled, lower_sq_scaled, rows, mixing, tau, \
+        max_iterations = mpc
     if tau <= 0.0:
-        return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, w_y, w_u, period,
-                        euler, horizon, minv_scaled, lower_sq_scaled, rows, max_iterations)
+        return mpc_step(c, x, u_prev, u_prev + moment, omega_net, u1, refs, mpc)
     H, f, lower, upper = lag_qp_data(c, x, spinning_moments_of(mixing, spinning), u_prev,
                                      moment, omega_net, u1, refs, w_y, w_u, period, tau,
                                      horizon, minv_scaled, lower_sq_scaled)

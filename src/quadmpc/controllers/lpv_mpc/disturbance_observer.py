@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -303,16 +304,31 @@ def known_derivative(c, s, inputs, omega_net, out):
     out[3], out[4], out[5] = d[3], d[4], d[5]
 
 
-@jit(inline=True)
-def observer_update(c, previous, state, inputs, omega_net, period, y_hat, d_hat, l1, l2,
-                    scale):
-    """One observer step, in place: ``y_hat`` (6,) the output estimates, ``d_hat`` (6,)
-    the disturbances [acceleration (m/s^2), moment (N m)]; ``scale`` turns d into
-    the output's rate ([1, 1, 1, 1/Ixx, 1/Iyy, 1/Izz]).
+class ObserverArrays(NamedTuple):
+    """A :class:`DisturbanceObserver`'s arrays, shared (advanced in place): the known part's
+    model, the last measurement (12,), the output and disturbance estimates (6,), their gains
+    (6,), the scale turning d into the output's rate, the mixer (4, 4), the sample time (s)."""
 
-    With a drag model in ``c`` the known part carries the drag and the observer integrates
-    only what the model misses; ``d_hat``'s force stays the *whole* disturbance (the
-    modelled drag at ``state`` plus that residual), so its users cancel both."""
+    constants: np.ndarray
+    previous: np.ndarray
+    y_hat: np.ndarray
+    d_hat: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+    scale: np.ndarray
+    mixing: np.ndarray
+    period: float
+
+
+@jit(inline=True)
+def observer_update(observer, state, inputs, omega_net):
+    """One step of ``observer`` (:class:`ObserverArrays`) in place after the measurement
+    ``state`` (12,) of a sample flown with ``inputs`` (4,) at ``omega_net`` (rad/s).
+
+    With a drag model in the constants the known part carries the drag and the observer
+    integrates only what the model misses; ``d_hat``'s force stays the *whole* disturbance
+    (the modelled drag at ``state`` plus that residual), so its users cancel both."""
+    c, previous, y_hat, d_hat, l1, l2, scale, _, period = observer
     k0, k1, y = np.empty(6), np.empty(6), np.empty(6)
     known_derivative(c, previous, inputs, omega_net, k0)
     known_derivative(c, state, inputs, omega_net, k1)
@@ -360,6 +376,7 @@ class DisturbanceObserver:
         self._l1 = np.array([g[0] for g in gains])
         on = np.repeat([settings.estimate_force, settings.estimate_moment], 3)
         self._l2 = np.where(on, [g[1] for g in gains], 0.0)
+        self._mixing = np.array(mixing_matrix(params))
         self.reset(None)
 
     def reset(self, state: np.ndarray | None) -> None:
@@ -377,21 +394,22 @@ class DisturbanceObserver:
         if self._previous is None:
             self.reset(state)
             return self.estimate
-        observer_update(self._constants, self._previous, state,
-                        inputs_from_rotor_speeds(self.params, rotor_speeds),
-                        net_rotor_speed(rotor_speeds), self.period, self._y_hat, self._d_hat,
-                        self._l1, self._l2, self._scale)
+        observer_update(self._arrays(), state, inputs_from_rotor_speeds(self.params, rotor_speeds),
+                        net_rotor_speed(rotor_speeds))
         self._previous = state.copy()
         self.estimate = DisturbanceEstimate(self._d_hat[:3].copy(), self._d_hat[3:].copy())
         return self.estimate
 
-    def kernel_arguments(self) -> tuple:
+    def kernel_arguments(self) -> ObserverArrays:
         """The observer's arrays for :func:`quadmpc.simulation._flight_kernel.observe`, which
         updates them in place (:meth:`absorb` then refreshes the estimate)."""
         if self._previous is None:
             self._previous = np.zeros(12)
-        return (self._constants, self._previous, self._y_hat, self._d_hat, self._l1, self._l2,
-                self._scale, np.array(mixing_matrix(self.params)), self.period)
+        return self._arrays()
+
+    def _arrays(self) -> ObserverArrays:
+        return ObserverArrays(self._constants, self._previous, self._y_hat, self._d_hat,
+                              self._l1, self._l2, self._scale, self._mixing, self.period)
 
     def absorb(self) -> None:
         """Take up a compiled flight's updates of the arrays :meth:`kernel_arguments` gave."""
