@@ -46,6 +46,7 @@ GROUPS = (
     ("sample by sample", ALL_CONTROLLERS, ({},)),
     ("delay between samples with sensors", ("lqr-i",),
      ({"estimator": EstimatorSettings(kind="ekf"), "faults": FaultSettings(control_delay=0.015)},)),
+    ("kernels called from Python", (), ()),
 )
 """What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
 four scenarios once per variant (scenario fields to change). The cascades and the baselines
@@ -60,10 +61,15 @@ process compiles what it needs only once. The last group flies sample by sample
 calls from Python (``simulation.flight.COMPILE_FLIGHTS`` off), the path a user's plant or
 controller takes and the tests comparing the two paths fly (one plant signature covers the
 paper's plant and the extended one). With sensors, a delay between samples flies its
-samples in segments from Python (the plant object's own kernel, called from Python)."""
+samples in segments from Python (the plant object's own kernel, called from Python).
+The last, ``kernels called from Python``, flies nothing: it calls once each kernel that the
+flights only inline (:func:`call_kernels_from_python`)."""
 
 SAMPLE_BY_SAMPLE = frozenset({"sample by sample"})
 """The groups of :data:`GROUPS` flown with whole-flight compilation off."""
+
+FROM_PYTHON = frozenset({"kernels called from Python"})
+"""The groups of :data:`GROUPS` that call kernels instead of flying."""
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""
@@ -86,6 +92,9 @@ def compile_group(group: tuple) -> float:
     from .simulation import flight
 
     start, whole = time.perf_counter(), flight.COMPILE_FLIGHTS
+    if group[0] in FROM_PYTHON:
+        call_kernels_from_python()
+        return time.perf_counter() - start
     flight.COMPILE_FLIGHTS = whole and group[0] not in SAMPLE_BY_SAMPLE
     try:
         for scenario in variant_scenarios(*group[1:]):
@@ -93,6 +102,80 @@ def compile_group(group: tuple) -> float:
     finally:
         flight.COMPILE_FLIGHTS = whole
     return time.perf_counter() - start
+
+
+def call_kernels_from_python() -> None:
+    """Call once, from Python, each kernel the compiled flights only inline: numba compiles
+    a call from Python on its own (its own cache entry), so without this the first caller
+    compiles it. The argument types are those the package's wrappers pass (float64,
+    C-contiguous); a caller passing others compiles those on first use. The tests call
+    these kernels so: a fresh install's first ``pytest`` compiled 18 of them, for about a
+    minute of one worker's time (docs/testing.md)."""
+    _call_attitude_kernels()
+    _call_plant_kernels()
+
+
+def _call_attitude_kernels() -> None:
+    """The attitude MPC stepped as an object (fused, and on a Python QP back-end, each with
+    and without the motor lag), its plain step (which calls its stages compiled) and the QP
+    with and without its iteration cap."""
+    import numpy as np
+
+    from .controllers.lpv_mpc import _attitude_mpc_kernel as attitude
+    from .controllers.lpv_mpc._qp_kernel import solve_qp
+    from .controllers.lpv_mpc.attitude_mpc import AttitudeMpc, MpcSettings
+    from .model.params import QuadrotorParams
+
+    p, x = QuadrotorParams(), np.zeros(6)
+    for solver in ("compiled", "daqp"):
+        for lag in (0.0, 0.05):
+            mpc = AttitudeMpc(p, MpcSettings(solver=solver), motor_lag=lag)
+            refs = np.zeros((mpc.settings.horizon, 3))
+            mpc.step(x, 0.0, p.weight, refs)
+    u_prev, rows = np.zeros(3), mpc.constraint_rows
+    args = (mpc._constants, x, u_prev, u_prev, 0.0, p.weight, refs.reshape(-1),
+            *mpc._static[:7])
+    H, f, lower, upper = attitude.qp_data(*args)
+    attitude.mpc_step.py_func(*args, rows)
+    attitude.mpc_step(*args, rows)
+    solve_qp(H, f, rows, lower, upper)
+    solve_qp(H, f, rows, lower, upper, 200)
+
+
+def _call_plant_kernels() -> None:
+    """The plant's integrator, derivatives, mixer, motors and rotor aerodynamics, the
+    observer's drag model, the position law's closing-speed limit, the Dryden filters and
+    the clock."""
+    import math
+
+    import numpy as np
+
+    from ._numba.jit import clock_us
+    from .controllers.lpv_mpc.disturbance_observer import drag_acceleration, drag_constants
+    from .controllers.lpv_mpc.position import closing_limited_error
+    from .environment.wind import dryden_low_altitude, dryden_series
+    from .model.dynamics import (derivative_at_attitude, integrate, plant_constants,
+                                 state_derivative)
+    from .model.mixer import SPIN, mixing_matrix, rotor_geometry, rotor_inputs
+    from .model.params import QuadrotorParams
+    from .plants.rigid_body import _aero_wrench, motor_speeds
+
+    p, state, level = QuadrotorParams(), np.zeros(12), (1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+    inputs, omega = np.array([p.weight, 0.0, 0.0, 0.0]), np.full(4, p.hover_rotor_speed)
+    state_derivative(p, state, inputs, 0.0, np.zeros(3), np.zeros(6))
+    derivative_at_attitude(plant_constants(p), state, *level, inputs, 0.0, np.zeros(3),
+                           np.zeros(6), np.zeros(3), np.zeros(3), np.empty(12))
+    integrate(p, state, inputs, 0.0, np.zeros(3), np.zeros(6), 0.02, 0.005)
+    rotor_inputs(np.array(mixing_matrix(p)), np.array(SPIN, float), omega, np.empty(4))
+    motor_speeds(omega, omega, 0.03, 0.03, math.inf, 0.01, np.empty(4))
+    aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift, *p.parasitic_drag])
+    _aero_wrench(state, *level, omega, np.ascontiguousarray(rotor_geometry(p)), aero,
+                 np.zeros(3), np.zeros(6), np.zeros(6))
+    drag_acceleration(np.concatenate([plant_constants(p), drag_constants(p)]), state,
+                      p.weight, np.zeros(3))
+    closing_limited_error(-np.ones(3), -np.ones(3), np.ones(3), 2.0)
+    dryden_series(dryden_low_altitude(10.0, 5.0), 5.0, 0.01, 10, np.random.default_rng(0))
+    clock_us(np.zeros(2, np.int64))
 
 
 def precompile(workers: int = 2) -> list[float]:
