@@ -74,8 +74,16 @@ print(json.dumps(out))
 
 
 def env() -> dict:
-    src = Path(__file__).resolve().parents[1] / "src"
-    return {**os.environ, "PYTHONPATH": str(src), "OPENBLAS_NUM_THREADS": "1"}
+    """The environment of the processes it starts: the quadmpc this script imports (the
+    installed package; the checkout's ``src`` where none is), so that they load that
+    package's compiled kernels instead of compiling a fresh checkout's (the suite's smoke
+    run of this script, after a fresh install: 6 min of compiling under load)."""
+    try:
+        import quadmpc
+        root = Path(quadmpc.__file__).resolve().parents[1]
+    except ImportError:
+        root = Path(__file__).resolve().parents[1] / "src"
+    return {**os.environ, "PYTHONPATH": str(root), "OPENBLAS_NUM_THREADS": "1"}
 
 
 def write_campaign(folder: Path, flights: int, duration: float) -> Path:
