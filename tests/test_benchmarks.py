@@ -61,6 +61,13 @@ def markdown_tables(text: str) -> list[list[list[str]]]:
     return tables
 
 
+def checkout_caches(package: Path) -> set[Path]:
+    """numba's cache files in the checkout's ``src``, when the package imported is another
+    (installed); an empty set otherwise."""
+    src = BENCHMARKS.parent / "src" / "quadmpc"
+    return set() if package == src.resolve() else set(src.rglob("*.nbi"))
+
+
 def test_every_script_has_a_smallest_run():
     scripts = {p.name for p in BENCHMARKS.glob("*.py")} - HELPERS
     assert scripts == set(SMALLEST) | {"first_run.py"}
@@ -69,12 +76,16 @@ def test_every_script_has_a_smallest_run():
 @pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(SMALLEST))
 def test_benchmark_runs_at_its_smallest_size(script, tmp_path):
+    package = Path(__import__("quadmpc").__file__).resolve().parent
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(Path(__import__("quadmpc").__file__).parents[1]),
-         *filter(None, [os.environ.get("PYTHONPATH")])])}
+        [str(package.parent), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    before = checkout_caches(package)
     done = subprocess.run([sys.executable, str(BENCHMARKS / script), *SMALLEST[script]],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
+    # run on an installed package, the script (and what it starts) flies that package: the
+    # checkout's own sources, never compiled there, would compile every kernel cold
+    assert checkout_caches(package) <= before, "the script compiled the checkout's sources"
     tables = markdown_tables(done.stdout)
     if script == "export_flops.py":  # prints counts, one per line
         assert re.search(r"worst case at cap \d+: [\d,]+", done.stdout), done.stdout
