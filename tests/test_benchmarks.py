@@ -65,7 +65,7 @@ def checkout_caches(package: Path) -> set[Path]:
     """numba's cache files in the checkout's ``src``, when the package imported is another
     (installed); an empty set otherwise."""
     src = BENCHMARKS.parent / "src" / "quadmpc"
-    return set() if package == src.resolve() else set(src.rglob("*.nbi"))
+    return set() if package == src.resolve() else set(src.rglob("*.nb[ic]"))
 
 
 def test_every_script_has_a_smallest_run():
