@@ -116,8 +116,8 @@ def call_kernels_from_python() -> None:
 
 
 def _call_attitude_kernels() -> None:
-    """The attitude MPC stepped as an object (fused, and on a Python QP back-end, each with
-    and without the motor lag), its plain step (which calls its stages compiled) and the QP
+    """The attitude MPC stepped as an object and its QP data for a Python back-end, each
+    with and without the motor lag, its plain step (which calls its stages compiled) and the QP
     with and without its iteration cap."""
     import numpy as np
 
@@ -127,11 +127,13 @@ def _call_attitude_kernels() -> None:
     from .model.params import QuadrotorParams
 
     p, x = QuadrotorParams(), np.zeros(6)
-    for solver in ("compiled", "daqp"):
-        for lag in (0.0, 0.05):
-            mpc = AttitudeMpc(p, MpcSettings(solver=solver), motor_lag=lag)
-            refs = np.zeros((mpc.settings.horizon, 3))
-            mpc.step(x, 0.0, p.weight, refs)
+    spinning = np.full(4, p.hover_rotor_speed)
+    for lag in (0.0, 0.05):
+        mpc = AttitudeMpc(p, MpcSettings(), motor_lag=lag)
+        refs = np.zeros((mpc.settings.horizon, 3))
+        mpc.step(x, 0.0, p.weight, refs)
+        # what a Python QP back-end is handed (its solvers are no build requirement)
+        mpc._qp_data(x, spinning, np.zeros(3), 0.0, p.weight, refs)
     u_prev, rows = np.zeros(3), mpc.constraint_rows
     args = (mpc._constants, x, u_prev, u_prev, 0.0, p.weight, refs.reshape(-1),
             *mpc._static[:7])
