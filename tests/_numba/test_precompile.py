@@ -155,3 +155,30 @@ def test_caches_that_may_be_stale_are_dropped_on_import(tmp_path):
     plots = package / "outputs" / "plots.py"
     plots.write_text(plots.read_text() + "\n# edited\n")
     assert drop_stale(package) == 0 and shipped.exists()
+
+
+def test_what_the_build_calls_needs_only_the_build_requirements():
+    """The build hook runs in pip's isolated build environment, which holds pyproject's
+    build-system requirements only: the package's other dependencies must stay unimported
+    (a group that imported a QP back-end failed there, unseen under ``pip -q``, and the wheel
+    shipped no manifest, so the first import dropped every cache it shipped). Checked on
+    the group that calls kernels instead of flying, plain Python (numba off: seconds)."""
+    import re
+    import tomllib
+
+    project = tomllib.loads((PROJECT / "pyproject.toml").read_text())
+
+    def names(requirements):
+        return {re.split(r"[<>=;\[ ]", r)[0].lower().replace("-", "_") for r in requirements}
+
+    absent = sorted(names(project["project"]["dependencies"])
+                    - names(project["build-system"]["requires"]))
+    assert "daqp" in absent
+    code = ("import sys\n"
+            f"for name in {absent!r}:\n    sys.modules[name] = None  # not importable\n"
+            "from quadmpc.precompile import FROM_PYTHON, GROUPS, compile_group\n"
+            "for group in GROUPS:\n"
+            "    if group[0] in FROM_PYTHON:\n        compile_group(group)\n")
+    done = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, QUADMPC_JIT="0"),
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
