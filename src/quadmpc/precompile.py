@@ -138,8 +138,11 @@ def _call_attitude_kernels() -> None:
     args = (mpc._constants, x, u_prev, u_prev, 0.0, p.weight, refs.reshape(-1),
             *mpc._static[:7])
     H, f, lower, upper = attitude.qp_data(*args)
-    attitude.mpc_step.py_func(*args, rows)
-    attitude.mpc_step(*args, rows)
+    record = getattr(attitude, "MpcArrays", None)  # the step's static arrays as one record
+    step = (*args, rows) if record is None else (*args[:7], record(
+        *args[7:], rows, np.zeros((4, 4)), 0.0, mpc.settings.qp_max_iterations))
+    attitude.mpc_step.py_func(*step)
+    attitude.mpc_step(*step)
     solve_qp(H, f, rows, lower, upper)
     solve_qp(H, f, rows, lower, upper, 200)
 
