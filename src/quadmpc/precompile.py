@@ -138,9 +138,7 @@ def _call_attitude_kernels() -> None:
     args = (mpc._constants, x, u_prev, u_prev, 0.0, p.weight, refs.reshape(-1),
             *mpc._static[:7])
     H, f, lower, upper = attitude.qp_data(*args)
-    record = getattr(attitude, "MpcArrays", None)  # the step's static arrays as one record
-    step = (*args, rows) if record is None else (*args[:7], record(
-        *args[7:], rows, np.zeros((4, 4)), 0.0, mpc.settings.qp_max_iterations))
+    step = (*args[:7], mpc._static)  # the step's static arrays: one MpcArrays record
     attitude.mpc_step.py_func(*step)
     attitude.mpc_step(*step)
     solve_qp(H, f, rows, lower, upper)
