@@ -122,6 +122,7 @@ def _call_attitude_kernels() -> None:
     import numpy as np
 
     from .controllers.lpv_mpc import _attitude_mpc_kernel as attitude
+    from .controllers.lpv_mpc._actuator_mpc_kernel import lag_model, predicted_over_delay
     from .controllers.lpv_mpc._qp_kernel import solve_qp
     from .controllers.lpv_mpc.attitude_mpc import AttitudeMpc, MpcSettings
     from .model.params import QuadrotorParams
@@ -143,6 +144,10 @@ def _call_attitude_kernels() -> None:
     attitude.mpc_step(*step)
     solve_qp(H, f, rows, lower, upper)
     solve_qp(H, f, rows, lower, upper, 200)
+    A, G = lag_model(mpc._constants, x, 0.0, 0.05)
+    refs = refs.reshape(-1)
+    predicted_over_delay(A, G, np.zeros(9), u_prev, u_prev, refs, 0.01, 0.02, len(refs) // 3,
+                         True)
 
 
 def _call_plant_kernels() -> None:

@@ -17,6 +17,7 @@ from quadmpc.model.linearization import discretize
 from quadmpc.controllers.lpv_mpc.attitude_mpc import (lpv_matrices,
                                                       rotor_constraint_rows)
 from quadmpc.model.dynamics import _rk4, plant_constants
+from quadmpc.model.mixer import mixing_matrix
 from quadmpc.scenarios import builtin, simulate
 from flight_checks import HORIZON, attitude_kernel_args, random_attitude_case
 
@@ -39,7 +40,8 @@ def test_compiled_kernels_equal_plain_python(params, rng):
         rows = np.ascontiguousarray(rotor_constraint_rows(params, HORIZON))
         for thrust in (u1, 1.2 * 4 * params.thrust_factor * params.rotor_max**2):  # ok, fallback
             args = attitude_kernel_args(params, x, u_prev, omega, thrust, refs)
-            step_args = (*args[:7], K.MpcArrays(*args[7:], rows, np.zeros((4, 4)), 0.0,
+            # the package's own mixer (read-only), as the MPC passes it: its signature
+            step_args = (*args[:7], K.MpcArrays(*args[7:], rows, mixing_matrix(params), 0.0,
                                                 MAX_ITERATIONS))
             for got, want in zip(K.mpc_step(*step_args), K.mpc_step.py_func(*step_args)):
                 assert np.allclose(got, want, rtol=1e-14, atol=1e-16)
