@@ -28,8 +28,9 @@ _STAGE = ("inlined into each RK4 stage: {what}; the stage computes the attitude'
           "cosines once and hands them on (one sincos per angle, docs/performance.md)")
 
 EXCEPTIONS = {
-    "controllers/lpv_mpc/_actuator_mpc_kernel.py:lag_qp_data": _PAPER.format(
-        what="eq 25-34 QP data with the motor lag"),
+    "controllers/lpv_mpc/_actuator_mpc_kernel.py:lag_qp_data": _EQUATION.format(
+        what="the lag-augmented QP data (eq 25-34 with the motor lag; also called from "
+             "Python by export/certify_problem.py)"),
     "controllers/lpv_mpc/_attitude_mpc_kernel.py:qp_data": _PAPER.format(
         what="eq 25-34 QP data"),
     "controllers/lpv_mpc/_preview_kernel.py:agile_position_law": _EQUATION.format(
@@ -60,7 +61,9 @@ EXCEPTIONS = {
 
 def function_sizes(source: str) -> dict[str, tuple[int, int]]:
     """``name -> (lines without the docstring, parameters)`` of every function in
-    ``source``, methods and nested functions included (the last of a repeated name wins)."""
+    ``source``, methods and nested functions included; of functions sharing a name (methods
+    of several classes) the largest lines and the most parameters, so none hides behind
+    another."""
     sizes = {}
     for node in ast.walk(ast.parse(source)):
         if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -75,7 +78,8 @@ def function_sizes(source: str) -> dict[str, tuple[int, int]]:
         names += [p.arg for p in (a.vararg, a.kwarg) if p is not None]
         if names and names[0] in ("self", "cls"):
             names = names[1:]
-        sizes[node.name] = (lines, len(names))
+        seen = sizes.get(node.name, (0, 0))
+        sizes[node.name] = (max(seen[0], lines), max(seen[1], len(names)))
     return sizes
 
 
@@ -115,3 +119,10 @@ def test_the_count_sees_lines_and_parameters_but_not_docstrings():
     sizes = function_sizes(wide + long + documented + method)
     assert sizes["wide"] == (2, 11) and sizes["long"] == (62, 0)
     assert sizes["documented"] == (2, 0) and sizes["m"] == (2, 10)
+
+
+def test_a_long_function_is_seen_behind_a_short_one_of_the_same_name():
+    body = "\n".join(f"        x{i} = {i}" for i in range(61))
+    source = (f"class A:\n    def step(self):\n{body}\n        return 0\n"
+              "class B:\n    def step(self):\n        return 0\n")
+    assert function_sizes(source)["step"][0] > MAX_LINES

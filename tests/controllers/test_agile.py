@@ -203,7 +203,7 @@ def test_the_lag_rule_slows_only_the_loops_a_slow_motor_cannot_follow():
     slowed by one factor to 1 / (2 tau), the vertical force estimate sped up by its square, the
     horizon to 5 tau in whole steps, U1 led and the initial state predicted over the control
     delay."""
-    from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
+    from quadmpc.controllers.lpv_mpc.lag_rule import lag_aware
 
     s = OffsetFreeSettings()
     fast = lag_aware(s, preset("hummingbird"), 0.02)
@@ -254,7 +254,7 @@ def test_the_faster_force_observer_holds_the_slowed_vertical_loop_in_wind():
     observer's vertical estimate (0.3 s x f^2, f the vertical poles' slow-down) holds the
     altitude closer than the same rule with it left at 0.3 s (measured over 40 s, seeds 0-2:
     z 1.4 against 2.1 mm)."""
-    from quadmpc.controllers.lpv_mpc.disturbance_observer import lag_aware
+    from quadmpc.controllers.lpv_mpc.lag_rule import lag_aware
 
     s = load_scenario(EXAMPLES / "crazyflie-real.toml").with_(controller="lpv-mpc-of",
                                                                duration=15.0)

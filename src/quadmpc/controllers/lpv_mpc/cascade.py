@@ -30,7 +30,8 @@ from ..interface import ControlCommand
 from ...model.mixer import (limit_thrust, net_rotor_speed, rotor_speeds_from_inputs,
                             saturate_rotor_speeds, thrust_range)
 from ...model.disturbance_estimate import DisturbanceEstimate
-from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings, lag_aware
+from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings
+from .lag_rule import lag_aware
 from ...model.params import QuadrotorParams
 from ...model.dynamics import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control

@@ -25,7 +25,7 @@ makes the constant disturbance observable; it holds for every axis here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -84,7 +84,7 @@ class OffsetFreeSettings:
         exp(-T / tau)).
     vertical_force_time_constant : float or None
         The vertical force estimate's own time constant (s); None: ``force_time_constant``
-        (``lag_rule`` shortens it with the vertical poles, :func:`lag_aware`).
+        (``lag_rule`` shortens it with the vertical poles, :func:`.lag_rule.lag_aware`).
     state_time_constant : float
         Time constant (s) of the velocity / rate estimates' error.
     estimate_force, estimate_moment : bool
@@ -117,13 +117,13 @@ class OffsetFreeSettings:
     thrust_lead : bool or None
         With ``preview`` and ``motor_model``: U1 is led by the motor lag along the reference,
         ``m (c + tau c')`` (:func:`quadmpc.controllers.lpv_mpc._cascade_kernel.led_thrust`);
-        None: when the motor lag is at least the outer period (:func:`lag_aware`).
+        None: when the motor lag is at least the outer period (:func:`.lag_rule.lag_aware`).
     lag_rule : bool
         With ``motor_model``: the vertical poles are slowed (both by one factor f) until the
         fastest is at most ``1 / (LAG_SEPARATION tau)``, the vertical force estimate's time
         constant multiplied by f^2, and the horizon is lengthened to at
         least ``HORIZON_LAGS tau`` (whole prediction steps), tau the motor time constant
-        (:func:`lag_aware`, docs/controllers.md); off: the poles and horizon as set.
+        (:func:`.lag_rule.lag_aware`, docs/controllers.md); off: the poles and horizon as set.
     control_delay : float or None
         With ``motor_model``: the command delay (s) the attitude MPC looks ahead by: its
         references are moved that far along the horizon and, with ``delay_state``, its
@@ -174,60 +174,6 @@ class OffsetFreeSettings:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")
         one_of(self.rotor_speeds, ("measured", "predicted"), "offset_free.rotor_speeds")
         validate(self, "offset_free")
-
-
-LAG_SEPARATION = 2.0
-"""The vertical loop's fastest pole is at most 1 / (this x the motor time constant): half
-the motors' corner frequency."""
-HORIZON_LAGS = 5.0
-"""The attitude MPC's horizon spans at least this many motor time constants."""
-
-
-def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
-              outer_period: float) -> OffsetFreeSettings:
-    """``settings`` with the motor-lag rule applied (``lag_rule``, ``thrust_lead = None``).
-
-    U1 reaches the thrust through the rotors' first-order lag ``tau``, so the vertical
-    loop is a double integrator behind a pole at ``-1/tau``: its own poles must sit well
-    inside that one or the loop rings at about the motors' corner (docs/controllers.md). So
-    the vertical poles are slowed (both by one factor, their ratio kept) until the fastest
-    is at most ``1 / (LAG_SEPARATION tau)``, and the vertical force estimate's time constant
-    is shortened by the square of that factor (the poles' product, the loop's stiffness, falls
-    by it: a disturbance changing at a rate d' leaves an error ``tau_o d' / (p1 p2)`` behind
-    the observer, which is kept); the horizon spans at least ``HORIZON_LAGS tau``
-    (rounded up to whole prediction steps: the lag's step response is within 1 % there, so
-    the MPC sees every command it plans take effect); and U1 is led by the lag when the lag
-    is not small against the outer period (``tau >= outer_period``: the thrust then arrives
-    a whole outer sample late or more), and then only is the attitude MPC's initial state
-    predicted over the control delay (``delay_state = None``). A vehicle with fast motors (the
-    Hummingbird's 5 ms against the defaults' -12 rad/s and 0.2 s) keeps every setting as it
-    is.
-    """
-    tau = params.motor_time_constant
-    lead = settings.thrust_lead
-    slow = settings.motor_model and tau >= outer_period - 1e-12
-    out = replace(settings, thrust_lead=bool(slow if lead is None else lead),
-                  delay_state=bool(slow if settings.delay_state is None
-                                   else settings.delay_state))
-    if not (settings.lag_rule and settings.motor_model):
-        return out
-    fastest = max(abs(p) for p in settings.poles_z)
-    cap = 1.0 / (LAG_SEPARATION * tau)
-    if fastest > cap * (1.0 + 1e-9):  # the tolerance: applied again, the rule changes nothing
-        slower = cap / fastest
-        # the stiffness k1 = p1 p2 falls by slower^2; a disturbance's rate d' leaves the
-        # error tau_o d' / k1 behind the observer: speeding the observer by slower^2 keeps it
-        vertical = settings.vertical_force_time_constant or settings.force_time_constant
-        out = replace(out, poles_z=tuple(p * slower for p in settings.poles_z),
-                      vertical_force_time_constant=vertical * slower**2)
-    if settings.horizon_time is not None:
-        step = settings.prediction_period or settings.inner_period or 0.0
-        needed = HORIZON_LAGS * tau
-        if step > 0.0:
-            needed = step * math.ceil(needed / step - 1e-9)
-        if needed > settings.horizon_time:
-            out = replace(out, horizon_time=needed)
-    return out
 
 
 def error_matrix(l1: float, l2: float, b: float) -> np.ndarray:
