@@ -255,3 +255,31 @@ def test_a_sil_take_offs_qps_are_rebuilt_with_the_apps_counts(tmp_path):
     ok = inside(default_box(qp_builder), qp_builder.names, qps)
     bound = json.loads(open(CERTIFICATE).read())["bound"]
     assert ok.sum() > 10 and np.all(counts[ok] <= bound)
+
+
+def test_an_lp_that_fails_numerically_leaves_the_point_not_certified(problem, monkeypatch):
+    """HiGHS stopping neither optimal nor infeasible (forced here on the fifth LP) neither
+    keeps nor drops a region: the point is not certified (no bound), the failure named;
+    an infeasible LP is still an empty region."""
+    from quadmpc.export import certify_lp
+
+    _, pqp, moments, hover = problem
+    lo, hi = _box(moments, hover, error=0.1, previous=(1.0, 1.0, 1.0))
+    real, calls = certify_lp._solver(), []
+
+    class Failing:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def getModelStatus(self):
+            calls.append(1)
+            return (certify_lp._highs.HighsModelStatus.kSolveError if len(calls) == 5
+                    else real.getModelStatus())
+
+    monkeypatch.setattr(certify_lp, "_solver", lambda: Failing())
+    r = certify_point(pqp, lo, hi).result
+    assert len(calls) == 5 and not r.complete and "kSolveError" in r.lp_failure
+    monkeypatch.undo()
+    assert certify_lp.solve_lp(np.zeros(1), np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]),
+                               -np.ones(1), np.ones(1)) is None      # u <= -0.5, u >= 0.5
+    assert certify_point(pqp, lo, hi).result.complete

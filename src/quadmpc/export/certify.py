@@ -86,7 +86,7 @@ def _certify_at(job: tuple) -> dict:
         worst[cert.free] += 0.5 * (upper - lower)[cert.free] * r.worst
     return {"schedule": schedule.tolist(), "bound": r.bound, "regions": r.leaves,
             "worst_theta": worst.tolist(), "lps": r.lps, "seconds": r.seconds,
-            "complete": r.complete, "drops": r.drops,
+            "complete": r.complete, "lp_failure": r.lp_failure, "drops": r.drops,
             "statuses": {str(k): v for k, v in r.statuses.items()}}
 
 
@@ -147,8 +147,10 @@ def report_lines(out: dict) -> list[str]:
             f"{out['seconds']:.1f} s ({out.get('wall_seconds', out['seconds']):.1f} s wall "
             f"clock)")
     if not out["complete"]:
-        return [head, "not certified: the partition passed its region limit at "
-                f"{sum(not p['complete'] for p in out['points'])} grid point(s)"]
+        failed = sum(bool(p.get("lp_failure")) for p in out["points"])
+        limit = sum(not p["complete"] for p in out["points"]) - failed
+        return [head, f"not certified: the partition passed its region limit at {limit} "
+                f"grid point(s), an LP failed numerically at {failed}"]
     fit = "fits" if out["fits"] else "does not fit"
     return [head,
             f"certified: at most {out['bound']} QP iterations over the box at every grid "

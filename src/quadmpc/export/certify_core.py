@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from quadmpc.controllers.lpv_mpc._qp_kernel import DEPENDENCE, TOLERANCE
-from quadmpc.export.certify_lp import bounding_box, chebyshev
+from quadmpc.export.certify_lp import LPFailure, bounding_box, chebyshev
 
 RADIUS = 1e-7
 """Inscribed-ball radius (in the box scaled to [-1, 1]^d) below which a region is empty:
@@ -63,6 +63,7 @@ class Result:
     statuses: dict = field(default_factory=dict)
     worst: np.ndarray | None = None      # a point (u) of a worst leaf
     complete: bool = True
+    lp_failure: str = ""                 # the LP failure that stopped it ('' none)
     seconds: float = 0.0
     regions: list = field(default_factory=list)   # (G, h, iterations, status, drops)
 
@@ -146,7 +147,11 @@ class Certifier:
                 self.result.complete = False
                 break
             node = stack.pop()
-            stack.extend(self._scan(node) if node.p < 0 else self._inner(node))
+            try:
+                stack.extend(self._scan(node) if node.p < 0 else self._inner(node))
+            except LPFailure as failure:   # neither keep nor drop the region: no bound
+                self.result.complete, self.result.lp_failure = False, str(failure)
+                break
         self.result.seconds = time.perf_counter() - start
         return self.result
 

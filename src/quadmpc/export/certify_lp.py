@@ -20,6 +20,11 @@ except ImportError:      # pragma: no cover - older scipy: linprog below
 _SOLVER = None
 
 
+class LPFailure(RuntimeError):
+    """An LP stopped neither optimal nor infeasible (a numerical failure): the region it was
+    for is neither kept nor dropped, so the certification is not complete."""
+
+
 def _solver():
     global _SOLVER
     if _SOLVER is None:
@@ -32,11 +37,18 @@ def _solver():
 
 def solve_lp(c: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray,
              upper: np.ndarray) -> np.ndarray | None:
-    """``argmin c'x  s.t.  A x <= b, lower <= x <= upper`` (dense A), None if not optimal
-    (infeasible: the certifier's only other case, the variables being bounded)."""
+    """``argmin c'x  s.t.  A x <= b, lower <= x <= upper`` (dense A), None if infeasible.
+
+    Raises
+    ------
+    LPFailure
+        Any other status than optimal or infeasible (a region is never dropped on it).
+    """
     if _highs is None:    # pragma: no cover
         res = linprog(c, A_ub=A, b_ub=b, bounds=list(zip(lower, upper)), method="highs")
-        return res.x if res.status == 0 else None
+        if res.status in (0, 2):
+            return res.x if res.status == 0 else None
+        raise LPFailure(f"linprog status {res.status}: {res.message}")
     m, n = A.shape
     lp = _highs.HighsLp()
     lp.num_col_, lp.num_row_ = n, m
@@ -50,9 +62,19 @@ def solve_lp(c: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray,
     highs = _solver()
     highs.passModel(lp)
     highs.run()
-    if highs.getModelStatus() != _highs.HighsModelStatus.kOptimal:
+    return _solution(highs)
+
+
+def _solution(highs) -> np.ndarray | None:
+    status = highs.getModelStatus()
+    if status == _highs.HighsModelStatus.kOptimal:
+        return np.array(highs.getSolution().col_value)
+    # the variables are bounded (the radius above by 1), so unbounded-or-infeasible is
+    # infeasible
+    if status in (_highs.HighsModelStatus.kInfeasible,
+                  _highs.HighsModelStatus.kUnboundedOrInfeasible):
         return None
-    return np.array(highs.getSolution().col_value)
+    raise LPFailure(f"HiGHS stopped with {status!s}")
 
 
 def chebyshev(G: np.ndarray, h: np.ndarray) -> tuple[float, np.ndarray | None]:
