@@ -208,6 +208,22 @@ def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_cer
     assert not (tmp_path / "out").exists()
 
 
+def test_a_certificate_with_a_region_not_stopping_optimal_is_refused(
+        tmp_path, capsys, one_point_certificate):
+    """The budget figures take every QP at the grid points to stop optimal: one region at the
+    iteration limit (status -2) refuses the certificate in one line, fingerprint and all."""
+    _, cert = one_point_certificate
+    cert = json.loads(json.dumps(cert))
+    cert["points"][0]["statuses"]["-2"] = 1
+    path = tmp_path / "cert.json"
+    path.write_text(json.dumps(cert))
+    code = main(["export", SCENARIO, "--out", str(tmp_path / "out"), "--certificate",
+                 str(path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "do not stop optimal" in err and "\n" not in err
+    assert not (tmp_path / "out").exists()
+
+
 
 CERTIFICATE = "examples/crazyflie-export.certificate.json"
 
@@ -219,13 +235,18 @@ def test_the_shipped_certificate_is_for_the_examples_qp_and_default_box(example)
     over the default box: a change of the package's arrays or of the box fails it (certify
     again, docs/export.md); its cap is the bound + 1 and fits the budget."""
     from quadmpc.export.certify_box import default_box
-    from quadmpc.export.certify_export import read_certificate
+    from quadmpc.export.certify_export import certificate_sentence, read_certificate
     from quadmpc.export.data import controller_data
 
     scenario = load_scenario(example)
     cert = read_certificate(CERTIFICATE, scenario, controller_data(scenario).flop_sizes)
     assert cert["box"] == json.loads(json.dumps(default_box(builder(scenario)).as_dict()))
     assert cert["cap"] == cert["bound"] + 1 and cert["fits"]
+    # the README claims the grid points only, not the box between them
+    sentence = certificate_sentence(cert, cert["cap"])
+    assert f"at most {cert['bound']} QP iterations at the box's {cert['grid_points']} " \
+        "scheduling grid points (sampled between them" in sentence
+    assert cert["grid_points"] == len(default_box(builder(scenario)).points()) > 1
 
 
 @pytest.mark.slow

@@ -154,7 +154,7 @@ def report_lines(out: dict) -> list[str]:
     fit = "fits" if out["fits"] else "does not fit"
     return [head,
             f"certified: at most {out['bound']} QP iterations over the box at every grid "
-            f"point (every region stops optimal: {'yes' if _all_optimal(out) else 'no'})",
+            f"point (every region stops optimal: {'yes' if all_optimal(out) else 'no'})",
             f"in the box a step takes at most {out['in_box_flops']:,} operations, "
             f"{out['in_box_cycles']:,.0f} cycles (estimate, {out['cycles_per_flop']:g} "
             f"cycles/operation)",
@@ -164,6 +164,7 @@ def report_lines(out: dict) -> list[str]:
             f"cycles)"]
 
 
-def _all_optimal(out: dict) -> bool:
+def all_optimal(out: dict) -> bool:
+    """Whether every region of every grid point of ``out`` (a certificate) stops optimal."""
     return all(set(p["statuses"]) <= {"1"} for p in out["points"])
 
