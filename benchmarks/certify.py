@@ -145,14 +145,23 @@ def corners(qp_builder, box: Box, points: list, lower, upper, count: int, rng) -
             f"not optimal) ({time.perf_counter() - start:.1f} s)")
 
 
-def _from_certificate(path: str, box: Box) -> dict:
-    """{schedule: the point's result} of a certificate for ``box``."""
+def _from_certificate(path: str, scenario, box: Box) -> dict:
+    """{schedule: the point's result} of a certificate for ``scenario``'s QP and ``box``
+    (checked as the export checks it: complete, every region optimal, the fingerprint)."""
     import json
     from types import SimpleNamespace
 
-    cert = json.loads(Path(path).read_text())
-    if cert["box"] != json.loads(json.dumps(box.as_dict())):
+    from quadmpc.export.certify_export import read_certificate
+    from quadmpc.export.data import controller_data
+    from quadmpc.validation import ConfigError
+
+    try:
+        checked = read_certificate(path, scenario, controller_data(scenario).flop_sizes)
+    except ConfigError as error:
+        raise SystemExit(str(error)) from None
+    if checked["box"] != json.loads(json.dumps(box.as_dict())):
         raise SystemExit(f"{path} certifies another box")
+    cert = json.loads(Path(path).read_text(encoding="utf-8"))
     return {tuple(p["schedule"]): SimpleNamespace(bound=p["bound"], leaves=p["regions"],
                                                   seconds=p["seconds"], complete=p["complete"])
             for p in cert["points"]}
@@ -176,7 +185,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    qp_builder = builder(load_scenario(args.scenario))
+    scenario = load_scenario(args.scenario)
+    qp_builder = builder(scenario)
     if (args.between + args.vertices) // 10 > COMPILE_ABOVE or args.sil:
         qp_builder = CompiledBuilder(qp_builder.arguments, qp_builder.max_iterations)
     box = load_box(args.box, qp_builder) if args.box else default_box(qp_builder)
@@ -186,7 +196,7 @@ def main() -> None:
         centre = np.array([np.mean(v) for v in box.grid])
         points = [min(points, key=lambda p: float(np.abs(p - centre).sum()))]
         box = Box(box.bounds, tuple((float(v),) for v in points[0]))
-    certified = _from_certificate(args.certificate, box) if args.certificate else {}
+    certified = _from_certificate(args.certificate, scenario, box) if args.certificate else {}
     per_point = max(1, -(-args.samples // len(points)))   # at least --samples in all
     rows, totals = [], {"bound": -1, "sampled": 0, "regions": 0, "cert": 0.0, "solve": 0.0}
     for schedule in points:
