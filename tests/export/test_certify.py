@@ -304,3 +304,28 @@ def test_an_lp_that_fails_numerically_leaves_the_point_not_certified(problem, mo
     assert certify_lp.solve_lp(np.zeros(1), np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]),
                                -np.ones(1), np.ones(1)) is None      # u <= -0.5, u >= 0.5
     assert certify_point(pqp, lo, hi).result.complete
+
+
+def test_the_grid_points_are_certified_in_spawned_workers_without_fork(problem, monkeypatch):
+    """Where fork does not exist (Windows) --jobs spawns its workers: the same results as
+    certified in this process."""
+    import multiprocessing
+
+    from quadmpc.export import certify as certify_module
+
+    qp_builder, _, moments, hover = problem
+    lo, hi = _box(moments, hover, error=0.05)
+    jobs = [(qp_builder, np.array(s, float), lo, hi, 0, 1000) for s in ((0, 0, 0, 0),
+                                                                         (1, 0, 0, 0))]
+    methods = []
+    real = multiprocessing.get_context
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    monkeypatch.setattr(multiprocessing, "get_context",
+                        lambda method=None: methods.append(method) or real(method))
+    spawned = certify_module._run_points(jobs, 2)
+    assert methods == ["spawn"]
+    here = certify_module._run_points(jobs, 1)
+    assert [p["complete"] for p in spawned] == [True, True]
+    for a, b in zip(spawned, here):
+        assert (a["bound"], a["regions"], a["statuses"]) == (b["bound"], b["regions"],
+                                                              b["statuses"])

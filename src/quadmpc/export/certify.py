@@ -97,7 +97,10 @@ def _run_points(jobs: list, processes: int) -> list:
         return [_certify_at(job) for job in jobs]
     import multiprocessing
 
-    with multiprocessing.get_context("fork").Pool(min(processes, len(jobs))) as pool:
+    # fork where there is one (no re-import in the workers); spawn elsewhere (Windows), the
+    # jobs and _certify_at being picklable and importable
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    with multiprocessing.get_context(method).Pool(min(processes, len(jobs))) as pool:
         return pool.map(_certify_at, jobs, chunksize=1)
 
 
