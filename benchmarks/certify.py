@@ -4,7 +4,9 @@ Certifies the exported QP over the box (``quadmpc certify``'s default unless ``-
 solves ``--samples`` QPs drawn uniformly in the box at the grid's scheduling points with the
 compiled kernel (``_qp_kernel.solve_qp``, the solver the export ships), then ``--between``
 QPs with the scheduling variables drawn uniformly inside the grid's hull (the package's QP
-builder at each draw: sampled, not certified). Prints a Markdown table::
+builder at each draw: sampled, not certified). With ``--certificate`` it also solves the QP
+at the centre of each grid point's worst region (the bound attained?). Prints a Markdown
+table::
 
     PYTHONPATH=src python benchmarks/certify.py [--samples 1000000] [--between 100000]
         [--vertices 0] [--centre-only] [--box FILE] [--seed 0] [--certificate CERT.json]
@@ -145,6 +147,28 @@ def corners(qp_builder, box: Box, points: list, lower, upper, count: int, rng) -
             f"not optimal) ({time.perf_counter() - start:.1f} s)")
 
 
+def attained(qp_builder, certified: dict, lower, upper) -> str:
+    """The line on the certificate's worst regions: at how many grid points the compiled
+    solver at the centre of the worst region takes exactly the point's bound, and how many
+    free parameters of those centres lie within 10 % of the half-range of a bound (u at
+    least 0.9 in magnitude, u the box scaled to [-1, 1]) at the points with the two
+    largest bounds."""
+    free = upper > lower
+    hits, near, top = 0, [], max(r.bound for r in certified.values())
+    for schedule, r in certified.items():
+        pqp = qp_builder.parametric(np.array(schedule, float))
+        f, lo, up = pqp.data(r.worst_theta)
+        iterations = solve_qp(pqp.H, f, pqp.A, lo, up, 200)[2]
+        hits += iterations == r.bound
+        if r.bound >= top - 1:
+            u = (r.worst_theta - 0.5 * (lower + upper))[free] / (0.5 * (upper - lower))[free]
+            near.append(int((np.abs(u) >= 0.9).sum()))
+    return (f"worst regions' centres: the compiled solver takes the point's bound at {hits} "
+            f"of {len(certified)} grid points; at the {len(near)} points with a bound of "
+            f"{top - 1} or {top}, {min(near)} to {max(near)} of the {int(free.sum())} free "
+            f"parameters lie within 10 % of the half-range of a bound")
+
+
 def _from_certificate(path: str, scenario, box: Box) -> dict:
     """{schedule: the point's result} of a certificate for ``scenario``'s QP and ``box``
     (checked as the export checks it: complete, every region optimal, the fingerprint)."""
@@ -163,7 +187,8 @@ def _from_certificate(path: str, scenario, box: Box) -> dict:
         raise SystemExit(f"{path} certifies another box")
     cert = json.loads(Path(path).read_text(encoding="utf-8"))
     return {tuple(p["schedule"]): SimpleNamespace(bound=p["bound"], leaves=p["regions"],
-                                                  seconds=p["seconds"], complete=p["complete"])
+                                                  seconds=p["seconds"], complete=p["complete"],
+                                                  worst_theta=np.array(p["worst_theta"]))
             for p in cert["points"]}
 
 
@@ -229,6 +254,8 @@ def main() -> None:
           f"{totals['regions']:,} regions in {totals['cert']:.1f} s; between grid points "
           f"(sampled, not certified): max {hull} over {args.between:,} QPs at {schedules:,} "
           f"scheduling points, {failed} not optimal ({time.perf_counter() - start:.1f} s)")
+    if certified:
+        print(attained(qp_builder, certified, lower, upper))
     if args.vertices:
         print(corners(qp_builder, box, points, lower, upper, args.vertices, rng))
     if args.sil:
