@@ -208,6 +208,22 @@ def test_a_certificate_of_another_box_is_refused(tmp_path, capsys, one_point_cer
     assert not (tmp_path / "out").exists()
 
 
+def test_a_certificate_with_a_region_not_stopping_optimal_is_refused(
+        tmp_path, capsys, one_point_certificate):
+    """The budget figures take every QP at the grid points to stop optimal: one region at the
+    iteration limit (status -2) refuses the certificate in one line, fingerprint and all."""
+    _, cert = one_point_certificate
+    cert = json.loads(json.dumps(cert))
+    cert["points"][0]["statuses"]["-2"] = 1
+    path = tmp_path / "cert.json"
+    path.write_text(json.dumps(cert))
+    code = main(["export", SCENARIO, "--out", str(tmp_path / "out"), "--certificate",
+                 str(path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "do not stop optimal" in err and "\n" not in err
+    assert not (tmp_path / "out").exists()
+
+
 
 CERTIFICATE = "examples/crazyflie-export.certificate.json"
 
@@ -219,13 +235,18 @@ def test_the_shipped_certificate_is_for_the_examples_qp_and_default_box(example)
     over the default box: a change of the package's arrays or of the box fails it (certify
     again, docs/export.md); its cap is the bound + 1 and fits the budget."""
     from quadmpc.export.certify_box import default_box
-    from quadmpc.export.certify_export import read_certificate
+    from quadmpc.export.certify_export import certificate_sentence, read_certificate
     from quadmpc.export.data import controller_data
 
     scenario = load_scenario(example)
     cert = read_certificate(CERTIFICATE, scenario, controller_data(scenario).flop_sizes)
     assert cert["box"] == json.loads(json.dumps(default_box(builder(scenario)).as_dict()))
     assert cert["cap"] == cert["bound"] + 1 and cert["fits"]
+    # the README claims the grid points only, not the box between them
+    sentence = certificate_sentence(cert, cert["cap"])
+    assert f"at most {cert['bound']} QP iterations at the box's {cert['grid_points']} " \
+        "scheduling grid points (sampled between them" in sentence
+    assert cert["grid_points"] == len(default_box(builder(scenario)).points()) > 1
 
 
 @pytest.mark.slow
@@ -255,3 +276,56 @@ def test_a_sil_take_offs_qps_are_rebuilt_with_the_apps_counts(tmp_path):
     ok = inside(default_box(qp_builder), qp_builder.names, qps)
     bound = json.loads(open(CERTIFICATE).read())["bound"]
     assert ok.sum() > 10 and np.all(counts[ok] <= bound)
+
+
+def test_an_lp_that_fails_numerically_leaves_the_point_not_certified(problem, monkeypatch):
+    """HiGHS stopping neither optimal nor infeasible (forced here on the fifth LP) neither
+    keeps nor drops a region: the point is not certified (no bound), the failure named;
+    an infeasible LP is still an empty region."""
+    from quadmpc.export import certify_lp
+
+    _, pqp, moments, hover = problem
+    lo, hi = _box(moments, hover, error=0.1, previous=(1.0, 1.0, 1.0))
+    real, calls = certify_lp._solver(), []
+
+    class Failing:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def getModelStatus(self):
+            calls.append(1)
+            return (certify_lp._highs.HighsModelStatus.kSolveError if len(calls) == 5
+                    else real.getModelStatus())
+
+    monkeypatch.setattr(certify_lp, "_solver", lambda: Failing())
+    r = certify_point(pqp, lo, hi).result
+    assert len(calls) == 5 and not r.complete and "kSolveError" in r.lp_failure
+    monkeypatch.undo()
+    assert certify_lp.solve_lp(np.zeros(1), np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]),
+                               -np.ones(1), np.ones(1)) is None      # u <= -0.5, u >= 0.5
+    assert certify_point(pqp, lo, hi).result.complete
+
+
+def test_the_grid_points_are_certified_in_spawned_workers_without_fork(problem, monkeypatch):
+    """Where fork does not exist (Windows) --jobs spawns its workers: the same results as
+    certified in this process."""
+    import multiprocessing
+
+    from quadmpc.export import certify as certify_module
+
+    qp_builder, _, moments, hover = problem
+    lo, hi = _box(moments, hover, error=0.05)
+    jobs = [(qp_builder, np.array(s, float), lo, hi, 0, 1000) for s in ((0, 0, 0, 0),
+                                                                         (1, 0, 0, 0))]
+    methods = []
+    real = multiprocessing.get_context
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    monkeypatch.setattr(multiprocessing, "get_context",
+                        lambda method=None: methods.append(method) or real(method))
+    spawned = certify_module._run_points(jobs, 2)
+    assert methods == ["spawn"]
+    here = certify_module._run_points(jobs, 1)
+    assert [p["complete"] for p in spawned] == [True, True]
+    for a, b in zip(spawned, here):
+        assert (a["bound"], a["regions"], a["statuses"]) == (b["bound"], b["regions"],
+                                                              b["statuses"])

@@ -86,7 +86,7 @@ def _certify_at(job: tuple) -> dict:
         worst[cert.free] += 0.5 * (upper - lower)[cert.free] * r.worst
     return {"schedule": schedule.tolist(), "bound": r.bound, "regions": r.leaves,
             "worst_theta": worst.tolist(), "lps": r.lps, "seconds": r.seconds,
-            "complete": r.complete, "drops": r.drops,
+            "complete": r.complete, "lp_failure": r.lp_failure, "drops": r.drops,
             "statuses": {str(k): v for k, v in r.statuses.items()}}
 
 
@@ -97,7 +97,10 @@ def _run_points(jobs: list, processes: int) -> list:
         return [_certify_at(job) for job in jobs]
     import multiprocessing
 
-    with multiprocessing.get_context("fork").Pool(min(processes, len(jobs))) as pool:
+    # fork where there is one (no re-import in the workers); spawn elsewhere (Windows), the
+    # jobs and _certify_at being picklable and importable
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    with multiprocessing.get_context(method).Pool(min(processes, len(jobs))) as pool:
         return pool.map(_certify_at, jobs, chunksize=1)
 
 
@@ -147,12 +150,14 @@ def report_lines(out: dict) -> list[str]:
             f"{out['seconds']:.1f} s ({out.get('wall_seconds', out['seconds']):.1f} s wall "
             f"clock)")
     if not out["complete"]:
-        return [head, "not certified: the partition passed its region limit at "
-                f"{sum(not p['complete'] for p in out['points'])} grid point(s)"]
+        failed = sum(bool(p.get("lp_failure")) for p in out["points"])
+        limit = sum(not p["complete"] for p in out["points"]) - failed
+        return [head, f"not certified: the partition passed its region limit at {limit} "
+                f"grid point(s), an LP failed numerically at {failed}"]
     fit = "fits" if out["fits"] else "does not fit"
     return [head,
             f"certified: at most {out['bound']} QP iterations over the box at every grid "
-            f"point (every region stops optimal: {'yes' if _all_optimal(out) else 'no'})",
+            f"point (every region stops optimal: {'yes' if all_optimal(out) else 'no'})",
             f"in the box a step takes at most {out['in_box_flops']:,} operations, "
             f"{out['in_box_cycles']:,.0f} cycles (estimate, {out['cycles_per_flop']:g} "
             f"cycles/operation)",
@@ -162,6 +167,7 @@ def report_lines(out: dict) -> list[str]:
             f"cycles)"]
 
 
-def _all_optimal(out: dict) -> bool:
+def all_optimal(out: dict) -> bool:
+    """Whether every region of every grid point of ``out`` (a certificate) stops optimal."""
     return all(set(p["statuses"]) <= {"1"} for p in out["points"])
 
