@@ -14,18 +14,14 @@ be the app's (the check that the parameters are the ones the app's QP had).
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from quadmpc.controllers.lpv_mpc._qp_kernel import solve_qp
 from quadmpc.export.certify_box import Box
-from quadmpc.export.cf_sil import FirmwareController, at_tick, firmware_library
-from quadmpc.export.crazyflie import app_sources
+from quadmpc.export.cf_sil import FirmwareController, fly_firmware
 from quadmpc.export.data import controller_data
-from quadmpc.export.sil import at_folder_cap, check_exported_from
-from quadmpc.scenarios import simulate
 
 INSIDE = 1e-12
 """Relative slack of the box test (a parameter on a face is inside)."""
@@ -50,14 +46,7 @@ class RecordingController(FirmwareController):
 def fly_recorded(scenario, folder: Path, measured: bool = True):
     """``scenario`` flown firmware-in-the-loop with the app of ``folder`` (as
     :func:`quadmpc.export.cf_sil.fly_firmware`); (result, :class:`RecordingController`)."""
-    folder = Path(folder)
-    app_sources(folder)
-    check_exported_from(scenario, folder / "src")
-    scenario = at_tick(at_folder_cap(scenario, folder / "src"))
-    with tempfile.TemporaryDirectory() as tmp:
-        controller = RecordingController(firmware_library(folder, Path(tmp)), measured)
-        result = simulate(scenario, controller=controller)
-    return result, controller
+    return fly_firmware(scenario, folder, measured, controller_class=RecordingController)
 
 
 def step_parameters(records, scenario) -> dict:

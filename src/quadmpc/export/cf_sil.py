@@ -317,7 +317,7 @@ def at_tick(scenario):
     return scenario.with_(plant_step=TICK)
 
 
-def fly_firmware(scenario, folder: Path, measured: bool = True):
+def fly_firmware(scenario, folder: Path, measured: bool = True, controller_class=None):
     """``scenario`` flown with the app of ``folder`` at 1 kHz ticks.
 
     Parameters
@@ -328,18 +328,22 @@ def fly_firmware(scenario, folder: Path, measured: bool = True):
         A ``--target crazyflie`` export.
     measured : bool
         Hand the plant's rotor speeds to the adapter (else it models them).
+    controller_class : type or None
+        The adapter's caller: :class:`FirmwareController` (None) or a subclass of it (the
+        certificate's recording one, :mod:`quadmpc.export.certify_flight`).
 
     Returns
     -------
     tuple
-        (the flight's result, the :class:`FirmwareController` that flew it).
+        (the flight's result, the controller that flew it).
     """
     folder = Path(folder)
     app_sources(folder)
     check_exported_from(scenario, folder / "src")
     scenario = at_tick(at_folder_cap(scenario, folder / "src"))
     with tempfile.TemporaryDirectory() as tmp:
-        controller = FirmwareController(firmware_library(folder, Path(tmp)), measured)
+        controller = (controller_class or FirmwareController)(
+            firmware_library(folder, Path(tmp)), measured)
         result = simulate(scenario, controller=controller)
     return result, controller
 
