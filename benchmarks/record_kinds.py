@@ -48,6 +48,25 @@ def body(c, s0, omega0, cmd, tau, tau_down, rate_limit, motor_on, mix, spin, geo
     return s
 '''
 
+BY_ATTRIBUTE = '''
+@njit(cache=True)
+def kernel(r):
+    return body_j(r.c, r.s0, r.omega0, r.cmd, r.tau, r.tau_down, r.rate_limit, r.motor_on,
+                  r.mix, r.spin, r.geom, r.aero, r.fe, r.wb, r.h, r.n, r.wind, r.drag)
+
+@njit(cache=True)
+def loop(r, calls):
+    total = 0.0
+    for _ in range(calls):
+        total += kernel(r)[0]
+    return total
+
+def call(r):
+    return kernel(r)
+'''
+"""The kernel, loop and call of the variants that read their record's fields by name
+(the named tuple and the structref)."""
+
 VARIANTS = {
     "a": '''
 @njit(cache=True)
@@ -89,21 +108,7 @@ class Rk4Args(NamedTuple):
     wind: np.ndarray
     drag: np.ndarray
 
-@njit(cache=True)
-def kernel(r):
-    return body_j(r.c, r.s0, r.omega0, r.cmd, r.tau, r.tau_down, r.rate_limit, r.motor_on,
-                  r.mix, r.spin, r.geom, r.aero, r.fe, r.wb, r.h, r.n, r.wind, r.drag)
-
-@njit(cache=True)
-def loop(r, calls):
-    total = 0.0
-    for _ in range(calls):
-        total += kernel(r)[0]
-    return total
-
-def call(r):
-    return kernel(r)
-def pack(args):
+''' + BY_ATTRIBUTE + '''def pack(args):
     return Rk4Args(*args)
 ''',
     "c": '''
@@ -150,21 +155,7 @@ NAMES = ("c", "s0", "omega0", "cmd", "tau", "tau_down", "rate_limit", "motor_on"
          "spin", "geom", "aero", "fe", "wb", "h", "n", "wind", "drag")
 structref.define_proxy(Rk4, Rk4Type, list(NAMES))
 
-@njit(cache=True)
-def kernel(r):
-    return body_j(r.c, r.s0, r.omega0, r.cmd, r.tau, r.tau_down, r.rate_limit, r.motor_on,
-                  r.mix, r.spin, r.geom, r.aero, r.fe, r.wb, r.h, r.n, r.wind, r.drag)
-
-@njit(cache=True)
-def loop(r, calls):
-    total = 0.0
-    for _ in range(calls):
-        total += kernel(r)[0]
-    return total
-
-def call(r):
-    return kernel(r)
-def pack(args):
+''' + BY_ATTRIBUTE + '''def pack(args):
     return Rk4(*args)
 ''',
 }
