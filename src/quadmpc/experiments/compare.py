@@ -62,9 +62,12 @@ def flight_row(scenario: Scenario, controller: str, seed: int, result) -> dict:
     return {**row, **{k: flat[k] for k in _CSV_FIELDS if k not in row}}
 
 
-def run_comparison(scenarios: list[Scenario], controllers=DEFAULT_CONTROLLERS,
+def run_comparison(scenarios: list[Scenario], controllers=None,
                    seeds=(0,), workers: int = 2):
     """Fly every scenario with every controller and seed, over ``workers`` processes.
+
+    ``controllers`` None: the registry's ``compare`` list, read now (so an entry registered
+    after the import counts).
 
     ``seeds`` is one sequence for every scenario, or ``{scenario label: sequence}``.
 
@@ -75,6 +78,7 @@ def run_comparison(scenarios: list[Scenario], controllers=DEFAULT_CONTROLLERS,
     results : dict
         (scenario label, controller, seed) -> FlightResult.
     """
+    controllers = controllers_in("compare") if controllers is None else controllers
     grid = [(s, c, seed) for s in scenarios for c in controllers
             for seed in seeds_of(seeds, s.label)]
     flown = fly_all([(s.with_(controller=c), seed) for s, c, seed in grid], workers)

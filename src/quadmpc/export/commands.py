@@ -8,7 +8,7 @@ from pathlib import Path
 
 from quadmpc.export.build import ARM_GCC, cortex_m4f_sizes
 from quadmpc.export.codegen import write_folder
-from quadmpc.export.data import controller_data
+from quadmpc.export.data import DEFAULT_CONTROLLER, controller_data
 from quadmpc.export.flops import CYCLES_PER_FLOP, budget_cap, worst_case_flops
 from quadmpc.export.crazyflie import (arm_build, check_rates, firmware_from_environment,
                                       write_app)
@@ -177,7 +177,7 @@ def cmd_sil(args) -> int:
     header = step_dir / "qmpc.h"
     found = re.search(r'#define QMPC_CONTROLLER "([^"]+)"', header.read_text()) \
         if header.is_file() else None
-    controller = found[1] if found else "lpv-mpc-of"
+    controller = found[1] if found else DEFAULT_CONTROLLER
     scenario = _scenario(args.scenario).with_(controller=controller)
     if args.duration is not None:
         scenario = scenario.with_(duration=args.duration, steady_from=None)
@@ -229,7 +229,7 @@ def add_export_commands(sub, whole_number) -> None:
     p = sub.add_parser("export", help="write a scenario's lpv-mpc-of (or lpv-mpc) step as "
                        "C99 for an MCU")
     p.add_argument("scenario", help="a name from 'quadmpc scenarios' or a .toml file")
-    p.add_argument("--controller", default="lpv-mpc-of",
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER,
                    help="the controller to export: lpv-mpc-of (default) or lpv-mpc")
     p.add_argument("--out", required=True, help="folder for the C sources")
     p.add_argument("--precision", default=None,

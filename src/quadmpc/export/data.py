@@ -31,9 +31,17 @@ from quadmpc.validation import ConfigError
 
 DEFAULT_CONTROLLER = "lpv-mpc-of"
 """What ``quadmpc export`` writes unless told."""
-EXPORTABLE = tuple(sorted(controllers_in("export"), key=lambda name: name != DEFAULT_CONTROLLER))
-"""The controllers ``quadmpc export`` writes as C (the registry's ``export`` list: the
-cascade's two variants), the default first."""
+
+
+def exportable() -> tuple[str, ...]:
+    """The controllers ``quadmpc export`` writes as C (the registry's ``export`` list, read
+    when asked, so an entry registered later counts: the cascade's two variants), the
+    default first."""
+    return tuple(sorted(controllers_in("export"), key=lambda name: name != DEFAULT_CONTROLLER))
+
+
+EXPORTABLE = exportable()
+""":func:`exportable` as the package registers it (kept for earlier callers)."""
 AFFINE_CHECK = 1e-12
 """Largest relative mismatch allowed between the package's model and its affine basis at a
 random scheduling point (a model that is not affine in the scheduling variables is refused)."""
@@ -188,8 +196,9 @@ def _lag_start(mixing: np.ndarray, c: np.ndarray, nl: int) -> dict:
 
 
 def _check_exportable(scenario) -> None:
-    if scenario.controller not in EXPORTABLE:
-        raise ConfigError(f"--controller: only {' and '.join(EXPORTABLE)} can be exported, "
+    names = exportable()
+    if scenario.controller not in names:
+        raise ConfigError(f"--controller: only {' and '.join(names)} can be exported, "
                           f"got {scenario.controller}")
     if scenario.mpc.solver != "compiled":
         raise ConfigError(f"mpc.solver: the export flies the compiled QP; got "
