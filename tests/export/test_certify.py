@@ -279,31 +279,56 @@ def test_a_sil_take_offs_qps_are_rebuilt_with_the_apps_counts(tmp_path):
 
 
 def test_an_lp_that_fails_numerically_leaves_the_point_not_certified(problem, monkeypatch):
-    """HiGHS stopping neither optimal nor infeasible (forced here on the fifth LP) neither
-    keeps nor drops a region: the point is not certified (no bound), the failure named;
-    an infeasible LP is still an empty region."""
+    """An LP stopping neither optimal nor infeasible (forced here on the fifth LP) neither
+    keeps nor drops a region: the point is not certified (no bound), the failure named."""
     from quadmpc.export import certify_lp
 
     _, pqp, moments, hover = problem
     lo, hi = _box(moments, hover, error=0.1, previous=(1.0, 1.0, 1.0))
-    real, calls = certify_lp._solver(), []
+    real, calls = certify_lp.solve_lp, []
 
-    class Failing:
-        def __getattr__(self, name):
-            return getattr(real, name)
+    def failing(*args):
+        calls.append(1)
+        if len(calls) == 5:
+            raise certify_lp.LPFailure("forced: a numerical failure")
+        return real(*args)
 
-        def getModelStatus(self):
-            calls.append(1)
-            return (certify_lp._highs.HighsModelStatus.kSolveError if len(calls) == 5
-                    else real.getModelStatus())
-
-    monkeypatch.setattr(certify_lp, "_solver", lambda: Failing())
+    monkeypatch.setattr(certify_lp, "solve_lp", failing)
     r = certify_point(pqp, lo, hi).result
-    assert len(calls) == 5 and not r.complete and "kSolveError" in r.lp_failure
+    assert len(calls) == 5 and not r.complete and "forced" in r.lp_failure
     monkeypatch.undo()
-    assert certify_lp.solve_lp(np.zeros(1), np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]),
-                               -np.ones(1), np.ones(1)) is None      # u <= -0.5, u >= 0.5
     assert certify_point(pqp, lo, hi).result.complete
+
+
+def test_only_an_infeasible_lp_is_an_empty_region(monkeypatch):
+    """The solver's statuses, on whichever path this scipy takes (HiGHS directly from scipy
+    1.15, else ``linprog``): infeasible is None, optimal the point, any other status raises."""
+    from types import SimpleNamespace
+
+    from quadmpc.export import certify_lp
+
+    empty = (np.zeros(1), np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]), -np.ones(1),
+             np.ones(1))                                           # u <= -0.5, u >= 0.5
+    assert certify_lp.solve_lp(*empty) is None
+    one = certify_lp.solve_lp(np.ones(1), np.array([[-1.0]]), np.array([0.5]), -np.ones(1),
+                              np.ones(1))                          # min u, u >= -0.5
+    assert np.allclose(one, [-0.5])
+    if certify_lp._highs is None:
+        monkeypatch.setattr(certify_lp, "linprog", lambda *a, **k: SimpleNamespace(
+            status=4, message="forced numerical difficulties", x=None))
+    else:
+        real = certify_lp._solver()
+
+        class Failing:
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+            def getModelStatus(self):
+                return certify_lp._highs.HighsModelStatus.kSolveError
+
+        monkeypatch.setattr(certify_lp, "_solver", lambda: Failing())
+    with pytest.raises(certify_lp.LPFailure):
+        certify_lp.solve_lp(*empty)
 
 
 def test_the_grid_points_are_certified_in_spawned_workers_without_fork(problem, monkeypatch):
