@@ -31,7 +31,7 @@ from ...model.mixer import (limit_thrust, net_rotor_speed, rotor_speeds_from_inp
                             saturate_rotor_speeds, thrust_range)
 from ...model.disturbance_estimate import DisturbanceEstimate
 from .disturbance_observer import DisturbanceObserver, OffsetFreeSettings
-from .lag_rule import lag_aware
+from .lag_rule import lag_aware, predicted_delay_weights
 from ...model.params import QuadrotorParams
 from ...model.dynamics import earth_velocity
 from .position import PositionSettings, continuous_gains, discrete_error_gains, position_control
@@ -233,17 +233,20 @@ _ZERO3 = np.zeros(3)
 
 
 def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
-                    params: QuadrotorParams) -> MpcSettings:
+                    params: QuadrotorParams, delay: float = 0.0) -> MpcSettings:
     """The attitude MPC settings of ``lpv-mpc-of``: its own inner period, horizon (s) and
     weights, the rest from ``[mpc]``. The roll/pitch/yaw Delta-u weights are per unit of
-    angular acceleration, ``r_k / I_k^2`` (so one tuning means the same on every airframe)."""
+    angular acceleration, ``r_k / I_k^2`` (so one tuning means the same on every airframe),
+    and on the applied moment's change when the state is predicted over the control delay
+    ``delay`` (s; :func:`.lag_rule.predicted_delay_weights`)."""
     period = settings.inner_period or mpc.period
     settings = lag_aware(settings, params, period)  # the horizon only: no outer period read
-    inertia = np.array([params.ixx, params.iyy, params.izz])
-    r = tuple(float(v) for v in np.asarray(settings.attitude_r) / inertia**2)
-    horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
     step = settings.prediction_period
     step = None if step is None else period * max(1, round(step / period))  # whole samples
+    weights = predicted_delay_weights(settings, params, step or period, delay)
+    inertia = np.array([params.ixx, params.iyy, params.izz])
+    r = tuple(float(v) for v in np.asarray(weights) / inertia**2)
+    horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
     reference = "preview" if settings.preview else mpc.reference
     return replace(mpc, period=period, prediction_period=step, horizon_time=horizon,
                    q=settings.attitude_q, r=r, s=settings.attitude_s, reference=reference)
@@ -270,7 +273,7 @@ class OffsetFreeCascade(LpvMpcCascade):
         outer = replace(position, period=settings.outer_period or position.period)
         settings = lag_aware(settings, params, outer.period)  # what flies (SPEC section 13)
         delay = control_delay if settings.control_delay is None else settings.control_delay
-        super().__init__(params, outer, offset_free_mpc(mpc, settings, params),
+        super().__init__(params, outer, offset_free_mpc(mpc, settings, params, delay),
                          params.motor_time_constant if settings.motor_model else 0.0,
                          settings.large_angle_model, delay, bool(settings.delay_state))
         self.settings = settings

@@ -1,6 +1,7 @@
 """The motor-lag rule of ``lpv-mpc-of`` (``[offset_free] lag_rule``, docs/controllers.md):
 its vertical poles, vertical force estimate, horizon, thrust lead and delay prediction
-derived from the vehicle's motor time constant (SPEC section 13)."""
+derived from the vehicle's motor time constant, and the attitude MPC's Delta-u weight on the
+moment the rotors apply when the delay is predicted (SPEC section 13)."""
 
 from __future__ import annotations
 
@@ -64,3 +65,38 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
         if needed > settings.horizon_time:
             out = replace(out, horizon_time=needed)
     return out
+
+
+def applied_change_factor(tau: float, step: float) -> float:
+    """``(1 - a) / (1 + a)``, ``a = exp(-step / tau)``: the energy of the per-step changes of
+    the moment a first-order lag ``tau`` (s) applies after a step of its command, per unit
+    of the command's step squared (``step``: the MPC's prediction step, s).
+
+    A command step ``du`` reaches the rotors as the changes ``du (1 - a) a^j``, j = 0, 1, ...
+    (their sum is ``du``); their squares sum to ``du^2 (1 - a) / (1 + a)``. So a weight R on
+    the change of the *applied* moment, the paper's meaning of R (its rotors act at once),
+    is ``R (1 - a) / (1 + a)`` on the change of the commanded one. 1 without a lag.
+    """
+    if tau <= 0.0 or step <= 0.0:
+        return 1.0
+    a = math.exp(-step / tau)
+    return (1.0 - a) / (1.0 + a)
+
+
+def predicted_delay_weights(settings: OffsetFreeSettings, params: QuadrotorParams,
+                            step: float, delay: float) -> tuple[float, float, float]:
+    """The attitude MPC's Delta-u weights (``attitude_r``): on the applied moment's change
+    (:func:`applied_change_factor`) when the initial state is predicted over a control
+    delay (``delay_state`` resolved, ``delay`` > 0, ``motor_model``), else as set.
+
+    Only then are both of the MPC's views of its commands exact, when they arrive (the
+    delay) and what the rotors make of them (the lag); without the prediction it plans each
+    command one delay early, asks again every sample for the correction its commands in flight
+    already carry, and that extra gain is what the defaults were chosen with (and on a plant
+    without the lag the model assumes, the weight on the applied change fails the
+    Crazyflie's ideal figure-8 cells: docs/controllers.md, item 6).
+    """
+    if not (settings.motor_model and settings.delay_state and delay > 0.0):
+        return tuple(settings.attitude_r)
+    factor = applied_change_factor(params.motor_time_constant, step)
+    return tuple(float(r) * factor for r in settings.attitude_r)
