@@ -1,0 +1,78 @@
+"""The Crazyflie's real-vehicle sweep for ``lpv-mpc-of`` alone, split into its start and
+steady windows, with ``[offset_free]`` overrides (docs/controllers.md, "The Crazyflie's
+paper-speed campaigns, bisected").
+
+    python benchmarks/agile_sweep.py [--campaign FILE] [--seeds 10] [--split 5]
+                                     [--workers 2] [KEY=VALUE ...]
+
+Flies the ``lpv-mpc-of`` flights of the campaign (default
+``examples/real-vehicle-crazyflie.toml``: 4 fault cells x 10 seeds, the flights ``quadmpc
+sweep`` flies) with the overrides (numbers or true/false, tuples as ``a:b:c``, as
+``agile_grid.py``'s) and prints the median over the flights of the 3-D position RMSE of the
+whole flight (the sweep's figure), of its first ``--split`` s and of the rest, and per fault
+cell the means.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from quadmpc.experiments.campaign import load_campaign
+from quadmpc.experiments.execution import fly_all
+from quadmpc.simulation.metrics import tracking_rmse
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from agile_grid import _value  # noqa: E402
+
+CAMPAIGN = Path(__file__).resolve().parents[1] / "examples" / "real-vehicle-crazyflie.toml"
+
+
+def windows(log, split: float) -> tuple[float, float, float]:
+    """3-D position RMSE (m) of the whole flight, of t < ``split`` and of t >= ``split``."""
+    def rmse3(t_from, t_to):
+        keep = (log.t >= t_from) & (log.t < t_to)
+        err = log.state[keep, 6:9] - log.ref_position[keep]
+        return float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) if keep.any() else math.nan
+
+    whole = tracking_rmse(log)
+    return (math.sqrt(whole["x"] ** 2 + whole["y"] ** 2 + whole["z"] ** 2),
+            rmse3(0.0, split), rmse3(split, math.inf))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--campaign", default=str(CAMPAIGN))
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--split", type=float, default=5.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
+    args = ap.parse_args(argv)
+    overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.overrides)}
+    jobs = [j for j in load_campaign(args.campaign).jobs
+            if j.controller == "lpv-mpc-of" and j.seed < args.seeds]
+    flights = [(j.scenario.with_(offset_free=replace(j.scenario.offset_free, **overrides)),
+                j.seed) for j in jobs]
+    cells: dict[str, list] = {}
+    for job, result in zip(jobs, fly_all(flights, args.workers)):
+        cells.setdefault(job.fault, []).append(
+            windows(result.log, args.split) if result.status == "ok" else (math.nan,) * 3)
+    every = np.array([row for rows in cells.values() for row in rows])
+    failed = int(np.sum(np.isnan(every[:, 0])))
+    print(f"overrides {overrides or 'none'}: {len(jobs)} flights, {failed} failed")
+    print(f"median 3-D RMSE (m): whole {np.nanmedian(every[:, 0]):.4f}, "
+          f"t < {args.split:g} s {np.nanmedian(every[:, 1]):.4f}, "
+          f"t >= {args.split:g} s {np.nanmedian(every[:, 2]):.4f}")
+    for fault, rows in cells.items():
+        mean = np.nanmean(np.array(rows), axis=0)
+        print(f"  {fault}: mean whole {mean[0]:.4f}, start {mean[1]:.4f}, steady {mean[2]:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
