@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from ..._numba.jit import jit
-from ._attitude_mpc_kernel import cost_from_step_responses, lpv_model, mpc_step, \
-    rotor_bounds, solve_and_move
+from ._attitude_mpc_kernel import lpv_model, mpc_step, rotor_bounds, solve_and_move, \
+    toeplitz_cost
 
 N_LAG_STATES = 9
 """Attitude states and the three moments the rotors give now."""
@@ -337,7 +337,7 @@ def lag_qp_data(c, x, spinning_moments, u_prev, disturbance, omega_net, u1, refs
         z, refs = predicted_with_block(Phi_d, Gamma_d, z, u_prev, disturbance, refs, delay,
                                        period, horizon, predict)
     blocks, err = lag_predictions(Phi, Gamma, z, u_prev, disturbance, refs, horizon)
-    H, f = cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    H, f = toeplitz_cost(blocks, err, w_y, w_u, horizon)
     lower, upper = rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon)
     return H, f, lower, upper
 

@@ -170,6 +170,63 @@ def cost_from_step_responses(blocks, err, w_y, w_u, horizon):
 
 
 @jit
+def toeplitz_cost(blocks, err, w_y, w_u, horizon):
+    """:func:`cost_from_step_responses` in
+    O(N^2) block products instead of O(N^3), for the output weight eq 32 builds (Q at every
+    step, S at the last; otherwise the direct sum).
+
+    With ``H[a, b] = sum_(i >= a) B_(i-a)' W_i B_(i-b)`` (a >= b) and W_i = Q but W_(N-1) = S,
+    ``H[a, b] = H[a+1, b+1] + B_(N-1-a)' S B_(N-1-b) + B_(N-2-a)' (Q - S) B_(N-2-b)``, from
+    the last block row ``H[N-1, b] = B_0' S B_(N-1-b)`` up: the same H up to rounding.
+    """
+    ny, n = 3, 3 * horizon
+    for i in range(horizon - 1):
+        for r in range(ny):
+            if w_y[ny * i + r] != w_y[r]:
+                return cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    if horizon < 2:
+        return cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    H = np.zeros((n, n))
+    f = np.zeros(n)
+    for a in range(horizon):
+        for i in range(a, horizon):
+            for r in range(ny):
+                wr = w_y[ny * i + r]
+                for k in range(3):
+                    f[3 * a + k] += wr * blocks[i - a, r, k] * err[ny * i + r]
+    last = ny * (horizon - 1)
+    for b in range(horizon):
+        _add_block(H, horizon - 1, b, blocks[0], blocks[horizon - 1 - b], w_y, last, 1.0)
+    for a in range(horizon - 2, -1, -1):
+        for b in range(a + 1):
+            for k in range(3):
+                for m in range(3):
+                    H[3 * a + k, 3 * b + m] = H[3 * (a + 1) + k, 3 * (b + 1) + m]
+            _add_block(H, a, b, blocks[horizon - 1 - a], blocks[horizon - 1 - b], w_y, last,
+                       1.0)
+            _add_block(H, a, b, blocks[horizon - 2 - a], blocks[horizon - 2 - b], w_y, 0,
+                       1.0)
+            _add_block(H, a, b, blocks[horizon - 2 - a], blocks[horizon - 2 - b], w_y, last,
+                       -1.0)
+    for a in range(n):
+        for b in range(a):
+            H[b, a] = H[a, b]
+        H[a, a] += w_u[a]
+    return H, f
+
+
+@jit(inline=True)
+def _add_block(H, a, b, left, right, w_y, at, sign):
+    """``H[a, b] += sign left' diag(w_y[at:at+3]) right`` (3x3 blocks)."""
+    for r in range(3):
+        w = sign * w_y[at + r]
+        for k in range(3):
+            wl = w * left[r, k]
+            for m in range(3):
+                H[3 * a + k, 3 * b + m] += wl * right[r, m]
+
+
+@jit
 def rotor_bounds(u1, u_prev, minv_scaled, lower_sq_scaled, horizon):
     """Bounds on the scaled rotor rows (see ``attitude_mpc.rotor_constraint_bounds``)."""
     lower = np.empty(4 * horizon)
