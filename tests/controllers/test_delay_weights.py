@@ -14,6 +14,7 @@ import pytest
 from quadmpc.controllers.lpv_mpc.cascade import OffsetFreeCascade
 from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
 from quadmpc.controllers.lpv_mpc.lag_rule import applied_change_factor
+from quadmpc.controllers.registry import make_controller
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.model.params import preset
 from quadmpc.scenarios import load_scenario, simulate
@@ -33,19 +34,20 @@ def test_the_factor_is_the_energy_of_the_applied_changes_of_a_command_step(tau, 
     assert applied_change_factor(0.0, step) == 1.0  # no lag: the commanded change is applied
 
 
-def _mpc_r(vehicle: str, delay: float, **settings) -> np.ndarray:
+def _mpc_r(vehicle: str, delay: float, motors: bool = True, **settings) -> np.ndarray:
     params = preset(vehicle)
     cascade = OffsetFreeCascade(params, settings=replace(OffsetFreeSettings(), **settings),
-                                control_delay=delay)
+                                control_delay=delay, motor_dynamics=motors)
     inertia = np.array([params.ixx, params.iyy, params.izz])
     return np.asarray(cascade.mpc_settings.r) * inertia**2  # back to per angular acceleration
 
 
 def test_the_weight_moves_only_when_the_state_is_predicted_over_a_delay():
     """Crazyflie (72 ms, the state predicted) with a delay: R times the factor at its 20 ms
-    step; without the delay, with ``delay_state = false`` or on the Hummingbird (5 ms: not
-    predicted) R as set, so the paper-speed Hummingbird and every flight without a delay fly
-    as before."""
+    step; without the delay, with ``delay_state = false``, on a plant whose rotors do not
+    lag (``[plant] motor_dynamics = false``, as the registry tells the cascade) or on the
+    Hummingbird (5 ms: not predicted) R as set, so the paper-speed Hummingbird and every
+    flight without a delay fly as before."""
     r = np.array(OffsetFreeSettings().attitude_r)
     np.testing.assert_allclose(_mpc_r("crazyflie", 0.02),
                                r * applied_change_factor(0.072, 0.02), rtol=1e-12)
@@ -53,8 +55,15 @@ def test_the_weight_moves_only_when_the_state_is_predicted_over_a_delay():
                                r * applied_change_factor(0.072, 0.02), rtol=1e-12)
     for vehicle, delay, extra in (("crazyflie", 0.0, {}), ("crazyflie", 0.02,
                                                             {"delay_state": False}),
-                                  ("hummingbird", 0.02, {})):
+                                  ("hummingbird", 0.02, {}),
+                                  ("crazyflie", 0.02, {"motors": False})):
         np.testing.assert_allclose(_mpc_r(vehicle, delay, **extra), r, rtol=1e-12)
+    real = load_scenario(EXAMPLES / "crazyflie-real.toml").with_(
+        controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.01))
+    ideal = real.with_(plant=replace(real.plant, motor_dynamics=False))
+    r_real, r_ideal = (np.asarray(make_controller(s).mpc_settings.r) for s in (real, ideal))
+    np.testing.assert_allclose(r_real, r_ideal * applied_change_factor(0.072, 0.02),
+                               rtol=1e-12)  # the scenario's plant reaches the cascade
 
 
 def test_the_applied_weight_catches_the_weak_rotor_sooner():

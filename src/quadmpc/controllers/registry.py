@@ -164,7 +164,7 @@ def _lpv_mpc_offset_free(scenario) -> Controller:
 
     return OffsetFreeCascade(scenario.model_params, scenario.position, scenario.mpc,
                              scenario.offset_free, scenario.faults.control_delay,
-                             scenario.plant.rotor_aero)
+                             scenario.plant.rotor_aero, scenario.plant.motor_dynamics)
 
 
 def _lpv_mpc_offset_free_outer_period(scenario) -> float:

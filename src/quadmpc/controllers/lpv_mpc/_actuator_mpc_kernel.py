@@ -173,6 +173,19 @@ def euler_drift_moment(c, x):
     return out
 
 
+@jit(inline=True)
+def taylor_terms(norm):
+    """Terms of the exponential's series at the scaled norm ``norm`` (<= 1/2): the fewest whose
+    next term's bound ``norm^(k+1) / (k+1)!`` is at most the bound of the 15th at 1/2 (2.3e-17),
+    at most :data:`_TAYLOR_TERMS`."""
+    limit = _SCALED_NORM ** (_TAYLOR_TERMS + 1) / math.gamma(_TAYLOR_TERMS + 2.0)
+    terms, nxt = 1, norm * norm / 2.0
+    while terms < _TAYLOR_TERMS and nxt > limit:
+        terms += 1
+        nxt *= norm / (terms + 1)
+    return terms
+
+
 @jit
 def zoh_block(A, G, period):
     """(Phi, Gamma) = (e^(A T), int_0^T e^(A s) ds G): exp([[A, G], [0, 0]] T) by scaling and
@@ -180,7 +193,9 @@ def zoh_block(A, G, period):
 
     With Z = [[A, G], [0, 0]], the top row of Z^k is [A^k, A^(k-1) G], so the series needs
     only n x (n + m) products; squaring [[Phi, Gamma], [0, I]] gives [[Phi^2, Phi Gamma +
-    Gamma], [0, I]]. ``A T`` is scaled below norm 1/2, where 14 terms reach 1e-17.
+    Gamma], [0, I]]. ``A T`` is scaled below norm 1/2, where 14 terms reach 1e-17; a smaller
+    norm stops the series as soon as its next term is bounded by that (:func:`taylor_terms`:
+    10 terms at the Crazyflie's 10 ms delay block), so every block is as exact as at 1/2.
     """
     n, m = G.shape
     norm = 0.0
@@ -204,10 +219,13 @@ def zoh_block(A, G, period):
         for j in range(m):
             term[i, n + j] = G[i, j] * h
     nxt = np.empty((n, width))
-    for k in range(2, _TAYLOR_TERMS + 2):
+    terms = taylor_terms(norm)
+    for k in range(2, terms + 2):
         for i in range(n):
             for j in range(width):
                 total[i, j] += term[i, j]
+        if k == terms + 1:
+            break  # the next term is not added: not formed
         for i in range(n):
             for j in range(width):
                 acc = 0.0

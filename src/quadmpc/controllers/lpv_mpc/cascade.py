@@ -266,14 +266,18 @@ class OffsetFreeCascade(LpvMpcCascade):
     def __init__(self, params: QuadrotorParams, position: PositionSettings = PositionSettings(),
                  mpc: MpcSettings = MpcSettings(),
                  settings: OffsetFreeSettings = OffsetFreeSettings(),
-                 control_delay: float = 0.0, rotor_aero: bool = False):
+                 control_delay: float = 0.0, rotor_aero: bool = False,
+                 motor_dynamics: bool = True):
         """``control_delay`` (s) and ``rotor_aero``: the scenario's delay and whether its
         plant has rotor aerodynamics, followed unless ``settings.control_delay`` or
-        ``settings.drag_model`` says otherwise."""
+        ``settings.drag_model`` says otherwise; ``motor_dynamics``: whether its rotors lag
+        (the MPC's Delta-u weight is put on the applied moment only then,
+        :func:`.lag_rule.predicted_delay_weights`)."""
         outer = replace(position, period=settings.outer_period or position.period)
         settings = lag_aware(settings, params, outer.period)  # what flies (SPEC section 13)
         delay = control_delay if settings.control_delay is None else settings.control_delay
-        super().__init__(params, outer, offset_free_mpc(mpc, settings, params, delay),
+        applied = delay if motor_dynamics else 0.0  # no lag to weigh through: R as set
+        super().__init__(params, outer, offset_free_mpc(mpc, settings, params, applied),
                          params.motor_time_constant if settings.motor_model else 0.0,
                          settings.large_angle_model, delay, bool(settings.delay_state))
         self.settings = settings
