@@ -3,14 +3,14 @@ steady windows, with ``[offset_free]`` overrides (docs/controllers.md, "The Craz
 paper-speed campaigns, bisected").
 
     python benchmarks/agile_sweep.py [--campaign FILE] [--seeds 10] [--split 5]
-                                     [--workers 2] [KEY=VALUE ...]
+                                     [--duration S] [--workers 2] [KEY=VALUE ...]
 
 Flies the ``lpv-mpc-of`` flights of the campaign (default
 ``examples/real-vehicle-crazyflie.toml``: 4 fault cells x 10 seeds, the flights ``quadmpc
 sweep`` flies) with the overrides (numbers or true/false, tuples as ``a:b:c``, as
-``agile_grid.py``'s) and prints the median over the flights of the 3-D position RMSE of the
-whole flight (the sweep's figure), of its first ``--split`` s and of the rest, and per fault
-cell the means.
+``agile_grid.py``'s) and prints a Markdown table: over all flights the median of the 3-D
+position RMSE of the whole flight (the sweep's figure), of its first ``--split`` s and of the
+rest, and per fault cell the means. ``--duration`` shortens every flight (s; the smallest run).
 """
 
 from __future__ import annotations
@@ -50,27 +50,34 @@ def main(argv=None) -> int:
     ap.add_argument("--campaign", default=str(CAMPAIGN))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--split", type=float, default=5.0)
+    ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     args = ap.parse_args(argv)
     overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.overrides)}
     jobs = [j for j in load_campaign(args.campaign).jobs
             if j.controller == "lpv-mpc-of" and j.seed < args.seeds]
-    flights = [(j.scenario.with_(offset_free=replace(j.scenario.offset_free, **overrides)),
-                j.seed) for j in jobs]
+    flights = [(j.scenario.with_(offset_free=replace(j.scenario.offset_free, **overrides),
+                                 duration=args.duration or j.scenario.duration), j.seed)
+               for j in jobs]
     cells: dict[str, list] = {}
     for job, result in zip(jobs, fly_all(flights, args.workers)):
         cells.setdefault(job.fault, []).append(
             windows(result.log, args.split) if result.status == "ok" else (math.nan,) * 3)
     every = np.array([row for rows in cells.values() for row in rows])
     failed = int(np.sum(np.isnan(every[:, 0])))
-    print(f"overrides {overrides or 'none'}: {len(jobs)} flights, {failed} failed")
-    print(f"median 3-D RMSE (m): whole {np.nanmedian(every[:, 0]):.4f}, "
-          f"t < {args.split:g} s {np.nanmedian(every[:, 1]):.4f}, "
-          f"t >= {args.split:g} s {np.nanmedian(every[:, 2]):.4f}")
+    print(f"`lpv-mpc-of`, overrides: {overrides or 'none'}; 3-D position RMSE (m), whole "
+          f"flight, t < {args.split:g} s, t >= {args.split:g} s\n")
+    print("| flights | failed | statistic | whole | start | steady |")
+    print("|---|---|---|---|---|---|")
+    median = np.nanmedian(every, axis=0)
+    print(f"| all {len(jobs)} | {failed} | median | " + " | ".join(f"{v:.4f}" for v in median)
+          + " |")
     for fault, rows in cells.items():
-        mean = np.nanmean(np.array(rows), axis=0)
-        print(f"  {fault}: mean whole {mean[0]:.4f}, start {mean[1]:.4f}, steady {mean[2]:.4f}")
+        rows = np.array(rows)
+        mean = np.nanmean(rows, axis=0)
+        print(f"| {fault} ({len(rows)}) | {int(np.sum(np.isnan(rows[:, 0])))} | mean | "
+              + " | ".join(f"{v:.4f}" for v in mean) + " |")
     return 0
 
 
