@@ -21,7 +21,7 @@ LAYERS = (
     ("quadmpc.estimation",),
     ("quadmpc.controllers",),  # a controller may fly on an estimate, never the reverse
     ("quadmpc.simulation",),
-    ("quadmpc.config", "quadmpc.scenarios", "quadmpc.catalog"),
+    ("quadmpc.config", "quadmpc.scenarios", "quadmpc.scenario_limits", "quadmpc.catalog"),
     ("quadmpc.outputs",),
     # the C export flies scenarios (simulation, controllers) and writes folders (outputs)
     ("quadmpc.experiments", "quadmpc.export"),

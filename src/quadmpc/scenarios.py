@@ -25,7 +25,7 @@ from . import config
 from .controllers.lpv_mpc.attitude_mpc import MpcSettings
 from .controllers.registry import settings_sections
 from .environment.paper_disturbance import DisturbanceSettings
-from .environment.faults import FaultSettings, delay_steps, plant_params
+from .environment.faults import FaultSettings, plant_params
 from .estimation import EstimatorSettings
 from .plants import PlantSettings
 from .estimation.sensors import SensorSettings
@@ -37,17 +37,11 @@ from .model.state import state_at_rest
 from .trajectories import MAX_EXTENT, TRAJECTORIES, Circle, Helix, Hover, Lemniscate, Trajectory
 from .validation import bounded, one_of, validate
 from .environment.wind import WindSettings
+from .scenario_limits import (MAX_DURATION, MAX_PLANT_STEPS, MAX_SAMPLES,  # noqa: F401 (public)
+                              MAX_SERIES, check_flight_size)
 
 STARTS = ("reference", "takeoff", "on-path")
 
-MAX_SAMPLES = 1_000_000
-"""Most controller samples in one flight: the log holds ~0.5 KB a sample (0.5 GB here)."""
-MAX_PLANT_STEPS = 50_000_000
-"""Most RK4 steps in one flight (about a minute of compiled integration)."""
-MAX_SERIES = 10_000_000
-"""Most samples of a precomputed random series (wind, disturbance draws), 240 MB."""
-MAX_DURATION = 1e6
-"""Longest flight (s) before the sample limits above are even considered."""
 DEFAULT_STEADY_FROM = 20.0
 """Default start (s) of the steady window (SPEC section 7)."""
 
@@ -209,37 +203,6 @@ class Scenario:
         :class:`ConfigError` naming it, with a hint for a misspelled or misplaced key.
         """
         return replace(self, **merged_changes(self, changes))
-
-
-def check_flight_size(s: Scenario) -> None:
-    """Refuse a flight whose arrays or integration would not fit (the MAX_* limits above)."""
-    from .controllers.registry import check_controller_settings, controller_sample_time
-
-    check_controller_settings(s)
-    ts = controller_sample_time(s)
-    samples = s.duration / ts
-    if samples < 1 - 1e-9:
-        raise ConfigError(f"duration: {s.duration:g} s is shorter than one sample of "
-                          f"{s.controller} ({ts:g} s)")
-    sizes = (
-        ("duration", samples, MAX_SAMPLES, f"controller samples of {ts:g} s"),
-        ("plant_step", s.duration / s.plant_step, MAX_PLANT_STEPS, "RK4 steps"),
-        ("wind.sample_time", s.duration / s.wind.sample_time if s.wind.enabled else 0,
-         MAX_SERIES, "wind samples"),
-        ("disturbance.period", s.duration / s.disturbance.period if s.disturbance.enabled
-         else 0, MAX_SERIES, "disturbance draws"),
-    )
-    for field_name, n, limit, what in sizes:
-        if n > limit:
-            raise ConfigError(f"{field_name}: a {s.duration:g} s flight would need {n:.3g} "
-                              f"{what}; the limit is {limit:,} (memory and time); fly a shorter "
-                              f"duration or a coarser step")
-    if s.estimator.kind != "truth":
-        s.sensors.check_sample_time(ts, s.duration)
-    delay = delay_steps(s.faults.control_delay, ts)
-    if delay * ts > s.duration:
-        raise ConfigError(f"faults.control_delay: {s.faults.control_delay:g} s is longer than "
-                          f"the flight ({s.duration:g} s)")
 
 
 def _paper(name: str, trajectory: Trajectory, disturbed: bool) -> Scenario:
