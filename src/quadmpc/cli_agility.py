@@ -96,8 +96,8 @@ def cmd_agility(args) -> int:
                                every_cell=args.every_cell)
     check(scenario, controllers, settings)
     checks = path_checks(scenario, settings)  # once per cell: its warning and its demands
-    labels = {f: f"{scenario.name} at {f:g} Hz" for f in checks}  # a warning line per cell
-    warn((), checks={labels[f]: replace(found, label=labels[f]) for f, found in checks.items()})
+    cells = (replace(found, label=f"{scenario.name} at {f:g} Hz") for f, found in checks.items())
+    warn((), checks={cell.label: cell for cell in cells})  # a warning line per cell
     out = prepare_out(args.out)
     n = len(settings.frequencies)
     with progress(None, len(controllers) * n, "flight", "agility") as bar:
