@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
 from ._numba.cache import write_manifest
 from ._numba.jit import ENABLED
@@ -33,43 +35,53 @@ def _kernel(controller: str) -> str | None:
     return CONTROLLERS.entry(controller).flight_kernel
 
 
-GROUPS = (
-    ("estimators", ALL_CONTROLLERS, ({"estimator": EstimatorSettings(kind="ekf")},
-                                     {"estimator": EstimatorSettings(kind="raw")})),
-    ("cascades", tuple(c for c in ALL_CONTROLLERS if _kernel(c) == "cascade"), ({},)),
-    ("baselines", tuple(c for c in ALL_CONTROLLERS if _kernel(c) != "cascade"), ({},)),
-    ("plant effects", ALL_CONTROLLERS,
-     ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
-    ("plant effects with sensors", ("lqr-i",),
-     tuple({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
-            "estimator": EstimatorSettings(kind=kind)} for kind in ("ekf", "raw"))),
-    ("sample by sample", ALL_CONTROLLERS, ({},)),
-    ("delay between samples with sensors", ("lqr-i",),
-     ({"estimator": EstimatorSettings(kind="ekf"), "faults": FaultSettings(control_delay=0.015)},)),
-    ("kernels called from Python", (), ()),
-)
-"""What is compiled, as ``(name, controllers, variants)``: each controller flies the paper's
-four scenarios once per variant (scenario fields to change). The cascades and the baselines
-fly as one compiled call each: on the paper's plant, with the built-in estimators (and
-their sensors) and with the plant's extra effects (motors, rotor aerodynamics: the same
-compiled flight, whatever the motors' constants, rates or delays); with an estimator and the
-plant's effects together the plant flies from Python (its own RK4 kernel, and the raw
-feedback's ``raw_state``, the same for every controller: one controller flies it). Longest
-first, so that two processes finish together: the groups share few kernels, and each
-process compiles what it needs only once. The last group flies sample by sample
-(:data:`SAMPLE_BY_SAMPLE`): each controller's sample and the plant's side of it as compiled
-calls from Python (``simulation.flight.COMPILE_FLIGHTS`` off), the path a user's plant or
-controller takes and the tests comparing the two paths fly (one plant signature covers the
-paper's plant and the extended one). With sensors, a delay between samples flies its
-samples in segments from Python (the plant object's own kernel, called from Python).
-The last, ``kernels called from Python``, flies nothing: it calls once each kernel that the
-flights only inline (:func:`call_kernels_from_python`)."""
+@dataclass(frozen=True)
+class Flights:
+    """A group of compiling flights: each of ``controllers`` flies the paper's four scenarios
+    once per variant (scenario fields to change), :data:`SECONDS` each.
 
-SAMPLE_BY_SAMPLE = frozenset({"sample by sample"})
-"""The groups of :data:`GROUPS` flown with whole-flight compilation off."""
+    Attributes
+    ----------
+    name : str
+        What the build prints beside its time.
+    controllers : tuple of str
+    variants : tuple of dict
+    sample_by_sample : bool
+        Fly with whole-flight compilation off (``simulation.flight.COMPILE_FLIGHTS``): each
+        controller's sample and the plant's side of it as compiled calls from Python.
+    """
 
-FROM_PYTHON = frozenset({"kernels called from Python"})
-"""The groups of :data:`GROUPS` that call kernels instead of flying."""
+    name: str
+    controllers: tuple[str, ...]
+    variants: tuple[dict, ...]
+    sample_by_sample: bool = False
+
+    def run(self) -> None:
+        """Fly the group (compiling, or loading, every kernel its flights use)."""
+        from .scenarios import simulate
+        from .simulation import flight
+
+        whole = flight.COMPILE_FLIGHTS
+        flight.COMPILE_FLIGHTS = whole and not self.sample_by_sample
+        try:
+            for scenario in variant_scenarios(self.controllers, self.variants):
+                simulate(scenario, seed=0)
+        finally:
+            flight.COMPILE_FLIGHTS = whole
+
+
+@dataclass(frozen=True)
+class KernelCalls:
+    """A group that flies nothing: it calls kernels from Python, once each
+    (``call``, a module-level function, so that the group pickles for the pool)."""
+
+    name: str
+    call: Callable[[], None]
+
+    def run(self) -> None:
+        """Call the kernels (compiling, or loading, each call's signature)."""
+        self.call()
+
 
 SECONDS = 1.0
 """Length of each compiling flight (s): the kernels' types do not depend on it."""
@@ -83,25 +95,6 @@ def variant_scenarios(controllers: tuple[str, ...], variants: tuple[dict, ...]) 
     return [builtin(name).with_(controller=controller, duration=SECONDS, steady_from=None,
                                 **variant)
             for variant in variants for controller in controllers for name in PAPER_SCENARIOS]
-
-
-def compile_group(group: tuple) -> float:
-    """Fly a group of :data:`GROUPS` (compiling, or loading, every kernel its flights use);
-    returns the wall time (s)."""
-    from .scenarios import simulate
-    from .simulation import flight
-
-    start, whole = time.perf_counter(), flight.COMPILE_FLIGHTS
-    if group[0] in FROM_PYTHON:
-        call_kernels_from_python()
-        return time.perf_counter() - start
-    flight.COMPILE_FLIGHTS = whole and group[0] not in SAMPLE_BY_SAMPLE
-    try:
-        for scenario in variant_scenarios(*group[1:]):
-            simulate(scenario, seed=0)
-    finally:
-        flight.COMPILE_FLIGHTS = whole
-    return time.perf_counter() - start
 
 
 def call_kernels_from_python() -> None:
@@ -186,6 +179,48 @@ def _call_plant_kernels() -> None:
     clock_us(np.zeros(2, np.int64))
 
 
+GROUPS = (
+    Flights("estimators", ALL_CONTROLLERS, ({"estimator": EstimatorSettings(kind="ekf")},
+                                            {"estimator": EstimatorSettings(kind="raw")})),
+    Flights("cascades", tuple(c for c in ALL_CONTROLLERS if _kernel(c) == "cascade"), ({},)),
+    Flights("baselines", tuple(c for c in ALL_CONTROLLERS if _kernel(c) != "cascade"), ({},)),
+    Flights("plant effects", ALL_CONTROLLERS,
+            ({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True)},)),
+    Flights("plant effects with sensors", ("lqr-i",),
+            tuple({"plant": PlantSettings(motor_dynamics=True, rotor_aero=True),
+                   "estimator": EstimatorSettings(kind=kind)} for kind in ("ekf", "raw"))),
+    Flights("sample by sample", ALL_CONTROLLERS, ({},), sample_by_sample=True),
+    Flights("delay between samples with sensors", ("lqr-i",),
+            ({"estimator": EstimatorSettings(kind="ekf"),
+              "faults": FaultSettings(control_delay=0.015)},)),
+    KernelCalls("kernels called from Python", call_kernels_from_python),
+)
+"""What is compiled: :class:`Flights` (each controller flies the paper's four scenarios once
+per variant) and :class:`KernelCalls`. The cascades and the baselines fly as one compiled
+call each: on the paper's plant, with the built-in estimators (and their sensors) and with
+the plant's extra effects (motors, rotor aerodynamics: the same compiled flight, whatever
+the motors' constants, rates or delays); with an estimator and the plant's effects together
+the plant flies from Python (its own RK4 kernel, and the raw feedback's ``raw_state``, the
+same for every controller: one controller flies it). Longest first, so that two processes
+finish together: the groups share few kernels, and each process compiles what it needs only
+once. The group ``sample by sample`` flies so (:attr:`Flights.sample_by_sample`): each
+controller's sample and the plant's side of it as compiled calls from Python
+(``simulation.flight.COMPILE_FLIGHTS`` off), the path a user's plant or controller takes and
+the tests comparing the two paths fly (one plant signature covers the paper's plant and the
+extended one). With sensors, a delay between samples flies its samples in segments from
+Python (the plant object's own kernel, called from Python). The last, ``kernels called from
+Python`` (:class:`KernelCalls`), flies nothing: it calls once each kernel that the flights
+only inline (:func:`call_kernels_from_python`)."""
+
+
+def compile_group(group: Flights | KernelCalls) -> float:
+    """Run a group of :data:`GROUPS` (compiling, or loading, every kernel it uses); returns
+    the wall time (s)."""
+    start = time.perf_counter()
+    group.run()
+    return time.perf_counter() - start
+
+
 def precompile(workers: int = 2) -> list[float]:
     """Compile every group of :data:`GROUPS` on up to ``workers`` processes; returns each
     group's wall time (s). Does nothing (returns ``[]``) when numba is off."""
@@ -205,7 +240,7 @@ def main() -> int:
         print("quadmpc: numba is off (QUADMPC_JIT=0 or not installed); nothing compiled")
         return 0
     write_manifest()
-    groups = ", ".join(f"{group[0]} {t:.1f} s" for group, t in zip(GROUPS, times))
+    groups = ", ".join(f"{group.name} {t:.1f} s" for group, t in zip(GROUPS, times))
     print(f"quadmpc: compiled the built-in flights in {time.perf_counter() - start:.1f} s "
           f"({groups})")
     return 0

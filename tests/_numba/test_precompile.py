@@ -176,9 +176,9 @@ def test_what_the_build_calls_needs_only_the_build_requirements():
     assert "daqp" in absent
     code = ("import sys\n"
             f"for name in {absent!r}:\n    sys.modules[name] = None  # not importable\n"
-            "from quadmpc.precompile import FROM_PYTHON, GROUPS, compile_group\n"
-            "for group in GROUPS:\n"
-            "    if group[0] in FROM_PYTHON:\n        compile_group(group)\n")
+            "from quadmpc.precompile import GROUPS, KernelCalls, compile_group\n"
+            "called = [compile_group(g) for g in GROUPS if isinstance(g, KernelCalls)]\n"
+            "assert called, 'no group calls kernels'\n")
     done = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, QUADMPC_JIT="0"),
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
