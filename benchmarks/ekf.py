@@ -29,6 +29,8 @@ if os.environ.get("OPENBLAS_NUM_THREADS") != "1":
 
 import numpy as np  # noqa: E402
 
+from quadmpc._numba.jit import jit  # noqa: E402
+
 N = 15  # the error state
 FLIGHTS = ("truth, compiled", "raw, compiled", "EKF without channel, compiled",
            "EKF, compiled", "EKF, sample by sample")
@@ -105,23 +107,25 @@ def propagate_time(scenario) -> float:
     return best / n
 
 
+@jit
+def products(a, b, out, times):
+    """``times`` products ``a @ b`` into ``out`` as scalar loops (the propagation's style).
+    Module-level, so numba's on-disk cache keeps it (``benchmarks/__pycache__``): only the
+    first run on a machine compiles it (2 s)."""
+    for _ in range(times):
+        for i in range(a.shape[0]):
+            for j in range(b.shape[1]):
+                acc = 0.0
+                for k in range(a.shape[1]):
+                    acc += a[i, k] * b[k, j]
+                out[i, j] = acc
+        a[0, 0] = out[0, 0] * 1e-9  # a dependency: the loop is not hoisted
+    return out
+
+
 def flop_rates() -> dict:
     """FLOP/s of 15 x 15 matrix products as scalar compiled loops (the propagation's
     style) and through BLAS (numpy's dgemm, one thread, 500 x 500): best of five."""
-    from quadmpc._numba.jit import jit
-
-    @jit
-    def products(a, b, out, times):
-        for _ in range(times):
-            for i in range(a.shape[0]):
-                for j in range(b.shape[1]):
-                    acc = 0.0
-                    for k in range(a.shape[1]):
-                        acc += a[i, k] * b[k, j]
-                    out[i, j] = acc
-            a[0, 0] = out[0, 0] * 1e-9  # a dependency: the loop is not hoisted
-        return out
-
     rng = np.random.default_rng(0)
     a, b, out = rng.standard_normal((N, N)), rng.standard_normal((N, N)), np.empty((N, N))
     products(a, b, out, 1)
