@@ -1,6 +1,7 @@
 """Issue 19's cost figures: the actuator-aware inner loop at lpv-mpc-of's defaults.
 
     python benchmarks/actuators.py [--flights 5] [--qps 1000000]   (--qps 0: flights only)
+                                   [--seconds 100]   (the suite's smoke run: 10)
     python benchmarks/actuators.py --qps 0 --processes 5 --flights 3
 
 1. **Flight time, same process, alternating**: the paper's flight (``lpv-mpc``, disturbed
@@ -78,28 +79,32 @@ def _fly(scenario, compiled: bool) -> float:
     return wall
 
 
-def flight_times(flights: int) -> dict[str, list[float]]:
-    """Wall times (s) of each of :data:`FLIGHTS`, alternating in this process."""
-    for scenario, compiled in FLIGHTS.values():
+def flight_times(flights: int, seconds: float = 100.0) -> dict[str, list[float]]:
+    """Wall times (s) of each of :data:`FLIGHTS`, ``seconds`` long, alternating in this
+    process."""
+    timed = {name: (scenario.with_(duration=seconds), compiled)
+             for name, (scenario, compiled) in FLIGHTS.items()}
+    for scenario, compiled in timed.values():
         _fly(scenario, compiled)  # compile / warm
     out = {name: [] for name in FLIGHTS}
     for _ in range(flights):
-        for name, (scenario, compiled) in FLIGHTS.items():
+        for name, (scenario, compiled) in timed.items():
             out[name].append(_fly(scenario, compiled))
     return out
 
 
-def fresh_processes(processes: int, flights: int) -> None:
+def fresh_processes(processes: int, flights: int, seconds: float) -> None:
     """:func:`flight_times` in ``processes`` fresh processes: per flight, the median over
     the processes of each one's median wall time and ratio to the paper's (and their
     ranges), as Markdown."""
     runs = []
     for _ in range(processes):
-        out = subprocess.run([sys.executable, __file__, "--json", "--flights", str(flights)],
+        out = subprocess.run([sys.executable, __file__, "--json", "--flights", str(flights),
+                              "--seconds", str(seconds)],
                              check=True, capture_output=True, text=True).stdout
         runs.append(json.loads(out.splitlines()[-1]))
     paper = next(iter(FLIGHTS))
-    print(f"| flight (disturbed circle, 100 s) | median wall time ({processes} processes x "
+    print(f"| flight (disturbed circle, {seconds:g} s) | median wall time ({processes} processes x "
           f"{flights} alternating) | / paper's (range) |\n|---|---|---|")
     for name in FLIGHTS:
         walls = [statistics.median(run[name]) for run in runs]
@@ -151,22 +156,25 @@ def _summary(times: np.ndarray, iterations: np.ndarray, fallbacks: int) -> dict[
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--flights", type=int, default=5)
+    parser.add_argument("--seconds", type=float, default=100.0,
+                        help="length of the timed flights (s; the QP counts above are 100 s's)")
     parser.add_argument("--qps", type=int, default=1_000_000)
     parser.add_argument("--processes", type=int, default=1,
                         help="flight times as medians over this many fresh processes")
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.json:  # one fresh process of fresh_processes
-        print(json.dumps(flight_times(args.flights)))
+        print(json.dumps(flight_times(args.flights, args.seconds)))
         return
     if args.processes > 1:
-        fresh_processes(args.processes, args.flights)
+        fresh_processes(args.processes, args.flights, args.seconds)
         if args.qps > 0:
             print_step_statistics(args.qps)
         return
-    times = flight_times(args.flights)
+    times = flight_times(args.flights, args.seconds)
     paper = statistics.median(next(iter(times.values())))
-    print(f"| flight (disturbed circle, 100 s) | median wall time ({args.flights} alternating) "
+    print(f"| flight (disturbed circle, {args.seconds:g} s) | median wall time ({args.flights} "
+          "alternating) "
           "| / paper's |\n|---|---|---|")
     for name, walls in times.items():
         median = statistics.median(walls)

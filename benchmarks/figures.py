@@ -2,12 +2,14 @@
 (kept canvases, PNG zlib level 1, fixed axes titles) against the path before it (a new
 figure each time, zlib level 6, matplotlib's automatic title placement), alternating.
 
-    python benchmarks/figures.py [--rounds 4]
+    python benchmarks/figures.py [--rounds 4] [--figures 22]
 
 Flies the paper's four scenarios with the five controllers of ``reproduce`` (seed 0), then
 draws its 22 figures (the paper's five per trajectory and the comparison's three per
 scenario) once to warm up and ``--rounds`` times per path, alternating, and prints the CPU
 time per pass (``time.process_time``), the medians and their ratio, and the PNG sizes.
+``--figures N`` draws N of the 22, one of each kind first (the suite's smoke run: 7, one per
+kind; a pass's time is then that of those N).
 """
 
 from __future__ import annotations
@@ -48,6 +50,16 @@ def figure_jobs(out: Path) -> list[tuple]:
     return jobs
 
 
+def some_of(jobs: list[tuple], n: int) -> list[tuple]:
+    """``n`` of ``jobs`` in their order (reproduce's): the first of each kind of figure
+    (``job[0]``) chosen first, then the others."""
+    first = {}
+    for index, job in enumerate(jobs):
+        first.setdefault(job[0], index)
+    chosen = sorted(range(len(jobs)), key=lambda i: (i not in first.values(), i))[:n]
+    return [jobs[i] for i in sorted(chosen)]
+
+
 def one_pass(jobs: list[tuple], path: str) -> float:
     """CPU seconds to draw every job along ``path``."""
     plots.PNG_COMPRESS_LEVEL, plots.FIXED_TITLES, plots.canvas.reusing = PATHS[path]
@@ -61,9 +73,13 @@ def one_pass(jobs: list[tuple], path: str) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=4)
+    parser.add_argument("--figures", type=int, default=None,
+                        help="draw this many of the figures, one of each kind first")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         jobs = figure_jobs(Path(tmp))
+        every = len(jobs)
+        jobs = some_of(jobs, every if args.figures is None else args.figures)
         times = {path: [] for path in PATHS}
         sizes = {}
         for path in PATHS:
@@ -72,7 +88,8 @@ def main() -> None:
             for path in PATHS:
                 times[path].append(one_pass(jobs, path))
                 sizes[path] = sum(job[3].stat().st_size for job in jobs)
-    print(f"## {len(jobs)} figures of reproduce, one process, {args.rounds} rounds alternating\n")
+    print(f"## {len(jobs)} of the {every} figures of reproduce, one process, {args.rounds} "
+          "rounds alternating\n")
     print("| path | CPU per pass (s), median (range) | PNG bytes |\n|---|---|---|")
     for path, t in times.items():
         print(f"| {path} | {statistics.median(t):.2f} ({min(t):.2f}-{max(t):.2f}) | "

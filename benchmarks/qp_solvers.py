@@ -7,10 +7,12 @@ microseconds (wall time of the Python call) and the worst deviation of the
 first move from DAQP's answer (N m) and worst constraint violation (as a fraction of Omega_max^2).
 
 Run with single-threaded BLAS:  OPENBLAS_NUM_THREADS=1 python benchmarks/qp_solvers.py
+[--qps 400] [--repeats 5]   (the suite's smoke run: --qps 40 --repeats 1)
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import sys
 import time
@@ -23,10 +25,12 @@ from quadmpc.scenarios import builtin, simulate
 
 
 def capture(scenario, n_max=400):
-    """Run ``scenario`` (with a QP back-end called from Python) recording every QP solved."""
+    """Run ``scenario`` (with a QP back-end called from Python) recording its first ``n_max``
+    QPs; it flies no longer than those take (one QP per MPC period)."""
     from dataclasses import replace
 
-    scenario = scenario.with_(mpc=replace(scenario.mpc, solver="daqp"))
+    duration = min(scenario.duration, n_max * scenario.mpc.period)
+    scenario = scenario.with_(mpc=replace(scenario.mpc, solver="daqp"), duration=duration)
     problems = []
     original = AttitudeMpc.step
 
@@ -160,10 +164,15 @@ def measure(problems, make, repeats=5):
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--qps", type=int, default=400, help="QPs captured per problem set")
+    parser.add_argument("--repeats", type=int, default=5, help="timed passes per solver")
+    args = parser.parse_args()
     clean = builtin("circle-disturbed")
     narrow = builtin("helix-takeoff").with_(
         params=QuadrotorParams(rotor_min_rpm=4000.0, rotor_max_rpm=5600.0), duration=40.0)
-    sets = {"paper circle, disturbed": capture(clean), "take-off, narrow limits": capture(narrow)}
+    sets = {"paper circle, disturbed": capture(clean, args.qps),
+            "take-off, narrow limits": capture(narrow, args.qps)}
     print("| problem set | solver | median (us) | p99 (us) | max abs(first move - DAQP) (N m) "
           "| max violation (fraction of Omega_max^2) |")
     print("|---|---|---|---|---|---|")
@@ -171,7 +180,7 @@ def main() -> int:
         reference = None
         for name, make in CANDIDATES.items():
             try:
-                per_qp, moves, violation = measure(problems, make)
+                per_qp, moves, violation = measure(problems, make, args.repeats)
             except ImportError as exc:
                 print(f"| {set_name} | {name} | not installed ({exc}) | | | |")
                 continue

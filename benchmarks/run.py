@@ -26,8 +26,8 @@ Prints, as Markdown:
 9. each controller's compiled flight against its sample-by-sample loop (``--only compiled``).
 
 Every flight is 100 s unless ``--seconds`` says otherwise (the smoke test in
-tests/test_benchmarks.py flies 2 s and leaves out the cold-cache reproduce, which compiles
-every kernel: minutes).
+tests/test_benchmarks.py flies 2 s, one pass per median, and leaves out ``reproduce``: the
+cold-cache run compiles every kernel, minutes; the warm one is the command tests/cli/ runs).
 
 Re-executes itself with single-threaded BLAS (must be set before numpy loads).
 """
@@ -230,9 +230,11 @@ def section_reproduce(args) -> None:
             else None
         warm = [command_time(exe + ["--out", str(Path(tmp) / f"w{i}")])
                 for i in range(args.reproduce_runs)]
+    timed = (f"median {statistics.median(warm):.1f} s over {len(warm)} "
+             f"({', '.join(f'{w:.1f}' for w in warm)})" if warm else
+             "not timed (--reproduce-runs 0)")
     print(f"## quadmpc reproduce (4 paper flights + 12 baseline flights, 18 figures)\n\n"
-          f"warm compile cache: median {statistics.median(warm):.1f} s over {len(warm)} "
-          f"({', '.join(f'{w:.1f}' for w in warm)}); cold cache (first run ever): "
+          f"warm compile cache: {timed}; cold cache (first run ever): "
           + (f"{cold:.1f} s\n" if cold is not None else "not timed (--no-cold)\n"))
 
 
@@ -258,7 +260,7 @@ def section_offset_free(args) -> None:
     scenario = paper()
     for name in medians:  # warm: compile and cache
         simulate(scenario.with_(controller=name))
-    for _ in range(max(args.repeats, 5)):
+    for _ in range(args.repeats):
         for name, m in medians.items():
             log = simulate(scenario.with_(controller=name)).log
             m["mpc"].append(float(np.median(log.solve_us)))
@@ -296,7 +298,7 @@ def section_plants(args) -> None:
     mix, geom = np.array(mixing_matrix(p)), np.ascontiguousarray(rotor_geometry(p))
     aero = np.array([p.rotor_drag, p.inflow_drag, p.translational_lift, *p.parasitic_drag])
     print("## Plants\n\nOne RK4 step of 0.02 s, compiled kernels, median over "
-          f"{max(args.repeats, 5)} passes: as flown (5 steps per call, the call's dispatch "
+          f"{args.repeats} passes: as flown (5 steps per call, the call's dispatch "
           "shared by them) and the step itself (500 steps per call).\n\n"
           "| one RK4 step | as flown (us) | ratio | step itself (us) | ratio |\n"
           "|---|---|---|---|---|")
@@ -319,7 +321,7 @@ def section_plants(args) -> None:
             f()
         per_step = {k: [] for k in calls}
         calls_per_pass = 50000 // steps
-        for _ in range(max(args.repeats, 5)):
+        for _ in range(args.repeats):
             for name, f in calls.items():
                 t0 = time.perf_counter()
                 for _ in range(calls_per_pass):
@@ -333,7 +335,7 @@ def section_plants(args) -> None:
     print()
     effects = PlantSettings(motor_dynamics=True, rotor_aero=True)
     flights = {"paper plant": scenario, "motors + aero": scenario.with_(plant=effects)}
-    med = alternating_flight_times(flights, max(args.repeats, 5))
+    med = alternating_flight_times(flights, args.repeats)
     print(f"| {SECONDS:g} s flight, lpv-mpc, circle disturbed | median (s) |\n|---|---|")
     for name, v in med.items():
         print(f"| {name} | {v:.3f} |")
@@ -389,7 +391,7 @@ def section_estimation(args) -> None:
     for filt in filters.values():
         filt.reset(scenario.initial_state(), Sensors(ekf.sensors, scenario.params.gravity, 0))
     per_sample = {name: [] for name in filters}
-    for _ in range(max(args.repeats, 5)):
+    for _ in range(args.repeats):
         for name, filt in filters.items():
             t0 = time.perf_counter()
             n_imu = 0
@@ -405,7 +407,7 @@ def section_estimation(args) -> None:
     # The EKF flight runs the sample-by-sample loop; issue 10's ratio compares it with truth
     # feedback on that same loop. The truth flight's whole-flight compiled call (issue 13)
     # is timed too, for scale, but it is not the ratio's denominator.
-    repeats = max(args.repeats, 5)
+    repeats = args.repeats
     simulator.COMPILE_FLIGHTS, compiled = False, simulator.COMPILE_FLIGHTS
     try:
         med = alternating_flight_times({TRUTH: scenario, EKF_FLIGHT: ekf}, repeats)
@@ -445,7 +447,7 @@ def section_compiled(args) -> None:
     sample by sample from Python, alternating in the same process."""
     import quadmpc.simulation.flight as simulator
 
-    repeats = max(args.repeats, 5)
+    repeats = args.repeats
     print(f"## Compiled flights against the sample-by-sample loop ({SECONDS:g} s disturbed helix, "
           f"median of {repeats}, alternating)\n")
     print("| controller | compiled (s) | sample by sample (s) | ratio |\n|---|---|---|---|")
@@ -473,7 +475,9 @@ SECTIONS = {"flight": section_flight, "compiled": section_compiled, "mpc": secti
 def main() -> int:
     global SECONDS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="passes (flights) per median in every section; the single "
+                             "flight's at least 9")
     parser.add_argument("--campaign-flights", type=int, default=200)
     parser.add_argument("--campaign-workers", default="1,2",
                         type=lambda v: [int(w) for w in v.split(",")])
@@ -483,7 +487,8 @@ def main() -> int:
     parser.add_argument("--cold", action=argparse.BooleanOptionalAction, default=True,
                         help="time the first reproduce with an empty compile cache (minutes)")
     parser.add_argument("--reproduce-runs", type=int, default=3,
-                        help="warm-cache reproduce runs timed (default 3)")
+                        help="warm-cache reproduce runs timed (default 3; 0: none, the "
+                             "suite's smoke run, which tests/cli/ runs reproduce for)")
     parser.add_argument("--rotorpy-seconds", type=float, default=100.0,
                         help="length of the RotorPy backend's flight (s; default 100)")
     args = parser.parse_args()

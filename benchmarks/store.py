@@ -1,15 +1,16 @@
 """The campaign store at scale: 100,000 short flights on 2 workers, then killed and resumed.
 
     python benchmarks/store.py [--flights 100000] [--workers 2] [--duration 10]
+                               [--summaries 3] [--no-warm]
 
 Prints: wall time of the uninterrupted campaign, files in the store after it (it compacts
 itself at the end), peak memory (RSS) of the driver and of the largest worker, the time of
 a summary of the whole store (pyarrow streaming, as ``sweep`` does; DuckDB's same query
-beside it; ``quadmpc sweep --limit 0``, which lists the stored ids and rewrites the summary,
-in a fresh process), and then the same campaign interrupted twice by SIGKILL (first a worker
-and then the driver, then the driver again) and resumed: row count and values against the
-uninterrupted run. Flights: the paper's lpv-mpc on the paper plant (circle, disturbed), the
-cheapest compiled flight.
+beside it; the median over ``--summaries`` fresh processes; ``quadmpc sweep --limit 0``,
+which lists the stored ids and rewrites the summary, in a fresh process), and then the same
+campaign interrupted twice by SIGKILL (first a worker and then the driver, then the driver
+again) and resumed: row count and values against the uninterrupted run. Flights: the
+paper's lpv-mpc on the paper plant (circle, disturbed), the cheapest compiled flight.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -152,12 +154,18 @@ def main() -> None:
     parser.add_argument("--flights", type=int, default=100_000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--summaries", type=int, default=3,
+                        help="fresh processes timing the store's summary (the median)")
+    parser.add_argument("--warm", action=argparse.BooleanOptionalAction, default=True,
+                        help="load (or compile) the kernels in an untimed sweep first "
+                             "(the suite's smoke run leaves it out: nothing it prints is judged)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as tmp:
         tmp = Path(tmp)
         campaign = write_campaign(tmp, args.flights, args.duration)
-        (tmp / "warm").mkdir()  # compile (or load) the kernels once, untimed
-        python(_DRIVER, write_campaign(tmp / "warm", 4, 2.0), tmp / "warm" / "out", 1)
+        if args.warm:  # compile (or load) the kernels once, untimed
+            (tmp / "warm").mkdir()
+            python(_DRIVER, write_campaign(tmp / "warm", 4, 2.0), tmp / "warm" / "out", 1)
         full = python(_DRIVER, campaign, tmp / "full", args.workers)
         print(f"## Store: {args.flights:,} flights x {args.duration:g} s, "
               f"{args.workers} workers\n")
@@ -165,11 +173,12 @@ def main() -> None:
               f"({full['flights'] / full['wall']:.0f} flights/s), {full['flights']:,} rows, "
               f"{full['files']} files after compaction; peak RSS driver "
               f"{full['parent_mib']:.0f} MiB, largest worker {full['worker_mib']:.0f} MiB")
-        summaries = [python(_SUMMARY, campaign, tmp / "full") for _ in range(3)]
-        med = sorted(s["pyarrow_s"] for s in summaries)[1]
-        line = f"summary of the whole store (median of 3 fresh processes): pyarrow {med:.2f} s"
+        summaries = [python(_SUMMARY, campaign, tmp / "full") for _ in range(args.summaries)]
+        med = statistics.median(s["pyarrow_s"] for s in summaries)
+        line = (f"summary of the whole store (median of {len(summaries)} fresh processes): "
+                f"pyarrow {med:.2f} s")
         if "duckdb_s" in summaries[0]:
-            line += f", DuckDB {sorted(s['duckdb_s'] for s in summaries)[1]:.2f} s"
+            line += f", DuckDB {statistics.median(s['duckdb_s'] for s in summaries):.2f} s"
         print(line)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "quadmpc.cli", "sweep", str(campaign), "--out",

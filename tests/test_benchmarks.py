@@ -22,7 +22,7 @@ import pytest
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 SMALLEST = {
-    "actuators.py": ["--flights", "1", "--qps", "0"],
+    "actuators.py": ["--flights", "1", "--qps", "0", "--seconds", "10"],
     "agile_grid.py": ["--controllers", "lpv-mpc-of", "--frequencies", "0.1", "--presets",
                       "crazyflie", "--plants", "ideal", "--duration", "6"],
     "agile_regression.py": ["--seeds", "1", "--duration", "6", "--only", "crazyflie-real"],
@@ -30,16 +30,17 @@ SMALLEST = {
     "cold_flight.py": ["--rounds", "1", "--keep-cache", "--seconds", "1", "--flights", "1"],
     "ekf.py": ["--processes", "1", "--repeats", "1"],
     "export_flops.py": ["--scale", "0.05"],
-    "figures.py": ["--rounds", "1"],
+    "figures.py": ["--rounds", "1", "--figures", "7"],
     "flight_hashes.py": ["--only", "hover/lqr"],
     "fresh.py": ["--processes", "1", "--flights", "1", "--plain", "0"],
     "peers.py": ["--duration", "1"],
-    "qp_solvers.py": [],
+    "qp_solvers.py": ["--qps", "40", "--repeats", "1"],
     "realtime.py": ["--flights", "1", "--workers", "1"],
     "record_kinds.py": ["--runs", "1", "--variants", "b"],
     "run.py": ["--repeats", "1", "--campaign-flights", "2", "--campaign-workers", "1",
-               "--rotorpy-seconds", "2", "--seconds", "2", "--no-cold", "--reproduce-runs", "1"],
-    "store.py": ["--flights", "4", "--workers", "1", "--duration", "1"],
+               "--rotorpy-seconds", "2", "--seconds", "2", "--no-cold", "--reproduce-runs", "0"],
+    "store.py": ["--flights", "4", "--workers", "1", "--duration", "1", "--summaries", "1",
+                 "--no-warm"],
 }
 """The arguments of each script's smallest run (``first_run.py``: see the module doc)."""
 
