@@ -37,8 +37,12 @@ PEERS = ("nmpc", "tinympc")  # flown from Python, sample by sample: slow, as in 
 @pytest.mark.parametrize("controller", [pytest.param(c, marks=pytest.mark.slow) if c in PEERS
                                         else c for c in sorted(CONTROLLERS)])
 def test_every_controller_flies_the_circle_on_every_preset(name, controller):
+    # the steady window from 20 s: half a lap (to 40 s), or 5 s for the NMPC, each of whose
+    # samples is an optimisation from Python (its error there is below 1e-5 m on both
+    # presets over either window, 2026-12-24: 5 s tell as much)
+    duration = 25.0 if controller == "nmpc" else 40.0
     result = simulate(builtin("circle").with_(controller=controller, params=preset(name),
-                                              duration=40.0))
+                                              duration=duration))
     assert result.status == "ok", result.reason
     assert max(result.rmse(20.0)[k] for k in "xyz") < 0.01
 
