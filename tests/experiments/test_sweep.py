@@ -143,14 +143,15 @@ def test_an_interrupted_sweep_resumes(tmp_path, workers):
     campaign_file = tmp_path / "c.toml"
     campaign_file.write_text(textwrap.dedent("""
         name = "long"
-        seeds = 200
+        seeds = 60
         duration = 20.0
         [grid]
         controller = ["lpv-mpc"]
         scenario = ["slow.toml"]
     """))
     # DAQP from Python keeps the flights in the sample-by-sample loop, so that the signal
-    # arrives while the campaign runs (compiled, all 200 take about a second)
+    # arrives while the campaign runs (about 70 ms a flight: 3 stored in 0.2 s, the 60 in 2-4
+    # s; compiled, 200 took about a second); the resumed run flies the rest
     (tmp_path / "slow.toml").write_text('base = "circle-disturbed"\n[mpc]\nsolver = "daqp"\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "quadmpc.cli", "sweep", str(campaign_file), "--out", str(out),
@@ -165,11 +166,11 @@ def test_an_interrupted_sweep_resumes(tmp_path, workers):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "rerun to resume" in err
     before = ResultStore(out).done()
-    assert 3 <= len(before) < 200
+    assert 3 <= len(before) < 60
     assert not list(flights.glob(".*.tmp"))
     assert main(["sweep", str(campaign_file), "--out", str(out), "--workers", "2"]) == 0
     df = ResultStore(out).read()
-    assert len(df) == 200 and df["flight_id"].is_unique
+    assert len(df) == 60 and df["flight_id"].is_unique
     assert len(ResultStore(out).files()) == 1  # the complete campaign was compacted
     # the values, not only the count: flights stored before the interrupt and flown after
     # it equal the same flights of an uninterrupted sweep (every column but the timings)
