@@ -158,7 +158,7 @@ def main() -> None:
                         help="fresh processes timing the store's summary (the median)")
     parser.add_argument("--warm", action=argparse.BooleanOptionalAction, default=True,
                         help="load (or compile) the kernels in an untimed sweep first "
-                             "(the suite's smoke run leaves it out: nothing it prints is judged)")
+                             "(the suite's smoke run leaves it out: it reads no timing)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as tmp:
         tmp = Path(tmp)

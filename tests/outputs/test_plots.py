@@ -31,8 +31,24 @@ def _pixels(path):
     return np.asarray(Image.open(path))
 
 
+@pytest.fixture(scope="module")
+def fresh_figures(flight_sets, tmp_path_factory):
+    """Each figure of the second set drawn on a fresh canvas, as pixels: what a kept or a
+    warm canvas must draw. Drawn once for the tests below (no test here changes
+    matplotlib's settings, and nothing else in the suite does)."""
+    _, second = flight_sets
+    folder = tmp_path_factory.mktemp("fresh")
+    fresh = {}
+    for name in plots.FIGURES:
+        canvas.forget()
+        plots.render((name, second, "", folder / f"{name}.png"))  # a fresh canvas
+        fresh[name] = _pixels(folder / f"{name}.png")
+    canvas.forget()
+    return fresh
+
+
 @pytest.mark.slow
-def test_a_kept_canvas_draws_the_fresh_figure(flight_sets, tmp_path):
+def test_a_kept_canvas_draws_the_fresh_figure(flight_sets, fresh_figures, tmp_path):
     first, second = flight_sets
     canvas.forget()
     for name in plots.FIGURES:
@@ -41,11 +57,8 @@ def test_a_kept_canvas_draws_the_fresh_figure(flight_sets, tmp_path):
         later = (name, second, "", tmp_path / f"{name}_b.png")
         plots.render(earlier)
         plots.render(later)  # on the kept canvas of the same shape
-        kept = _pixels(later[3])
         assert len(canvas._KEPT) == 1  # both drew on one canvas
-        canvas.forget()
-        plots.render(later)  # a fresh canvas
-        assert np.array_equal(kept, _pixels(later[3])), name
+        assert np.array_equal(_pixels(later[3]), fresh_figures[name]), name
         canvas.forget()
 
 
@@ -63,7 +76,8 @@ def test_figures_outside_render_are_new_and_closed_by_save(flight_sets, tmp_path
 
 @pytest.mark.slow
 @pytest.mark.parametrize("drawn", ["error", "every"])
-def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, tmp_path, drawn):
+def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, fresh_figures,
+                                                               tmp_path, drawn):
     """reproduce's workers draw, one after another, on canvases the warm-up built on flat
     flights (drawing the error figure there, as reproduce does, or every figure)."""
     _, second = flight_sets
@@ -77,8 +91,6 @@ def test_figures_drawn_after_the_warm_up_are_the_fresh_figures(flight_sets, tmp_
         plots.render((name, second, "", tmp_path / f"{name}.png"))
         warm[name] = _pixels(tmp_path / f"{name}.png")
     assert len(canvas._KEPT) == shapes  # each drawn on a warm canvas, none added
-    for name in plots.FIGURES:
-        canvas.forget()
-        plots.render((name, second, "", tmp_path / f"{name}.png"))
-        assert np.array_equal(warm[name], _pixels(tmp_path / f"{name}.png")), name
     canvas.forget()
+    for name in plots.FIGURES:
+        assert np.array_equal(warm[name], fresh_figures[name]), name
