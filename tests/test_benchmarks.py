@@ -33,7 +33,7 @@ SMALLEST = {
     "figures.py": ["--rounds", "1", "--figures", "7"],
     "flight_hashes.py": ["--only", "hover/lqr"],
     "fresh.py": ["--processes", "1", "--flights", "1", "--plain", "0"],
-    "peers.py": ["--duration", "1"],
+    "peers.py": ["--duration", "1", "--no-compile-model"],
     "qp_solvers.py": ["--qps", "40", "--repeats", "1"],
     "realtime.py": ["--flights", "1", "--workers", "1"],
     "record_kinds.py": ["--runs", "1", "--variants", "b"],
