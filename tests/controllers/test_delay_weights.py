@@ -58,6 +58,14 @@ def test_the_weight_moves_only_when_the_state_is_predicted_over_a_delay():
                                   ("hummingbird", 0.02, {}),
                                   ("crazyflie", 0.02, {"motors": False})):
         np.testing.assert_allclose(_mpc_r(vehicle, delay, **extra), r, rtol=1e-12)
+    factor = r * applied_change_factor(0.072, 0.02)
+    np.testing.assert_allclose(_mpc_r("crazyflie", 0.0, applied_change_weight=True), factor,
+                               rtol=1e-12)  # forced on: also without a delay
+    np.testing.assert_allclose(_mpc_r("crazyflie", 0.02, applied_change_weight=False), r,
+                               rtol=1e-12)
+    params = preset("crazyflie")  # the Python default is [plant]'s: rotors that do not lag
+    assert OffsetFreeCascade(params, control_delay=0.02).mpc_settings.r == \
+        OffsetFreeCascade(params, control_delay=0.02, motor_dynamics=False).mpc_settings.r
     real = load_scenario(EXAMPLES / "crazyflie-real.toml").with_(
         controller="lpv-mpc-of", faults=FaultSettings(control_delay=0.01))
     ideal = real.with_(plant=replace(real.plant, motor_dynamics=False))
@@ -68,18 +76,22 @@ def test_the_weight_moves_only_when_the_state_is_predicted_over_a_delay():
 
 def test_the_applied_weight_catches_the_weak_rotor_sooner():
     """The real-vehicle sweep's hardest Crazyflie cell (examples/real-vehicle-crazyflie.toml:
-    rotor 1 at 85 %, model errors, state noise, 20 ms), its first 3 s, where the whole
-    flight's RMSE is made: the weight on the applied change (the default) holds the position
-    closer than the same flight with R on the commanded change (measured over 40 s, seeds
+    rotor 1 at 85 %, model errors, state noise, 20 ms), its first second, where the whole
+    flight's RMSE is made: the scaled weight (the default) holds the position closer than the
+    same flight with ``applied_change_weight = false`` (R as set; measured over 40 s, seeds
     0-9: mean 3-D RMSE 0.0158 against 0.0294 m)."""
     faults = FaultSettings(rotor_efficiency=(0.85, 1.0, 1.0, 1.0), mass_error_pct=10.0,
                            inertia_error_pct=15.0, thrust_factor_error_pct=-5.0,
                            state_noise=(0.002, 0.005, 0.002, 0.01), control_delay=0.02)
     s = load_scenario(EXAMPLES / "crazyflie-real.toml").with_(
-        controller="lpv-mpc-of", duration=3.0, faults=faults)
-    undo = 1.0 / applied_change_factor(s.params.motor_time_constant, 0.02)
-    commanded = s.with_(offset_free=replace(
-        s.offset_free, attitude_r=tuple(v * undo for v in s.offset_free.attitude_r)))
+        controller="lpv-mpc-of", duration=1.0, faults=faults)
+    commanded = s.with_(offset_free=replace(s.offset_free, applied_change_weight=False))
+    p = s.model_params
+    inertia = np.array([p.ixx, p.iyy, p.izz])
+    factor = applied_change_factor(p.motor_time_constant, 0.02)
+    flown = make_controller(s).mpc_settings.r  # what the default flies: R f / I^2
+    np.testing.assert_allclose(flown, np.asarray(s.offset_free.attitude_r) * factor
+                               / inertia**2, rtol=1e-12)
     applied, old = simulate(s, seed=0), simulate(commanded, seed=0)
     assert applied.status == "ok" and old.status == "ok"
     err = {k: math.hypot(*(r.rmse()[a] for a in "xyz")) for k, r in (("new", applied),

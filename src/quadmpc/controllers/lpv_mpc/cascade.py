@@ -233,17 +233,19 @@ _ZERO3 = np.zeros(3)
 
 
 def offset_free_mpc(mpc: MpcSettings, settings: OffsetFreeSettings,
-                    params: QuadrotorParams, delay: float = 0.0) -> MpcSettings:
+                    params: QuadrotorParams, delay: float = 0.0,
+                    lagging_rotors: bool = False) -> MpcSettings:
     """The attitude MPC settings of ``lpv-mpc-of``: its own inner period, horizon (s) and
     weights, the rest from ``[mpc]``. The roll/pitch/yaw Delta-u weights are per unit of
     angular acceleration, ``r_k / I_k^2`` (so one tuning means the same on every airframe),
-    and on the applied moment's change when the state is predicted over the control delay
-    ``delay`` (s; :func:`.lag_rule.predicted_delay_weights`)."""
+    times the applied-change factor when ``[offset_free] applied_change_weight`` resolves on
+    for the control delay ``delay`` (s) and ``lagging_rotors`` (``[plant] motor_dynamics``;
+    :func:`.lag_rule.predicted_delay_weights`)."""
     period = settings.inner_period or mpc.period
     settings = lag_aware(settings, params, period)  # the horizon only: no outer period read
     step = settings.prediction_period
     step = None if step is None else period * max(1, round(step / period))  # whole samples
-    weights = predicted_delay_weights(settings, params, step or period, delay)
+    weights = predicted_delay_weights(settings, params, step or period, delay, lagging_rotors)
     inertia = np.array([params.ixx, params.iyy, params.izz])
     r = tuple(float(v) for v in np.asarray(weights) / inertia**2)
     horizon = settings.horizon_time if settings.horizon_time is not None else mpc.horizon_time
@@ -267,17 +269,17 @@ class OffsetFreeCascade(LpvMpcCascade):
                  mpc: MpcSettings = MpcSettings(),
                  settings: OffsetFreeSettings = OffsetFreeSettings(),
                  control_delay: float = 0.0, rotor_aero: bool = False,
-                 motor_dynamics: bool = True):
-        """``control_delay`` (s) and ``rotor_aero``: the scenario's delay and whether its
-        plant has rotor aerodynamics, followed unless ``settings.control_delay`` or
-        ``settings.drag_model`` says otherwise; ``motor_dynamics``: whether its rotors lag
-        (the MPC's Delta-u weight is put on the applied moment only then,
-        :func:`.lag_rule.predicted_delay_weights`)."""
+                 motor_dynamics: bool = False):
+        """``control_delay`` (s), ``rotor_aero`` and ``motor_dynamics``: the scenario's
+        delay and whether its plant has rotor aerodynamics and lagging rotors (the defaults
+        are ``[faults]``' and ``[plant]``'s), followed unless ``settings.control_delay``,
+        ``settings.drag_model`` or ``settings.applied_change_weight`` says otherwise
+        (:func:`.lag_rule.predicted_delay_weights`)."""
         outer = replace(position, period=settings.outer_period or position.period)
         settings = lag_aware(settings, params, outer.period)  # what flies (SPEC section 13)
         delay = control_delay if settings.control_delay is None else settings.control_delay
-        applied = delay if motor_dynamics else 0.0  # no lag to weigh through: R as set
-        super().__init__(params, outer, offset_free_mpc(mpc, settings, params, applied),
+        super().__init__(params, outer, offset_free_mpc(mpc, settings, params, delay,
+                                                        motor_dynamics),
                          params.motor_time_constant if settings.motor_model else 0.0,
                          settings.large_angle_model, delay, bool(settings.delay_state))
         self.settings = settings

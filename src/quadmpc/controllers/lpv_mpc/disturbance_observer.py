@@ -77,8 +77,10 @@ class OffsetFreeSettings:
         The attitude MPC's weights Q (1/rad^2), R and S for this cascade, per sample of
         0.1 s (:func:`quadmpc.controllers.lpv_mpc.attitude_mpc.weight_matrices`); R weighs
         the change of the commanded angular acceleration, (rad/s^2)^-2, i.e.
-        ``R_k / I_k^2`` on Delta u (the paper's Table 2 values stay with ``lpv-mpc``);
-        solver and discretization come from ``[mpc]``.
+        ``R_k / I_k^2`` on Delta u (the paper's Table 2 values stay with ``lpv-mpc``),
+        times :func:`.lag_rule.applied_change_factor` when ``applied_change_weight``
+        resolves on (the rule, :func:`.lag_rule.predicted_delay_weights`); solver and
+        discretization come from ``[mpc]``.
     force_time_constant, moment_time_constant : float
         Time constants (s) of the disturbance estimates' error (observer eigenvalue
         exp(-T / tau)).
@@ -139,6 +141,14 @@ class OffsetFreeSettings:
         (:func:`drag_acceleration`), so it integrates only what that model misses and the
         force compensation follows the drag without the observer's lag; None: when the
         plant has rotor aerodynamics (``[plant] rotor_aero``).
+    applied_change_weight : bool or None
+        The attitude MPC's R scaled by ``(1 - a) / (1 + a)``, ``a = exp(-T / tau)``
+        (:func:`.lag_rule.applied_change_factor`, T its prediction step, tau the motor time
+        constant): R retuned by the energy of the applied moment's changes after one command
+        step (:func:`.lag_rule.predicted_delay_weights`); None: when the plant's rotors lag
+        (``[plant] motor_dynamics``) and ``motor_model``, ``delay_state`` and a
+        ``control_delay`` > 0 hold (the gate, docs/controllers.md); true: always; false:
+        never.
     """
 
     inner_period: float | None = bounded(0.02, ge=2e-3, le=0.1)
@@ -169,6 +179,7 @@ class OffsetFreeSettings:
     control_delay: float | None = bounded(None, ge=0.0, le=1.0)
     delay_state: bool | None = None
     drag_model: bool | None = None
+    applied_change_weight: bool | None = None
 
     def __post_init__(self) -> None:
         one_of(self.disturbance_source, DISTURBANCE_SOURCES, "offset_free.disturbance_source")

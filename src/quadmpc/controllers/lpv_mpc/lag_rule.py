@@ -69,13 +69,16 @@ def lag_aware(settings: OffsetFreeSettings, params: QuadrotorParams,
 
 def applied_change_factor(tau: float, step: float) -> float:
     """``(1 - a) / (1 + a)``, ``a = exp(-step / tau)``: the energy of the per-step changes of
-    the moment a first-order lag ``tau`` (s) applies after a step of its command, per unit
-    of the command's step squared (``step``: the MPC's prediction step, s).
+    the moment a first-order lag ``tau`` (s) applies after one step of its command, per unit
+    of the command's step squared (``step``: the MPC's prediction step, s). 1 without a lag.
 
     A command step ``du`` reaches the rotors as the changes ``du (1 - a) a^j``, j = 0, 1, ...
-    (their sum is ``du``); their squares sum to ``du^2 (1 - a) / (1 + a)``. So a weight R on
-    the change of the *applied* moment, the paper's meaning of R (its rotors act at once),
-    is ``R (1 - a) / (1 + a)`` on the change of the commanded one. 1 without a lag.
+    (their sum is ``du``); their squares sum to ``du^2 (1 - a) / (1 + a)``. This is not the
+    weight a penalty R on the applied moment's change puts on the horizon's commanded moves:
+    that is the Toeplitz matrix ``R (1 - a) / (1 + a) a^|i-j|`` over the moves i, j (for 18
+    steps, tau = 72 ms, T = 20 ms: 0.80 R on equal moves, 0.023 R on alternating ones, its
+    diagonal 0.138 R on both). The factor is that matrix's diagonal alone: a retune of R by a
+    single step's energy, not R moved onto the applied moment.
     """
     if tau <= 0.0 or step <= 0.0:
         return 1.0
@@ -84,19 +87,26 @@ def applied_change_factor(tau: float, step: float) -> float:
 
 
 def predicted_delay_weights(settings: OffsetFreeSettings, params: QuadrotorParams,
-                            step: float, delay: float) -> tuple[float, float, float]:
-    """The attitude MPC's Delta-u weights (``attitude_r``): on the applied moment's change
-    (:func:`applied_change_factor`) when the initial state is predicted over a control
-    delay (``delay_state`` resolved, ``delay`` > 0, ``motor_model``), else as set.
+                            step: float, delay: float,
+                            lagging_rotors: bool = False) -> tuple[float, float, float]:
+    """The attitude MPC's Delta-u weights (``attitude_r``), times
+    :func:`applied_change_factor` when ``settings.applied_change_weight`` is true or, None,
+    when the gate holds: the plant's rotors lag (``lagging_rotors``, ``[plant]
+    motor_dynamics``), the MPC models the lag (``motor_model``) and its initial state is
+    predicted over a control delay (``delay_state`` resolved, ``delay`` > 0 s); else as set.
 
-    Only then are both of the MPC's views of its commands exact, when they arrive (the
-    delay) and what the rotors make of them (the lag); without the prediction it plans each
-    command one delay early, asks again every sample for the correction its commands in flight
-    already carry, and that extra gain is what the defaults were chosen with (and on a plant
-    without the lag the model assumes, the weight on the applied change fails the
-    Crazyflie's ideal figure-8 cells: docs/controllers.md, item 6).
+    The gate makes the weight a step at ``delay`` > 0: R falls by the factor (7.2 x for the
+    Crazyflie) from any delay on. Without the prediction the MPC plans each command one
+    delay early and asks again every sample for the correction its commands in flight
+    already carry; the defaults' R was chosen with that extra gain, and the retuned R is
+    what measured better with the prediction (docs/controllers.md, item 6). On a plant
+    without the lag the model assumes it failed the Crazyflie's ideal figure-8 cells.
     """
-    if not (settings.motor_model and settings.delay_state and delay > 0.0):
+    on = settings.applied_change_weight
+    if on is None:
+        on = (lagging_rotors and settings.motor_model and bool(settings.delay_state)
+              and delay > 0.0)
+    if not on:
         return tuple(settings.attitude_r)
     factor = applied_change_factor(params.motor_time_constant, step)
     return tuple(float(r) * factor for r in settings.attitude_r)
