@@ -146,19 +146,32 @@ def condense(Ad, Bd, x, u_prev, refs, w_y, w_u, horizon):
 
 
 @jit(inline=True)
+def cost_gradient(blocks, err, w_y, horizon):
+    """f = G' W err of eq 34 (G the lower block-Toeplitz matrix of the step-response blocks,
+    ``G[i, j] = blocks[i - j]``), shared by both ways of forming H."""
+    ny = 3
+    f = np.zeros(3 * horizon)
+    for a in range(horizon):
+        for i in range(a, horizon):
+            for r in range(ny):
+                wr = w_y[ny * i + r]
+                for k in range(3):
+                    f[3 * a + k] += wr * blocks[i - a, r, k] * err[ny * i + r]
+    return f
+
+
+@jit(inline=True)
 def cost_from_step_responses(blocks, err, w_y, w_u, horizon):
     """H = G' W G + W_u and f = G' W err of eq 34 from the step-response blocks of the lower
     block-Toeplitz G (``G[i, j] = blocks[i - j]``) and the free-response error ``err``."""
     ny, n = 3, 3 * horizon
     H = np.zeros((n, n))
-    f = np.zeros(n)
     for a in range(horizon):
         for i in range(a, horizon):          # G[i, a] = B_(i-a) meets row block i
             for r in range(ny):
                 wr = w_y[ny * i + r]
                 for k in range(3):
                     wg = wr * blocks[i - a, r, k]
-                    f[3 * a + k] += wg * err[ny * i + r]
                     for b in range(a + 1):
                         for m in range(3):
                             H[3 * a + k, 3 * b + m] += wg * blocks[i - b, r, m]
@@ -166,35 +179,37 @@ def cost_from_step_responses(blocks, err, w_y, w_u, horizon):
         for b in range(a):
             H[b, a] = H[a, b]
         H[a, a] += w_u[a]
-    return H, f
+    return H, cost_gradient(blocks, err, w_y, horizon)
 
 
 @jit
 def toeplitz_cost(blocks, err, w_y, w_u, horizon):
-    """:func:`cost_from_step_responses` in
-    O(N^2) block products instead of O(N^3), for the output weight eq 32 builds (Q at every
-    step, S at the last; otherwise the direct sum).
-
-    With ``H[a, b] = sum_(i >= a) B_(i-a)' W_i B_(i-b)`` (a >= b) and W_i = Q but W_(N-1) = S,
-    ``H[a, b] = H[a+1, b+1] + B_(N-1-a)' S B_(N-1-b) + B_(N-2-a)' (Q - S) B_(N-2-b)``, from
-    the last block row ``H[N-1, b] = B_0' S B_(N-1-b)`` up: the same H up to rounding.
-    """
-    ny, n = 3, 3 * horizon
+    """:func:`cost_from_step_responses` in O(N^2) block products instead of O(N^3)
+    (:func:`toeplitz_hessian`) for the output weight eq 32 builds (Q at every step, S at the
+    last); any other weight, or a horizon under 2, takes the direct sum."""
+    ny = 3
     for i in range(horizon - 1):
         for r in range(ny):
             if w_y[ny * i + r] != w_y[r]:
                 return cost_from_step_responses(blocks, err, w_y, w_u, horizon)
     if horizon < 2:
         return cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    return toeplitz_hessian(blocks, w_y, w_u, horizon), cost_gradient(blocks, err, w_y,
+                                                                      horizon)
+
+
+@jit
+def toeplitz_hessian(blocks, w_y, w_u, horizon):
+    """H = G' W G + W_u by the block recursion, for W = Q at steps 0..N-2 and S at N-1
+    (``w_y``'s first and last three entries; horizon >= 2; the caller checks the structure).
+
+    With ``H[a, b] = sum_(i >= a) B_(i-a)' W_i B_(i-b)`` (a >= b),
+    ``H[a, b] = H[a+1, b+1] + B_(N-1-a)' S B_(N-1-b) + B_(N-2-a)' (Q - S) B_(N-2-b)``, from
+    the last block row ``H[N-1, b] = B_0' S B_(N-1-b)`` up: the direct sum's H up to rounding.
+    """
+    n = 3 * horizon
     H = np.zeros((n, n))
-    f = np.zeros(n)
-    for a in range(horizon):
-        for i in range(a, horizon):
-            for r in range(ny):
-                wr = w_y[ny * i + r]
-                for k in range(3):
-                    f[3 * a + k] += wr * blocks[i - a, r, k] * err[ny * i + r]
-    last = ny * (horizon - 1)
+    last = 3 * (horizon - 1)
     for b in range(horizon):
         _add_block(H, horizon - 1, b, blocks[0], blocks[horizon - 1 - b], w_y, last, 1.0)
     for a in range(horizon - 2, -1, -1):
@@ -212,7 +227,7 @@ def toeplitz_cost(blocks, err, w_y, w_u, horizon):
         for b in range(a):
             H[b, a] = H[a, b]
         H[a, a] += w_u[a]
-    return H, f
+    return H
 
 
 @jit(inline=True)
