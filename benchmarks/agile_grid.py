@@ -1,4 +1,4 @@
-"""Issue 31's figure-8 grid: trackers flown at speed, largest per-axis RMSE after 5 s.
+"""The agile figure-8 grid: trackers flown at speed, largest per-axis RMSE after 5 s.
 
     python benchmarks/agile_grid.py [--controllers lpv-mpc-of,se3] [--frequencies 0.1,0.2,0.3]
                                     [--presets hummingbird,crazyflie] [--plants ideal,real]
@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 
+from quadmpc.controllers.lpv_mpc.disturbance_observer import OffsetFreeSettings
 from quadmpc.environment.faults import FaultSettings
 from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.scenarios import builtin, simulate
 from quadmpc.trajectories import Lemniscate
+from quadmpc.validation import ConfigError, unknown_setting
 
 STEADY_FROM = 5.0
 
@@ -71,6 +73,29 @@ def _value(text: str):
         return text
 
 
+def offset_free_overrides(items) -> dict:
+    """``[offset_free]`` overrides from ``KEY=VALUE`` items (values as :func:`_value`), each
+    key checked against the table and the values by its own validation: a bad item exits 2
+    with one line, never a traceback (the agile_* scripts share this)."""
+    try:
+        pairs = []
+        for item in items:
+            if "=" not in item:
+                raise ConfigError(f"--offset-free {item!r}: expected KEY=VALUE")
+            key, text = item.split("=", 1)
+            pairs.append((key.strip(), _value(text.strip())))
+        known = {f.name for f in fields(OffsetFreeSettings)}
+        for key, _ in pairs:
+            if key not in known:
+                raise unknown_setting(f"offset_free.{key}", key, known)
+        overrides = dict(pairs)
+        replace(OffsetFreeSettings(), **overrides)  # the values' own checks
+        return overrides
+    except ConfigError as error:
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--controllers", default="lpv-mpc-of")
@@ -81,8 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--offset-free", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--timing", action="store_true")
     args = ap.parse_args(argv)
-    overrides = dict(item.split("=", 1) for item in args.offset_free)
-    overrides = {k: _value(v) for k, v in overrides.items()}
+    overrides = offset_free_overrides(args.offset_free)
     freqs = [float(f) for f in args.frequencies.split(",")]
     controllers = args.controllers.split(",")
     print(f"| preset, plant | f (Hz) | {' | '.join(controllers)} |")

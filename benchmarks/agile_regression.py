@@ -1,4 +1,4 @@
-"""Issue 31's no-regression check: ``lpv-mpc-of`` with and without its agile preview.
+"""The agile preview's no-regression check: ``lpv-mpc-of`` with and without its agile preview.
 
     python benchmarks/agile_regression.py [--seeds 0,1,2] [--duration 100]
                                           [--only TEXT] [--offset-free KEY=VALUE ...]
@@ -10,8 +10,9 @@ fault (a 60 % / 85 % rotor, model errors, state noise, 20 ms delay) and
 ``examples/hard.toml``'s case, and the real vehicles with the same faults and their wind on
 the agile grid's 0.2 and 0.3 Hz figure-8 (``agile_grid.py``; RMSE from 5 s), each by
 ``lpv-mpc-of`` at its defaults ("agile") and with ``[offset_free] preview = false,
-large_angle_model = false`` ("held", the cascade before issue 31). Prints per scenario the
-status and the steady-window RMSE (x, y, z, m), the mean over the seeds. Markdown.
+large_angle_model = false`` ("held": without the agile preview and large-angle model).
+Prints per scenario the status and the steady-window RMSE (x, y, z, m), the mean over the
+seeds. Markdown.
 ``--only`` flies the scenarios whose label contains TEXT; ``--offset-free`` passes
 ``[offset_free]`` overrides to the "agile" column (as ``agile_grid.py``'s);
 ``--controller`` flies another tracker at its defaults instead (one column).
@@ -32,7 +33,7 @@ from quadmpc.scenarios import builtin, load_scenario, simulate
 from quadmpc.trajectories import Lemniscate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from agile_grid import _value  # noqa: E402
+from agile_grid import offset_free_overrides  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HARDEST = {  # each real-vehicle campaign's hardest fault (examples/real-vehicle*.toml)
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", default="lpv-mpc-of")
     args = ap.parse_args(argv)
     seeds = [int(v) for v in args.seeds.split(",")]
-    overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.offset_free)}
+    overrides = offset_free_overrides(args.offset_free)
     other = args.controller != "lpv-mpc-of"
     print(f"| scenario | {args.controller} x / y / z (m) |" if other else
           "| scenario | agile x / y / z (m) | held x / y / z (m) |")

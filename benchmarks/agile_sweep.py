@@ -3,14 +3,16 @@ steady windows, with ``[offset_free]`` overrides (docs/controllers.md, "The Craz
 paper-speed campaigns, bisected").
 
     python benchmarks/agile_sweep.py [--campaign FILE] [--seeds 10] [--split 5]
-                                     [--duration S] [--workers 2] [KEY=VALUE ...]
+                                     [--duration S] [--cells N] [--workers 2]
+                                     [KEY=VALUE ...]
 
 Flies the ``lpv-mpc-of`` flights of the campaign (default
 ``examples/real-vehicle-crazyflie.toml``: 4 fault cells x 10 seeds, the flights ``quadmpc
 sweep`` flies) with the overrides (numbers or true/false, tuples as ``a:b:c``, as
 ``agile_grid.py``'s) and prints a Markdown table: over all flights the median of the 3-D
 position RMSE of the whole flight (the sweep's figure), of its first ``--split`` s and of the
-rest, and per fault cell the means. ``--duration`` shortens every flight (s; the smallest run).
+rest, and per fault cell the means. ``--duration`` shortens every flight (s) and ``--cells``
+flies only the first N fault cells (the smallest run). A bad override exits 2 with one line.
 """
 
 from __future__ import annotations
@@ -28,21 +30,19 @@ from quadmpc.experiments.execution import fly_all
 from quadmpc.simulation.metrics import tracking_rmse
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from agile_grid import _value  # noqa: E402
+from agile_grid import offset_free_overrides  # noqa: E402
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "examples" / "real-vehicle-crazyflie.toml"
 
 
 def windows(log, split: float) -> tuple[float, float, float]:
-    """3-D position RMSE (m) of the whole flight, of t < ``split`` and of t >= ``split``."""
-    def rmse3(t_from, t_to):
-        keep = (log.t >= t_from) & (log.t < t_to)
-        err = log.state[keep, 6:9] - log.ref_position[keep]
-        return float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) if keep.any() else math.nan
+    """3-D position RMSE (m) of the whole flight, of t < ``split`` and of t >= ``split``
+    (:func:`tracking_rmse` over each window)."""
+    def rmse3(start, end=None):
+        axes = tracking_rmse(log, start, end)
+        return math.sqrt(axes["x"] ** 2 + axes["y"] ** 2 + axes["z"] ** 2)
 
-    whole = tracking_rmse(log)
-    return (math.sqrt(whole["x"] ** 2 + whole["y"] ** 2 + whole["z"] ** 2),
-            rmse3(0.0, split), rmse3(split, math.inf))
+    return rmse3(0.0), rmse3(0.0, split), rmse3(split)
 
 
 def main(argv=None) -> int:
@@ -51,12 +51,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--split", type=float, default=5.0)
     ap.add_argument("--duration", type=float, default=None)
+    ap.add_argument("--cells", type=int, default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     args = ap.parse_args(argv)
-    overrides = {k: _value(v) for k, v in (item.split("=", 1) for item in args.overrides)}
+    overrides = offset_free_overrides(args.overrides)
     jobs = [j for j in load_campaign(args.campaign).jobs
             if j.controller == "lpv-mpc-of" and j.seed < args.seeds]
+    faults = list(dict.fromkeys(j.fault for j in jobs))[:args.cells]
+    jobs = [j for j in jobs if j.fault in faults]
     flights = [(j.scenario.with_(offset_free=replace(j.scenario.offset_free, **overrides),
                                  duration=args.duration or j.scenario.duration), j.seed)
                for j in jobs]

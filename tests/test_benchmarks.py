@@ -26,7 +26,7 @@ SMALLEST = {
     "agile_grid.py": ["--controllers", "lpv-mpc-of", "--frequencies", "0.1", "--presets",
                       "crazyflie", "--plants", "ideal", "--duration", "6"],
     "agile_regression.py": ["--seeds", "1", "--duration", "6", "--only", "crazyflie-real"],
-    "agile_sweep.py": ["--seeds", "1", "--duration", "6", "--split", "3", "--workers", "1"],
+    "agile_sweep.py": ["--seeds", "1", "--cells", "1", "--duration", "6", "--workers", "1"],
     "certify.py": ["--samples", "2000", "--between", "20", "--centre-only"],
     "cold_flight.py": ["--rounds", "1", "--keep-cache", "--seconds", "1", "--flights", "1"],
     "ekf.py": ["--processes", "1", "--repeats", "1"],

@@ -15,9 +15,10 @@ def rmse(error: np.ndarray) -> float:
     return float(np.sqrt(np.mean(error * error))) if error.size else math.nan
 
 
-def tracking_rmse(log, t_from: float = 0.0) -> dict[str, float]:
-    """RMSE of x, y, z (m) and yaw (deg) against the reference for t >= ``t_from``."""
-    keep = log.t >= t_from - 1e-9
+def tracking_rmse(log, t_from: float = 0.0, t_to: float = math.inf) -> dict[str, float]:
+    """RMSE of x, y, z (m) and yaw (deg) against the reference for ``t_from`` <= t <
+    ``t_to`` (s)."""
+    keep = (log.t >= t_from - 1e-9) & (log.t < t_to - 1e-9)
     err = log.state[keep, 6:9] - log.ref_position[keep]
     yaw_err = log.state[keep, 11] - log.ref_yaw[keep]
     return {"x": rmse(err[:, 0]), "y": rmse(err[:, 1]), "z": rmse(err[:, 2]),
