@@ -9,8 +9,7 @@ problem on every sample's measured attitude; only its time per call is reported.
 Its weights are ``[offset_free]``'s raw ``attitude_q`` and ``attitude_r`` on ``[mpc]``'s
 period and horizon, not what ``lpv-mpc-of`` flies (R per unit of angular acceleration, /I^2,
 scaled per sample and by the applied-change factor, on its own inner period and horizon):
-taking those would change the peer's problem, and so its timing, which is all it reports;
-the weights barely move an ADMM solve's time.
+taking those would change the peer's problem (its size too), and so the timing it reports.
 """
 
 from __future__ import annotations
