@@ -175,11 +175,18 @@ def euler_drift_moment(c, x):
 
 @jit(inline=True)
 def taylor_terms(norm):
-    """Terms of the exponential's series at the scaled norm ``norm`` (<= 1/2): the fewest whose
-    next term's bound ``norm^(k+1) / (k+1)!`` is at most the bound of the 15th at 1/2 (2.3e-17),
-    at most :data:`_TAYLOR_TERMS`."""
-    limit = _SCALED_NORM ** (_TAYLOR_TERMS + 1) / math.gamma(_TAYLOR_TERMS + 2.0)
-    terms, nxt = 1, norm * norm / 2.0
+    """Terms of the exponential's series at the scaled norm ``norm`` = nu (<= 1/2): the fewest
+    t whose first omitted term is bounded, in both blocks, as the 15th is at nu = 1/2.
+
+    The k-th term of the top block row is ``[(A h)^k, (A h)^(k-1) G h] / k!``, so the first
+    omitted one (k = t + 1) is at most ``nu^(t+1) / (t+1)!`` in Phi and
+    ``nu^t ||G h|| / (t+1)!`` in Gamma: 1/nu times Phi's bound, relative to ``||G h||``. At
+    nu = 1/2 and :data:`_TAYLOR_TERMS` = 14 terms Gamma's is ``2 L``, L = 0.5^15 / 15!
+    (2.3e-17, Phi's there). So the series stops at ``nu^t / (t+1)! <= 2 L``, which bounds
+    Gamma's omitted term by ``2 L ||G h||`` and Phi's by ``2 L nu <= L``; at most
+    :data:`_TAYLOR_TERMS`."""
+    limit = 2.0 * _SCALED_NORM ** (_TAYLOR_TERMS + 1) / math.gamma(_TAYLOR_TERMS + 2.0)
+    terms, nxt = 1, norm / 2.0
     while terms < _TAYLOR_TERMS and nxt > limit:
         terms += 1
         nxt *= norm / (terms + 1)
@@ -194,8 +201,8 @@ def zoh_block(A, G, period):
     With Z = [[A, G], [0, 0]], the top row of Z^k is [A^k, A^(k-1) G], so the series needs
     only n x (n + m) products; squaring [[Phi, Gamma], [0, I]] gives [[Phi^2, Phi Gamma +
     Gamma], [0, I]]. ``A T`` is scaled below norm 1/2, where 14 terms reach 1e-17; a smaller
-    norm stops the series as soon as its next term is bounded by that (:func:`taylor_terms`:
-    10 terms at the Crazyflie's 10 ms delay block), so every block is as exact as at 1/2.
+    norm stops the series as soon as its first omitted term is bounded, in Phi and in Gamma,
+    as at 1/2 (:func:`taylor_terms`), so every block is as exact as at 1/2.
     """
     n, m = G.shape
     norm = 0.0
