@@ -38,7 +38,7 @@ CAMPAIGN = Path(__file__).resolve().parents[1] / "examples" / "real-vehicle-craz
 def windows(log, split: float) -> tuple[float, float, float]:
     """3-D position RMSE (m) of the whole flight, of t < ``split`` and of t >= ``split``
     (:func:`tracking_rmse` over each window)."""
-    def rmse3(start, end=None):
+    def rmse3(start, end=math.inf):
         axes = tracking_rmse(log, start, end)
         return math.sqrt(axes["x"] ** 2 + axes["y"] ** 2 + axes["z"] ** 2)
 
