@@ -137,10 +137,23 @@ def _call_attitude_kernels() -> None:
     attitude.mpc_step(*step)
     solve_qp(H, f, rows, lower, upper)
     solve_qp(H, f, rows, lower, upper, 200)
+    _call_condensed_costs(attitude)
     A, G = lag_model(mpc._constants, x, 0.0, 0.05)
     refs = refs.reshape(-1)
     predicted_over_delay(A, G, np.zeros(9), u_prev, u_prev, refs, 0.01, 0.02, len(refs) // 3,
                          True)
+
+
+def _call_condensed_costs(attitude) -> None:
+    """The condensed cost's two forms, as the tests compare them (the flights inline them)."""
+    import numpy as np
+
+    horizon = 2
+    blocks, err = np.zeros((horizon, 3, 3)), np.zeros(3 * horizon)
+    w_y, w_u = np.ones(3 * horizon), np.ones(3 * horizon)
+    attitude.cost_from_step_responses(blocks, err, w_y, w_u, horizon)
+    attitude.toeplitz_cost(blocks, err, w_y, w_u, horizon)
+    attitude.toeplitz_hessian(blocks, w_y, w_u, horizon)
 
 
 def _call_plant_kernels() -> None:
