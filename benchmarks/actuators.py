@@ -38,6 +38,7 @@ from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, simulate
+from _args import positive_float  # noqa: E402  (the script's folder, benchmarks/)
 
 
 def real_vehicle(name: str, vehicle: str, seed: int = 0):
@@ -52,18 +53,18 @@ def at_500_hz(scenario):
 
 
 FLIGHTS = {
-    "paper: lpv-mpc, 0.1 s (1,000 QPs)": (builtin("circle-disturbed"), True),
-    "lpv-mpc-of defaults (5,000 QPs)": (builtin("circle-disturbed").with_(
+    "paper: lpv-mpc, 0.1 s (10 QPs a second)": (builtin("circle-disturbed"), True),
+    "lpv-mpc-of defaults (50 QPs a second)": (builtin("circle-disturbed").with_(
         controller="lpv-mpc-of"), True),
-    "lpv-mpc-of defaults, Hummingbird motors on (5,000 QPs, one compiled call)":
+    "lpv-mpc-of defaults, Hummingbird motors on (50 QPs a second, one compiled call)":
         (real_vehicle("circle-disturbed", "hummingbird"), True),
-    "the same, sample by sample, plant blocks from Python (the path before issue 23)":
+    "the same, sample by sample, plant blocks from Python (unfused plant side)":
         (real_vehicle("circle-disturbed", "hummingbird"), False),
-    "lpv-mpc-of at 500 Hz, Hummingbird motors on (50,000 QPs, one compiled call)":
+    "lpv-mpc-of at 500 Hz, Hummingbird motors on (500 QPs a second, one compiled call)":
         (at_500_hz(real_vehicle("circle-disturbed", "hummingbird")), True),
 }
 """The flights timed, ``(scenario, as one compiled call)``, the paper's first (the ratios
-are to it); not compiled: the path a flight with motors took before issue 23 (sample by
+are to it); not compiled: the path of a flight with motors whose plant side is not fused (sample by
 sample, the plant side's blocks called one by one)."""
 
 
@@ -156,7 +157,7 @@ def _summary(times: np.ndarray, iterations: np.ndarray, fallbacks: int) -> dict[
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--flights", type=int, default=5)
-    parser.add_argument("--seconds", type=float, default=100.0,
+    parser.add_argument("--seconds", type=positive_float, default=100.0,
                         help="length of the timed flights (s; the QP counts above are 100 s's)")
     parser.add_argument("--qps", type=int, default=1_000_000)
     parser.add_argument("--processes", type=int, default=1,

@@ -31,6 +31,7 @@ from quadmpc.experiments import compare  # noqa: E402
 from quadmpc.experiments.reproduce import REPRODUCE_CONTROLLERS  # noqa: E402
 from quadmpc.outputs import canvas, plots  # noqa: E402
 from quadmpc.scenarios import PAPER_SCENARIOS, builtin, simulate  # noqa: E402
+from _args import positive_int  # noqa: E402  (the script's folder, benchmarks/)
 
 PATHS = {"now": (plots.PNG_COMPRESS_LEVEL, plots.FIXED_TITLES, canvas.reusing),
          "before": (6, {}, contextlib.nullcontext)}
@@ -73,7 +74,7 @@ def one_pass(jobs: list[tuple], path: str) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=4)
-    parser.add_argument("--figures", type=int, default=None,
+    parser.add_argument("--figures", type=positive_int, default=None,
                         help="draw this many of the figures, one of each kind first")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,8 +89,8 @@ def main() -> None:
             for path in PATHS:
                 times[path].append(one_pass(jobs, path))
                 sizes[path] = sum(job[3].stat().st_size for job in jobs)
-    print(f"## {len(jobs)} of the {every} figures of reproduce, one process, {args.rounds} "
-          "rounds alternating\n")
+    drawn = f"{len(jobs)} of the {every}" if len(jobs) < every else f"{every}"
+    print(f"## {drawn} figures of reproduce, one process, {args.rounds} rounds alternating\n")
     print("| path | CPU per pass (s), median (range) | PNG bytes |\n|---|---|---|")
     for path, t in times.items():
         print(f"| {path} | {statistics.median(t):.2f} ({min(t):.2f}-{max(t):.2f}) | "

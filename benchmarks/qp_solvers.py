@@ -22,6 +22,7 @@ import numpy as np
 from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.scenarios import builtin, simulate
+from _args import positive_int  # noqa: E402  (the script's folder, benchmarks/)
 
 
 def capture(scenario, n_max=400):
@@ -165,8 +166,9 @@ def measure(problems, make, repeats=5):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--qps", type=int, default=400, help="QPs captured per problem set")
-    parser.add_argument("--repeats", type=int, default=5, help="timed passes per solver")
+    parser.add_argument("--qps", type=positive_int, default=400,
+                        help="QPs captured per problem set")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="timed passes per solver")
     args = parser.parse_args()
     clean = builtin("circle-disturbed")
     narrow = builtin("helix-takeoff").with_(

@@ -145,7 +145,8 @@ def _call_attitude_kernels() -> None:
 
 
 def _call_condensed_costs(attitude) -> None:
-    """The condensed cost's two forms, as the tests compare them (the flights inline them)."""
+    """The condensed cost's two forms with the types the tests pass (the flights compile
+    their own calls with the flights' types)."""
     import numpy as np
 
     horizon = 2
