@@ -50,22 +50,24 @@ def body(c, s0, omega0, cmd, tau, tau_down, rate_limit, motor_on, mix, spin, geo
 
 BY_ATTRIBUTE = '''
 @njit(cache=True)
-def kernel(r):
+def kernel(rec):
+    r = RECORD
     return body_j(r.c, r.s0, r.omega0, r.cmd, r.tau, r.tau_down, r.rate_limit, r.motor_on,
                   r.mix, r.spin, r.geom, r.aero, r.fe, r.wb, r.h, r.n, r.wind, r.drag)
 
 @njit(cache=True)
-def loop(r, calls):
+def loop(rec, calls):
     total = 0.0
     for _ in range(calls):
-        total += kernel(r)[0]
+        total += kernel(rec)[0]
     return total
 
-def call(r):
-    return kernel(r)
+def call(rec):
+    return kernel(rec)
 '''
 """The kernel, loop and call of the variants that read their record's fields by name
-(the named tuple and the structref)."""
+(``RECORD``: the named tuple and the structref are the record, a structured array's
+first element is)."""
 
 VARIANTS = {
     "a": '''
@@ -108,7 +110,7 @@ class Rk4Args(NamedTuple):
     wind: np.ndarray
     drag: np.ndarray
 
-''' + BY_ATTRIBUTE + '''def pack(args):
+''' + BY_ATTRIBUTE.replace("RECORD", "rec") + '''def pack(args):
     return Rk4Args(*args)
 ''',
     "c": '''
@@ -118,22 +120,7 @@ DTYPE = np.dtype([("c", "f8", 20), ("s0", "f8", 12), ("omega0", "f8", 4), ("cmd"
                   ("aero", "f8", 6), ("fe", "f8", 3), ("wb", "f8", 6), ("h", "f8"),
                   ("n", "i8"), ("wind", "f8", (5, 3)), ("drag", "f8", 3)], align=True)
 
-@njit(cache=True)
-def kernel(rec):
-    r = rec[0]
-    return body_j(r.c, r.s0, r.omega0, r.cmd, r.tau, r.tau_down, r.rate_limit, r.motor_on,
-                  r.mix, r.spin, r.geom, r.aero, r.fe, r.wb, r.h, r.n, r.wind, r.drag)
-
-@njit(cache=True)
-def loop(rec, calls):
-    total = 0.0
-    for _ in range(calls):
-        total += kernel(rec)[0]
-    return total
-
-def call(rec):
-    return kernel(rec)
-def pack(args):
+''' + BY_ATTRIBUTE.replace("RECORD", "rec[0]") + '''def pack(args):
     rec = np.zeros(1, DTYPE)
     for name, value in zip(DTYPE.names, args):
         rec[name][0] = value
@@ -155,7 +142,7 @@ NAMES = ("c", "s0", "omega0", "cmd", "tau", "tau_down", "rate_limit", "motor_on"
          "spin", "geom", "aero", "fe", "wb", "h", "n", "wind", "drag")
 structref.define_proxy(Rk4, Rk4Type, list(NAMES))
 
-''' + BY_ATTRIBUTE + '''def pack(args):
+''' + BY_ATTRIBUTE.replace("RECORD", "rec") + '''def pack(args):
     return Rk4(*args)
 ''',
 }

@@ -115,7 +115,8 @@ def _call_attitude_kernels() -> None:
     import numpy as np
 
     from .controllers.lpv_mpc import _attitude_mpc_kernel as attitude
-    from .controllers.lpv_mpc._actuator_mpc_kernel import lag_model, predicted_over_delay
+    from .controllers.lpv_mpc._actuator_mpc_kernel import (lag_model, predicted_with_block,
+                                                            zoh_block)
     from .controllers.lpv_mpc._qp_kernel import solve_qp
     from .controllers.lpv_mpc.attitude_mpc import AttitudeMpc, MpcSettings
     from .model.params import QuadrotorParams
@@ -140,8 +141,9 @@ def _call_attitude_kernels() -> None:
     _call_condensed_costs(attitude)
     A, G = lag_model(mpc._constants, x, 0.0, 0.05)
     refs = refs.reshape(-1)
-    predicted_over_delay(A, G, np.zeros(9), u_prev, u_prev, refs, 0.01, 0.02, len(refs) // 3,
-                         True)
+    Phi_d, Gamma_d = zoh_block(A, G, 0.01)
+    predicted_with_block(Phi_d, Gamma_d, np.zeros(9), u_prev, u_prev, refs, 0.01, 0.02,
+                         len(refs) // 3, True)
 
 
 def _call_condensed_costs(attitude) -> None:

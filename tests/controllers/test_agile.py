@@ -275,7 +275,8 @@ def test_the_plan_starts_one_control_delay_ahead():
     from scipy.linalg import expm
 
     from quadmpc.controllers.lpv_mpc._actuator_mpc_kernel import (lag_model,
-                                                                  predicted_over_delay)
+                                                                  predicted_with_block,
+                                                                  zoh_block)
     from quadmpc.model.dynamics import plant_constants
 
     rng = np.random.default_rng(4)
@@ -286,8 +287,11 @@ def test_the_plan_starts_one_control_delay_ahead():
     horizon, period, delay = 6, 0.02, 0.013
     times = period * np.arange(1, horizon + 1)
     refs = np.column_stack([0.1 + 2.0 * times, -0.3 * times, 0.05 + 0.0 * times]).reshape(-1)
-    ahead, moved = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon, True)
-    held, moved_too = predicted_over_delay(A, G, z, u, d, refs, delay, period, horizon, False)
+    Phi_d, Gamma_d = zoh_block(A, G, delay)
+    ahead, moved = predicted_with_block(Phi_d, Gamma_d, z, u, d, refs, delay, period, horizon,
+                                        True)
+    held, moved_too = predicted_with_block(Phi_d, Gamma_d, z, u, d, refs, delay, period,
+                                           horizon, False)
     np.testing.assert_array_equal(held, z)  # the references only (fast motors)
     np.testing.assert_array_equal(moved_too, moved)
     block = np.zeros((15, 15))

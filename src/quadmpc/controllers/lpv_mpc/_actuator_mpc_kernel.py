@@ -43,7 +43,7 @@ CONTROL_DELAY = 7
 """Index of the control delay (s) in the MPC's constants ``c`` (an 8th entry, after
 :data:`LARGE_ANGLE`'s): positive, the references are moved that far along the horizon and,
 with :data:`DELAY_STATE`, the lag model's initial state is predicted over it
-(:func:`predicted_over_delay`); absent or zero, neither."""
+(:func:`predicted_with_block`); absent or zero, neither."""
 DELAY_STATE = 8
 """Index of the flag (a 9th entry): nonzero, the initial state is predicted over the delay."""
 _TAYLOR_TERMS = 14
@@ -102,9 +102,11 @@ def held_step(Phi, Gamma, z, u_prev, disturbance, out):
 
 
 @jit
-def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, horizon, state):
+def predicted_with_block(Phi_d, Gamma_d, z, u_prev, disturbance, refs, delay, period, horizon,
+                         state):
     """(z, refs): the lag model's state ``delay`` (s) ahead (with ``state``; else ``z``
-    itself) and the references moved as far.
+    itself) and the references moved as far; ``(Phi_d, Gamma_d)`` is the delay's ZOH block
+    (:func:`zoh_block` over ``delay``, or :func:`zoh_blocks`; read only with ``state``).
 
     A command reaches the rotors ``delay`` late; until then the one commanded last sample,
     ``u_prev``, drives them (exactly so for ``delay <= period``, as the delay line flies it:
@@ -114,16 +116,6 @@ def predicted_over_delay(A, G, z, u_prev, disturbance, refs, delay, period, hori
     scheduled now, zero-order hold, exact for it). The references (N, 3 flat) are
     interpolated along the horizon by ``d / period`` steps, the last extrapolated.
     """
-    Phi, Gamma = zoh_block(A, G, delay) if state else (A, G)
-    return predicted_with_block(Phi, Gamma, z, u_prev, disturbance, refs, delay, period,
-                                horizon, state)
-
-
-@jit
-def predicted_with_block(Phi_d, Gamma_d, z, u_prev, disturbance, refs, delay, period, horizon,
-                         state):
-    """:func:`predicted_over_delay` with the delay's ZOH block ``(Phi_d, Gamma_d)`` given
-    (read only with ``state``)."""
     ahead = z.copy()
     if state:
         held_step(Phi_d, Gamma_d, z, u_prev, disturbance, ahead)

@@ -130,7 +130,7 @@ class OffsetFreeSettings:
         With ``motor_model``: the command delay (s) the attitude MPC looks ahead by: its
         references are moved that far along the horizon and, with ``delay_state``, its
         initial state is predicted over it before each solve
-        (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.predicted_over_delay`);
+        (:func:`quadmpc.controllers.lpv_mpc._actuator_mpc_kernel.predicted_with_block`);
         None: the scenario's ``[faults] control_delay``; 0: none.
     delay_state : bool or None
         Predict the initial state over ``control_delay`` too; None: with slow motors
