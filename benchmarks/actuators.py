@@ -38,7 +38,7 @@ from quadmpc.model.params import preset
 from quadmpc.plants import PlantSettings
 from quadmpc.controllers.registry import make_controller
 from quadmpc.scenarios import builtin, simulate
-from _args import positive_float  # noqa: E402  (the script's folder, benchmarks/)
+from quadmpc.cli_arguments import positive_float  # noqa: E402
 
 
 def real_vehicle(name: str, vehicle: str, seed: int = 0):

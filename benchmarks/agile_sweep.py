@@ -31,7 +31,7 @@ from quadmpc.simulation.metrics import tracking_rmse
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from agile_grid import offset_free_overrides  # noqa: E402
-from _args import positive_float, positive_int  # noqa: E402  (the script's folder, benchmarks/)
+from quadmpc.cli_arguments import positive_float, whole_number  # noqa: E402
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "examples" / "real-vehicle-crazyflie.toml"
 
@@ -49,11 +49,11 @@ def windows(log, split: float) -> tuple[float, float, float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--campaign", default=str(CAMPAIGN))
-    ap.add_argument("--seeds", type=positive_int, default=10)
+    ap.add_argument("--seeds", type=whole_number(1), default=10)
     ap.add_argument("--split", type=float, default=5.0)
     ap.add_argument("--duration", type=positive_float, default=None)
-    ap.add_argument("--cells", type=positive_int, default=None)
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--cells", type=whole_number(1), default=None)
+    ap.add_argument("--workers", type=whole_number(1), default=2)
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     args = ap.parse_args(argv)
     overrides = offset_free_overrides(args.overrides)

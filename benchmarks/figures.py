@@ -31,7 +31,7 @@ from quadmpc.experiments import compare  # noqa: E402
 from quadmpc.experiments.reproduce import REPRODUCE_CONTROLLERS  # noqa: E402
 from quadmpc.outputs import canvas, plots  # noqa: E402
 from quadmpc.scenarios import PAPER_SCENARIOS, builtin, simulate  # noqa: E402
-from _args import positive_int  # noqa: E402  (the script's folder, benchmarks/)
+from quadmpc.cli_arguments import whole_number  # noqa: E402
 
 PATHS = {"now": (plots.PNG_COMPRESS_LEVEL, plots.FIXED_TITLES, canvas.reusing),
          "before": (6, {}, contextlib.nullcontext)}
@@ -74,7 +74,7 @@ def one_pass(jobs: list[tuple], path: str) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=4)
-    parser.add_argument("--figures", type=positive_int, default=None,
+    parser.add_argument("--figures", type=whole_number(1), default=None,
                         help="draw this many of the figures, one of each kind first")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

@@ -22,7 +22,7 @@ import numpy as np
 from quadmpc.controllers.lpv_mpc.attitude_mpc import AttitudeMpc
 from quadmpc.model.params import QuadrotorParams
 from quadmpc.scenarios import builtin, simulate
-from _args import positive_int  # noqa: E402  (the script's folder, benchmarks/)
+from quadmpc.cli_arguments import whole_number  # noqa: E402
 
 
 def capture(scenario, n_max=400):
@@ -166,9 +166,10 @@ def measure(problems, make, repeats=5):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--qps", type=positive_int, default=400,
+    parser.add_argument("--qps", type=whole_number(1), default=400,
                         help="QPs captured per problem set")
-    parser.add_argument("--repeats", type=positive_int, default=5, help="timed passes per solver")
+    parser.add_argument("--repeats", type=whole_number(1), default=5,
+                        help="timed passes per solver")
     args = parser.parse_args()
     clean = builtin("circle-disturbed")
     narrow = builtin("helix-takeoff").with_(

@@ -61,7 +61,7 @@ from quadmpc.scenarios import builtin, simulate  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from capture import capture_steps  # noqa: E402
-from _args import positive_int  # noqa: E402  (the script's folder, benchmarks/)
+from quadmpc.cli_arguments import whole_number  # noqa: E402
 
 US = 1e6
 SECONDS = 100.0
@@ -476,7 +476,7 @@ SECTIONS = {"flight": section_flight, "compiled": section_compiled, "mpc": secti
 def main() -> int:
     global SECONDS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=positive_int, default=5,
+    parser.add_argument("--repeats", type=whole_number(1), default=5,
                         help="passes (flights) per median in every section; the single "
                              "flight's at least 9")
     parser.add_argument("--campaign-flights", type=int, default=200)

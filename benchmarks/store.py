@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _args import positive_int  # the script's folder, benchmarks/
+from quadmpc.cli_arguments import whole_number
 
 _DRIVER = """
 import json, resource, sys, time
@@ -156,7 +156,7 @@ def main() -> None:
     parser.add_argument("--flights", type=int, default=100_000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--duration", type=float, default=10.0)
-    parser.add_argument("--summaries", type=positive_int, default=3,
+    parser.add_argument("--summaries", type=whole_number(1), default=3,
                         help="fresh processes timing the store's summary (the median)")
     parser.add_argument("--warm", action=argparse.BooleanOptionalAction, default=True,
                         help="load (or compile) the kernels in an untimed sweep first "

@@ -45,7 +45,7 @@ SMALLEST = {
 }
 """The arguments of each script's smallest run (``first_run.py``: see the module doc)."""
 
-HELPERS = {"capture.py", "_args.py"}  # imported by the scripts, not run on their own
+HELPERS = {"capture.py"}  # imported by fresh.py and run.py, not run on its own
 
 
 def markdown_tables(text: str) -> list[list[list[str]]]:

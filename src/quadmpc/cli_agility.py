@@ -6,13 +6,11 @@ folder is made: a bad one is one line and exit 2 (:class:`~quadmpc.validation.Co
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 
-from .cli_arguments import add_json, add_out, add_quiet
+from .cli_arguments import add_json, add_out, add_quiet, positive_float
 from .experiments.agility import (AgilitySettings, agility, agility_markdown, check,
                                   path_checks, within, write_agility)
 from ._callable import lazy_names
@@ -27,17 +25,6 @@ def _default_controllers() -> tuple[str, ...]:
 
 
 lazy_names(__name__, {"DEFAULT_CONTROLLERS": _default_controllers})
-
-
-def positive_float(text: str) -> float:
-    """An argparse ``type``: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
 
 
 def frequency_list(text: str) -> tuple[float, ...]:

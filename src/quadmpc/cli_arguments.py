@@ -5,6 +5,7 @@ comma-separated name lists, refused as a :class:`~quadmpc.validation.ConfigError
 from __future__ import annotations
 
 import argparse
+import math
 
 from .validation import ConfigError, one_of, repeated
 
@@ -23,6 +24,17 @@ def whole_number(low: int, high: int | None = None, bound: str | None = None):
         return value
     parse.__name__ = "whole number"
     return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
 
 
 SEED = whole_number(0, 2**63 - 1, ">= 0 (and below 2**63)")
